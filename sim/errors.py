@@ -1,0 +1,58 @@
+"""The project's one exception family, and the exit status each member maps to."""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_CHECK_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_SIMULATION_FAILED = 3
+EXIT_INTERRUPTED = 130
+
+
+class TestbedError(Exception):
+    """Base of every error the testbed raises on purpose."""
+
+    __test__ = False  # not a pytest test class, despite the name
+    exit_code = EXIT_CHECK_FAILED
+
+
+class ScenarioError(TestbedError):
+    """Bad input: a file, its YAML, the schema, a parameter or an infeasible set-up.
+
+    The message names the file and the key path, e.g.
+    ``scenarios/ex3.yaml: params.B: expected 2 numbers, got 3``.
+    """
+
+    exit_code = EXIT_BAD_INPUT
+
+    def __init__(self, message: str, *, source: str | None = None, key: str | None = None):
+        self.source = source
+        self.key = key
+        parts = [p for p in (source, key) if p]
+        super().__init__(": ".join([*parts, message]))
+
+
+class SimulationError(TestbedError):
+    """The physics went wrong during a run: a MuJoCo warning or a non-finite state."""
+
+    exit_code = EXIT_SIMULATION_FAILED
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        step: int,
+        time: float,
+        joint: str | None = None,
+        warning: str | None = None,
+    ):
+        self.step = step
+        self.time = time
+        self.joint = joint
+        self.warning = warning
+        where = f"step {step} (t = {time:.6g} s)"
+        if joint:
+            where += f", joint {joint}"
+        if warning:
+            where += f", MuJoCo warning {warning}"
+        super().__init__(f"simulation failed at {where}: {message}")

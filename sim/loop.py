@@ -1,0 +1,280 @@
+"""The one stepping loop: mj_step1 -> controller -> mj_step2, with safety checks.
+
+The CLI, the gymnasium environments and the tests all step through ``Simulation``, so
+they cannot drift apart. After mj_step1 the controller sees positions, velocities, the
+factorized inertia (for mj_solveM), Jacobians and qfrc_bias of the current state, all
+consistent; it writes ``data.ctrl``, and mj_step2 integrates.
+
+MuJoCo never raises on divergence: by default it resets the state and carries on. Every
+model here disables autoreset, and the loop reads MuJoCo's warning counters and the
+finiteness of the state, stopping with a SimulationError that names step, time and joint.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from sim.errors import SimulationError
+
+# Steps between two reads of the warning counters during run(); a failure is then
+# located at its exact step from the recorded arrays.
+_CHECK_EVERY = 100
+# MuJoCo's own bound on a sane qacc/qvel/qpos magnitude (mjMAXVAL).
+_MAXVAL = 1e10
+
+
+# MuJoCo's default warning handler prints to stdout and appends to MUJOCO_LOG.TXT in
+# the working directory; the loop reads the counters instead, and keeps the last text
+# for its error message.
+_last_warning: list[str] = [""]
+
+
+def _on_warning(message: str) -> None:
+    _last_warning[0] = message.strip()
+
+
+def _install_warning_handler() -> None:
+    if mujoco.get_mju_user_warning() is not _on_warning:
+        mujoco.set_mju_user_warning(_on_warning)
+
+
+class Controller(Protocol):
+    """A control law: from the state in MjData (after mj_step1) to ``data.ctrl``.
+
+    Any state the law needs is set in ``reset`` (called once at t = 0, after
+    mj_forward) and kept on the object, never global.
+    """
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Capture what the law needs at t = 0 (e.g. q(0), qdot(0))."""
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Write the command of the current state into ``data.ctrl``."""
+
+
+class Probe(Protocol):
+    """An extra signal recorded after each mj_step2, of the state the step started from.
+
+    Attributes:
+        name: key in Trajectory.signals.
+        shape: shape of one sample.
+    """
+
+    name: str
+    shape: tuple[int, ...]
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
+        """Write one sample into ``out`` (shape ``self.shape``)."""
+
+
+@dataclass
+class Trajectory:
+    """Time series of one run, as arrays.
+
+    Row k of ``ctrl``, ``qacc`` and each signal belongs to the step that started from
+    state k; the state arrays have one row more (the final state).
+
+    Attributes:
+        timestep: physics timestep [s].
+        t: (N+1,) times [s].
+        q: (N+1, nq) joint positions.
+        qdot: (N+1, nv) joint velocities.
+        ctrl: (N, nu) command applied during each step.
+        qacc: (N, nv) acceleration MuJoCo computed in each step.
+        signals: probe name -> (N, *shape).
+        n_steps: number of steps actually taken (N), less than planned if interrupted.
+    """
+
+    timestep: float
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    ctrl: np.ndarray
+    qacc: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps recorded."""
+        return len(self.ctrl)
+
+    def index(self, time: float) -> int:
+        """Row of the state at ``time`` [s] (rounded to the nearest step)."""
+        return int(np.clip(round(time / self.timestep), 0, len(self.t) - 1))
+
+    def truncated(self, n: int) -> Trajectory:
+        """The first n steps of this trajectory."""
+        return Trajectory(
+            timestep=self.timestep,
+            t=self.t[: n + 1],
+            q=self.q[: n + 1],
+            qdot=self.qdot[: n + 1],
+            ctrl=self.ctrl[:n],
+            qacc=self.qacc[:n],
+            signals={k: v[:n] for k, v in self.signals.items()},
+        )
+
+
+class Simulation:
+    """MuJoCo stepping with a control period, safety checks and recording.
+
+    Args:
+        model: the compiled model (autoreset must be disabled: sim.model.build does it).
+        steps_per_control: physics steps per control period; the command is held
+            between two controller calls.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, steps_per_control: int = 1):
+        if steps_per_control < 1 or int(steps_per_control) != steps_per_control:
+            raise ValueError(f"steps_per_control must be a positive integer, got {steps_per_control}")
+        if not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET:
+            raise ValueError("the model must disable autoreset, or divergence is hidden")
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.steps_per_control = int(steps_per_control)
+        self._warnings = self.data.warning.number  # live view of MuJoCo's counters
+        _install_warning_handler()
+        self.interrupted = False  # set by run() when Ctrl-C cut it short
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    def reset(self, q: Sequence[float], qdot: Sequence[float] | None = None) -> None:
+        """Set the state at t = 0, zero the controls, and compute everything derived."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q
+        d.qvel[:] = 0.0 if qdot is None else qdot
+        mujoco.mj_forward(m, d)
+        self._check(step=0)
+
+    def step(self, controller: Controller) -> None:
+        """Advance one control period: the controller is called once, at its start."""
+        m, d = self.model, self.data
+        for i in range(self.steps_per_control):
+            mujoco.mj_step1(m, d)
+            if i == 0:
+                controller(m, d)
+            mujoco.mj_step2(m, d)
+        self._check(step=int(round(d.time / m.opt.timestep)))
+
+    def run(
+        self,
+        controller: Controller,
+        n_steps: int,
+        *,
+        probes: Sequence[Probe] = (),
+    ) -> Trajectory:
+        """Run ``n_steps`` physics steps from the current state and record them.
+
+        The controller's ``reset`` is called first. Arrays are allocated once; nothing in
+        the per-step path allocates.
+
+        Raises:
+            SimulationError: a MuJoCo warning or a non-finite state, naming the step.
+        """
+        m, d = self.model, self.data
+        nq, nv, nu = m.nq, m.nv, m.nu
+        traj = Trajectory(
+            timestep=m.opt.timestep,
+            t=np.empty(n_steps + 1),
+            q=np.empty((n_steps + 1, nq)),
+            qdot=np.empty((n_steps + 1, nv)),
+            ctrl=np.empty((n_steps, nu)),
+            qacc=np.empty((n_steps, nv)),
+            signals={p.name: np.empty((n_steps, *p.shape)) for p in probes},
+        )
+        T, Q, V, U, A = traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc
+        outs = [(p, traj.signals[p.name]) for p in probes]
+        qpos, qvel, ctrl, qacc = d.qpos, d.qvel, d.ctrl, d.qacc
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        spc = self.steps_per_control
+        h = m.opt.timestep
+        t0 = d.time
+        controller.reset(m, d)
+        self.interrupted = False
+        k = 0
+        try:
+            while k < n_steps:
+                end = min(k + _CHECK_EVERY, n_steps)
+                for j in range(k, end):
+                    Q[j] = qpos
+                    V[j] = qvel
+                    step1(m, d)
+                    if j % spc == 0:
+                        controller(m, d)
+                    step2(m, d)
+                    U[j] = ctrl
+                    A[j] = qacc
+                    for probe, out in outs:
+                        probe(m, d, out[j])
+                self._check_chunk(traj, k, end)
+                k = end
+        except KeyboardInterrupt:
+            # Keep the whole chunks already checked; row k of the state is recorded.
+            self.interrupted = True
+            traj = traj.truncated(k)
+            traj.t[:] = t0 + h * np.arange(k + 1)
+            return traj
+        Q[n_steps] = qpos
+        V[n_steps] = qvel
+        T[:] = t0 + h * np.arange(n_steps + 1)
+        return traj
+
+    # --- safety checks --------------------------------------------------------------
+
+    def _check(self, *, step: int) -> None:
+        """Raise if MuJoCo warned or the state is not finite (one step's check)."""
+        d = self.data
+        if self._warnings.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            self._fail(step=step, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
+
+    def _check_chunk(self, traj: Trajectory, start: int, end: int) -> None:
+        d = self.data
+        finite = np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+        if finite and not self._warnings.any():
+            return
+        # Locate the first bad step in the recorded rows of the chunk.
+        rows = slice(start, end)
+        def insane(x: np.ndarray) -> np.ndarray:
+            return (np.abs(np.nan_to_num(x, nan=np.inf)) > _MAXVAL).any(axis=1)
+
+        bad = insane(traj.qacc[rows]) | insane(traj.ctrl[rows])
+        k = start + int(np.argmax(bad)) if bad.any() else end - 1
+        self._fail(step=k, qacc=traj.qacc[k], qpos=traj.q[k], qvel=traj.qdot[k])
+
+    def _fail(self, *, step: int, qacc: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        m, d = self.model, self.data
+        names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
+                 for i in range(len(self._warnings)) if self._warnings[i]]
+        warning = ", ".join(names) or None
+        # The joint: MuJoCo's own index for the warning if it gives one (a dof, or an
+        # actuator for BADCTRL), else the dof with the largest or non-finite acceleration.
+        W = mujoco.mjtWarning
+        dof = None
+        for i in range(len(self._warnings)):
+            if not self._warnings[i]:
+                continue
+            info = int(d.warning[i].lastinfo)
+            if i in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL) and 0 <= info < m.nv:
+                dof = info
+            elif i == W.mjWARN_BADCTRL and 0 <= info < m.nu:
+                jnt = int(m.actuator_trnid[info, 0])
+                dof = int(m.jnt_dofadr[jnt])
+        if dof is None or not 0 <= dof < m.nv:
+            mag = np.nan_to_num(np.abs(qacc), nan=np.inf)
+            dof = int(np.argmax(mag)) if m.nv else None
+        joint = None
+        if dof is not None:
+            joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[dof]))
+        what = _last_warning[0] if warning and _last_warning[0] else "non-finite state"
+        _last_warning[0] = ""
+        raise SimulationError(what, step=step, time=step * m.opt.timestep, joint=joint,
+                              warning=warning)
