@@ -29,6 +29,8 @@ class ScenarioError(TestbedError):
         self.source = source
         self.key = key
         parts = [p for p in (source, key) if p]
+        # One line: MuJoCo's own messages span several.
+        message = "; ".join(line.strip() for line in message.splitlines() if line.strip())
         super().__init__(": ".join([*parts, message]))
 
 

@@ -19,8 +19,8 @@ from sim.params import PARAMS, Planar3RParams, PRSegmentParams, RPRParams
 
 MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
 
-# Inertia about a thin rod's own axis [kg m^2]: it never enters planar motion, and
-# MuJoCo needs every principal inertia positive.
+# Inertia about a thin rod's own axis, relative to the transverse one: it never enters
+# planar motion, and MuJoCo needs every principal inertia positive (and A + B >= C).
 _AXIAL = 1e-6
 
 INTEGRATORS = {
@@ -64,7 +64,7 @@ def _rod(body: Any, *, length: float, mass: float, axis: int) -> None:
     """Explicit inertia of a uniform thin rod along local ``axis`` (0: x, 1: y)."""
     i = mass * length**2 / 12.0
     inertia = [i, i, i]
-    inertia[axis] = _AXIAL
+    inertia[axis] = _AXIAL * i
     pos = [0.0, 0.0, 0.0]
     pos[axis] = length / 2.0 if axis == 0 else -length / 2.0
     body.ipos = pos
@@ -120,7 +120,7 @@ def _build_pr_segment(spec: mujoco.MjSpec, p: PRSegmentParams, obstacle: Any) ->
     link2 = spec.body("link2")
     link2.ipos = [p.d2, 0, 0]
     link2.mass = p.m2
-    link2.inertia = [_AXIAL, p.I2, p.I2]
+    link2.inertia = [_AXIAL * p.I2, p.I2, p.I2]
     spec.geom("link2_geom").fromto = [0, 0, 0, p.L, 0, 0]
     spec.site("ee").pos = [p.L, 0, 0]
     (xa, ya), (xb, yb) = p.A, p.B

@@ -1,0 +1,53 @@
+"""Shared fixtures: paths, scenario files written on the fly, the CLI run in-process."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ROOT / "scenarios"
+
+
+@dataclass
+class CliResult:
+    code: int
+    out: str
+    err: str
+
+
+@pytest.fixture
+def write_scenario(tmp_path):
+    """Write YAML text (dedented) to a file in a temporary folder; return its path."""
+
+    def write(text: str, name: str = "scenario.yaml") -> Path:
+        path = tmp_path / name
+        path.write_text(textwrap.dedent(text))
+        return path
+
+    return write
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``testbed ARGS`` in-process; returns exit code, stdout and stderr."""
+    from sim.cli import main
+
+    def run(*args: str) -> CliResult:
+        code = main([str(a) for a in args])
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err)
+
+    return run
+
+
+def run_subprocess(*args: str, cwd: Path = ROOT) -> CliResult:
+    """Run ``python -m sim ARGS`` in a fresh interpreter (for exit codes and streams)."""
+    proc = subprocess.run([sys.executable, "-m", "sim", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+    return CliResult(proc.returncode, proc.stdout, proc.stderr)

@@ -1,0 +1,141 @@
+"""The stepping loop: ordering, recording, control period, and failure detection."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.errors import SimulationError
+from sim.loop import Simulation
+from sim.model import build
+
+
+class GravityHold:
+    """tau = qfrc_bias: holds the arm where it is (c + g compensated)."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def reset(self, m, d):
+        self.calls = 0
+
+    def __call__(self, m, d):
+        self.calls += 1
+        d.ctrl[:] = d.qfrc_bias
+
+
+class Scripted:
+    """Writes a fixed command from t0 on (to make the physics fail on purpose)."""
+
+    def __init__(self, command, t0=0.0):
+        self.command, self.t0 = np.asarray(command, float), t0
+
+    def reset(self, m, d):
+        pass
+
+    def __call__(self, m, d):
+        d.ctrl[:] = self.command if d.time >= self.t0 - 1e-12 else 0.0
+
+
+def arm():
+    return build("planar3r")
+
+
+def test_controller_sees_state_after_step1_and_hold_is_exact():
+    sim = Simulation(arm().model)
+    q0 = [0.3, -0.5, 0.8]
+    sim.reset(q0)
+    traj = sim.run(GravityHold(), 500)
+    assert np.abs(traj.q - q0).max() < 1e-12
+    assert np.abs(traj.qacc).max() < 1e-9
+
+
+def test_recorded_rows_are_aligned():
+    """Row k of qacc belongs to the step from state k: qdot[k+1] = qdot[k] + h qacc[k]."""
+    robot = arm()
+    sim = Simulation(robot.model)
+    sim.reset([0.1, 0.2, 0.3], [1.0, -0.5, 0.2])
+    traj = sim.run(Scripted([1.0, 0.5, -0.2]), 300)
+    h = robot.model.opt.timestep
+    assert np.allclose(traj.qdot[1:], traj.qdot[:-1] + h * traj.qacc, atol=1e-12, rtol=0)
+    assert np.allclose(traj.q[1:], traj.q[:-1] + h * traj.qdot[1:], atol=1e-12, rtol=0)
+    assert traj.t[0] == 0 and np.isclose(traj.t[-1], 0.3)
+    assert traj.ctrl.shape == (300, 3) and traj.q.shape == (301, 3)
+
+
+def test_control_period_holds_the_command():
+    sim = Simulation(arm().model, steps_per_control=5)
+    sim.reset([0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    ctl = GravityHold()
+    traj = sim.run(ctl, 100)
+    assert ctl.calls == 20
+    blocks = traj.ctrl.reshape(20, 5, 3)
+    assert np.array_equal(blocks, np.repeat(blocks[:, :1], 5, axis=1))
+
+
+def test_step_advances_one_control_period():
+    sim = Simulation(arm().model, steps_per_control=4)
+    sim.reset([0.0, 0.0, 0.0])
+    sim.step(GravityHold())
+    assert np.isclose(sim.time, 4 * arm().model.opt.timestep)
+
+
+def test_refuses_bad_control_period_and_autoreset():
+    with pytest.raises(ValueError, match="steps_per_control"):
+        Simulation(arm().model, steps_per_control=0)
+    m = arm().model
+    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    with pytest.raises(ValueError, match="autoreset"):
+        Simulation(m)
+
+
+def test_same_run_twice_same_bits():
+    def once():
+        sim = Simulation(arm().model)
+        sim.reset([0.1, 0.2, 0.3], [0.4, 0.5, 0.6])
+        return sim.run(Scripted([0.3, -0.1, 0.05]), 400)
+
+    a, b = once(), once()
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.qdot, b.qdot)
+
+
+@pytest.mark.parametrize(
+    ("command", "joint", "warning"),
+    [([0.0, np.nan, 0.0], "q2", "BADCTRL"), ([0.0, 0.0, 1e30], "q3", "BADCTRL")],
+)
+def test_bad_command_stops_at_its_step_naming_joint(command, joint, warning):
+    sim = Simulation(arm().model)
+    sim.reset([0.0, 0.0, 0.0])
+    with pytest.raises(SimulationError) as info:
+        sim.run(Scripted(command, t0=0.25), 1000)
+    err = info.value
+    assert (err.step, err.joint) == (250, joint)
+    assert warning in err.warning and "step 250" in str(err) and f"joint {joint}" in str(err)
+    assert err.exit_code == 3
+
+
+def test_divergence_of_a_tiny_mass_is_caught_not_reset():
+    """A huge torque on a light link: MuJoCo would silently reset; the loop stops."""
+    robot = build("planar3r", {"m": [1.0, 1.0, 1e-6]})
+    sim = Simulation(robot.model)
+    sim.reset([0.0, 0.0, 0.0])
+    with pytest.raises(SimulationError) as info:
+        sim.run(Scripted([0.0, 0.0, 1e9], t0=0.1), 1000)
+    assert info.value.step == 100 and info.value.joint is not None
+    assert "BADQACC" in info.value.warning or "BADQVEL" in info.value.warning
+
+
+def test_interrupt_keeps_what_was_run():
+    class Interrupting(GravityHold):
+        def __call__(self, m, d):
+            super().__call__(m, d)
+            if self.calls == 250:
+                raise KeyboardInterrupt
+
+    sim = Simulation(arm().model)
+    sim.reset([0.0, 0.0, 0.0])
+    traj = sim.run(Interrupting(), 1000)
+    assert sim.interrupted
+    assert traj.n_steps == 200 and len(traj.q) == 201
+    assert np.isfinite(traj.q).all()
