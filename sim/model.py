@@ -7,6 +7,7 @@ place that maps an exam symbol to the MJCF element it sets. Nothing else edits a
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -149,7 +150,7 @@ def _build_planar3r(spec: mujoco.MjSpec, p: Planar3RParams, obstacle: Any) -> No
     _actuator_limits(spec, ["tau1", "tau2", "tau3"], p.tau_max)
 
 
-_BUILDERS = {
+_BUILDERS: dict[str, tuple[Callable[[mujoco.MjSpec, Any, Any], None], tuple[str, ...]]] = {
     "rpr": (_build_rpr, ("q1", "q2", "q3")),
     "pr_segment": (_build_pr_segment, ("q1", "q2")),
     "planar3r": (_build_planar3r, ("q1", "q2", "q3")),

@@ -41,14 +41,13 @@ def _numbers(n: int | None, *, positive: bool = False):
     return BeforeValidator(check)
 
 
-def Vec(n: int | None = None) -> Any:  # noqa: N802 (reads as a type in annotations)
-    """Type of a tuple of ``n`` finite numbers, validated with a plain message."""
-    return Annotated[tuple[float, ...], _numbers(n)]
-
-
-def PosVec(n: int | None = None) -> Any:  # noqa: N802
-    """Type of a tuple of ``n`` strictly positive finite numbers."""
-    return Annotated[tuple[float, ...], _numbers(n, positive=True)]
+# Tuples of finite numbers with plain messages ("expected 2 numbers, got 3").
+Vec2 = Annotated[tuple[float, ...], _numbers(2)]
+Vec3 = Annotated[tuple[float, ...], _numbers(3)]
+VecN = Annotated[tuple[float, ...], _numbers(None)]
+PosVec2 = Annotated[tuple[float, ...], _numbers(2, positive=True)]
+PosVec3 = Annotated[tuple[float, ...], _numbers(3, positive=True)]
+PosVecN = Annotated[tuple[float, ...], _numbers(None, positive=True)]
 
 
 class _Params(BaseModel):
@@ -67,7 +66,7 @@ class RPRParams(_Params):
     mp: NonNegative = 2.0  # [kg] payload mass at P
     Ip: NonNegative = 0.01  # [kg m^2] payload inertia about the plane normal
     # Actuator limits of the low-level loop, per joint [N, N, N m]; None: unlimited.
-    tau_max: PosVec(3) | None = None
+    tau_max: PosVec3 | None = None
 
 
 class PRSegmentParams(_Params):
@@ -79,18 +78,18 @@ class PRSegmentParams(_Params):
     m2: Positive = 8.0  # [kg] link 2
     I2: Positive = 1.2  # [kg m^2] link 2 barycentric inertia
     g0: NonNegative = 9.81  # [m/s^2]
-    A: Vec(2) = (0.7, 2.0)  # [m] segment start, exam (x, y) with y vertical
-    B: Vec(2) = (0.5, 1.0)  # [m] segment end
-    tau_max: PosVec(2) | None = None  # [N, N m]
+    A: Vec2 = (0.7, 2.0)  # [m] segment start, exam (x, y) with y vertical
+    B: Vec2 = (0.5, 1.0)  # [m] segment end
+    tau_max: PosVec2 | None = None  # [N, N m]
 
 
 class Planar3RParams(_Params):
     """Arm of n revolute joints in the vertical plane, uniform rods (exercise 2)."""
 
-    l: PosVec(3) = (0.5, 0.4, 0.3)  # [m] link lengths  # noqa: E741
-    m: PosVec(3) = (4.0, 3.0, 2.0)  # [kg] link masses
+    l: PosVec3 = (0.5, 0.4, 0.3)  # [m] link lengths  # noqa: E741
+    m: PosVec3 = (4.0, 3.0, 2.0)  # [kg] link masses
     g0: NonNegative = 9.81  # [m/s^2]
-    tau_max: PosVec(3) | None = None  # [N m]
+    tau_max: PosVec3 | None = None  # [N m]
 
 
 PARAMS: dict[str, type[_Params]] = {
@@ -98,3 +97,14 @@ PARAMS: dict[str, type[_Params]] = {
     "pr_segment": PRSegmentParams,
     "planar3r": Planar3RParams,
 }
+
+
+def Vec(n: int | None = None) -> Any:  # noqa: N802 (reads as a type)
+    """Tuple-of-n-numbers type; prefer the aliases Vec2, Vec3, VecN (mypy reads those)."""
+    return {2: Vec2, 3: Vec3, None: VecN}.get(n) or Annotated[tuple[float, ...], _numbers(n)]
+
+
+def PosVec(n: int | None = None) -> Any:  # noqa: N802 (reads as a type)
+    """Positive variant of Vec; prefer PosVec2, PosVec3, PosVecN."""
+    return {2: PosVec2, 3: PosVec3, None: PosVecN}.get(n) or Annotated[
+        tuple[float, ...], _numbers(n, positive=True)]

@@ -17,7 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from sim.errors import ScenarioError
-from sim.params import PARAMS, NonNegative, Positive, PosVec, Vec
+from sim.params import PARAMS, NonNegative, Positive, PosVecN, Vec2, VecN
 
 
 class _Schema(BaseModel):
@@ -27,21 +27,21 @@ class _Schema(BaseModel):
 class Initial(_Schema):
     """Initial state; lengths are checked against the model when it is built."""
 
-    q: Vec() | None = None  # [rad | m] None: the controller derives it (exercise 3)
-    qdot: Vec() | None = None  # [rad/s | m/s] None: at rest
+    q: VecN | None = None  # [rad | m] None: the controller derives it (exercise 3)
+    qdot: VecN | None = None  # [rad/s | m/s] None: at rest
 
 
 class Obstacle(_Schema):
     """A circular obstacle in the plane of the RPR (exercise 1)."""
 
-    center: Vec(2)  # [m]
+    center: Vec2  # [m]
     radius: Positive  # [m]
 
 
 class Task(_Schema):
     """End-effector task of exercise 1: p_d(t) = p(0) + pdot_d t."""
 
-    pdot_d: Vec(2)  # [m/s]
+    pdot_d: Vec2  # [m/s]
 
 
 # --- Controllers: one schema per control law, selected by ``type``. -----------------
@@ -69,7 +69,7 @@ class StopToRestConfig(_Schema):
 
     type: Literal["stop_to_rest"]
     T: Positive  # [s] motion time
-    A_max: PosVec() | None = None  # [rad/s^2] per-joint acceleration bounds
+    A_max: PosVecN | None = None  # [rad/s^2] per-joint acceleration bounds
     scale_time: bool = False  # apply the minimum uniform time scaling k before running
     formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (15), (16) as printed
 
@@ -201,8 +201,8 @@ def _controller_class(kind: Any) -> Any:
 
 def _errors(exc: ValidationError, data: Any, prefix: tuple[Any, ...] = ()) -> list[str]:
     lines = []
-    for err in exc.errors():
-        err = dict(err)
+    for details in exc.errors():
+        err: dict[str, Any] = dict(details)
         err["loc"] = prefix + tuple(err["loc"])
         key, msg = _message(err)
         if err["type"] == "extra_forbidden":

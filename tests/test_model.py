@@ -86,11 +86,12 @@ def test_kinematic_symbols_move_the_end_effector():
         mujoco.mj_kinematics(robot.model, d)
         return d.site("ee").xpos.copy()
 
-    assert np.allclose(ee("pr_segment", {"L": 1.3}, [0.2, 0.5]), [1.3 * np.cos(0.5), 0, 0.2 + 1.3 * np.sin(0.5)])
+    expected = [1.3 * np.cos(0.5), 0, 0.2 + 1.3 * np.sin(0.5)]
+    assert np.allclose(ee("pr_segment", {"L": 1.3}, [0.2, 0.5]), expected)
     l = [0.6, 0.5, 0.2]  # noqa: E741
     q = [0.3, -0.2, 0.4]
     c = np.cumsum(q)
-    expected = [sum(li * np.cos(ci) for li, ci in zip(l, c)), 0, sum(li * np.sin(ci) for li, ci in zip(l, c))]
+    expected = [np.dot(l, np.cos(c)), 0, np.dot(l, np.sin(c))]
     assert np.allclose(ee("planar3r", {"l": l}, q), expected)
 
 

@@ -50,7 +50,8 @@ def test_params_override_only_the_given_symbols():
 @pytest.mark.parametrize(
     ("data", "expected"),
     [
-        (with_(contoller={"type": "stop_to_rest"}), "s.yaml: contoller: unknown key (did you mean 'controller'?)"),
+        (with_(contoller={"type": "stop_to_rest"}),
+         "s.yaml: contoller: unknown key (did you mean 'controller'?)"),
         (with_(controller__TT=1), "controller.TT: unknown key (did you mean 'T'?)"),
         (with_(params={"m": [1, -2, 3]}), "params.m: item 1: expected a positive number, got -2.0"),
         (with_(model="pr_segment", params={"m1": -15}), "params.m1: Input should be greater than 0, got -15"),
