@@ -5,6 +5,12 @@ they cannot drift apart. After mj_step1 the controller sees positions, velocitie
 factorized inertia (for mj_solveM), Jacobians and qfrc_bias of the current state, all
 consistent; it writes ``data.ctrl``, and mj_step2 integrates.
 
+Between two steps the data is kept in that "after mj_step1" phase: reset() ends with
+mj_forward, and each step runs controller -> mj_step2 -> mj_step1. So a caller that
+steps one control period at a time (a gymnasium environment) reads observations that
+are consistent with the state, and its policy sees exactly what the loop's controller
+sees, at the cost of one mj_step per physics step.
+
 MuJoCo never raises on divergence: by default it resets the state and carries on. Every
 model here disables autoreset, and the loop reads MuJoCo's warning counters and the
 finiteness of the state, stopping with a SimulationError that names step, time and joint.
@@ -158,11 +164,12 @@ class Simulation:
     def step(self, controller: Controller) -> None:
         """Advance one control period: the controller is called once, at its start."""
         m, d = self.model, self.data
+        controller(m, d)
         for i in range(self.steps_per_control):
-            mujoco.mj_step1(m, d)
-            if i == 0:
-                controller(m, d)
+            if i:
+                mujoco.mj_step1(m, d)
             mujoco.mj_step2(m, d)
+        mujoco.mj_step1(m, d)
         self._check(step=int(round(d.time / m.opt.timestep)))
 
     def run(
@@ -207,7 +214,6 @@ class Simulation:
                 for j in range(k, end):
                     Q[j] = qpos
                     V[j] = qvel
-                    step1(m, d)
                     if j % spc == 0:
                         controller(m, d)
                     step2(m, d)
@@ -215,6 +221,7 @@ class Simulation:
                     A[j] = qacc
                     for probe, out in outs:
                         probe(m, d, out[j])
+                    step1(m, d)
                 self._check_chunk(traj, k, end)
                 k = end
         except KeyboardInterrupt:

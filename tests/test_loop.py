@@ -139,3 +139,18 @@ def test_interrupt_keeps_what_was_run():
     assert sim.interrupted
     assert traj.n_steps == 200 and len(traj.q) == 201
     assert np.isfinite(traj.q).all()
+
+
+def test_stepping_one_period_at_a_time_gives_the_run_bits():
+    """What the gymnasium environments do (step()) is what run() does, bit for bit."""
+    q0, v0 = [0.1, -0.2, 0.3], [0.7, 0.1, -0.4]
+    sim = Simulation(arm().model, steps_per_control=2)
+    sim.reset(q0, v0)
+    traj = sim.run(GravityHold(), 200)
+    sim.reset(q0, v0)
+    ctl = GravityHold()
+    qs = [sim.data.qpos.copy()]
+    for _ in range(100):
+        sim.step(ctl)
+        qs.append(sim.data.qpos.copy())
+    assert np.array_equal(np.array(qs), traj.q[::2])
