@@ -1,0 +1,23 @@
+"""The testbed's gymnasium environments, registered as ``testbed/<Name>-v0`` on ``import sim``.
+
+Example::
+
+    import gymnasium, sim
+    env = gymnasium.make("testbed/StopToRest-v0", scenario="scenarios/ex2_planar3r.yaml")
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+# id -> entry point; episodes are truncated at the scenario's duration by the env itself.
+ENVIRONMENTS = {
+    "testbed/StopToRest-v0": "sim.envs.stop_to_rest:StopToRestEnv",
+}
+
+
+def register() -> None:
+    """Register every environment with gymnasium (idempotent)."""
+    for env_id, entry_point in ENVIRONMENTS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
