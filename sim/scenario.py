@@ -74,6 +74,12 @@ class StopToRestConfig(_Schema):
     formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (15), (16) as printed
 
 
+class Sweep(_Schema):
+    """Random initial states of ``testbed sweep``: q uniform in the joint ranges."""
+
+    qdot_max: PosVecN  # [rad/s | m/s] per joint: qdot0_i uniform in [-qdot_max_i, qdot_max_i]
+
+
 class ConstrainedInverseDynamicsConfig(_Schema):
     """Exercise 3: constrained inverse dynamics (25) with zero constraint force."""
 
@@ -111,6 +117,7 @@ class Scenario(_Schema):
     obstacle: Obstacle | None = None
     controller: ControllerConfig
     task: Task | None = None
+    sweep: Sweep | None = None  # bounds of the random initial states of ``testbed sweep``
     duration: Positive  # [s]
     timestep: Positive = 1e-3  # [s]
     control_period: Positive | None = None  # [s] None: every timestep

@@ -1,0 +1,219 @@
+"""Exercise 2 around the loop: the state-to-rest law, its time scaling and its checks.
+
+Checks of a run (the closed forms are sim.analytic.stop_to_rest, errata E5-E9 applied;
+``formulas: printed`` compares with the printed (13)-(16) instead and runs the printed
+law (15)):
+
+- ``q_f``: q0 + T qdot0 / 3 vs the simulated q(T).
+- ``qddot_0``: -2 qdot0 / T vs the acceleration MuJoCo computed in the first step (with
+  the linearization built from the M and qfrc_bias MuJoCo integrates with, qacc = u).
+- ``qdot_T``: 0 vs the simulated qdot(T).
+- ``rest_drift``: max |q(t) - q(T)| for t in [T, duration], 0 at rest.
+- with ``A_max`` and no scaling, ``k``: 2 |qdot0_i*| / (A_max_i* T) vs the measured peak
+  of max_i |qddot_i(t)| / A_max_i (the replanned peak falls as 1/k, so the two agree);
+- with ``scale_time``, ``peak_accel_ratio``: 1 vs that measured peak on the run over
+  T' = k T, and ``peak_joint``: i* vs the joint where it is reached.
+- printed only, ``plan_qdot_0``: the printed plan's qdot_d(0) = qdot0 / T vs the robot's
+  qdot(0) (E5).
+
+T here is the motion time actually run (T' when scaled). The per-run quantities the
+checks need are a small ``Summary``, which the batched sweep computes without storing
+trajectories, so both paths share these checks.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from controllers.stop_to_rest import StopToRest
+from sim.analytic import stop_to_rest as ex2
+from sim.checks import Check, at_most, compare
+from sim.errors import ScenarioError
+from sim.exercises.common import check_in_range, initial_state
+from sim.loop import Trajectory
+
+# Tolerances. The integrator's: semi-implicit Euler with the command held over a step
+# misses q(T) and qdot(T) by O(h |qdot0|) (about 2e-4 at h = 1e-4 s, |qdot0| = 2 rad/s).
+TOL_STATE = 1e-3  # [rad], [rad/s]
+# Exact ones: MuJoCo's qacc = M^-1 (M u + c + g - qfrc_bias) = u up to rounding.
+TOL_EXACT = 1e-9  # [rad/s^2], [-]
+# Samples of the predicted motion checked against the joint ranges before stepping.
+_RANGE_SAMPLES = 401
+
+
+class Summary(NamedTuple):
+    """What the checks need from one run.
+
+    Attributes:
+        q_T: (n,) q at the first step at or after T [rad].
+        qdot_T: (n,) qdot there [rad/s].
+        qdot_start: (n,) qdot at t = 0 [rad/s].
+        qacc_0: (n,) acceleration of the first step [rad/s^2].
+        drift: max_i max_{t >= T} |q_i(t) - q_i(T)| [rad].
+        peak_ratio: max over steps and joints of |qacc_i| / A_max_i (nan without A_max).
+        peak_joint: joint where it is reached (-1 without A_max).
+    """
+
+    q_T: np.ndarray
+    qdot_T: np.ndarray
+    qdot_start: np.ndarray
+    qacc_0: np.ndarray
+    drift: float
+    peak_ratio: float
+    peak_joint: int
+
+
+def rest_index(T: float, timestep: float) -> int:
+    """Row of the first recorded state at or after time T [s]."""
+    return int(math.ceil(T / timestep - 1e-6))
+
+
+class Experiment:
+    """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
+
+    def __init__(self, scenario: Any, robot: Any):
+        cfg = scenario.controller
+        src = scenario.source
+        q0, qdot0 = initial_state(scenario, robot)
+        n = robot.n
+        if robot.model.nv != n:
+            raise ScenarioError(f"expected a robot whose dofs are its {n} joints, got "
+                                f"{robot.model.nv} dofs", source=src, key="model")
+        if not np.any(qdot0):
+            raise ScenarioError("expected a non-zero initial velocity (the exam's qdot0 != 0),"
+                                " got all zeros", source=src, key="initial.qdot")
+        A_max = None
+        if cfg.A_max is not None:
+            A_max = np.array(cfg.A_max, dtype=float)
+            if A_max.shape != (n,):
+                raise ScenarioError(f"expected {n} numbers, got {len(A_max)}", source=src,
+                                    key="controller.A_max")
+        if cfg.scale_time and A_max is None:
+            raise ScenarioError("expected controller.A_max with scale_time: true, got none",
+                                source=src, key="controller.scale_time")
+        self.scenario = scenario
+        self.robot = robot
+        self.printed = cfg.formulas == "printed"
+        self.q0, self.qdot0 = q0, qdot0
+        self.A_max = A_max
+        self.T_plan = float(cfg.T)  # [s] the scenario's T
+        self.k = float("nan")  # the time-scaling factor of (16), with A_max
+        self.i_star = -1
+        if A_max is not None:
+            scale = ex2.printed_time_scale if self.printed else ex2.time_scale
+            self.k = scale(qdot0, self.T_plan, A_max)
+            self.i_star = ex2.worst_joint(qdot0, A_max)
+        self.scaled = bool(cfg.scale_time)
+        self.T = self.T_plan * self.k if self.scaled else self.T_plan  # [s] T run
+        self.duration = float(scenario.duration)
+        h = float(scenario.timestep)
+        self.i_T = rest_index(self.T, h)
+        if self.i_T >= int(round(self.duration / h)):
+            raise ScenarioError(
+                f"expected a duration longer than the motion time T = {self.T:.6g} s, to see "
+                f"the robot at rest, got {self.duration:g} s", source=src, key="duration")
+        self._check_motion_in_range()
+        self.controller = StopToRest(self.T, formulas=cfg.formulas)
+        self.probes: list[Any] = []
+
+    # --- set-up ---------------------------------------------------------------------
+
+    def predicted_path(self, t: np.ndarray) -> np.ndarray:
+        """q(t) [rad] of qddot = u under the law that runs, (len(t), n), from closed forms."""
+        if not self.printed:
+            return ex2.plan(self.q0, self.qdot0, self.T, t).q
+        # Printed (15): qdot(t) = qdot0 + a (t^2 / (2T) - t), a = 2 qdot0 / T^2, until T,
+        # then constant.
+        T, v, q0 = self.T, self.qdot0, self.q0
+        a = 2.0 * v / T**2
+        tc = np.minimum(t, T)[:, None]
+        q = q0 + v * tc + a * (tc**3 / (6 * T) - tc**2 / 2)
+        v_T = v + a * (T / 2 - T)
+        return q + v_T * np.maximum(t - T, 0.0)[:, None]
+
+    def _check_motion_in_range(self) -> None:
+        """Joint limits would add constraint forces: the run must stay inside them."""
+        t = np.linspace(0.0, self.duration, _RANGE_SAMPLES)
+        path = self.predicted_path(t)
+        for q in (path.min(axis=0), path.max(axis=0)):
+            try:
+                check_in_range(q, self.robot, source=self.scenario.source, key="initial.qdot")
+            except ScenarioError as exc:
+                raise ScenarioError(
+                    f"the planned motion leaves a joint range: {str(exc).split(': ')[-1]}",
+                    source=self.scenario.source, key="initial.qdot") from None
+
+    # --- closed forms ---------------------------------------------------------------
+
+    def final_configuration(self) -> np.ndarray:
+        """q_f [rad] of (14): corrected or as printed."""
+        if self.printed:
+            return ex2.printed_final_configuration(self.q0, self.qdot0)
+        return ex2.final_configuration(self.q0, self.qdot0, self.T)
+
+    def initial_acceleration(self) -> np.ndarray:
+        """qddot_0 [rad/s^2] of (14): corrected or as printed."""
+        if self.printed:
+            return ex2.printed_initial_acceleration(self.qdot0, self.T)
+        return ex2.initial_acceleration(self.qdot0, self.T)
+
+    # --- checks ---------------------------------------------------------------------
+
+    def summarize(self, traj: Trajectory) -> Summary:
+        """The quantities the checks need, from a recorded run."""
+        i = self.i_T
+        q_T = traj.q[i]
+        drift = float(np.abs(traj.q[i:] - q_T).max())
+        peak, joint = float("nan"), -1
+        if self.A_max is not None:
+            ratio = np.abs(traj.qacc) / self.A_max  # (N, n)
+            flat = int(np.argmax(ratio))
+            peak, joint = float(ratio.flat[flat]), flat % ratio.shape[1]
+        return Summary(q_T=q_T.copy(), qdot_T=traj.qdot[i].copy(), qdot_start=traj.qdot[0].copy(),
+                       qacc_0=traj.qacc[0].copy(), drift=drift, peak_ratio=peak, peak_joint=joint)
+
+    def checks(self, traj: Trajectory) -> list[Check]:
+        """The exercise's checks of a run."""
+        return self.checks_from(self.summarize(traj))
+
+    def checks_from(self, s: Summary) -> list[Check]:
+        """The checks from a Summary (shared with the batched sweep)."""
+        p = self.printed
+        eq14 = "printed (14), E7" if p else "(14) corrected, E7"
+        out = [
+            compare("q_f", self.final_configuration(), s.q_T, TOL_STATE,
+                    note=f"{eq14}: q(T) at T = {self.T:.6g} s"),
+            compare("qddot_0", self.initial_acceleration(), s.qacc_0, TOL_EXACT,
+                    note=f"{eq14}: qacc of the first step"),
+            compare("qdot_T", np.zeros_like(s.qdot_T), s.qdot_T, TOL_STATE,
+                    note="printed (15) does not stop the robot, E8" if p else "at rest at T"),
+            at_most("rest_drift", s.drift, TOL_STATE, note="max |q(t) - q(T)|, t in [T, end]"),
+        ]
+        if p:
+            out.append(compare("plan_qdot_0", ex2.printed_plan_velocity(self.qdot0, self.T, 0.0),
+                               s.qdot_start, TOL_STATE,
+                               note="printed (13) starts at qdot0 / T, not the robot's qdot0, E5"))
+        if self.A_max is not None and not self.scaled:
+            out.append(compare("k", self.k, s.peak_ratio, TOL_EXACT,
+                               note=("printed (16), E9" if p else "(16) corrected, E9")
+                               + ": vs peak max_i |qddot_i| / A_max_i"))
+        if self.scaled:
+            out.append(compare("peak_accel_ratio", 1.0, s.peak_ratio, TOL_EXACT,
+                               note=f"on the run over T' = k T, k = {self.k:.6g}"
+                               + (" from printed (16)" if p else "")))
+            out.append(compare("peak_joint", self.i_star, s.peak_joint, 0.0,
+                               note="i* = argmax |qdot0_i| / A_max_i (0-based)"))
+        return out
+
+    def metrics(self, traj: Trajectory) -> dict[str, Any]:
+        """Named numbers of the run."""
+        m: dict[str, Any] = {"T": self.T, "T_plan": self.T_plan,
+                             "max_abs_tau": float(np.abs(traj.ctrl).max()),
+                             "tau_end": traj.ctrl[-1].tolist()}
+        if self.A_max is not None:
+            m["k"] = self.k
+            m["i_star"] = self.i_star
+        return m
