@@ -1,0 +1,139 @@
+"""Exercise 3 [ii]: constrained inverse dynamics (25) with zero constraint force.
+
+    tau = M(q) F(q) vdot_d + c(q, qdot) + g(q) - M(q) E Adot(q) qdot        (25)
+
+With lambda_d = 0 the law is the free robot's inverse dynamics of the joint acceleration
+that keeps P on the line, ``qddot_d = F(q) vdot_d - E Adot(q) qdot``: it asks the
+constraint for no force at all.
+
+Fast path: M(q) qddot_d comes from MuJoCo's own inertia (``mj_mulM`` on the qM that
+mj_step1 just built) and c + g from ``qfrc_bias`` (same step); F, E and Adot are scalar
+Python math on q2 and qdot2. Using MuJoCo's M and bias rather than the analytic ones
+makes the law the exact inverse dynamics of the simulated plant, whatever detail its
+MJCF carries (the tests show the two agree to 1e-9 anyway), and costs one C call.
+``tau_reference`` is the plain numpy form on the analytic model; the tests hold the
+two to 1e-9.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import mujoco
+import numpy as np
+
+from sim.analytic.pr_segment import PRSegment
+
+Formulas = Literal["corrected", "printed"]
+
+
+class ConstrainedInverseDynamics:
+    """Law (25) with lambda_d = 0 along a timing law on the segment AB.
+
+    Args:
+        robot: the analytic model (geometry of the line, for F, E, Adot).
+        plan: a timing law of sim.analytic.pr_segment (``vdot_d(t)``; ``sddot(t)`` for
+            the printed law).
+        formulas: "corrected" (errata E11-E13 applied) or "printed": F with the sign of
+            the printed F(q0) = (4.27, 1) and vdot_d = sddot_d, as the solution prints.
+        joints: names of the prismatic and revolute joints (q1, q2).
+        actuators: names of their motors (gear 1).
+    """
+
+    def __init__(
+        self,
+        robot: PRSegment,
+        plan: Any,
+        *,
+        formulas: Formulas = "corrected",
+        joints: tuple[str, str] = ("q1", "q2"),
+        actuators: tuple[str, str] = ("f1", "tau2"),
+    ):
+        if formulas not in ("corrected", "printed"):
+            raise ValueError(f"expected formulas 'corrected' or 'printed', got {formulas!r}")
+        self.robot = robot
+        self.plan = plan
+        self.formulas = formulas
+        self.joints = joints
+        self.actuators = actuators
+        self._printed = formulas == "printed"
+        self._vdot_d = plan.sddot if self._printed else plan.vdot_d
+        self._L = robot.L  # [m]
+        self._dx = robot.dx  # x_A - x_B [m]
+        self._dy = robot.dy  # y_A - y_B [m]
+        self._ready = False
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Look names up and allocate the buffers (once per run)."""
+        j1, j2 = (model.joint(n) for n in self.joints)
+        self._iq2 = int(j2.qposadr[0])
+        self._d1, self._d2 = int(j1.dofadr[0]), int(j2.dofadr[0])
+        a1, a2 = (model.actuator(n) for n in self.actuators)
+        for a, j in ((a1, j1), (a2, j2)):
+            if int(a.trnid[0]) != j.id or float(a.gear[0]) != 1.0:
+                raise ValueError(f"actuator {a.name} must drive joint {j.name} with gear 1")
+        self._u1, self._u2 = a1.id, a2.id
+        self._qddot = np.zeros(model.nv)  # (nv,) qddot_d, zero on the guide's dof
+        self._mq = np.zeros(model.nv)  # (nv,) M qddot_d
+        # Views into MjData (valid for its lifetime), so the step reads no attribute twice.
+        self._qpos, self._qvel = data.qpos, data.qvel
+        self._bias, self._ctrl = data.qfrc_bias, data.ctrl
+        self._data = data
+        self._ready = True
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Write tau of (25) for the state after mj_step1 into ``data.ctrl``."""
+        if not self._ready or data is not self._data:
+            self.reset(model, data)
+        L, dx, dy = self._L, self._dx, self._dy
+        q2 = self._qpos[self._iq2]
+        w2 = self._qvel[self._d2]
+        s2, c2 = math.sin(q2), math.cos(q2)
+        vdot = self._vdot_d(data.time)
+        a2 = L * c2 / dy + L * s2 / dx  # A(q) = (1/dy, a2), eq. (20)
+        f1 = a2 if self._printed else -a2  # F(q) = (-a2, 1/dy) (E11)
+        adot_qdot = (L * c2 / dx - L * s2 / dy) * w2 * w2  # Adot(q) qdot
+        qdd = self._qddot
+        qdd[self._d1] = f1 * vdot - dy * adot_qdot  # F vdot - E Adot qdot, E = (dy, 0)
+        qdd[self._d2] = vdot / dy
+        mujoco.mj_mulM(model, data, self._mq, qdd)
+        ctrl, mq, bias = self._ctrl, self._mq, self._bias
+        ctrl[self._u1] = mq[self._d1] + bias[self._d1]
+        ctrl[self._u2] = mq[self._d2] + bias[self._d2]
+
+
+def tau_reference(
+    robot: PRSegment,
+    plan: Any,
+    q: np.ndarray,
+    qdot: np.ndarray,
+    t: float,
+    *,
+    formulas: Formulas = "corrected",
+) -> np.ndarray:
+    """Law (25) in plain numpy on the analytic model: the reference of the fast path.
+
+    Args:
+        robot: the analytic model.
+        plan: the timing law.
+        q: joint positions (2,) [m, rad].
+        qdot: joint velocities (2,) [m/s, rad/s].
+        t: time [s].
+        formulas: "corrected" or "printed" (as in ConstrainedInverseDynamics).
+
+    Returns:
+        tau (2,) [N, N m].
+    """
+    q = np.asarray(q, float)
+    qdot = np.asarray(qdot, float)
+    if formulas == "printed":
+        F = robot.F_as_printed(q)
+        vdot = plan.sddot(t)
+    else:
+        F = robot.F(q)
+        vdot = plan.vdot_d(t)
+    M = robot.inertia(q)
+    Adot = robot.A_dot(q, qdot)
+    return (M @ F * vdot + robot.coriolis(q, qdot) + robot.gravity(q)
+            - M @ np.outer(robot.E, Adot) @ qdot)
