@@ -36,12 +36,18 @@ class Obstacle(_Schema):
 
     center: Vec2  # [m]
     radius: Positive  # [m]
+    # What the run must show about the body and the obstacle (checked): "clear"
+    # (min_clearance > 0, collided = 0), "collision" (the law ignores the obstacle and the
+    # run reports that the rods crossed it); None: clearance reported as metrics only.
+    outcome: Literal["clear", "collision"] | None = None
 
 
 class Task(_Schema):
     """End-effector task of exercise 1: p_d(t) = p(0) + pdot_d t."""
 
     pdot_d: Vec2  # [m/s]
+    # [m] bound on max_t |p_d(t) - p(t)| (checked); None: tracking reported as a metric only
+    max_tracking_error: Positive | None = None
 
 
 # --- Controllers: one schema per control law, selected by ``type``. -----------------
@@ -62,6 +68,10 @@ class MinEnergyVelocityAvoidConfig(MinEnergyVelocityConfig):
 
     type: Literal["min_energy_velocity_avoid"]  # type: ignore[assignment]
     alpha: NonNegative = 1.0  # step size of the null-space gradient term
+    # Footnote 2: where the closest link switches (or two links are within switch_tol of
+    # each other), grad H_obs is taken by central differences of step fd_step.
+    switch_tol: Positive = 1e-3  # [m]
+    fd_step: Positive = 1e-3  # [rad | m]
 
 
 class StopToRestConfig(_Schema):
