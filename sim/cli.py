@@ -49,15 +49,34 @@ def format_table(result: Any) -> str:
     return "\n".join([head, *lines, *(["metrics: " + metrics] if metrics else [])])
 
 
+def _write_recording(result: Any, path: Path) -> Path:
+    """The run's rerun recording at ``path``; a file error is reported as bad input."""
+    from sim import recording
+
+    try:
+        return recording.record(result, path)
+    except OSError as exc:
+        raise ScenarioError(f"cannot write the recording: {exc}", source=str(path)) from None
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    """Run one scenario and print its checks."""
+    """Run one scenario, print its checks, and record it (logs/<scenario>.rrd)."""
     from sim import runner
 
     result = runner.run(args.file)
+    # With --json, stdout holds the JSON object only: every other line goes to stderr.
+    info = sys.stderr if args.json else sys.stdout
     if args.json:
         print(json.dumps(result.as_dict()))
     else:
         print(format_table(result))
+    if not args.no_log:
+        path = Path(args.log) if args.log else Path(args.logs) / f"{result.scenario.name}.rrd"
+        print(f"recording: {_write_recording(result, path)}", file=info)
+    if args.viewer:
+        from sim import render
+
+        print(render.replay(result), file=info)
     if result.interrupted:
         return errors.EXIT_INTERRUPTED
     return errors.EXIT_OK if result.passed else errors.EXIT_CHECK_FAILED
@@ -80,6 +99,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     for path in files:
         try:
             result = runner.run(path)
+            if not args.no_log:
+                _save_results(result, Path(args.logs))
         except TestbedError as exc:
             print(f"ERROR  {path.name}: {exc}")
             worst = max(worst, exc.exit_code)
@@ -101,7 +122,61 @@ def cmd_check(args: argparse.Namespace) -> int:
         if result.interrupted:
             return errors.EXIT_INTERRUPTED
     print(f"{len(files)} scenarios: {good} as expected, {len(files) - good} not")
+    if not (args.no_log or args.no_report):
+        print(_report(args.dir, args.logs))
     return worst
+
+
+def _save_results(result: Any, logs: Path) -> None:
+    """logs/<scenario>.rrd, .json (the object of ``run --json``) and .npz (the arrays)."""
+    from sim import report
+
+    try:
+        report.save_run(result, logs)
+    except OSError as exc:
+        raise ScenarioError(f"cannot write results: {exc}", source=str(logs)) from None
+
+
+def _report(scenario_dir: str, logs: str) -> str:
+    from sim import report
+
+    out = report.write_report(scenario_dir, logs)
+    lines = [f"report: {out['md']} and {out['html']}"]
+    rerun = [r.name for r in out["runs"] if r.rerun]
+    if rerun:
+        lines.append(f"  (ran {', '.join(rerun)}: no fresh results in {logs})")
+    if out["stills_note"]:
+        lines.append(f"  {out['stills_note']}")
+    return "\n".join(lines)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write logs/report.md and logs/report.html from the results (running what is missing)."""
+    print(_report(args.dir, args.logs))
+    return errors.EXIT_OK
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """Open a recording in the rerun viewer, or say how to view it."""
+    from sim import recording
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise ScenarioError("no such file", source=str(path))
+    _, message = recording.play(path)
+    print(message)
+    return errors.EXIT_OK
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a scenario from N random initial states; print the worst error of each check."""
+    from sim import sweep
+
+    progress = None if args.json else sweep.terminal_progress()
+    result = sweep.sweep(args.file, n=args.n, seed=args.seed, nthread=args.threads,
+                         progress=progress)
+    print(json.dumps(result.as_dict()) if args.json else sweep.format_table(result))
+    return errors.EXIT_OK if result.passed else errors.EXIT_CHECK_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -115,11 +190,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run one scenario and print its checks")
     p.add_argument("file", help="scenario YAML file")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+    p.add_argument("--log", metavar="PATH", help="write the recording here "
+                   "(default: LOGS/<scenario>.rrd)")
+    p.add_argument("--no-log", action="store_true", help="write no recording")
+    p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
+    p.add_argument("--viewer", action="store_true",
+                   help="then show the run in MuJoCo's viewer in real time (needs a display)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("check", help="run every scenario of a folder")
+    p = sub.add_parser("check", help="run every scenario of a folder, record each, write the report")
     p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
+    p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
+    p.add_argument("--no-log", action="store_true", help="write no results, recordings or report")
+    p.add_argument("--no-report", action="store_true", help="write results but no report")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("report", help="write LOGS/report.md and report.html from the results")
+    p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
+    p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("play", help="open a recording (.rrd) in the rerun viewer")
+    p.add_argument("file", help="recording file (.rrd)")
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("sweep", help="run a scenario from N random initial states")
+    p.add_argument("file", help="scenario YAML file (with a sweep section)")
+    p.add_argument("--n", type=int, default=1000, help="episodes (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
+    p.add_argument("--threads", type=int, default=0, help="batch threads (default 0: all CPUs)")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

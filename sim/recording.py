@@ -443,8 +443,11 @@ def record(result: Any, path: str | Path, *, yaml_text: str | None = None) -> Pa
         w.checks()
         w.scene()
         rec.flush()
-    finally:
+    except BaseException:
         rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    rec.disconnect()
     os.replace(tmp, path)
     return path
 
