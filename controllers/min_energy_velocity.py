@@ -1,0 +1,95 @@
+"""Kinetic-energy-minimizing joint velocity command of exercise 1 [i], eq. (2).
+
+    q'_r^[i] = J_M#(q) (p'_d + kp (p_d(t) - p)),    p_d(t) = p(0) + p'_d t,
+
+with J_M# = M^-1 J^T (J M^-1 J^T)^-1 the inertia-weighted pseudoinverse. With kp = 0 it
+is the exam's open-loop value J_M# p'_d; kp > 0 closes the task-space loop on the
+position of P that MuJoCo reports, so the line is tracked without drift.
+
+The law is a velocity *command*: it returns q'_r (also kept in ``qdot_r``) and leaves
+the torques to a low-level loop (controllers.velocity_loop). Its per-step values are
+plain floats and tuples, so that nothing on the step path goes through numpy for 2- or
+3-vectors. ``min_energy_velocity`` is the plain numpy
+reference of the same formula.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
+
+
+class MinEnergyVelocity:
+    """q'_r^[i] of eq. (2) along the line p_d(t) = p(0) + p'_d t.
+
+    Args:
+        model: the compiled RPR model.
+        pdot_d: (2,) desired end-effector velocity p'_d [m/s].
+        kp: task-space position gain [1/s]; 0 gives the exam's open-loop command.
+        sigma_min: threshold of the damped solve (see WeightedPseudoinverse).
+        damping: damping of that solve.
+        site: name of the end-effector site P.
+
+    Attributes:
+        qdot_r: (3,) tuple, the last command [rad/s, m/s, rad/s].
+        qdot_task: (3,) tuple, its task part J_M# v (the command itself for this law).
+        error: (2,) tuple, the last task error p_d - p [m].
+        pinv: the weighted pseudoinverse at the last state.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, pdot_d: Sequence[float], kp: float = 0.0,
+                 sigma_min: float = 1e-4, damping: float = 1e-3, site: str = "ee"):
+        if len(pdot_d) != 2:
+            raise ValueError(f"expected pdot_d of 2 numbers, got {len(pdot_d)}")
+        self.pinv = WeightedPseudoinverse(model, site, sigma_min=sigma_min, damping=damping)
+        self.site_id = self.pinv.site_id
+        self.pdot_d = (float(pdot_d[0]), float(pdot_d[1]))  # [m/s]
+        self.kp = float(kp)  # [1/s]
+        self.qdot_r: tuple[float, ...] = (0.0,) * model.nv  # (3,)
+        self.qdot_task: tuple[float, ...] = self.qdot_r  # (3,)
+        self.error = (0.0, 0.0)  # (2,) [m]
+        self.p0 = (0.0, 0.0)  # p(0) [m]
+        self.t0 = 0.0  # [s]
+        self._site_xpos = np.zeros((model.nsite, 3))
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Start the line at the current end-effector position and time."""
+        self._site_xpos = data.site_xpos  # live view, read each step
+        x = data.site_xpos[self.site_id]
+        self.p0 = (float(x[0]), float(x[1]))
+        self.t0 = float(data.time)
+
+    def task_velocity(self, data: mujoco.MjData) -> tuple[float, float]:
+        """V = p'_d + kp (p_d(t) - p) [m/s] at the current state."""
+        t = data.time - self.t0
+        x = self._site_xpos
+        i = self.site_id
+        e0 = self.p0[0] + self.pdot_d[0] * t - x[i, 0]
+        e1 = self.p0[1] + self.pdot_d[1] * t - x[i, 1]
+        self.error = (e0, e1)
+        return self.pdot_d[0] + self.kp * e0, self.pdot_d[1] + self.kp * e1
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+        """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
+        pinv = self.pinv
+        pinv.update(model, data)
+        # Task velocity v = p'_d + kp (p_d(t) - p), inlined from task_velocity.
+        t = data.time - self.t0
+        x = self._site_xpos[self.site_id].tolist()
+        (px, py), (vx, vy), kp = self.p0, self.pdot_d, self.kp
+        e0 = px + vx * t - x[0]
+        e1 = py + vy * t - x[1]
+        self.error = (e0, e1)
+        self.qdot_r = self.qdot_task = r = pinv.apply(vx + kp * e0, vy + kp * e1)
+        return r
+
+
+def min_energy_velocity(M: np.ndarray, J: np.ndarray, v: np.ndarray, *, sigma_min: float = 0.0,
+                        damping: float = 0.0) -> np.ndarray:
+    """Reference eq. (2): J_M# v (n,) for M (n, n), J (m, n), v (m,), in plain numpy."""
+    JM, _ = weighted_pseudoinverse(M, J, sigma_min=sigma_min, damping=damping)
+    return JM @ np.asarray(v, dtype=float)
