@@ -308,15 +308,16 @@ class _Writer:
             if shape is None:
                 continue
             b = int(m.geom_bodyid[g])
-            local = rr.Transform3D(translation=m.geom_pos[g], quaternion=_xyzw(m.geom_quat[g]))
             if b == 0 or m.body_weldid[b] == 0:
                 # Fixed to the world: its world pose, once.
-                path = f"scene/world/{safe_name(geoms[g])}"
-                mujoco_pose = self._world_geom_pose(g)
-                rec.log(path, mujoco_pose, shape, static=True)
+                rec.log(f"scene/world/{safe_name(geoms[g])}", self._world_geom_pose(g), shape,
+                        static=True)
             else:
-                path = f"scene/robot/{safe_name(bodies[b])}/{safe_name(geoms[g])}"
-                rec.log(path, local, shape, static=True)
+                # On a moving body: its pose in the body's frame, once.
+                local = rr.Transform3D(translation=m.geom_pos[g],
+                                       quaternion=rr.Quaternion(xyzw=_xyzw(m.geom_quat[g])))
+                rec.log(f"scene/robot/{safe_name(bodies[b])}/{safe_name(geoms[g])}", local,
+                        shape, static=True)
                 moving.add(b)
         index = [rr.TimeColumn(TIMELINE, duration=t)]
         for b in sorted(moving):
@@ -337,7 +338,8 @@ class _Writer:
         mujoco.mj_kinematics(self.model, data)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
-        return rr.Transform3D(translation=data.geom_xpos[g], quaternion=_xyzw(quat))
+        return rr.Transform3D(translation=data.geom_xpos[g],
+                              quaternion=rr.Quaternion(xyzw=_xyzw(quat)))
 
     def _overlays(self, ee: np.ndarray | None) -> None:
         s, rec, name = self.result.scenario, self.rec, self.robot_name
