@@ -41,6 +41,7 @@ from sim.recording import (
 from sim.scenario import Scenario, load
 
 LOGS_DIR = Path("logs")
+MIN_STEPS_FOR_FIGURES = 10  # shorter runs (exercise 1's one-step checks) get no time plots
 FIGURES = "figures"
 _CLEARANCE = re.compile(r"clear|h_obs", re.IGNORECASE)
 _Q_FINAL = re.compile(r"(^|_)(q_?f|q_?T)($|_)")
@@ -287,6 +288,8 @@ def figures_of(run: Run, fig_dir: Path) -> list[tuple[str, Path]]:
     tr, s = run.trajectory, run.scenario
     if tr is None or s is None:
         return []
+    if tr.n_steps < MIN_STEPS_FOR_FIGURES:
+        return []  # a run of a step or two checks a command, it has no history to plot
     robot = _robot(s)
     name = run.name
     figs = [("joint positions q(t)", figure_q(run, robot, fig_dir / f"{name}_q.png"))]
@@ -321,7 +324,9 @@ def clearance_comparison(runs: list[Run], fig_dir: Path) -> list[tuple[str, Path
             continue
         for sig, v in run.trajectory.signals.items():
             v = np.asarray(v, float)
-            if _CLEARANCE.search(sig) and v.ndim == 1:
+            v = v.reshape(len(v), -1)
+            if _CLEARANCE.search(sig) and v.shape[1] == 1 and len(v) >= MIN_STEPS_FOR_FIGURES:
+                v = v[:, 0]
                 key = (run.scenario.model, repr(run.scenario.obstacle))
                 groups.setdefault(key, []).append((run, sig, v))
     out = []
@@ -485,6 +490,9 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
             doc.p("Metrics: " + ", ".join(f"{k} = {format_value(v)}" for k, v in metrics.items()))
         for caption, png in r.figures:
             doc.image(caption, str(_relative(png, rel)))
+        if not r.figures and r.trajectory is not None:
+            doc.p(f"A run of {r.trajectory.n_steps} step(s): its checks are about the command "
+                  "at t = 0; there is no time history to plot.")
 
     comparisons = clearance_comparison(runs, fig_dir)
     if comparisons:
