@@ -14,6 +14,27 @@
   robot's dynamics do not see: M is block diagonal, M[2, 2] = guide mass.
   The values below are the exam's data; sim/model.py overwrites them from a scenario's
   params (L d2 m1 m2 I2 g0 A B), and places the rail on A, B.
+
+  Fidelity of the constraint (exercise 3, issue 5). MuJoCo's equality is soft: its
+  regularization is R = (1 - d)/d * w, with d the impedance (solimp) and w the inverse
+  weights of the two bodies at qpos0, dominated by the guide's 1/mass. A step in the
+  force demand is met at first only in the ratio A/(A + R) (A: the robot's mobility
+  normal to the line); the deficit decays within ~5 time constants (solref). Between
+  steps the force is exact and the softness only shows as a violation (1 - d') a0/(d' k).
+  A heavier guide makes R smaller, but its inertia loads P along the line (the controller
+  does not know it is there): a force m_guide sddot along AB, whose reaction normal to
+  the line is a spurious lambda, and a drag on the motion. Its weight is cancelled
+  (gravcomp), or it alone would pull P along AB with 0.03 N.
+  Choice: guide 3 g with gravcomp, solimp d = 0.9999, solref (2 ms, 1), Euler at 0.2 ms.
+  Measured error budget at the exam's data (tests/test_ex3.py, tests/test_constraint_fidelity.py):
+    under law (25), 0 -> T = 2 s:  max |normal force| 2.5e-3 N (guide inertia; bar 0.01 N),
+      max distance of P from the line 6.4e-9 m (bar 1e-4 m),
+      |P(T) - B| 0.23 mm (bar 1 mm) = Euler's O(h) drift of the open-loop law, 0.35 mm
+      (h T vdot_d(0) / 2 in q2), less the guide's drag, 0.12 mm; |qdot(T)| 3.6e-4.
+    seeded random torques ramped in over 0.1 s, pushing P off the line with up to 40 N:
+      normal force vs lambda of (24) within 0.5 % (bar 2 %); vdot vs (23) within 1e-3.
+    a step in the force demand (torques switched on at t = 0): 6 % low at the first step,
+      below 0.1 % after 20 ms.
 -->
 <mujoco model="pr_segment">
   <compiler angle="radian" autolimits="true"/>
@@ -57,9 +78,9 @@
     </body>
 
     <!-- Rail on the line AB: origin at A, axis along B - A. -->
-    <body name="guide" pos="0.7 0 2" childclass="pr">
+    <body name="guide" pos="0.7 0 2" childclass="pr" gravcomp="1">
       <joint name="s" type="slide" axis="-0.19611614 0 -0.98058068"/>
-      <inertial pos="0 0 0" mass="0.001" diaginertia="1e-9 1e-9 1e-9"/>
+      <inertial pos="0 0 0" mass="0.003" diaginertia="1e-9 1e-9 1e-9"/>
       <site name="rail_point" pos="0 0 0" size="0.01"/>
     </body>
     <site name="A" pos="0.7 0 2" size="0.02" rgba="0 0.6 0 1"/>
@@ -68,7 +89,10 @@
   </worldbody>
 
   <equality>
-    <connect name="on_segment" site1="ee" site2="rail_point"/>
+    <!-- Stiffest soft constraint MuJoCo allows (impedance 0.9999 = mjMAXIMP), critically
+         damped with time constant 2 ms (>= 2 timesteps at the scenarios' 0.2 ms). -->
+    <connect name="on_segment" site1="ee" site2="rail_point"
+             solref="0.002 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>
 
   <actuator>

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -310,6 +310,8 @@ class Q2Cubic:
         self._q2a = robot.ik(np.asarray(robot.A))[1]
         self._dq2 = robot.ik(np.asarray(robot.B))[1] - self._q2a
         self._dy = robot.dy
+        self._k = robot.delta * robot.L / robot.dx  # ds / d(-cos q2) [m]
+        self._xa_over_L = robot.A[0] / robot.L
 
     def q2(self, t: float) -> tuple[float, float, float]:
         """q2_d and its two time derivatives [rad, rad/s, rad/s^2]."""
@@ -324,5 +326,40 @@ class Q2Cubic:
         """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d."""
         return self._dy * self._dq2 * cubic(t, self.T)[2]
 
+    def s(self, t: float) -> tuple[float, float, float]:
+        """Path length of P from A and its two time derivatives [m, m/s, m/s^2].
 
-TIMING_LAWS = {"path_cubic": PathCubic, "q2_cubic": Q2Cubic}
+        On the line, s = Delta (x_A - L c2) / (x_A - x_B).
+        """
+        q2, w, a = self.q2(t)
+        s2, c2 = math.sin(q2), math.cos(q2)
+        return self._k * (self._xa_over_L - c2), self._k * s2 * w, self._k * (c2 * w * w + s2 * a)
+
+    def sddot(self, t: float) -> float:
+        """P's acceleration along the path [m/s^2]."""
+        return self.s(t)[2]
+
+
+class TimingLaw(Protocol):
+    """What the controller and the checks use of a timing law on the segment."""
+
+    T: float
+
+    def q2(self, t: float) -> tuple[float, float, float]:
+        """q2_d and its two time derivatives."""
+
+    def v_d(self, t: float) -> float:
+        """Pseudo-velocity v_d = D qdot_d."""
+
+    def vdot_d(self, t: float) -> float:
+        """Pseudo-acceleration vdot_d."""
+
+    def s(self, t: float) -> tuple[float, float, float]:
+        """Path length of P from A and its two time derivatives."""
+
+    def sddot(self, t: float) -> float:
+        """P's acceleration along the path."""
+
+
+TIMING_LAWS: dict[str, type[PathCubic] | type[Q2Cubic]] = {
+    "path_cubic": PathCubic, "q2_cubic": Q2Cubic}

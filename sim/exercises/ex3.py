@@ -1,0 +1,333 @@
+"""Exercise 3 around the loop: the PR on segment AB under the constrained law (25).
+
+The initial state comes from A by the inverse kinematics (q2 = +arccos(x_A / L), at
+rest, guide at s = 0), not from the YAML: changing A, B or L is enough. A scenario
+that sets ``initial.q`` (or a non-zero ``initial.qdot``) for this controller is refused.
+
+Checks of a run (closed forms: sim.analytic.pr_segment, errata E10-E14 applied):
+
+- ``q_0``: inverse kinematics at A vs a Newton solve of MuJoCo's own kinematics
+  (mj_kinematics, mj_jacSite) for site ee at A, from q2 = pi/2.
+- ``Delta``: |p_B - p_A| vs the length of the path P travelled in [0, T].
+- ``sddot_0``: P's planned acceleration along AB at t = 0 (6 Delta / T^2 for
+  path_cubic; from qddot2_d(0) for q2_cubic) vs the one in the first step,
+  u . J(q0) qacc(0) with MuJoCo's Jacobian.
+- ``M_q0``, ``g_q0``: M(q0), g(q0) vs mj_fullM and mj_rne at zero velocity.
+- ``F_q0``: F(q0) vs the direction MuJoCo's constrained robot accelerates in at rest,
+  qacc(0) / (D qacc(0)). With ``formulas: printed`` the analytic side is the printed
+  F(q0) (E11).
+- ``vdot_d_0``: vdot_d(0) (E13) vs D qacc(0); printed: sddot_d(0).
+- ``tau_0``: (26) with the corrected F and vdot_d (E14) vs the command of the first step.
+- ``lambda_max``: 0 vs the max |normal force| at P over the run (connect rows of
+  efc_force, projected on the line's normal).
+- ``p_T``: B vs P at t = T; ``qdot_T``: 0 vs qdot at T.
+- ``line_violation_max``: 0 vs the max distance of P from the line over the run.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics
+from sim.analytic.pr_segment import TIMING_LAWS, PRSegment, TimingLaw
+from sim.checks import Check, at_most, compare
+from sim.errors import ScenarioError
+from sim.loop import Trajectory
+
+# Tolerances, from the measured error budget in mjcf/pr_segment.xml.
+TOL_EXACT = 1e-9  # closed form vs MuJoCo's own M, g, kinematics
+TOL_TAU = 1e-6  # [N, N m] the fast law vs (26) (exact up to rounding)
+# Relative, on first-step accelerations: the guide's inertia (3 g, dragged along AB by P)
+# takes about 1e-4 of P's acceleration along the line.
+TOL_FIRST_STEP = 1e-3
+TOL_FORCE = 0.01  # [N] max |normal force| under lambda_d = 0 (issue 5)
+TOL_LINE = 1e-4  # [m] max distance of P from the line (issue 5)
+TOL_P_T = 1e-3  # [m] P at B at T (issue 5); Euler's O(h) drift of the open-loop law
+TOL_QDOT_T = 1e-3  # [m/s, rad/s] at rest at T (same drift)
+TOL_DELTA = 1e-3  # [m] path length travelled (same drift)
+# Distances below this make the line parametrization (18) degenerate [m].
+_MIN_SIDE = 1e-9
+
+
+def _world_xz(v: np.ndarray) -> tuple[float, float]:
+    """Exam (x, y) of a world vector (x, y, z): the model lives in the x-z plane."""
+    return float(v[0]), float(v[2])
+
+
+class NormalForce:
+    """Probe: the force the line exerts on P along its unit normal [N].
+
+    The connect equality ``on_segment`` holds site ee (on link 2) at the guide; its 3
+    rows of efc_force are the world-frame force on ee's body. Only the normal component
+    is the exam's lambda: the tangential one drags the guide along.
+    """
+
+    name = "normal_force"
+    shape: tuple[int, ...] = (1,)  # the loop hands a probe a row view; () would be a copy
+
+    def __init__(self, model: mujoco.MjModel, robot: PRSegment, *, equality: str = "on_segment"):
+        self._eq = model.equality(equality).id
+        nx, ny = robot.normal
+        self._n = (float(nx), float(ny))
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
+        """Write n . f_connect of the step just taken."""
+        types, ids, force = data.efc_type, data.efc_id, data.efc_force
+        for i in range(data.nefc):
+            if types[i] == mujoco.mjtConstraint.mjCNSTR_EQUALITY and ids[i] == self._eq:
+                out[0] = self._n[0] * force[i] + self._n[1] * force[i + 2]
+                return
+        out[0] = 0.0  # equality disabled
+
+
+class EndEffector:
+    """Probe: P in exam coordinates (x, y) [m], of the state the step started from."""
+
+    name = "p"
+    shape: tuple[int, ...] = (2,)
+
+    def __init__(self, model: mujoco.MjModel, *, site: str = "ee"):
+        self._site = model.site(site).id
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
+        """Write (x, z) of site ee."""
+        p = data.site_xpos[self._site]
+        out[0] = p[0]
+        out[1] = p[2]
+
+
+class LineViolation:
+    """Probe: signed distance of P from the line AB, along its unit normal [m]."""
+
+    name = "line_violation"
+    shape: tuple[int, ...] = (1,)  # the loop hands a probe a row view; () would be a copy
+
+    def __init__(self, model: mujoco.MjModel, robot: PRSegment, *, site: str = "ee"):
+        self._site = model.site(site).id
+        nx, ny = robot.normal
+        self._n = (float(nx), float(ny))
+        self._b = (float(robot.B[0]), float(robot.B[1]))
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
+        """Write n . (p - p_B)."""
+        p = data.site_xpos[self._site]
+        out[0] = self._n[0] * (p[0] - self._b[0]) + self._n[1] * (p[2] - self._b[1])
+
+
+def check_segment(robot: PRSegment, *, source: str) -> None:
+    """Refuse a segment that (18) cannot parametrize or that leaves the robot's reach.
+
+    Raises:
+        ScenarioError: x_A = x_B or y_A = y_B, or |x| >= L at A or B (x is linear on AB,
+            so its extremes are the end points).
+    """
+    if abs(robot.dx) <= _MIN_SIDE:
+        raise ScenarioError(
+            f"expected x_A != x_B: the line parametrization (18) divides by x_A - x_B, got a "
+            f"vertical segment (x_A = {robot.A[0]:g}, x_B = {robot.B[0]:g})",
+            source=source, key="params.B")
+    if abs(robot.dy) <= _MIN_SIDE:
+        raise ScenarioError(
+            f"expected y_A != y_B: the line parametrization (18) and D = (0, y_A - y_B) divide "
+            f"by y_A - y_B, got a horizontal segment (y_A = {robot.A[1]:g}, y_B = {robot.B[1]:g})",
+            source=source, key="params.B")
+    for name, point in (("A", robot.A), ("B", robot.B)):
+        if abs(point[0]) >= robot.L:
+            raise ScenarioError(
+                f"expected |x_{name}| < L = {robot.L:g}: P cannot follow the segment there "
+                f"(p = (L cos q2, q1 + L sin q2)), got x_{name} = {point[0]:g}",
+                source=source, key=f"params.{name}")
+
+
+def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *, q1_dof: int = 0,
+              q2_dof: int = 1, site: str = "ee", iterations: int = 50) -> np.ndarray:
+    """Newton on MuJoCo's kinematics: (q1, q2) with site ee at ``target`` (exam x, y).
+
+    Starts from q2 = pi/2, the middle of the branch q2 in (0, pi), and keeps q2 inside it.
+    """
+    d = mujoco.MjData(model)
+    sid = model.site(site).id
+    jacp = np.zeros((3, model.nv))
+    q = np.array([target[1], math.pi / 2])
+    for _ in range(iterations):
+        d.qpos[q1_dof], d.qpos[q2_dof] = q
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        p = d.site_xpos[sid]
+        err = np.array([target[0] - p[0], target[1] - p[2]])
+        if np.abs(err).max() < 1e-15:
+            break
+        mujoco.mj_jacSite(model, d, jacp, None, sid)
+        J = jacp[[0, 2]][:, [q1_dof, q2_dof]]  # (2, 2)
+        q = q + np.linalg.solve(J, err)
+        q[1] = min(max(q[1], 1e-9), math.pi - 1e-9)
+    return q
+
+
+class Experiment:
+    """Exercise 3: rest-to-rest from A to B with zero contact force, law (25)."""
+
+    def __init__(self, scenario: Any, robot: Any):
+        cfg = scenario.controller
+        src = scenario.source
+        if robot.name != "pr_segment":
+            raise ScenarioError(f"expected model pr_segment for {cfg.type}, got {robot.name}",
+                                source=src, key="model")
+        if scenario.initial.q is not None:
+            raise ScenarioError(
+                "expected no initial.q: this controller starts at A by the inverse kinematics "
+                f"(q2 = +arccos(x_A / L)), got {list(scenario.initial.q)}",
+                source=src, key="initial.q")
+        if scenario.initial.qdot is not None and any(scenario.initial.qdot):
+            raise ScenarioError(
+                f"expected the robot at rest at A (a rest-to-rest motion), got "
+                f"{list(scenario.initial.qdot)}", source=src, key="initial.qdot")
+        if cfg.formulas == "printed" and cfg.timing != "path_cubic":
+            raise ScenarioError(
+                f"expected timing path_cubic with formulas printed (the printed law has "
+                f"vdot_d = sddot_d), got {cfg.timing}", source=src, key="controller.timing")
+        self.model = PRSegment.from_params(robot.params)
+        check_segment(self.model, source=src)
+        self.T = float(cfg.T)  # [s]
+        self.duration = float(scenario.duration)  # [s]
+        h = float(scenario.timestep)
+        self.i_T = int(round(self.T / h))
+        if abs(self.i_T * h - self.T) > 1e-9 * max(1.0, self.T):
+            raise ScenarioError(f"expected T a whole number of timesteps ({h:g} s), got "
+                                f"{self.T:g} s", source=src, key="controller.T")
+        if self.i_T > int(round(self.duration / h)):
+            raise ScenarioError(f"expected a duration of at least T = {self.T:g} s, to see P "
+                                f"at B, got {self.duration:g} s", source=src, key="duration")
+        self.scenario = scenario
+        self.robot = robot
+        self.timing = cfg.timing
+        self.printed = cfg.formulas == "printed"
+        self.plan: TimingLaw = TIMING_LAWS[cfg.timing](self.model, self.T)
+        self.controller = ConstrainedInverseDynamics(self.model, self.plan, formulas=cfg.formulas)
+        m = robot.model
+        self._q1 = int(m.joint("q1").qposadr[0])
+        self._q2 = int(m.joint("q2").qposadr[0])
+        self._v1 = int(m.joint("q1").dofadr[0])
+        self._v2 = int(m.joint("q2").dofadr[0])
+        self.q_start = self.model.ik(np.asarray(self.model.A))  # (2,) [m, rad]
+        self.q0 = np.zeros(m.nq)  # guide at s = 0, i.e. at A
+        self.q0[self._q1], self.q0[self._q2] = self.q_start
+        self.qdot0 = np.zeros(m.nv)
+        self.probes = [NormalForce(m, self.model), EndEffector(m), LineViolation(m, self.model)]
+
+    # --- closed forms ---------------------------------------------------------------
+
+    def vdot_d_0(self) -> float:
+        """vdot_d(0) of the law that runs: corrected (E13) or printed (sddot_d(0))."""
+        return self.plan.sddot(0.0) if self.printed else self.plan.vdot_d(0.0)
+
+    def F_q0(self) -> np.ndarray:
+        """F(q0) of the law that runs: corrected or with the printed sign (E11)."""
+        q0 = self.q_start
+        return self.model.F_as_printed(q0) if self.printed else self.model.F(q0)
+
+    def tau_0(self) -> np.ndarray:
+        """(26): tau(0) = M(q0) F(q0) vdot_d(0) + g(q0), corrected forms (E14)."""
+        q0, r = self.q_start, self.model
+        return r.inertia(q0) @ r.F(q0) * self.plan.vdot_d(0.0) + r.gravity(q0)
+
+    def path_acceleration_0(self) -> float:
+        """P's planned acceleration along AB at t = 0 [m/s^2] (6 Delta / T^2 on path_cubic)."""
+        return self.plan.sddot(0.0)
+
+    # --- measurements ---------------------------------------------------------------
+
+    def measured(self, traj: Trajectory) -> dict[str, Any]:
+        """MuJoCo's side of every check (and of the metrics)."""
+        m = self.robot.model
+        d = mujoco.MjData(m)
+        q0 = traj.q[0]
+        d.qpos[:] = q0
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
+        gravity = np.zeros(m.nv)
+        mujoco.mj_rne(m, d, 0, gravity)  # qvel = 0: g(q0) (+ 0 on the guide, gravcomp'd)
+        idx = [self._v1, self._v2]
+        qacc0 = traj.qacc[0]
+        u = self.model.direction
+        a_p = jacp[[0, 2]] @ qacc0  # P's acceleration at rest [m/s^2]
+        vdot0 = self.model.dy * qacc0[self._v2]
+        iT = self.i_T
+        d.qpos[:] = traj.q[iT]
+        mujoco.mj_kinematics(m, d)
+        p_T = np.array(_world_xz(d.site_xpos[m.site("ee").id]))
+        path = traj.signals["p"][:iT]
+        travelled = np.vstack([path, p_T])
+        return {
+            "q_0": mujoco_ik(m, np.asarray(self.model.A), q1_dof=self._q1, q2_dof=self._q2),
+            "Delta": float(np.linalg.norm(np.diff(travelled, axis=0), axis=1).sum()),
+            "sddot_0": float(u @ a_p),
+            "M_q0": M[np.ix_(idx, idx)],
+            "g_q0": gravity[idx],
+            "F_q0": qacc0[idx] / vdot0 if vdot0 else np.full(2, np.nan),
+            "vdot_d_0": float(vdot0),
+            "tau_0": traj.ctrl[0].copy(),
+            "lambda_max": float(np.abs(traj.signals["normal_force"]).max()),
+            "p_T": p_T,
+            "qdot_T": traj.qdot[iT][idx],
+            "line_violation_max": float(np.abs(traj.signals["line_violation"]).max()),
+        }
+
+    # --- checks ---------------------------------------------------------------------
+
+    def checks(self, traj: Trajectory) -> list[Check]:
+        """The exercise's checks of a run."""
+        s = self.measured(traj)
+        r = self.model
+        p = self.printed
+        def rel(x: Any) -> float:
+            return TOL_FIRST_STEP * max(1.0, float(np.abs(x).max()))
+
+        return [
+            compare("q_0", self.q_start, s["q_0"], TOL_EXACT,
+                    note="IK at A, q2 = +arccos(x_A / L), vs Newton on MuJoCo's kinematics"),
+            compare("Delta", r.delta, s["Delta"], TOL_DELTA,
+                    note="path length travelled by P in [0, T]"),
+            compare("sddot_0", self.path_acceleration_0(), s["sddot_0"],
+                    rel(self.path_acceleration_0()),
+                    note="P's acceleration along AB in the first step"),
+            compare("M_q0", r.inertia(self.q_start), s["M_q0"], TOL_EXACT, note="mj_fullM"),
+            compare("g_q0", r.gravity(self.q_start), s["g_q0"], TOL_EXACT,
+                    note="mj_rne at zero velocity (E10)"),
+            compare("F_q0", self.F_q0(), s["F_q0"], rel(self.F_q0()),
+                    note=("printed F(q0) sign, E11: " if p else "")
+                    + "vs qacc(0) / (D qacc(0)) of the constrained robot"),
+            compare("vdot_d_0", self.vdot_d_0(), s["vdot_d_0"], rel(self.vdot_d_0()),
+                    note=("printed vdot_d = sddot_d, E13: " if p else "v = D qdot, E13: ")
+                    + "vs D qacc(0)"),
+            compare("tau_0", self.tau_0(), s["tau_0"], TOL_TAU,
+                    note="(26), E14: vs the first command" + (" of the printed law" if p else "")),
+            at_most("lambda_max", s["lambda_max"], TOL_FORCE,
+                    note="max |normal force at P| [N] over the run"
+                    + (" (printed F pushes P off the line, E11)" if p else "")),
+            compare("p_T", np.asarray(r.B), s["p_T"], TOL_P_T,
+                    note="P at t = T" + (" (printed vdot_d overshoots B, E13)" if p else "")),
+            compare("qdot_T", np.zeros(2), s["qdot_T"], TOL_QDOT_T, note="at rest at T"),
+            at_most("line_violation_max", s["line_violation_max"], TOL_LINE,
+                    note="max distance of P from the line [m]"),
+        ]
+
+    def metrics(self, traj: Trajectory) -> dict[str, Any]:
+        """Named numbers of the run."""
+        s = self.measured(traj)
+        return {
+            "T": self.T,
+            "tau_0": s["tau_0"].tolist(),
+            "vdot_d_0": s["vdot_d_0"],
+            "lambda_max": s["lambda_max"],
+            "line_violation_max": s["line_violation_max"],
+            "p_T_error": float(np.linalg.norm(s["p_T"] - np.asarray(self.model.B))),
+            "max_abs_tau": float(np.abs(traj.ctrl).max()),
+        }
