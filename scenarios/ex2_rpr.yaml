@@ -15,3 +15,5 @@ controller:
   A_max: [2.0, 1.0, 3.0]     # [rad/s^2, m/s^2, rad/s^2]
 duration: 1.5                # [s]
 timestep: 1.0e-4             # [s]
+sweep:
+  qdot_max: [1.5, 0.3, 1.5]  # [rad/s, m/s, rad/s] |qdot0_i| bound of the random initial states

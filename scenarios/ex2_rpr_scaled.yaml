@@ -15,3 +15,5 @@ controller:
   scale_time: true
 duration: 2.0                # [s]
 timestep: 1.0e-4             # [s]
+sweep:
+  qdot_max: [1.5, 0.3, 1.5]  # [rad/s, m/s, rad/s] |qdot0_i| bound of the random initial states

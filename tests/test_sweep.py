@@ -1,0 +1,144 @@
+"""The batched sweep against the one-at-a-time loop, its draws, and ``testbed sweep``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sim import runner, sweep
+from sim.errors import ScenarioError
+from sim.model import build
+from sim.scenario import load
+from tests.conftest import SCENARIOS
+
+
+def _short(name: str, *, T: float, duration: float):
+    sc = load(SCENARIOS / name)
+    return sc.model_copy(update={"duration": duration,
+                                 "controller": sc.controller.model_copy(update={"T": T})})
+
+
+def _robot(sc):
+    return build(sc.model, sc.robot_params, timestep=sc.timestep, integrator=sc.integrator)
+
+
+@pytest.mark.parametrize(
+    ("name", "T", "duration"),
+    [("ex2_planar3r.yaml", 0.1, 0.15),  # gravity, same T for every episode
+     ("ex2_rpr_scaled.yaml", 0.05, 0.2)],  # A_max: T' = k T differs per episode
+)
+def test_batched_trajectories_match_the_reference_loop(name, T, duration):
+    sc = _short(name, T=T, duration=duration)
+    robot = _robot(sc)
+    q0, qdot0, exps, _ = sweep.draw_episodes(sc, robot, 4, seed=5)
+    run = sweep.run_batched(robot, exps, nthread=2, record=True)
+    assert run.q is not None and run.qdot is not None and run.qacc is not None
+    assert run.ctrl is not None
+    for e in range(4):
+        ref = runner.run(sweep.episode_scenario(sc, q0[e], qdot0[e]))
+        tr = ref.trajectory
+        np.testing.assert_allclose(run.q[e], tr.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.qdot[e], tr.qdot, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.qacc[e], tr.qacc, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.ctrl[e], tr.ctrl, rtol=0, atol=1e-9)
+        # The summaries, hence the checks, are those of the reference run.
+        want, got = exps[e].summarize(tr), run.summaries[e]
+        np.testing.assert_allclose(got.q_T, want.q_T, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.qdot_T, want.qdot_T, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.qacc_0, want.qacc_0, rtol=0, atol=1e-9)
+        assert got.drift == pytest.approx(want.drift, abs=1e-9)
+        if exps[e].A_max is not None:
+            assert got.peak_ratio == pytest.approx(want.peak_ratio, abs=1e-9)
+            assert got.peak_joint == want.peak_joint
+        for a, b in zip(exps[e].checks_from(got), ref.checks, strict=True):
+            assert a.name == b.name
+            assert a.error == pytest.approx(b.error, abs=1e-9)
+            assert a.passed == b.passed
+
+
+def test_draws_are_seeded_and_within_the_bounds():
+    sc = load(SCENARIOS / "ex2_rpr.yaml")
+    robot = _robot(sc)
+    q0, qdot0, exps, _ = sweep.draw_episodes(sc, robot, 200, seed=11)
+    q0b, qdot0b, _, _ = sweep.draw_episodes(sc, robot, 200, seed=11)
+    np.testing.assert_array_equal(q0, q0b)
+    np.testing.assert_array_equal(qdot0, qdot0b)
+    q0c, _, _, _ = sweep.draw_episodes(sc, robot, 200, seed=12)
+    assert np.abs(q0 - q0c).max() > 0.1
+    vmax = np.array(sc.sweep.qdot_max)
+    assert (np.abs(qdot0) <= vmax).all()
+    for i in range(robot.n):
+        lo, hi = robot.joint_range(i)
+        assert (q0[:, i] >= lo).all() and (q0[:, i] <= hi).all()
+    # Every accepted draw keeps its whole motion inside the prismatic joint's range.
+    for e, exp in enumerate(exps):
+        path = exp.predicted_path(np.linspace(0, exp.duration, 50))
+        assert path[:, 1].min() >= 0.0 and path[:, 1].max() <= robot.params.l2
+        np.testing.assert_array_equal(exp.q0, q0[e])
+
+
+def test_sweep_reports_worst_errors_and_is_deterministic():
+    sc = _short("ex2_rpr.yaml", T=0.3, duration=0.4)  # qdot_T misses by h qdot0 / T
+    a = sweep.sweep(sc, n=30, seed=3)
+    b = sweep.sweep(sc, n=30, seed=3)
+    assert [w.name for w in a.worst] == ["q_f", "qddot_0", "qdot_T", "rest_drift", "k"]
+    assert [w.error for w in a.worst] == [w.error for w in b.worst]
+    assert a.passed and a.n == 30
+    worst = {w.name: w for w in a.worst}
+    assert worst["qddot_0"].error < 1e-9 and worst["k"].error < 1e-9
+    assert 0 < worst["q_f"].error < 1e-3
+    # The worst episode's error is that episode's own check, run one at a time.
+    e = worst["q_f"].episode
+    ref = runner.run(sweep.episode_scenario(sc, a.q0[e], a.qdot0[e]))
+    assert {c.name: c for c in ref.checks}["q_f"].error == pytest.approx(worst["q_f"].error,
+                                                                        abs=1e-12)
+
+
+def test_sweep_of_the_printed_law_finds_its_failures():
+    sc = _short("ex2_as_printed.yaml", T=0.3, duration=1.0)
+    sc = sc.model_copy(update={"sweep": load(SCENARIOS / "ex2_rpr.yaml").sweep})
+    res = sweep.sweep(sc, n=10, seed=0)
+    failed = {w.name for w in res.worst if not w.passed}
+    assert {"q_f", "qdot_T", "rest_drift", "plan_qdot_0"} <= failed
+    assert not res.passed
+
+
+@pytest.mark.parametrize(
+    ("update", "key"),
+    [({"sweep": None}, "sweep"),
+     ({"control_period": 2e-4}, "control_period")],
+)
+def test_sweep_rejects_what_it_cannot_run(update, key):
+    sc = load(SCENARIOS / "ex2_planar3r.yaml").model_copy(update=update)
+    with pytest.raises(ScenarioError) as info:
+        sweep.sweep(sc, n=2)
+    assert info.value.key == key
+
+
+def test_sweep_rejects_a_qdot_bound_of_the_wrong_length():
+    sc = load(SCENARIOS / "ex2_planar3r.yaml")
+    sc = sc.model_copy(update={"sweep": sc.sweep.model_copy(update={"qdot_max": (1.0, 2.0)})})
+    with pytest.raises(ScenarioError, match="sweep.qdot_max: expected 3 numbers, got 2"):
+        sweep.sweep(sc, n=2)
+
+
+def test_cli_sweep_json(cli, write_scenario):
+    text = (SCENARIOS / "ex2_planar3r.yaml").read_text()
+    text = text.replace("T: 1.5 ", "T: 0.3 ").replace("duration: 2.5 ", "duration: 0.35 ")
+    path = write_scenario(text, name="short.yaml")
+    res = cli("sweep", path, "--n", "8", "--seed", "2", "--json")
+    assert res.code == 0, res.err
+    obj = json.loads(res.out)
+    assert obj["episodes"] == 8 and obj["seed"] == 2 and obj["passed"] is True
+    assert [c["name"] for c in obj["checks"]] == ["q_f", "qddot_0", "qdot_T", "rest_drift"]
+    res = cli("sweep", path, "--n", "4")
+    assert res.code == 0
+    assert "sweep of 4 episodes (seed 0) passed" in res.out
+
+
+def test_cli_sweep_without_a_sweep_section_exits_2(cli):
+    res = cli("sweep", SCENARIOS / "ex2_as_printed.yaml", "--n", "2")
+    assert res.code == 2
+    assert "sweep: expected a sweep section" in res.err
