@@ -28,7 +28,7 @@ import numpy as np
 Formulas = Literal["corrected", "printed"]
 
 
-def _slope(qdot0: np.ndarray, T: float, formulas: Formulas) -> np.ndarray:
+def _slope(qdot0: np.ndarray, T: float | np.ndarray, formulas: Formulas) -> np.ndarray:
     """The factor of (t/T - 1) in u(t): 2 qdot0 / T (corrected) or 2 qdot0 / T^2 (printed)."""
     if formulas == "printed":
         return 2.0 * qdot0 / (T * T)

@@ -21,7 +21,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import IO, Any
 
 import mujoco
@@ -126,7 +126,6 @@ class BatchRun:
     qdot: np.ndarray | None = None
     qacc: np.ndarray | None = None
     ctrl: np.ndarray | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def episode_scenario(scenario: Scenario, q0: np.ndarray, qdot0: np.ndarray) -> Scenario:
@@ -223,8 +222,8 @@ def run_batched(
     T = np.array([e.T for e in experiments])  # (nsim,) [s]
     i_T = np.array([e.i_T for e in experiments])  # (nsim,)
     A_max = experiments[0].A_max
-    formulas = "printed" if experiments[0].printed else "corrected"
-    law = BatchedStopToRest(m, qdot0, T, formulas=formulas)
+    law = BatchedStopToRest(m, qdot0, T,
+                            formulas="printed" if experiments[0].printed else "corrected")
 
     b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
     qpos, qvel, ctrl, t_sim = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
@@ -294,7 +293,8 @@ def run_batched(
                 peak_joint=int(peak_joint[e]))
         for e in range(nsim)
     ]
-    return BatchRun(summaries=summaries, **rec)
+    return BatchRun(summaries=summaries, q=rec.get("q"), qdot=rec.get("qdot"),
+                    qacc=rec.get("qacc"), ctrl=rec.get("ctrl"))
 
 
 def _check_batch(b: Any, qpos: np.ndarray, qvel: np.ndarray, *, step: int, h: float) -> None:
