@@ -257,6 +257,20 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
         path[j] = d.site_xpos[site, ax_i], d.site_xpos[site, ay_i]
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(4.8, 4.2))
+    # The links (capsules of the moving bodies) at a few instants, later ones darker.
+    caps = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+            and m.body_weldid[m.geom_bodyid[g]] != 0]
+    instants = np.unique(np.linspace(0, len(tr.q) - 1, 6).astype(int))
+    for j, r in enumerate(instants):
+        d.qpos[:] = tr.q[r]
+        mujoco.mj_kinematics(m, d)
+        for g in caps:
+            axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+            ends = np.stack([d.geom_xpos[g] - axis, d.geom_xpos[g] + axis])
+            ax.plot(ends[:, ax_i], ends[:, ay_i], color="tab:blue", lw=2,
+                    alpha=0.25 + 0.75 * j / max(1, len(instants) - 1),
+                    label="links at t = " + ", ".join(f"{tr.t[i]:.3g}" for i in instants) + " s"
+                    if (j, g) == (0, caps[0]) else None)
     ax.plot(path[:, 0], path[:, 1], color="tab:orange", label="end effector P")
     ax.plot(*path[0], "o", color="tab:orange", ms=4)
     if s.obstacle is not None:
@@ -277,7 +291,7 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"{run.name}: path of P")
+    ax.set_title(f"{run.name}: the robot in its plane")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     return _save(fig, out)
@@ -312,40 +326,84 @@ def figures_of(run: Run, fig_dir: Path) -> list[tuple[str, Path]]:
             title=f"{name}: {sig}", ylabel=sig, out=fig_dir / f"{name}_{safe}.png")))
     p = figure_path(run, robot, fig_dir / f"{name}_path.png")
     if p is not None:
-        figs.append(("path of the end effector in the plane", p))
+        figs.append(("the links and the path of the end effector in the robot's plane", p))
     return figs
 
 
+def link_clearance(robot: Any, traj: Trajectory, *, max_points: int = 2000
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Clearance of the links from the ``obstacle`` geom over a run, from MuJoCo's geometry.
+
+    The distance of each moving capsule's axis segment (the link as a thin rod, as in
+    eq. (7)) from the obstacle: ``mj_geomDistance`` of the surfaces plus the capsule's
+    radius; negative when a link enters the obstacle. Independent of what the exercise
+    recorded, so runs of different laws compare on one measure.
+
+    Returns:
+        (t, clearance) at up to ``max_points`` states [s], [m]; None without an obstacle.
+    """
+    import mujoco
+
+    m = robot.model
+    obs = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
+    if obs < 0:
+        return None
+    caps = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+            and m.body_weldid[m.geom_bodyid[g]] != 0]
+    if not caps:
+        return None
+    rows = np.unique(np.linspace(0, len(traj.q) - 1, min(len(traj.q), max_points)).astype(int))
+    d = mujoco.MjData(m)
+    out = np.empty(len(rows))
+    for j, r in enumerate(rows):
+        d.qpos[:] = traj.q[r]
+        mujoco.mj_kinematics(m, d)
+        out[j] = min(mujoco.mj_geomDistance(m, d, g, obs, 10.0, None) + m.geom_size[g, 0]
+                     for g in caps)
+    return traj.t[rows], out
+
+
 def clearance_comparison(runs: list[Run], fig_dir: Path) -> list[tuple[str, Path]]:
-    """Clearances of every run that recorded one, overlaid per robot and obstacle."""
+    """Clearances of runs sharing a robot and an obstacle, overlaid (exercise 1 [i] vs [ii]).
+
+    Each run's links are measured by ``link_clearance``; a run whose exercise recorded a
+    clearance signal (``H_obs``, ``clearance``) shows it too.
+    """
     groups: dict[tuple[str, str], list[tuple[Run, str, np.ndarray]]] = {}
     for run in runs:
-        if run.trajectory is None or run.scenario is None:
+        if run.trajectory is None or run.scenario is None or run.scenario.obstacle is None:
             continue
+        if run.trajectory.n_steps < MIN_STEPS_FOR_FIGURES:
+            continue
+        obstacle = run.scenario.obstacle
+        key = (run.scenario.model, repr((tuple(obstacle.center), obstacle.radius)))
+        measured = link_clearance(_robot(run.scenario), run.trajectory)
+        if measured is not None:
+            groups.setdefault(key, []).append((run, "links (MuJoCo geometry)", np.stack(measured)))
         for sig, v in run.trajectory.signals.items():
             v = np.asarray(v, float)
             v = v.reshape(len(v), -1)
             if _CLEARANCE.search(sig) and v.shape[1] == 1 and len(v) >= MIN_STEPS_FOR_FIGURES:
-                v = v[:, 0]
-                key = (run.scenario.model, repr(run.scenario.obstacle))
-                groups.setdefault(key, []).append((run, sig, v))
+                t = run.trajectory.t[: len(v)]
+                groups.setdefault(key, []).append((run, f"signal {sig}", np.stack([t, v[:, 0]])))
     out = []
     plt = _pyplot()
     for g, ((model, _), members) in enumerate(groups.items()):
-        if len(members) < 2:
+        if len({r.name for r, _, _ in members}) < 2:
             continue
         fig, ax = plt.subplots(figsize=(6.4, 3.2))
-        for run, sig, v in members:
-            assert run.scenario is not None and run.trajectory is not None
-            t = run.trajectory.t[: len(v)]
-            ax.plot(t, v, label=f"{run.name} ({run.scenario.controller.type}): {sig}")
+        for run, what, tv in members:
+            assert run.scenario is not None
+            ax.plot(tv[0], tv[1], ls="-" if what.startswith("links") else "--",
+                    label=f"{run.name} ({run.scenario.controller.type}): {what}")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("clearance [m]")
         ax.set_title(f"{model}: clearance from the obstacle")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-        out.append((f"clearance, {' vs '.join(r.name for r, _, _ in members)}",
+        names = list(dict.fromkeys(r.name for r, _, _ in members))
+        out.append((f"clearance, {' vs '.join(names)}",
                     _save(fig, fig_dir / f"compare_clearance_{model}_{g}.png")))
     return out
 
