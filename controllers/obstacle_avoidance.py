@@ -43,7 +43,8 @@ class ObstacleAvoidance(MinEnergyVelocity):
         kp: task-space position gain [1/s].
         sigma_min: threshold of the damped solve (see WeightedPseudoinverse).
         damping: damping of that solve.
-        switch_tol: two links closer than this to each other count as a switch [m].
+        switch_tol: a jump of the closest point, or a tie between two links at points
+            farther apart, larger than this counts as a switch [m].
         fd_step: step of the central differences at a switch [rad | m].
         link_geoms: names of the capsule geoms that make up the body, in link order.
         site: name of the end-effector site P.
@@ -83,29 +84,32 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self.used_fd = False
         self.link = -1
         self.n_fd = 0
-        self._prev_link = -1
+        self._has_prev = False  # whether ``closest`` holds the previous step's point
         self._point = np.zeros(3)  # (3,) closest point for mj_jac [m]
         self._jacp = np.zeros((3, model.nv))  # (3, nv)
         self._fd_data = mujoco.MjData(model)
         self._fd_grad = np.zeros(model.nv)  # (3,)
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Start the line here; forget the previous closest link."""
+        """Start the line here; forget the previous closest point."""
         super().reset(model, data)
-        self._prev_link = -1
+        self._has_prev = False
         self._fd_data = mujoco.MjData(model)
 
-    def clearance_of(self, data: mujoco.MjData) -> tuple[float, int, float, float, float, float]:
+    def clearance_of(
+        self, data: mujoco.MjData
+    ) -> tuple[float, int, float, float, float, float, float]:
         """Signed H_obs of the body in ``data`` (kinematics computed), eq. (7).
 
         Returns:
-            (H [m], closest link, a_x, a_y [m], z of a [m], gap to the next link [m]).
+            (H [m], closest link, a_x, a_y [m], z of a [m], gap to the next link [m],
+            distance between a and that link's closest point [m]).
         """
         xpos, xmat = data.geom_xpos.tolist(), data.geom_xmat.tolist()
         cx, cy = self.center
         best = second = math.inf
         link = -1
-        ax = ay = az = 0.0
+        ax = ay = az = bx = by = 0.0
         for k, g in enumerate(self.geom_ids):
             h = self.half[k]
             # Capsule axis (its local z), from the "from" end to the "to" end.
@@ -118,11 +122,11 @@ class ObstacleAvoidance(MinEnergyVelocity):
             px, py = sx + u * dx, sy + u * dy
             dist = math.hypot(px - cx, py - cy)
             if dist < best:
-                second = best
+                second, bx, by = best, ax, ay
                 best, link, ax, ay, az = dist, k, px, py, x[2]
             elif dist < second:
-                second = dist
-        return best - self.radius, link, ax, ay, az, second - best
+                second, bx, by = dist, px, py
+        return best - self.radius, link, ax, ay, az, second - best, math.hypot(bx - ax, by - ay)
 
     def _gradient_fd(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """Central differences of H_obs in q (footnote 2)."""
@@ -144,14 +148,17 @@ class ObstacleAvoidance(MinEnergyVelocity):
 
     def gradient(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """H_obs, grad H_obs and the closest point at the current state."""
-        h, link, ax, ay, az, gap = self.clearance_of(data)
+        h, link, ax, ay, az, gap, separation = self.clearance_of(data)
+        prev = self.closest
         self.H = h
         self.closest = (ax, ay)
         self.link = link
         nx, ny = ax - self.center[0], ay - self.center[1]
         norm = math.hypot(nx, ny)
-        if link != self._prev_link and self._prev_link >= 0 or gap < self.switch_tol \
-                or norm <= 1e-12:
+        tol = self.switch_tol
+        # Footnote 2: the closest point jumped, or two links tie at distinct points.
+        if self._has_prev and math.hypot(ax - prev[0], ay - prev[1]) > tol \
+                or gap < tol and separation > tol or norm <= 1e-12:
             self.grad = self._gradient_fd(model, data)
             self.used_fd = True
             self.n_fd += 1
@@ -167,7 +174,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
             self.grad = (j0[0] * nx + j1[0] * ny, j0[1] * nx + j1[1] * ny,
                          j0[2] * nx + j1[2] * ny)
             self.used_fd = False
-        self._prev_link = link
+        self._has_prev = True
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """q'_r^[ii] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""

@@ -51,6 +51,8 @@ class Clearance:
         b: (2,) closest point of the obstacle's boundary, P_obs + r (a - P_obs)/||a - P_obs|| [m].
         distances: (k,) signed clearance of each link [m].
         gap: second-smallest minus smallest of ``distances`` [m] (inf with one link).
+        separation: distance between a and the closest point of the second-closest link [m]
+            (0 when two links meet at the closest point; inf with one link).
         radius: r of the obstacle [m] (value + radius is ||a - P_obs||).
     """
 
@@ -62,6 +64,7 @@ class Clearance:
     b: np.ndarray
     distances: np.ndarray
     gap: float
+    separation: float
     radius: float
 
 
@@ -91,18 +94,21 @@ def clearance(segments: np.ndarray, center: np.ndarray, radius: float) -> Cleara
     center = np.asarray(center, dtype=float)
     u, dist = closest_on_segments(segments, center)
     distances = dist - radius
-    link = int(np.argmin(distances))
-    order = np.sort(distances)
-    gap = float(order[1] - order[0]) if len(order) > 1 else math.inf
-    s0, s1 = segments[link]
+    order = np.argsort(distances, kind="stable")
+    link = int(order[0])
+    points = segments[:, 0] + u[:, None] * (segments[:, 1] - segments[:, 0])  # (k, 2)
+    a = points[link]
+    gap = separation = math.inf
+    if len(order) > 1:
+        gap = float(distances[order[1]] - distances[link])
+        separation = float(np.linalg.norm(points[order[1]] - a))
     ul = float(u[link])
-    a = s0 + ul * (s1 - s0)
     n = a - center
     norm = float(np.linalg.norm(n))
     b = center + radius * (n / norm if norm > _EPS else np.zeros(2))
     feature = "start" if ul <= 0.0 else "end" if ul >= 1.0 else "interior"
     return Clearance(value=float(distances[link]), link=link, u=ul, feature=feature, a=a, b=b,
-                     distances=distances, gap=gap, radius=float(radius))
+                     distances=distances, gap=gap, separation=separation, radius=float(radius))
 
 
 def min_clearance(segments: np.ndarray, center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -138,16 +144,17 @@ def gradient_fd(h: Callable[[np.ndarray], float], q: np.ndarray, step: float) ->
     return out
 
 
-def is_switch(c: Clearance, previous_link: int | None, switch_tol: float) -> bool:
+def is_switch(c: Clearance, previous_a: np.ndarray | None, switch_tol: float) -> bool:
     """Whether the closest feature is switching, so that eq. (8) does not apply.
 
-    True when the closest link differs from ``previous_link`` (the closest point jumped
-    since the last evaluation), when two links are within ``switch_tol`` [m] of each
-    other, or when the closest point is the obstacle's centre (no direction).
+    True when the closest point jumped by more than ``switch_tol`` [m] since the previous
+    evaluation (``previous_a``, None: no history), when two links are within
+    ``switch_tol`` of each other at points more than ``switch_tol`` apart, or when the
+    closest point is the obstacle's centre (no direction).
     """
-    if previous_link is not None and c.link != previous_link:
+    if previous_a is not None and float(np.linalg.norm(c.a - previous_a)) > switch_tol:
         return True
-    if c.gap < switch_tol:
+    if c.gap < switch_tol and c.separation > switch_tol:
         return True
     return c.value + c.radius <= _EPS
 
@@ -163,7 +170,7 @@ def rpr_gradient(
     center: np.ndarray,
     radius: float,
     *,
-    previous_link: int | None = None,
+    previous_a: np.ndarray | None = None,
     switch_tol: float = 1e-3,
     fd_step: float = 1e-3,
 ) -> tuple[np.ndarray, Clearance, bool]:
@@ -174,15 +181,15 @@ def rpr_gradient(
         q: (3,) joint positions [rad, m, rad].
         center: (2,) P_obs [m].
         radius: r [m].
-        previous_link: closest link at the previous evaluation (None: no history).
-        switch_tol: links closer than this to each other count as a switch [m].
+        previous_a: (2,) closest point at the previous evaluation [m] (None: no history).
+        switch_tol: closest-point jump, or tie between links, that counts as a switch [m].
         fd_step: step of the central differences [rad | m].
 
     Returns:
         (3,) gradient, the Clearance at q, and whether the finite differences were used.
     """
     c = rpr_clearance(p, q, center, radius)
-    if is_switch(c, previous_link, switch_tol):
+    if is_switch(c, previous_a, switch_tol):
         def h(x: np.ndarray) -> float:
             return rpr_clearance(p, x, center, radius).value
         return gradient_fd(h, q, fd_step), c, True

@@ -207,10 +207,11 @@ class Experiment:
             d.qvel[:] = traj.qdot[k]
             mujoco.mj_fwdPosition(m, d)
             p[k] = d.site_xpos[ee, :2]
-            axis = d.geom_xmat[geoms][:, [2, 5]] * half[:, None]  # (3, 2) half-axis
+            # (3, 2) half-axis; a fromto capsule's z axis points from "to" to "from".
+            axis = d.geom_xmat[geoms][:, [2, 5]] * half[:, None]
             centre = d.geom_xpos[geoms, :2]
-            seg[k, :, 0] = centre - axis
-            seg[k, :, 1] = centre + axis
+            seg[k, :, 0] = centre + axis
+            seg[k, :, 1] = centre - axis
             mujoco.mj_mulM(m, d, Mv, d.qvel)
             T[k] = 0.5 * float(Mv @ d.qvel)
         T_a = np.array([rpr.kinetic_energy(self.params, q, v)
