@@ -24,4 +24,4 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy
 
 clean:
-	rm -rf $(VENV) logs/*.rrd logs/*.png logs/*.md logs/*.html
+	rm -rf $(VENV) logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/figures
