@@ -19,22 +19,27 @@
   regularization is R = (1 - d)/d * w, with d the impedance (solimp) and w the inverse
   weights of the two bodies at qpos0, dominated by the guide's 1/mass. A step in the
   force demand is met at first only in the ratio A/(A + R) (A: the robot's mobility
-  normal to the line); the deficit decays within ~5 time constants (solref). Between
-  steps the force is exact and the softness only shows as a violation (1 - d') a0/(d' k).
+  normal to the line); the deficit decays within a few time constants (solref). Under
+  slowly varying demands the force is exact and the softness shows only as a violation.
   A heavier guide makes R smaller, but its inertia loads P along the line (the controller
   does not know it is there): a force m_guide sddot along AB, whose reaction normal to
-  the line is a spurious lambda, and a drag on the motion. Its weight is cancelled
-  (gravcomp), or it alone would pull P along AB with 0.03 N.
-  Choice: guide 3 g with gravcomp, solimp d = 0.9999, solref (2 ms, 1), Euler at 0.2 ms.
-  Measured error budget at the exam's data (tests/test_ex3.py, tests/test_constraint_fidelity.py):
-    under law (25), 0 -> T = 2 s:  max |normal force| 2.5e-3 N (guide inertia; bar 0.01 N),
-      max distance of P from the line 6.4e-9 m (bar 1e-4 m),
-      |P(T) - B| 0.23 mm (bar 1 mm) = Euler's O(h) drift of the open-loop law, 0.35 mm
-      (h T vdot_d(0) / 2 in q2), less the guide's drag, 0.12 mm; |qdot(T)| 3.6e-4.
-    seeded random torques ramped in over 0.1 s, pushing P off the line with up to 40 N:
-      normal force vs lambda of (24) within 0.5 % (bar 2 %); vdot vs (23) within 1e-3.
-    a step in the force demand (torques switched on at t = 0): 6 % low at the first step,
-      below 0.1 % after 20 ms.
+  the line is a spurious lambda, and a drag on the motion that matters when the robot's
+  own inertia along the path is small. Its weight is cancelled (gravcomp).
+  Choice: guide 0.3 g with gravcomp, solimp d = 0.9999 (MuJoCo's maximum), solref (1 ms, 1),
+  Euler at 0.2 ms (scenarios/ex3*.yaml).
+  Measured error budget (tests/test_ex3.py, tests/test_constraint_fidelity.py):
+    law (25) at the exam's data, A -> B in T = 2 s:
+      max |normal force| 2.7e-4 N (bar 0.01 N): the guide's inertia, plus an O(h) part
+        from Euler's step (the state moves with the new velocity, Adot qdot was of the old);
+      max distance of P from the line 3.2e-9 m (bar 1e-4 m);
+      |P(T) - B| 0.35 mm (bar 1 mm), |qdot(T)| 3.7e-4: Euler's O(h) drift of the open-loop
+        law, h T qddot2_d(0) / 2 in q2 (0.35 mm of P at 0.2 ms, 1.8 mm at 1 ms);
+      first-step accelerations (sddot_0, vdot_d_0, F_q0) within 5e-5 relative.
+    seeded random torques ramped in over 0.1 s, pushing P off the line with 10-40 N:
+      normal force vs lambda of (24) within 1.3 % (bar 2 %), vdot vs (23) within 0.8 %,
+      P within 5e-6 m of the line; at 0.5 ms (time constant = 2 steps) within 1.0 %.
+    a step in the force demand (torques switched on at t = 0): 38 % low at the first
+      step, 2 % after 5 ms, 0.04 % after 10 ms.
 -->
 <mujoco model="pr_segment">
   <compiler angle="radian" autolimits="true"/>
@@ -80,7 +85,7 @@
     <!-- Rail on the line AB: origin at A, axis along B - A. -->
     <body name="guide" pos="0.7 0 2" childclass="pr" gravcomp="1">
       <joint name="s" type="slide" axis="-0.19611614 0 -0.98058068"/>
-      <inertial pos="0 0 0" mass="0.003" diaginertia="1e-9 1e-9 1e-9"/>
+      <inertial pos="0 0 0" mass="0.0003" diaginertia="1e-10 1e-10 1e-10"/>
       <site name="rail_point" pos="0 0 0" size="0.01"/>
     </body>
     <site name="A" pos="0.7 0 2" size="0.02" rgba="0 0.6 0 1"/>
@@ -90,9 +95,10 @@
 
   <equality>
     <!-- Stiffest soft constraint MuJoCo allows (impedance 0.9999 = mjMAXIMP), critically
-         damped with time constant 2 ms (>= 2 timesteps at the scenarios' 0.2 ms). -->
+         damped with time constant 1 ms (5 timesteps at the scenarios' 0.2 ms; MuJoCo raises
+         it to 2 timesteps at larger ones). -->
     <connect name="on_segment" site1="ee" site2="rail_point"
-             solref="0.002 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+             solref="0.001 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>
 
   <actuator>

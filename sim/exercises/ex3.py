@@ -41,8 +41,9 @@ from sim.loop import Trajectory
 # Tolerances, from the measured error budget in mjcf/pr_segment.xml.
 TOL_EXACT = 1e-9  # closed form vs MuJoCo's own M, g, kinematics
 TOL_TAU = 1e-6  # [N, N m] the fast law vs (26) (exact up to rounding)
-# Relative, on first-step accelerations: the guide's inertia (3 g, dragged along AB by P)
-# takes about 1e-4 of P's acceleration along the line.
+# Relative, on first-step accelerations: the guide's inertia (0.3 g, dragged along AB by
+# P) takes m_guide / m_path of P's acceleration along the line, 2e-5 at the exam's data;
+# 1e-3 holds while the robot's inertia along the path m_path exceeds 0.3 kg.
 TOL_FIRST_STEP = 1e-3
 TOL_FORCE = 0.01  # [N] max |normal force| under lambda_d = 0 (issue 5)
 TOL_LINE = 1e-4  # [m] max distance of P from the line (issue 5)
