@@ -6,13 +6,14 @@ With lambda_d = 0 the law is the free robot's inverse dynamics of the joint acce
 that keeps P on the line, ``qddot_d = F(q) vdot_d - E Adot(q) qdot``: it asks the
 constraint for no force at all.
 
-Fast path: M(q) qddot_d comes from MuJoCo's own inertia (``mj_mulM`` on the qM that
-mj_step1 just built) and c + g from ``qfrc_bias`` (same step); F, E and Adot are scalar
-Python math on q2 and qdot2. Using MuJoCo's M and bias rather than the analytic ones
-makes the law the exact inverse dynamics of the simulated plant, whatever detail its
-MJCF carries (the tests show the two agree to 1e-9 anyway), and costs one C call.
-``tau_reference`` is the plain numpy form on the analytic model; the tests hold the
-two to 1e-9.
+Fast path: M(q) is MuJoCo's own inertia, the three robot entries of the sparse
+``data.M`` that mj_step1 just built (read at addresses looked up once), and c + g is
+``qfrc_bias`` of the same step; F, E, Adot and the 2x2 product are scalar Python math
+on q2 and qdot2. Using MuJoCo's M and bias rather than the analytic ones makes the law
+the exact inverse dynamics of the simulated plant, whatever detail its MJCF carries
+(the tests show the two agree to 1e-9 anyway); reading three entries is cheaper than a
+``mj_mulM`` call through the bindings. ``tau_reference`` is the plain numpy form on the
+analytic model; the tests hold the two to 1e-9.
 """
 
 from __future__ import annotations
@@ -74,11 +75,15 @@ class ConstrainedInverseDynamics:
             if int(a.trnid[0]) != j.id or float(a.gear[0]) != 1.0:
                 raise ValueError(f"actuator {a.name} must drive joint {j.name} with gear 1")
         self._u1, self._u2 = a1.id, a2.id
-        self._qddot = np.zeros(model.nv)  # (nv,) qddot_d, zero on the guide's dof
-        self._mq = np.zeros(model.nv)  # (nv,) M qddot_d
+        # Addresses of M11, M21, M22 in the sparse lower triangle data.M (None: zero).
+        self._m11 = _sparse_address(model, self._d1, self._d1)
+        self._m21 = _sparse_address(model, self._d2, self._d1)
+        self._m22 = _sparse_address(model, self._d2, self._d2)
+        if self._m11 is None or self._m22 is None:
+            raise ValueError("expected the robot's diagonal inertia in data.M")
         # Views into MjData (valid for its lifetime), so the step reads no attribute twice.
         self._qpos, self._qvel = data.qpos, data.qvel
-        self._bias, self._ctrl = data.qfrc_bias, data.ctrl
+        self._bias, self._ctrl, self._M = data.qfrc_bias, data.ctrl, data.M
         self._data = data
         self._ready = True
 
@@ -94,13 +99,21 @@ class ConstrainedInverseDynamics:
         a2 = L * c2 / dy + L * s2 / dx  # A(q) = (1/dy, a2), eq. (20)
         f1 = a2 if self._printed else -a2  # F(q) = (-a2, 1/dy) (E11)
         adot_qdot = (L * c2 / dx - L * s2 / dy) * w2 * w2  # Adot(q) qdot
-        qdd = self._qddot
-        qdd[self._d1] = f1 * vdot - dy * adot_qdot  # F vdot - E Adot qdot, E = (dy, 0)
-        qdd[self._d2] = vdot / dy
-        mujoco.mj_mulM(model, data, self._mq, qdd)
-        ctrl, mq, bias = self._ctrl, self._mq, self._bias
-        ctrl[self._u1] = mq[self._d1] + bias[self._d1]
-        ctrl[self._u2] = mq[self._d2] + bias[self._d2]
+        qdd1 = f1 * vdot - dy * adot_qdot  # qddot_d = F vdot - E Adot qdot, E = (dy, 0)
+        qdd2 = vdot / dy
+        Mv = self._M
+        m11, m22 = Mv[self._m11], Mv[self._m22]
+        m21 = Mv[self._m21] if self._m21 is not None else 0.0
+        bias, ctrl = self._bias, self._ctrl
+        ctrl[self._u1] = m11 * qdd1 + m21 * qdd2 + bias[self._d1]  # M qddot_d + c + g
+        ctrl[self._u2] = m21 * qdd1 + m22 * qdd2 + bias[self._d2]
+
+
+def _sparse_address(model: mujoco.MjModel, i: int, j: int) -> int | None:
+    """Index of M[i, j] (i >= j) in MuJoCo's sparse data.M, or None if it is zero."""
+    start, count = int(model.M_rowadr[i]), int(model.M_rownnz[i])
+    hits = np.flatnonzero(model.M_colind[start:start + count] == j)
+    return start + int(hits[0]) if hits.size else None
 
 
 def tau_reference(

@@ -264,6 +264,7 @@ class PathCubic:
         self._dy = robot.dy
         self._L = robot.L
         self._up = -robot.dx / (robot.delta * robot.L)  # d(x/L)/ds [1/m]
+        self._u0 = robot.A[0] / robot.L  # x_A / L
 
     def s(self, t: float) -> tuple[float, float, float]:
         """Path length s_d and its two time derivatives at ``t`` [m, m/s, m/s^2]."""
@@ -284,12 +285,23 @@ class PathCubic:
         return self._dy * self.q2(t)[1]
 
     def vdot_d(self, t: float) -> float:
-        """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d (E13)."""
-        s, sd, sdd = self.s(t)
-        u = self._xa / self._L + self._up * s
-        w = math.sqrt(1.0 - u * u)
+        """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d (E13).
+
+        Called at every control step: scalar math only, no call to ``s`` or ``cubic``.
+        """
+        T = self.T
+        if t < 0.0 or t > T:
+            return 0.0
+        r = t / T
+        k = 6.0 * self._delta / T  # Delta 6 / T [m/s]
+        sd = k * r * (1.0 - r)  # sdot_d [m/s]
+        sdd = k * (1.0 - 2.0 * r) / T  # sddot_d [m/s^2]
         up = self._up
-        return self._dy * (-up * up * u / (w * w * w) * sd * sd - up / w * sdd)
+        u = self._u0 + up * self._delta * r * r * (3.0 - 2.0 * r)  # x_d / L
+        w2 = 1.0 - u * u
+        w = math.sqrt(w2)
+        # qddot2 = q2'' sdot^2 + q2' sddot, q2' = -up / w, q2'' = -up^2 u / w^3.
+        return self._dy * (-up * up * u / (w2 * w) * sd * sd - up / w * sdd)
 
     def sddot(self, t: float) -> float:
         """Path acceleration sddot_d [m/s^2]: the printed vdot_d (E13)."""
@@ -323,8 +335,11 @@ class Q2Cubic:
         return self._dy * self._dq2 * cubic(t, self.T)[1]
 
     def vdot_d(self, t: float) -> float:
-        """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d."""
-        return self._dy * self._dq2 * cubic(t, self.T)[2]
+        """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d (scalar math only)."""
+        T = self.T
+        if t < 0.0 or t > T:
+            return 0.0
+        return self._dy * self._dq2 * 6.0 * (1.0 - 2.0 * t / T) / (T * T)
 
     def s(self, t: float) -> tuple[float, float, float]:
         """Path length of P from A and its two time derivatives [m, m/s, m/s^2].
