@@ -81,7 +81,10 @@ class StopToRestConfig(_Schema):
     T: Positive  # [s] motion time
     A_max: PosVecN | None = None  # [rad/s^2] per-joint acceleration bounds
     scale_time: bool = False  # apply the minimum uniform time scaling k before running
-    formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (15), (16) as printed
+    formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (13)-(16) as printed
+    # The k of scale_time: None follows ``formulas``; "printed" applies the printed k of
+    # (16) to the corrected law, which shows E9 on its own.
+    time_scaling: Literal["corrected", "printed"] | None = None
 
 
 class Sweep(_Schema):

@@ -111,6 +111,19 @@ def test_printed_k_E9_leaves_the_corrected_run_peak_ratio_at_two():
     assert run.passed
 
 
+def test_printed_k_scenario_E9_fails_only_on_the_peak_ratio():
+    """ex2_printed_k: corrected law, printed k; the peak ratio is k / k_printed, not 1."""
+    result = runner.run(SCENARIOS / "ex2_printed_k.yaml")
+    checks = _checks(result)
+    assert [c.name for c in result.checks if not c.passed] == ["peak_accel_ratio"]
+    sc = result.scenario
+    v, A, T = np.array(sc.initial.qdot), np.array(sc.controller.A_max), sc.controller.T
+    expected = s.time_scale(v, T, A) / s.printed_time_scale(v, T, A)
+    assert checks["peak_accel_ratio"].simulated == pytest.approx(expected, abs=1e-9)
+    assert abs(expected - 1.0) > 0.05
+    assert result.as_expected
+
+
 def test_closed_loop_follows_the_plan_with_first_order_error_in_h():
     """q(t) - q_d(t) shrinks tenfold with the timestep: the only error is Euler's."""
     errors = []

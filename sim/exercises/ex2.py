@@ -103,7 +103,8 @@ class Experiment:
         self.k = float("nan")  # the time-scaling factor of (16), with A_max
         self.i_star = -1
         if A_max is not None:
-            scale = ex2.printed_time_scale if self.printed else ex2.time_scale
+            scaling = cfg.time_scaling or cfg.formulas
+            scale = ex2.printed_time_scale if scaling == "printed" else ex2.time_scale
             self.k = scale(qdot0, self.T_plan, A_max)
             self.i_star = ex2.worst_joint(qdot0, A_max)
         self.scaled = bool(cfg.scale_time)
