@@ -13,9 +13,9 @@ Checks of a run (closed forms: sim.analytic.pr_segment, errata E10-E14 applied):
   path_cubic; from qddot2_d(0) for q2_cubic) vs the one in the first step,
   u . J(q0) qacc(0) with MuJoCo's Jacobian.
 - ``M_q0``, ``g_q0``: M(q0), g(q0) vs mj_fullM and mj_rne at zero velocity.
-- ``F_q0``: F(q0) vs the direction MuJoCo's constrained robot accelerates in at rest,
-  qacc(0) / (D qacc(0)). With ``formulas: printed`` the analytic side is the printed
-  F(q0) (E11).
+- ``F_q0``: F(q0) vs the direction MuJoCo's constrained robot moves in at the start,
+  qdot / (D qdot) at t = 10 ms. With ``formulas: printed`` the analytic side is the
+  printed F(q0) (E11).
 - ``vdot_d_0``: vdot_d(0) (E13) vs D qacc(0); printed: sddot_d(0).
 - ``tau_0``: (26) with the corrected F and vdot_d (E14) vs the command of the first step.
 - ``lambda_max``: 0 vs the max |normal force| at P over the run (connect rows of
@@ -50,6 +50,8 @@ TOL_LINE = 1e-4  # [m] max distance of P from the line (issue 5)
 TOL_P_T = 1e-3  # [m] P at B at T (issue 5); Euler's O(h) drift of the open-loop law
 TOL_QDOT_T = 1e-3  # [m/s, rad/s] at rest at T (same drift)
 TOL_DELTA = 1e-3  # [m] path length travelled (same drift)
+# When F_q0 reads the direction of motion [s]: the constraint has settled (mjcf budget).
+_T_F = 0.01
 # Distances below this make the line parametrization (18) degenerate [m].
 _MIN_SIDE = 1e-9
 
@@ -272,7 +274,7 @@ class Experiment:
             "sddot_0": float(u @ a_p),
             "M_q0": M[np.ix_(idx, idx)],
             "g_q0": gravity[idx],
-            "F_q0": qacc0[idx] / vdot0 if vdot0 else np.full(2, np.nan),
+            "F_q0": self._motion_direction(traj),
             "vdot_d_0": float(vdot0),
             "tau_0": traj.ctrl[0].copy(),
             "lambda_max": float(np.abs(traj.signals["normal_force"]).max()),
@@ -280,6 +282,19 @@ class Experiment:
             "qdot_T": traj.qdot[iT][idx],
             "line_violation_max": float(np.abs(traj.signals["line_violation"]).max()),
         }
+
+    def _motion_direction(self, traj: Trajectory) -> np.ndarray:
+        """The F that MuJoCo's constrained robot moves along, qdot / (D qdot) at _T_F (2,).
+
+        After the constraint's start-up (a step in the force demand is met only after a
+        few time constants) the velocity is tangent to the line, qdot = F(q) v; by
+        _T_F the configuration has moved by O(qddot _T_F^2) from q0, 6e-5 in F at the
+        exam's data.
+        """
+        i = min(int(round(_T_F / traj.timestep)), traj.n_steps)
+        qdot = traj.qdot[i]
+        v = self.model.dy * qdot[self._v2]
+        return np.array([qdot[self._v1], qdot[self._v2]]) / v if v else np.full(2, np.nan)
 
     # --- checks ---------------------------------------------------------------------
 
@@ -304,7 +319,7 @@ class Experiment:
                     note="mj_rne at zero velocity (E10)"),
             compare("F_q0", self.F_q0(), s["F_q0"], rel(self.F_q0()),
                     note=("printed F(q0) sign, E11: " if p else "")
-                    + "vs qacc(0) / (D qacc(0)) of the constrained robot"),
+                    + f"vs qdot / (D qdot) of the constrained robot at t = {_T_F * 1e3:g} ms"),
             compare("vdot_d_0", self.vdot_d_0(), s["vdot_d_0"], rel(self.vdot_d_0()),
                     note=("printed vdot_d = sddot_d, E13: " if p else "v = D qdot, E13: ")
                     + "vs D qacc(0)"),
