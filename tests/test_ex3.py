@@ -80,6 +80,7 @@ def test_as_printed_fails_where_the_errata_say(printed_run):
     # the command pushes P against the line: a normal force appears.
     assert {"F_q0", "lambda_max"} <= failed
     np.testing.assert_allclose(c["F_q0"].analytic, [4.27, 1.0], atol=5e-3)
+    np.testing.assert_allclose(c["F_q0"].simulated, [-4.27, 1.0], atol=5e-3)  # the robot's
     assert c["lambda_max"].simulated > 10.0
     # E13 / E14: vdot_d = sddot_d, and tau(0) is the printed law's, not (26)'s.
     assert {"vdot_d_0", "tau_0", "p_T", "qdot_T", "Delta"} <= failed
