@@ -18,7 +18,7 @@ finiteness of the state, stopping with a SimulationError that names step, time a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -68,7 +68,8 @@ class Probe(Protocol):
 
     Attributes:
         name: key in Trajectory.signals.
-        shape: shape of one sample.
+        shape: shape of one sample, at least one dimension: the probe writes into a
+            row view ``out[j]``, and a 0-d row would be a copy.
     """
 
     name: str
@@ -161,14 +162,21 @@ class Simulation:
         mujoco.mj_forward(m, d)
         self._check(step=0)
 
-    def step(self, controller: Controller) -> None:
-        """Advance one control period: the controller is called once, at its start."""
+    def step(self, controller: Controller,
+             after_step2: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> None:
+        """Advance one control period: the controller is called once, at its start.
+
+        ``after_step2`` (optional) is called after each mj_step2, when constraint forces
+        (efc_force) of the step just taken are still in the data: mj_step1 rebuilds them.
+        """
         m, d = self.model, self.data
         controller(m, d)
         for i in range(self.steps_per_control):
             if i:
                 mujoco.mj_step1(m, d)
             mujoco.mj_step2(m, d)
+            if after_step2 is not None:
+                after_step2(m, d)
         mujoco.mj_step1(m, d)
         self._check(step=int(round(d.time / m.opt.timestep)))
 
@@ -189,6 +197,9 @@ class Simulation:
         """
         m, d = self.model, self.data
         nq, nv, nu = m.nq, m.nv, m.nu
+        for p in probes:
+            if len(p.shape) < 1:
+                raise ValueError(f"probe {p.name}: shape must have at least one dimension, got ()")
         traj = Trajectory(
             timestep=m.opt.timestep,
             t=np.empty(n_steps + 1),

@@ -12,6 +12,8 @@ import gymnasium
 
 # id -> entry point; episodes are truncated at the scenario's duration by the env itself.
 ENVIRONMENTS = {
+    "testbed/RPRVelocity-v0": "sim.envs.rpr_velocity:RPRVelocityEnv",
+    "testbed/PRSegment-v0": "sim.envs.pr_segment:PRSegmentEnv",
     "testbed/StopToRest-v0": "sim.envs.stop_to_rest:StopToRestEnv",
 }
 

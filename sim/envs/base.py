@@ -120,6 +120,14 @@ class TestbedEnv(gym.Env, abc.ABC):
     def _info(self) -> dict[str, Any]:
         return {"time": float(self.data.time)}
 
+    def _advance(self) -> None:
+        """One control period of the stepping loop."""
+        self.sim.step(self.command)
+
+    def _apply_action(self, action: np.ndarray) -> None:
+        """Hand the (clipped) action to ``self.command`` before the control period."""
+        self.command.value[:] = action
+
     # --- gymnasium API -----------------------------------------------------------
 
     def initial_state(self, options: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -153,9 +161,9 @@ class TestbedEnv(gym.Env, abc.ABC):
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {a}")
         a = np.clip(a, self.action_space.low, self.action_space.high)
-        self.command.value[:] = a
+        self._apply_action(a)
         try:
-            self.sim.step(self.command)
+            self._advance()
         except SimulationError as exc:
             self.failure = str(exc)
         obs = self._observation()
@@ -175,7 +183,12 @@ class TestbedEnv(gym.Env, abc.ABC):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, *self._size)
+            try:
+                self._renderer = mujoco.Renderer(self.model, *self._size)
+            except Exception as exc:  # MuJoCo raises FatalError or RuntimeError without GL
+                raise RuntimeError(
+                    "rgb_array rendering needs an OpenGL backend: set MUJOCO_GL=egl (libegl1) "
+                    f"or osmesa (libosmesa6) before importing mujoco ({exc})") from None
         self._renderer.update_scene(self.data)
         return self._renderer.render()
 
