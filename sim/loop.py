@@ -24,6 +24,7 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from sim.errors import SimulationError
 
@@ -153,7 +154,7 @@ class Simulation:
         """Simulation time [s]."""
         return float(self.data.time)
 
-    def reset(self, q: Sequence[float], qdot: Sequence[float] | None = None) -> None:
+    def reset(self, q: npt.ArrayLike, qdot: npt.ArrayLike | None = None) -> None:
         """Set the state at t = 0, zero the controls, and compute everything derived."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)

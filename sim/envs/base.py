@@ -84,6 +84,8 @@ class TestbedEnv(gym.Env, abc.ABC):
     __test__ = False
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
     default_scenario = ""
+    observation_space: gym.spaces.Box
+    action_space: gym.spaces.Box
 
     def __init__(self, scenario: str | Path | Scenario | None = None, *,
                  render_mode: str | None = None, width: int = 480, height: int = 360,
@@ -119,6 +121,11 @@ class TestbedEnv(gym.Env, abc.ABC):
 
     def _info(self) -> dict[str, Any]:
         return {"time": float(self.data.time)}
+
+    def joint_bounds(self) -> tuple[list[float], list[float]]:
+        """Lower and upper bounds of the robot's joints (+/- pi where unlimited)."""
+        ranges = [self.robot.joint_range(i) or (-np.pi, np.pi) for i in range(self.robot.n)]
+        return [r[0] for r in ranges], [r[1] for r in ranges]
 
     def _advance(self) -> None:
         """One control period of the stepping loop."""

@@ -52,9 +52,11 @@ class RPRVelocityEnv(TestbedEnv):
         super().__init__(scenario, **kwargs)
         if self.robot.name != "rpr" or self.scenario.task is None:
             raise ValueError("RPRVelocity needs an rpr scenario with a task (pdot_d)")
-        cfg = self.scenario.controller
+        kv = getattr(self.scenario.controller, "kv", None)
+        if kv is None:
+            raise ValueError("RPRVelocity needs an exercise 1 controller (its kv sets the loop)")
         self._command = _ActionVelocity(self.model.nv)
-        self.command = VelocityLoop(self.model, self._command, kv=cfg.kv)
+        self.command = VelocityLoop(self.model, self._command, kv=kv)
         self.pdot_d = np.array(self.scenario.task.pdot_d)
         obstacle = self.scenario.obstacle
         self.obstacle = obstacle
@@ -63,8 +65,7 @@ class RPRVelocityEnv(TestbedEnv):
         reach = p.l1 + p.l2 + p.l3
         vmax = np.asarray(qdot_max, dtype=np.float64)
         self.action_space = box(-vmax, vmax)
-        lo = [self.robot.joint_range(i)[0] for i in range(3)]
-        hi = [self.robot.joint_range(i)[1] for i in range(3)]
+        lo, hi = self.joint_bounds()
         big = 10.0 * reach + (np.abs(obstacle.center).max() if obstacle else 0.0)
         self.observation_space = box(
             [*lo, *[-qdot_obs_max] * 3, -reach, -reach, -big, -big, -big],
@@ -82,8 +83,8 @@ class RPRVelocityEnv(TestbedEnv):
     def _clearance(self) -> float:
         if self.obstacle is None:
             return float(self.observation_space.high[-1])
-        c = clearance.rpr_clearance(self.robot.params, self.data.qpos, self.obstacle.center,
-                                    self.obstacle.radius)
+        c = clearance.rpr_clearance(self.robot.params, self.data.qpos,
+                                    np.asarray(self.obstacle.center), self.obstacle.radius)
         return c.value
 
     def _observation(self) -> np.ndarray:

@@ -32,8 +32,7 @@ class StopToRestEnv(TestbedEnv):
         n = self.model.nu
         limit = self.robot.params.tau_max or (torque_limit,) * n
         self.action_space = box(-np.array(limit), np.array(limit))
-        q_lo = [self.robot.joint_range(i)[0] if self.robot.joint_range(i) else -np.pi for i in range(n)]
-        q_hi = [self.robot.joint_range(i)[1] if self.robot.joint_range(i) else np.pi for i in range(n)]
+        q_lo, q_hi = self.joint_bounds()
         self.observation_space = box([*q_lo, *[-qdot_max] * n, 0.0],
                                      [*q_hi, *[qdot_max] * n, self.scenario.duration + self.dt])
 
