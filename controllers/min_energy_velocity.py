@@ -54,37 +54,51 @@ class MinEnergyVelocity:
         self.error = (0.0, 0.0)  # (2,) [m]
         self.p0 = (0.0, 0.0)  # p(0) [m]
         self.t0 = 0.0  # [s]
-        self._site_xpos = np.zeros((model.nsite, 3))
+        self._ee = np.zeros(3)  # (3,) view on data.site_xpos[site] once reset [m]
+        self._data: mujoco.MjData | None = None  # the MjData the views belong to
+
+    def bind(self, data: mujoco.MjData) -> None:
+        """Bind the views of ``data`` the step reads (done by ``reset``)."""
+        self._ee = data.site_xpos[self.site_id]  # (3,) live view, read each step
+        self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Start the line at the current end-effector position and time."""
-        self._site_xpos = data.site_xpos  # live view, read each step
-        x = data.site_xpos[self.site_id]
+        self.bind(data)
+        x = self._ee
         self.p0 = (float(x[0]), float(x[1]))
         self.t0 = float(data.time)
 
     def task_velocity(self, data: mujoco.MjData) -> tuple[float, float]:
-        """V = p'_d + kp (p_d(t) - p) [m/s] at the current state."""
+        """V = p'_d + kp (p_d(t) - p) [m/s] at the current state (also sets ``error``)."""
+        if data is not self._data:
+            self.bind(data)
         t = data.time - self.t0
-        x = self._site_xpos
-        i = self.site_id
-        e0 = self.p0[0] + self.pdot_d[0] * t - x[i, 0]
-        e1 = self.p0[1] + self.pdot_d[1] * t - x[i, 1]
+        px, py, _ = self._ee.tolist()
+        e0 = self.p0[0] + self.pdot_d[0] * t - px
+        e1 = self.p0[1] + self.pdot_d[1] * t - py
         self.error = (e0, e1)
         return self.pdot_d[0] + self.kp * e0, self.pdot_d[1] + self.kp * e1
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
-        pinv = self.pinv
-        pinv.update(model, data)
+        if data is not self._data:
+            self.bind(data)
+        _, _, (u0, u1, u2), (w0, w1, w2), ia, ib, id_ = self.pinv.update(model, data)
         # Task velocity v = p'_d + kp (p_d(t) - p), inlined from task_velocity.
         t = data.time - self.t0
-        x = self._site_xpos[self.site_id].tolist()
-        (px, py), (vx, vy), kp = self.p0, self.pdot_d, self.kp
-        e0 = px + vx * t - x[0]
-        e1 = py + vy * t - x[1]
+        px, py, _ = self._ee.tolist()
+        (ox, oy), (vx, vy), kp = self.p0, self.pdot_d, self.kp
+        e0 = ox + vx * t - px
+        e1 = oy + vy * t - py
         self.error = (e0, e1)
-        self.qdot_r = self.qdot_task = r = pinv.apply(vx + kp * e0, vy + kp * e1)
+        v0 = vx + kp * e0
+        v1 = vy + kp * e1
+        # J_M# v = M^-1 J^T y with y = (J M^-1 J^T)^-1 v.
+        y0 = ia * v0 + ib * v1
+        y1 = ib * v0 + id_ * v1
+        self.qdot_r = self.qdot_task = r = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1,
+                                            u2 * y0 + w2 * y1)
         return r
 
 

@@ -9,12 +9,17 @@ with v = p'_d + kp (p_d - p) as in eq. (2) and H_obs the clearance of eq. (7). T
 null-space term moves the body away from the obstacle without changing J q'_r = v.
 
 The clearance is measured on MuJoCo's own geometry: the link geoms are capsules
-(thin rods) whose axis segments the law reads from ``geom_xpos``/``geom_xmat``; the
-gradient is eq. (8) with erratum E3 (no 1/2), (da/dq)^T (a - P_obs)/||a - P_obs||, with
-da/dq from ``mj_jac`` at the closest point a on its body. Where the closest link
-switches (footnote 2) it is central differences of H_obs instead, evaluated with
-mj_kinematics on a scratch MjData and counted. ``obstacle_avoidance`` is the plain
-numpy reference of eq. (6).
+(thin rods) whose axis segments the law reads from ``geom_xpos``/``geom_xmat``. The
+gradient is eq. (8) with erratum E3 (no 1/2), (da/dq)^T (a - P_obs)/||a - P_obs||, at
+the closest point a of link k. da/dq is exact rigid-body kinematics taken from the
+end-effector Jacobian J_P that eq. (2) already needs: the robot is planar (hinge axes
+s_i z with s_i = +-1, slide axes in the plane, checked when built) and every dof moves
+P, so a hinge column is s_i z x (a - o_i) = J_P,i + s_i z x (a - P), a slide column is
+J_P,i, and a dof that does not move link k gives 0: what ``mj_jac`` at a would return,
+without the call. Where the closest link switches (footnote 2) the gradient is central
+differences of H_obs instead, evaluated with mj_kinematics on a scratch MjData, and
+counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
+``clearance_gradient_reference`` the one of (8) through ``mj_jac``.
 """
 
 from __future__ import annotations
@@ -29,6 +34,10 @@ from controllers.min_energy_velocity import MinEnergyVelocity
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 
 LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
+
+# Closest feature of the body: (H [m], link, a_x, a_y [m], gap to the next link [m],
+# distance between a and that link's closest point [m]).
+Closest = tuple[float, int, float, float, float, float]
 
 
 class ObstacleAvoidance(MinEnergyVelocity):
@@ -78,6 +87,12 @@ class ObstacleAvoidance(MinEnergyVelocity):
                 raise ValueError(f"expected geom {name!r} to be a capsule (a rod)")
         self.body_ids = [int(model.geom_bodyid[g]) for g in self.geom_ids]
         self.half = [float(model.geom_size[g, 1]) for g in self.geom_ids]  # [m] half-lengths
+        # The link geoms are read as one slice of rows [lo, hi) of geom_xpos / geom_xmat.
+        self._lo = min(self.geom_ids)
+        self._hi = max(self.geom_ids) + 1
+        self._links = tuple((k, g - self._lo, h)
+                            for k, (g, h) in enumerate(zip(self.geom_ids, self.half, strict=True)))
+        self._coef = _gradient_coefficients(model, self.body_ids, self.site_id)
         self.H = math.inf  # [m]
         self.grad: tuple[float, ...] = (0.0,) * model.nv  # (3,)
         self.closest = (0.0, 0.0)  # (2,) [m]
@@ -85,10 +100,17 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self.link = -1
         self.n_fd = 0
         self._has_prev = False  # whether ``closest`` holds the previous step's point
-        self._point = np.zeros(3)  # (3,) closest point for mj_jac [m]
-        self._jacp = np.zeros((3, model.nv))  # (3, nv)
         self._fd_data = mujoco.MjData(model)
         self._fd_grad = np.zeros(model.nv)  # (3,)
+        self._gpos = np.zeros((self._hi - self._lo, 3))  # views on data, bound in bind()
+        self._gaxis = np.zeros((self._hi - self._lo, 2))
+
+    def bind(self, data: mujoco.MjData) -> None:
+        """Bind the views of ``data`` the step reads (done by ``reset``)."""
+        super().bind(data)
+        lo, hi = self._lo, self._hi
+        self._gpos = data.geom_xpos[lo:hi]  # (k, 3) capsule centres [m]
+        self._gaxis = data.geom_xmat[lo:hi, 2:6:3]  # (k, 2) x, y of each capsule's z axis
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Start the line here; forget the previous closest point."""
@@ -96,37 +118,42 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self._has_prev = False
         self._fd_data = mujoco.MjData(model)
 
-    def clearance_of(
-        self, data: mujoco.MjData
-    ) -> tuple[float, int, float, float, float, float, float]:
+    def _closest(self, pos: list[list[float]], axis: list[list[float]]) -> Closest:
+        """Signed H_obs, eq. (7), of capsules with centres ``pos`` and z axes ``axis``."""
+        cx, cy = self.center
+        best = second = math.inf  # squared distances [m^2]
+        link = -1
+        ax = ay = bx = by = 0.0
+        for k, row, h in self._links:
+            x, y, _ = pos[row]
+            zx, zy = axis[row]
+            # The rod is centre + t h z, t in [-1, 1]; its point nearest P_obs.
+            ex, ey = h * zx, h * zy
+            ee = ex * ex + ey * ey
+            t = ((cx - x) * ex + (cy - y) * ey) / ee if ee > 0.0 else 0.0
+            t = -1.0 if t < -1.0 else 1.0 if t > 1.0 else t
+            px, py = x + t * ex, y + t * ey
+            dx, dy = px - cx, py - cy
+            dist = dx * dx + dy * dy
+            if dist < best:
+                second, bx, by = best, ax, ay
+                best, link, ax, ay = dist, k, px, py
+            elif dist < second:
+                second, bx, by = dist, px, py
+        near = math.sqrt(best)
+        return (near - self.radius, link, ax, ay, math.sqrt(second) - near,
+                math.hypot(bx - ax, by - ay))
+
+    def clearance_of(self, data: mujoco.MjData) -> Closest:
         """Signed H_obs of the body in ``data`` (kinematics computed), eq. (7).
 
         Returns:
-            (H [m], closest link, a_x, a_y [m], z of a [m], gap to the next link [m],
+            (H [m], closest link, a_x, a_y [m], gap to the next link [m],
             distance between a and that link's closest point [m]).
         """
-        xpos, xmat = data.geom_xpos.tolist(), data.geom_xmat.tolist()
-        cx, cy = self.center
-        best = second = math.inf
-        link = -1
-        ax = ay = az = bx = by = 0.0
-        for k, g in enumerate(self.geom_ids):
-            h = self.half[k]
-            # Capsule axis (its local z), from the "from" end to the "to" end.
-            x, r = xpos[g], xmat[g]
-            dx, dy = 2.0 * h * r[2], 2.0 * h * r[5]
-            sx, sy = x[0] - 0.5 * dx, x[1] - 0.5 * dy
-            dd = dx * dx + dy * dy
-            u = ((cx - sx) * dx + (cy - sy) * dy) / dd if dd > 0.0 else 0.0
-            u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
-            px, py = sx + u * dx, sy + u * dy
-            dist = math.hypot(px - cx, py - cy)
-            if dist < best:
-                second, bx, by = best, ax, ay
-                best, link, ax, ay, az = dist, k, px, py, x[2]
-            elif dist < second:
-                second, bx, by = dist, px, py
-        return best - self.radius, link, ax, ay, az, second - best, math.hypot(bx - ax, by - ay)
+        lo, hi = self._lo, self._hi
+        return self._closest(data.geom_xpos[lo:hi].tolist(),
+                             data.geom_xmat[lo:hi, 2:6:3].tolist())
 
     def _gradient_fd(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """Central differences of H_obs in q (footnote 2)."""
@@ -146,49 +173,129 @@ class ObstacleAvoidance(MinEnergyVelocity):
             out[i] = (hp - hm) / (2.0 * step)
         return tuple(out.tolist())
 
-    def gradient(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """H_obs, grad H_obs and the closest point at the current state."""
-        h, link, ax, ay, az, gap, separation = self.clearance_of(data)
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+        """q'_r^[ii] (3,) at the current state (after mj_step1); also kept in ``qdot_r``.
+
+        Sets ``qdot_task``, ``H``, ``grad``, ``closest``, ``link`` and ``used_fd`` too.
+        """
+        if data is not self._data:
+            self.bind(data)
+        j0, j1, (u0, u1, u2), (w0, w1, w2), ia, ib, id_ = self.pinv.update(model, data)
+        # Task velocity v = p'_d + kp (p_d(t) - p), eq. (2).
+        t = data.time - self.t0
+        px, py, _ = self._ee.tolist()
+        (ox, oy), (vx, vy), kp = self.p0, self.pdot_d, self.kp
+        e0 = ox + vx * t - px
+        e1 = oy + vy * t - py
+        self.error = (e0, e1)
+        v0 = vx + kp * e0
+        v1 = vy + kp * e1
+        # Clearance (7) and its closest point a.
+        h, link, ax, ay, gap, separation = self._closest(self._gpos.tolist(),
+                                                         self._gaxis.tolist())
         prev = self.closest
         self.H = h
         self.closest = (ax, ay)
         self.link = link
-        nx, ny = ax - self.center[0], ay - self.center[1]
+        cx, cy = self.center
+        nx, ny = ax - cx, ay - cy
         norm = math.hypot(nx, ny)
         tol = self.switch_tol
         # Footnote 2: the closest point jumped, or two links tie at distinct points.
         if self._has_prev and math.hypot(ax - prev[0], ay - prev[1]) > tol \
                 or gap < tol and separation > tol or norm <= 1e-12:
-            self.grad = self._gradient_fd(model, data)
+            self.grad = g0, g1, g2 = self._gradient_fd(model, data)
             self.used_fd = True
             self.n_fd += 1
         else:
-            # Eq. (8), erratum E3: (da/dq)^T (a - P_obs) / ||a - P_obs||.
-            pt = self._point
-            pt[:] = (ax, ay, az)
-            jac = self._jacp
-            mujoco.mj_jac(model, data, jac, None, pt, self.body_ids[link])
+            # Eq. (8), erratum E3: (da/dq)^T n, n = (a - P_obs) / ||a - P_obs||, with
+            # da/dq_i = m_i J_P,i + r_i z x (a - P) (module docstring).
             nx /= norm
             ny /= norm
-            j0, j1, _ = jac.tolist()
-            self.grad = (j0[0] * nx + j1[0] * ny, j0[1] * nx + j1[1] * ny,
-                         j0[2] * nx + j1[2] * ny)
+            m0, m1, m2, r0, r1, r2 = self._coef[link]
+            w = (ax - px) * ny - (ay - py) * nx  # (z x (a - P)) . n [m]
+            a0, a1, a2 = j0
+            b0, b1, b2 = j1
+            self.grad = g0, g1, g2 = (m0 * (a0 * nx + b0 * ny) + r0 * w,
+                                      m1 * (a1 * nx + b1 * ny) + r1 * w,
+                                      m2 * (a2 * nx + b2 * ny) + r2 * w)
             self.used_fd = False
         self._has_prev = True
+        # Eq. (6), both applications of J_M# fused: with y = (J M^-1 J^T)^-1 v and
+        # z = y - alpha (J M^-1 J^T)^-1 J grad, J_M# v = M^-1 J^T y and
+        # q'_r^[ii] = alpha grad + M^-1 J^T z.
+        y0 = ia * v0 + ib * v1
+        y1 = ib * v0 + id_ * v1
+        self.qdot_task = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
+        al = self.alpha
+        a0, a1, a2 = j0
+        b0, b1, b2 = j1
+        s0 = al * (a0 * g0 + a1 * g1 + a2 * g2)  # alpha J grad (2,) [m/s]
+        s1 = al * (b0 * g0 + b1 * g1 + b2 * g2)
+        z0 = y0 - ia * s0 - ib * s1
+        z1 = y1 - ib * s0 - id_ * s1
+        self.qdot_r = r = (al * g0 + u0 * z0 + w0 * z1, al * g1 + u1 * z0 + w1 * z1,
+                           al * g2 + u2 * z0 + w2 * z1)
+        return r
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
-        """q'_r^[ii] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
-        pinv = self.pinv
-        pinv.update(model, data)
-        v0, v1 = self.task_velocity(data)
-        self.qdot_task = pinv.apply(v0, v1)
-        self.gradient(model, data)
-        a = self.alpha
-        g0, g1, g2 = self.grad
-        w0, w1 = pinv.task_of(g0, g1, g2)
-        r0, r1, r2 = pinv.apply(v0 - a * w0, v1 - a * w1)
-        self.qdot_r = (a * g0 + r0, a * g1 + r1, a * g2 + r2)
-        return self.qdot_r
+
+def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int],
+                           site: int) -> list[tuple[float, ...]]:
+    """Per link body: (m_0..m_{n-1}, r_0..r_{n-1}) of da/dq_i = m_i J_P,i + r_i z x (a - P).
+
+    m_i is 1 if dof i moves the body, else 0; r_i = m_i s_i for a hinge of world axis
+    s_i z (s_i = +-1), 0 for a slide. Raises ValueError unless the robot is planar in x, y
+    (hinge axes along z, slide axes in the plane) with every dof moving the site P:
+    that is what makes the formula exact.
+    """
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    site_body = int(model.site_bodyid[site])
+
+    def moves(dof: int, body: int) -> bool:
+        target = int(model.dof_bodyid[dof])
+        while body > 0:
+            if body == target:
+                return True
+            body = int(model.body_parentid[body])
+        return False
+
+    sign = []
+    for i in range(model.nv):
+        jnt = int(model.dof_jntid[i])
+        axis = d.xaxis[jnt]
+        kind = model.jnt_type[jnt]
+        if kind == mujoco.mjtJoint.mjJNT_HINGE and abs(abs(axis[2]) - 1.0) < 1e-12:
+            sign.append(1.0 if axis[2] > 0 else -1.0)
+        elif kind == mujoco.mjtJoint.mjJNT_SLIDE and abs(axis[2]) < 1e-12:
+            sign.append(0.0)
+        else:
+            raise ValueError(f"expected dof {i} to be a hinge about z or a slide in the x, y "
+                             f"plane, got joint type {int(kind)} with axis {axis.tolist()}")
+        if not moves(i, site_body):
+            raise ValueError(f"expected dof {i} to move the end-effector site")
+    out = []
+    for b in bodies:
+        m = [1.0 if moves(i, b) else 0.0 for i in range(model.nv)]
+        out.append((*m, *(mi * si for mi, si in zip(m, sign, strict=True))))
+    return out
+
+
+def clearance_gradient_reference(model: mujoco.MjModel, data: mujoco.MjData, body: int,
+                                 a: Sequence[float], center: Sequence[float]) -> np.ndarray:
+    """Reference eq. (8), E3: (da/dq)^T (a - P_obs)/||a - P_obs|| (nv,), da/dq from mj_jac.
+
+    Args:
+        model: the compiled model.
+        data: its data, kinematics computed.
+        body: id of the body the closest point a is fixed to.
+        a: (2,) closest point [m], in the plane z = 0 of the links.
+        center: (2,) obstacle centre P_obs [m].
+    """
+    jac = np.zeros((3, model.nv))
+    mujoco.mj_jac(model, data, jac, None, np.array([a[0], a[1], 0.0]), body)
+    n = np.asarray(a, float) - np.asarray(center, float)
+    return jac[:2].T @ (n / np.linalg.norm(n))
 
 
 def obstacle_avoidance(M: np.ndarray, J: np.ndarray, v: np.ndarray, grad: np.ndarray, *,

@@ -10,13 +10,17 @@ bandwidth kv [rad/s] (time constant 1/kv), decoupled. With the explicit Euler st
 MuJoCo the discrete response is q'_{k+1} = q'_k + h kv (q'_r - q'_k), stable for
 h kv < 2 and without overshoot for h kv <= 1.
 
-c + g is MuJoCo's qfrc_bias and M x is mj_mulM, both of the state mj_step1 computed.
+c + g is MuJoCo's qfrc_bias and M is MuJoCo's own inertia, both of the state mj_step1
+computed. For 3 dofs the product M kv (q'_r - q') is done in plain floats on the six
+entries of the sparse lower triangle ``data.M`` (addresses looked up once, zeros where
+the sparsity has none); otherwise through mj_mulM.
 The actuator limits (params.tau_max) are the motors' ctrlrange: MuJoCo clamps the
 torque there, and the response is then slower than first order.
 """
 
 from __future__ import annotations
 
+import operator
 from typing import Protocol
 
 import mujoco
@@ -54,33 +58,61 @@ class VelocityLoop:
         self.command = command
         self.kv = float(kv)  # [rad/s]
         self._e = np.zeros(model.nv)  # (nv,) kv (q'_r - q') [rad/s^2, m/s^2]
-        self._three = model.nv == 3
         self._tau = np.zeros(model.nv)  # (nv,) M kv (q'_r - q')
-        self._qvel = np.zeros(model.nv)
-        self._bias = np.zeros(model.nv)
-        self._ctrl = np.zeros(model.nu)
+        # Addresses of M[i, j], i >= j, in data.M (nv = 3 only); -1 where M[i, j] = 0.
+        self._madr = None
+        if model.nv == 3:  # itemgetter picks the six entries in one C call
+            self._madr = operator.itemgetter(*_dense_addresses(model))
+        self._data: mujoco.MjData | None = None
+        self._qvel = self._bias = self._ctrl = self._M = np.zeros(0)
+
+    def bind(self, data: mujoco.MjData) -> None:
+        """Bind the state views of ``data`` (done by ``reset``)."""
+        self._qvel = data.qvel
+        self._bias = data.qfrc_bias
+        self._ctrl = data.ctrl
+        self._M = data.M
+        self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Reset the command and bind the state views of ``data``."""
         self.command.reset(model, data)
-        self._qvel = data.qvel
-        self._bias = data.qfrc_bias
-        self._ctrl = data.ctrl
+        self.bind(data)
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Write the torque M kv (q'_r - q') + c + g into data.ctrl."""
+        if data is not self._data:
+            self.bind(data)
         r = self.command(model, data)
-        v = self._qvel.tolist()
         kv = self.kv
-        e = self._e
-        if self._three:  # unrolled: item writes beat any vectorized call on 3 numbers
-            e[0] = kv * (r[0] - v[0])
-            e[1] = kv * (r[1] - v[1])
-            e[2] = kv * (r[2] - v[2])
+        madr = self._madr
+        if madr is not None:  # scalar: any numpy call on 3 numbers costs more
+            r0, r1, r2 = r
+            v0, v1, v2 = self._qvel.tolist()
+            e0, e1, e2 = kv * (r0 - v0), kv * (r1 - v1), kv * (r2 - v2)
+            Mv = self._M.tolist()
+            Mv.append(0.0)  # address -1: an entry outside the sparsity, 0
+            m00, m10, m11, m20, m21, m22 = madr(Mv)
+            c0, c1, c2 = self._bias.tolist()
+            ctrl = self._ctrl
+            ctrl[0] = m00 * e0 + m10 * e1 + m20 * e2 + c0
+            ctrl[1] = m10 * e0 + m11 * e1 + m21 * e2 + c1
+            ctrl[2] = m20 * e0 + m21 * e1 + m22 * e2 + c2
         else:
-            e[:] = [kv * (a - b) for a, b in zip(r, v, strict=True)]
-        mujoco.mj_mulM(model, data, self._tau, e)
-        np.add(self._tau, self._bias, out=self._ctrl)
+            e = self._e
+            e[:] = [kv * (a - b) for a, b in zip(r, self._qvel.tolist(), strict=True)]
+            mujoco.mj_mulM(model, data, self._tau, e)
+            np.add(self._tau, self._bias, out=self._ctrl)
+
+
+def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...]:
+    """Indices in data.M of M00, M10, M11, M20, M21, M22 (-1 where the entry is 0)."""
+    out = []
+    for i in range(model.nv):
+        start, count = int(model.M_rowadr[i]), int(model.M_rownnz[i])
+        cols = model.M_colind[start:start + count].tolist()
+        out += [start + cols.index(j) if j in cols else -1 for j in range(i + 1)]
+    return tuple(out)
 
 
 def velocity_loop_torque(M: np.ndarray, bias: np.ndarray, qdot_r: np.ndarray, qdot: np.ndarray,

@@ -17,12 +17,19 @@ import math
 import mujoco
 import numpy as np
 
+# Bound once: a module attribute lookup per call is measurable on the step path.
+_jac_site = mujoco.mj_jacSite
+_solve_m = mujoco.mj_solveM
+
+# What ``update`` returns: J rows, M^-1 J^T rows (as lists) and (J M^-1 J^T)^-1 entries.
+Rows = tuple[list[float], list[float], list[float], list[float], float, float, float]
+
 
 class WeightedPseudoinverse:
     """J_M#(q) of a site's planar (x, y) Jacobian, eq. (2), for a robot of 3 dofs.
 
     Call ``update`` once per control step (after mj_step1), then ``apply`` as often as
-    needed at that state.
+    needed at that state (or use the floats ``update`` returns directly).
 
     Args:
         model: the compiled model (nv = 3).
@@ -51,16 +58,26 @@ class WeightedPseudoinverse:
         self._j0: list[float] = [0.0, 0.0, 0.0]
         self._j1: list[float] = [0.0, 0.0, 0.0]
 
-    def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Compute J, M^-1 J^T and (J M^-1 J^T)^-1 at the current state."""
-        mujoco.mj_jacSite(model, data, self.jacp, None, self.site_id)
-        mujoco.mj_solveM(model, data, self.X, self.J)
+    def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> Rows:
+        """Compute J, M^-1 J^T and (J M^-1 J^T)^-1 at the current state.
+
+        Returns:
+            (J row x (3,), J row y (3,), M^-1 J_x^T (3,), M^-1 J_y^T (3,), and the
+            entries (0, 0), (0, 1), (1, 1) of the symmetric (J M^-1 J^T)^-1), as plain
+            floats, for callers that fuse their algebra with J_M# (eq. (6)).
+        """
+        _jac_site(model, data, self.jacp, None, self.site_id)
+        _solve_m(model, data, self.X, self.J)
         j0, j1 = self._j0, self._j1 = self.J.tolist()
         x0, x1 = self._x0, self._x1 = self.X.tolist()
+        a0, a1, a2 = j0
+        b0, b1, b2 = j1
+        u0, u1, u2 = x0
+        w0, w1, w2 = x1
         # A = J M^-1 J^T (2x2, symmetric positive semi-definite).
-        a = j0[0] * x0[0] + j0[1] * x0[1] + j0[2] * x0[2]
-        b = j0[0] * x1[0] + j0[1] * x1[1] + j0[2] * x1[2]
-        d = j1[0] * x1[0] + j1[1] * x1[1] + j1[2] * x1[2]
+        a = a0 * u0 + a1 * u1 + a2 * u2
+        b = a0 * w0 + a1 * w1 + a2 * w2
+        d = b0 * w0 + b1 * w1 + b2 * w2
         # Smallest eigenvalue = smallest singular value of the SPD A.
         half = 0.5 * (a - d)
         if 0.5 * (a + d) - math.sqrt(half * half + b * b) < self.sigma_min:
@@ -71,7 +88,8 @@ class WeightedPseudoinverse:
         else:
             self.damped = False
         det = a * d - b * b
-        self._ia, self._ib, self._id = d / det, -b / det, a / det
+        ia, ib, id_ = self._ia, self._ib, self._id = d / det, -b / det, a / det
+        return j0, j1, x0, x1, ia, ib, id_
 
     def apply(self, v0: float, v1: float) -> tuple[float, float, float]:
         """J_M# v for a task velocity v = (v0, v1) [m/s]; returns (3,) [rad/s, m/s, rad/s]."""
