@@ -179,6 +179,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return errors.EXIT_OK if result.passed else errors.EXIT_CHECK_FAILED
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Measure the benchmark's figures; exit 0 whether or not targets are met."""
+    from sim import bench
+
+    out = bench.run_all(quick=args.quick)
+    print(json.dumps(out) if args.json else bench.format_figures(out))
+    return errors.EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``testbed``."""
     parser = argparse.ArgumentParser(
@@ -221,6 +230,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=0, help="batch threads (default 0: all CPUs)")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("bench", help="measure speed against a bare mj_step (not a test)")
+    p.add_argument("--quick", action="store_true", help="fewer steps, rounds and episodes")
+    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -161,7 +161,7 @@ class Simulation:
         d.qpos[:] = q
         d.qvel[:] = 0.0 if qdot is None else qdot
         mujoco.mj_forward(m, d)
-        self._check(step=0)
+        self._check(step=0, full=True)
 
     def step(self, controller: Controller,
              after_step2: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> None:
@@ -249,10 +249,16 @@ class Simulation:
 
     # --- safety checks --------------------------------------------------------------
 
-    def _check(self, *, step: int) -> None:
-        """Raise if MuJoCo warned or the state is not finite (one step's check)."""
+    def _check(self, *, step: int, full: bool = False) -> None:
+        """Raise if MuJoCo warned (one step's check).
+
+        MuJoCo's own checks (mj_checkPos, mj_checkVel in mj_step1, mj_checkAcc in
+        mj_step2) flag any non-finite or huge qpos, qvel, qacc in the counters; ``full``
+        also tests finiteness directly (a state set from outside, before any step).
+        """
         d = self.data
-        if self._warnings.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if self._warnings.any() or full and not (np.isfinite(d.qpos).all()
+                                                 and np.isfinite(d.qvel).all()):
             self._fail(step=step, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
 
     def _check_chunk(self, traj: Trajectory, start: int, end: int) -> None:

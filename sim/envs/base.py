@@ -9,6 +9,7 @@ that writes the exam's command reproduces ``testbed run`` bit for bit.
 from __future__ import annotations
 
 import abc
+import math
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,8 @@ class TestbedEnv(gym.Env, abc.ABC):
         self._renderer: Any = None
         self.command: Any = Command(self.model.nu)
         self.failure = ""
+        self._action: np.ndarray | None = None
+        self._bounds: tuple[np.ndarray, ...] = ()
 
     # --- what each environment defines ------------------------------------------
 
@@ -163,20 +166,26 @@ class TestbedEnv(gym.Env, abc.ABC):
         return self._observation(), self._info()
 
     def step(self, action: Any):
-        """Apply ``action`` for one control period of the stepping loop."""
-        a = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
-        if not np.isfinite(a).all():
+        """Apply ``action`` (clipped to the action space) for one control period."""
+        a = self._action
+        if a is None:  # allocated once: the spaces are set by the subclass's __init__
+            a = self._action = np.zeros(self.action_space.shape)
+            self._bounds = (self.action_space.low, self.action_space.high,
+                            self.observation_space.low, self.observation_space.high)
+        a_lo, a_hi, o_lo, o_hi = self._bounds
+        a[...] = action
+        if not math.isfinite(a.dot(a)):
             raise ValueError(f"action must be finite, got {a}")
-        a = np.clip(a, self.action_space.low, self.action_space.high)
+        np.minimum(np.maximum(a, a_lo, out=a), a_hi, out=a)
         self._apply_action(a)
         try:
             self._advance()
         except SimulationError as exc:
             self.failure = str(exc)
         obs = self._observation()
-        space = self.observation_space
-        if not self.failure and not (np.isfinite(obs).all() and space.contains(obs)):
+        if not self.failure and ((obs < o_lo).any() or (obs > o_hi).any()):
             self.failure = "the observation left its bounds (speed or workspace limit)"
+        space = self.observation_space
         info = self._info()
         if self.failure:
             obs = np.clip(np.nan_to_num(obs, nan=0.0), space.low, space.high)
