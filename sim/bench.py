@@ -125,10 +125,11 @@ def gym_overhead(env_id: str, *, n_steps: int, rounds: int, target: float = 2.0)
     import gymnasium
 
     import sim  # noqa: F401 (registers the environments)
-    from sim.envs.base import Command
+    from sim.envs.base import Command, TestbedEnv
 
     env = gymnasium.make(env_id)
     raw = env.unwrapped
+    assert isinstance(raw, TestbedEnv)
     action = np.zeros(raw.action_space.shape)
     m, d = raw.model, raw.data
     command = Command(m.nu)
