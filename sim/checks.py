@@ -76,6 +76,17 @@ def at_most(name: str, simulated: float, limit: float, *, note: str = "") -> Che
     return compare(name, 0.0, simulated, limit, note=note)
 
 
+def not_above(name: str, simulated: float, bound: float, *, note: str = "") -> Check:
+    """Check that a measured quantity does not exceed ``bound`` (shown as the analytic side).
+
+    The error is how far above the bound it lies (0 when it holds).
+    """
+    s = float(simulated)
+    excess = max(0.0, s - bound) if math.isfinite(s) else math.inf
+    return Check(name=name, analytic=float(bound), simulated=s, error=excess, tol=0.0,
+                 passed=bool(math.isfinite(s) and s <= bound), note=note)
+
+
 def at_least(name: str, simulated: float, bound: float, *, note: str = "") -> Check:
     """Check that a measured quantity is at least ``bound`` (e.g. a clearance > 0).
 

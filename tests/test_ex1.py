@@ -227,11 +227,11 @@ def test_weighted_command_has_least_kinetic_energy_among_task_solutions():
 def test_kinetic_energy_check_compares_with_plain_pseudoinverse():
     r = runner.run(SCENARIOS / "ex1_i.yaml")
     c = check(r, "kinetic_energy_i")
-    assert c.passed and c.simulated < c.tol
+    assert c.passed and c.simulated < c.analytic
     p = RPRParams()
     J, M = rpr.jacobian(p, QBAR), rpr.mass_matrix(p, QBAR)
     plain = np.linalg.pinv(J) @ np.array([1.0, -1.0])
-    assert abs(c.tol - 0.5 * plain @ M @ plain) < 1e-9
+    assert abs(c.analytic - 0.5 * plain @ M @ plain) < 1e-9
     assert abs(c.simulated - 0.5 * PRINTED_5 @ M @ PRINTED_5) < 1e-2
 
 

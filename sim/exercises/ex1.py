@@ -39,7 +39,7 @@ from controllers.obstacle_avoidance import LINK_GEOMS, ObstacleAvoidance, obstac
 from controllers.velocity_loop import VelocityLoop
 from controllers.weighted_pseudoinverse import pseudoinverse
 from sim.analytic import clearance, rpr
-from sim.checks import Check, at_least, at_most, compare
+from sim.checks import Check, at_least, at_most, compare, not_above
 from sim.errors import ScenarioError
 from sim.exercises.common import initial_state
 from sim.loop import Trajectory
@@ -254,8 +254,8 @@ class Experiment:
         qi = sig["qdot_task"][0]
         qp = pseudoinverse(s["J"]) @ self.pdot_d
         t_i, t_p = 0.5 * float(qi @ M @ qi), 0.5 * float(qp @ M @ qp)
-        out.append(at_most("kinetic_energy_i", t_i, t_p,
-                           note=f"T of J_M# pdot_d [J] at most T of J# pdot_d = {t_p:.6g} J"))
+        out.append(not_above("kinetic_energy_i", t_i, t_p,
+                             note="T of J_M# pdot_d [J] at most T of the plain J# pdot_d"))
         if self.avoid:
             out += [
                 compare("H_obs", a["H_obs"], sig["H_obs"][0, 0], TOL_EXACT,
