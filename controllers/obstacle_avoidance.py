@@ -35,9 +35,12 @@ from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 
 LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
 
+_sqrt = math.sqrt
+_hypot = math.hypot
+
 # Closest feature of the body: (H [m], link, a_x, a_y [m], gap to the next link [m],
-# distance between a and that link's closest point [m]).
-Closest = tuple[float, int, float, float, float, float]
+# b_x, b_y: the next link's point nearest P_obs [m]).
+Closest = tuple[float, int, float, float, float, float, float]
 
 
 class ObstacleAvoidance(MinEnergyVelocity):
@@ -90,9 +93,21 @@ class ObstacleAvoidance(MinEnergyVelocity):
         # The link geoms are read as one slice of rows [lo, hi) of geom_xpos / geom_xmat.
         self._lo = min(self.geom_ids)
         self._hi = max(self.geom_ids) + 1
-        self._links = tuple((k, g - self._lo, h)
-                            for k, (g, h) in enumerate(zip(self.geom_ids, self.half, strict=True)))
-        self._coef = _gradient_coefficients(model, self.body_ids, self.site_id)
+        # Per row of the slice: the half-length of its rod (0 for a row that is no link)
+        # and the link index it belongs to.
+        half_rows = [0.0] * (self._hi - self._lo)
+        link_of = [-1] * (self._hi - self._lo)
+        for k, (g, h) in enumerate(zip(self.geom_ids, self.half, strict=True)):
+            if h <= 0.0 or link_of[g - self._lo] != -1:
+                raise ValueError(f"expected link geom {link_geoms[k]!r} of positive length, "
+                                 f"once, got half-length {h}")
+            half_rows[g - self._lo] = h
+            link_of[g - self._lo] = k
+        self._half_rows = tuple(half_rows)
+        self._link_of = tuple(link_of)
+        # The step's clearance: unrolled when the rows are the three links in order.
+        self._closest_fast = self._closest3 if self._link_of == (0, 1, 2) else self._closest
+        self._coef = _gradient_coefficients(model, self.body_ids, self.geom_ids, self.site_id)
         self.H = math.inf  # [m]
         self.grad: tuple[float, ...] = (0.0,) * model.nv  # (3,)
         self.closest = (0.0, 0.0)  # (2,) [m]
@@ -124,32 +139,80 @@ class ObstacleAvoidance(MinEnergyVelocity):
         best = second = math.inf  # squared distances [m^2]
         link = -1
         ax = ay = bx = by = 0.0
-        for k, row, h in self._links:
-            x, y, _ = pos[row]
-            zx, zy = axis[row]
-            # The rod is centre + t h z, t in [-1, 1]; its point nearest P_obs.
-            ex, ey = h * zx, h * zy
-            ee = ex * ex + ey * ey
-            t = ((cx - x) * ex + (cy - y) * ey) / ee if ee > 0.0 else 0.0
-            t = -1.0 if t < -1.0 else 1.0 if t > 1.0 else t
-            px, py = x + t * ex, y + t * ey
-            dx, dy = px - cx, py - cy
-            dist = dx * dx + dy * dy
-            if dist < best:
-                second, bx, by = best, ax, ay
-                best, link, ax, ay = dist, k, px, py
-            elif dist < second:
-                second, bx, by = dist, px, py
-        near = math.sqrt(best)
-        return (near - self.radius, link, ax, ay, math.sqrt(second) - near,
-                math.hypot(bx - ax, by - ay))
+        k = 0
+        for (x, y, _), (zx, zy), h in zip(pos, axis, self._half_rows, strict=True):
+            if h > 0.0:  # a link rod; other rows of the slice are skipped
+                # The rod is centre + s z, s in [-h, h], z a unit vector in the plane.
+                s = (cx - x) * zx + (cy - y) * zy
+                if s > h:
+                    s = h
+                elif s < -h:
+                    s = -h
+                px = x + s * zx
+                py = y + s * zy
+                dx = px - cx
+                dy = py - cy
+                dist = dx * dx + dy * dy
+                if dist < best:
+                    second, bx, by = best, ax, ay
+                    best, link, ax, ay = dist, self._link_of[k], px, py
+                elif dist < second:
+                    second, bx, by = dist, px, py
+            k += 1
+        near = _sqrt(best)
+        return near - self.radius, link, ax, ay, _sqrt(second) - near, bx, by
+
+    def _closest3(self, pos: list[list[float]], axis: list[list[float]]) -> Closest:
+        """``_closest`` unrolled for three rods that are rows 0, 1, 2 of the slice, in order.
+
+        The same operations in the same order as the loop (so the same bits), without
+        its per-row overhead: this runs every control step.
+        """
+        cx, cy = self.center
+        h0, h1, h2 = self._half_rows
+        (x0, y0, _), (x1, y1, _), (x2, y2, _) = pos
+        (zx0, zy0), (zx1, zy1), (zx2, zy2) = axis
+        s = (cx - x0) * zx0 + (cy - y0) * zy0
+        s = h0 if s > h0 else -h0 if s < -h0 else s
+        ax = x0 + s * zx0
+        ay = y0 + s * zy0
+        s = (cx - x1) * zx1 + (cy - y1) * zy1
+        s = h1 if s > h1 else -h1 if s < -h1 else s
+        p1x = x1 + s * zx1
+        p1y = y1 + s * zy1
+        s = (cx - x2) * zx2 + (cy - y2) * zy2
+        s = h2 if s > h2 else -h2 if s < -h2 else s
+        p2x = x2 + s * zx2
+        p2y = y2 + s * zy2
+        dx = ax - cx
+        dy = ay - cy
+        best = dx * dx + dy * dy  # squared distances [m^2]
+        dx = p1x - cx
+        dy = p1y - cy
+        d1 = dx * dx + dy * dy
+        dx = p2x - cx
+        dy = p2y - cy
+        d2 = dx * dx + dy * dy
+        link = 0
+        if d1 < best:
+            second, bx, by = best, ax, ay
+            best, link, ax, ay = d1, 1, p1x, p1y
+        else:
+            second, bx, by = d1, p1x, p1y
+        if d2 < best:
+            second, bx, by = best, ax, ay
+            best, link, ax, ay = d2, 2, p2x, p2y
+        elif d2 < second:
+            second, bx, by = d2, p2x, p2y
+        near = _sqrt(best)
+        return near - self.radius, link, ax, ay, _sqrt(second) - near, bx, by
 
     def clearance_of(self, data: mujoco.MjData) -> Closest:
         """Signed H_obs of the body in ``data`` (kinematics computed), eq. (7).
 
         Returns:
-            (H [m], closest link, a_x, a_y [m], gap to the next link [m],
-            distance between a and that link's closest point [m]).
+            (H [m], closest link, a_x, a_y [m], gap to the next link [m], b_x, b_y: the
+            next link's point nearest P_obs [m]).
         """
         lo, hi = self._lo, self._hi
         return self._closest(data.geom_xpos[lo:hi].tolist(),
@@ -191,19 +254,19 @@ class ObstacleAvoidance(MinEnergyVelocity):
         v0 = vx + kp * e0
         v1 = vy + kp * e1
         # Clearance (7) and its closest point a.
-        h, link, ax, ay, gap, separation = self._closest(self._gpos.tolist(),
-                                                         self._gaxis.tolist())
+        h, link, ax, ay, gap, bx, by = self._closest_fast(self._gpos.tolist(),
+                                                          self._gaxis.tolist())
         prev = self.closest
         self.H = h
         self.closest = (ax, ay)
         self.link = link
         cx, cy = self.center
         nx, ny = ax - cx, ay - cy
-        norm = math.hypot(nx, ny)
+        norm = _hypot(nx, ny)
         tol = self.switch_tol
         # Footnote 2: the closest point jumped, or two links tie at distinct points.
-        if self._has_prev and math.hypot(ax - prev[0], ay - prev[1]) > tol \
-                or gap < tol and separation > tol or norm <= 1e-12:
+        if self._has_prev and _hypot(ax - prev[0], ay - prev[1]) > tol \
+                or gap < tol and _hypot(bx - ax, by - ay) > tol or norm <= 1e-12:
             self.grad = g0, g1, g2 = self._gradient_fd(model, data)
             self.used_fd = True
             self.n_fd += 1
@@ -239,14 +302,15 @@ class ObstacleAvoidance(MinEnergyVelocity):
         return r
 
 
-def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int],
+def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int], geoms: Sequence[int],
                            site: int) -> list[tuple[float, ...]]:
     """Per link body: (m_0..m_{n-1}, r_0..r_{n-1}) of da/dq_i = m_i J_P,i + r_i z x (a - P).
 
     m_i is 1 if dof i moves the body, else 0; r_i = m_i s_i for a hinge of world axis
     s_i z (s_i = +-1), 0 for a slide. Raises ValueError unless the robot is planar in x, y
-    (hinge axes along z, slide axes in the plane) with every dof moving the site P:
-    that is what makes the formula exact.
+    (hinge axes along z, slide axes and link rods in the plane) with every dof moving
+    the site P: that is what makes the formula exact, and the rods' z axes unit vectors
+    of the plane at every configuration (rotations about z keep them there).
     """
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
@@ -274,6 +338,10 @@ def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int],
                              f"plane, got joint type {int(kind)} with axis {axis.tolist()}")
         if not moves(i, site_body):
             raise ValueError(f"expected dof {i} to move the end-effector site")
+    for g in geoms:
+        if abs(d.geom_xmat[g, 8]) > 1e-12:
+            raise ValueError(f"expected link rod {model.geom(g).name!r} in the x, y plane, got "
+                             f"axis {d.geom_xmat[g].reshape(3, 3)[:, 2].tolist()}")
     out = []
     for b in bodies:
         m = [1.0 if moves(i, b) else 0.0 for i in range(model.nv)]

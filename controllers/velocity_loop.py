@@ -11,9 +11,9 @@ MuJoCo the discrete response is q'_{k+1} = q'_k + h kv (q'_r - q'_k), stable for
 h kv < 2 and without overshoot for h kv <= 1.
 
 c + g is MuJoCo's qfrc_bias and M is MuJoCo's own inertia, both of the state mj_step1
-computed. For 3 dofs the product M kv (q'_r - q') is done in plain floats on the six
-entries of the sparse lower triangle ``data.M`` (addresses looked up once, zeros where
-the sparsity has none); otherwise through mj_mulM.
+computed. For 3 dofs of a serial chain the product M kv (q'_r - q') is done in plain
+floats on the six entries of the sparse lower triangle ``data.M`` (addresses looked up
+once); otherwise through mj_mulM.
 The actuator limits (params.tau_max) are the motors' ctrlrange: MuJoCo clamps the
 torque there, and the response is then slower than first order.
 """
@@ -59,10 +59,10 @@ class VelocityLoop:
         self.kv = float(kv)  # [rad/s]
         self._e = np.zeros(model.nv)  # (nv,) kv (q'_r - q') [rad/s^2, m/s^2]
         self._tau = np.zeros(model.nv)  # (nv,) M kv (q'_r - q')
-        # Addresses of M[i, j], i >= j, in data.M (nv = 3 only); -1 where M[i, j] = 0.
-        self._madr = None
-        if model.nv == 3:  # itemgetter picks the six entries in one C call
-            self._madr = operator.itemgetter(*_dense_addresses(model))
+        # M00, M10, M11, M20, M21, M22 out of data.M in one C call (nv = 3 and all six
+        # entries in the sparsity of M, as for a serial chain); else None: mj_mulM.
+        adr = _dense_addresses(model) if model.nv == 3 else None
+        self._madr = operator.itemgetter(*adr) if adr is not None else None
         self._data: mujoco.MjData | None = None
         self._qvel = self._bias = self._ctrl = self._M = np.zeros(0)
 
@@ -90,9 +90,7 @@ class VelocityLoop:
             r0, r1, r2 = r
             v0, v1, v2 = self._qvel.tolist()
             e0, e1, e2 = kv * (r0 - v0), kv * (r1 - v1), kv * (r2 - v2)
-            Mv = self._M.tolist()
-            Mv.append(0.0)  # address -1: an entry outside the sparsity, 0
-            m00, m10, m11, m20, m21, m22 = madr(Mv)
+            m00, m10, m11, m20, m21, m22 = madr(self._M.tolist())
             c0, c1, c2 = self._bias.tolist()
             ctrl = self._ctrl
             ctrl[0] = m00 * e0 + m10 * e1 + m20 * e2 + c0
@@ -105,13 +103,16 @@ class VelocityLoop:
             np.add(self._tau, self._bias, out=self._ctrl)
 
 
-def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...]:
-    """Indices in data.M of M00, M10, M11, M20, M21, M22 (-1 where the entry is 0)."""
+def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...] | None:
+    """Indices in data.M of M[i, j], i >= j, row by row; None if one is outside its sparsity."""
     out = []
     for i in range(model.nv):
         start, count = int(model.M_rowadr[i]), int(model.M_rownnz[i])
         cols = model.M_colind[start:start + count].tolist()
-        out += [start + cols.index(j) if j in cols else -1 for j in range(i + 1)]
+        for j in range(i + 1):
+            if j not in cols:
+                return None
+            out.append(start + cols.index(j))
     return tuple(out)
 
 

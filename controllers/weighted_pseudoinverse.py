@@ -12,8 +12,6 @@ counts it: the command stays bounded near a singularity, never dividing by ~0.
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
@@ -46,17 +44,17 @@ class WeightedPseudoinverse:
         self.site_id = model.site(site).id
         self.sigma_min = float(sigma_min)
         self.damping = float(damping)
-        self.jacp = np.zeros((3, model.nv))  # (3, nv) site Jacobian, world x, y, z
-        self.J = self.jacp[:2]  # (2, nv) task Jacobian: a view on the x, y rows
-        self.X = np.zeros((2, model.nv))  # (2, nv) rows M^-1 J_k^T
+        # One buffer, so that one tolist() reads J and M^-1 J^T: rows 0-2 the site
+        # Jacobian (world x, y, z), rows 3-4 M^-1 J_x^T and M^-1 J_y^T.
+        self._buf = np.zeros((5, model.nv))
+        self.jacp = self._buf[:3]  # (3, nv) site Jacobian
+        self.J = self._buf[:2]  # (2, nv) task Jacobian: the x, y rows
+        self.X = self._buf[3:]  # (2, nv) rows M^-1 J_k^T
         self.damped = False  # whether the last update used the damped solve
         self.n_damped = 0  # number of damped updates since construction
-        # (J M^-1 J^T)^-1, symmetric: entries (0, 0), (0, 1), (1, 1).
-        self._ia = self._ib = self._id = 0.0
-        self._x0: list[float] = [0.0, 0.0, 0.0]
-        self._x1: list[float] = [0.0, 0.0, 0.0]
-        self._j0: list[float] = [0.0, 0.0, 0.0]
-        self._j1: list[float] = [0.0, 0.0, 0.0]
+        zero = [0.0] * model.nv
+        # The last update's floats (see ``update``).
+        self.rows: Rows = (zero, zero, zero, zero, 0.0, 0.0, 0.0)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> Rows:
         """Compute J, M^-1 J^T and (J M^-1 J^T)^-1 at the current state.
@@ -64,12 +62,12 @@ class WeightedPseudoinverse:
         Returns:
             (J row x (3,), J row y (3,), M^-1 J_x^T (3,), M^-1 J_y^T (3,), and the
             entries (0, 0), (0, 1), (1, 1) of the symmetric (J M^-1 J^T)^-1), as plain
-            floats, for callers that fuse their algebra with J_M# (eq. (6)).
+            floats, for callers that fuse their algebra with J_M# (eq. (6)); also kept
+            in ``rows``.
         """
         _jac_site(model, data, self.jacp, None, self.site_id)
         _solve_m(model, data, self.X, self.J)
-        j0, j1 = self._j0, self._j1 = self.J.tolist()
-        x0, x1 = self._x0, self._x1 = self.X.tolist()
+        j0, j1, _, x0, x1 = self._buf.tolist()
         a0, a1, a2 = j0
         b0, b1, b2 = j1
         u0, u1, u2 = x0
@@ -78,35 +76,39 @@ class WeightedPseudoinverse:
         a = a0 * u0 + a1 * u1 + a2 * u2
         b = a0 * w0 + a1 * w1 + a2 * w2
         d = b0 * w0 + b1 * w1 + b2 * w2
-        # Smallest eigenvalue = smallest singular value of the SPD A.
-        half = 0.5 * (a - d)
-        if 0.5 * (a + d) - math.sqrt(half * half + b * b) < self.sigma_min:
+        det = a * d - b * b
+        # Smallest eigenvalue (= singular value) of the SPD A below s, without the sqrt:
+        # (a + d)/2 - sqrt(((a - d)/2)^2 + b^2) < s  <=>  a + d < 2 s  or
+        # det A < s (a + d - s).
+        s = self.sigma_min
+        if a + d < 2.0 * s or det < s * (a + d - s):
             a += self.damping
             d += self.damping
+            det = a * d - b * b
             self.damped = True
             self.n_damped += 1
         else:
             self.damped = False
-        det = a * d - b * b
-        ia, ib, id_ = self._ia, self._ib, self._id = d / det, -b / det, a / det
-        return j0, j1, x0, x1, ia, ib, id_
+        inv = 1.0 / det
+        self.rows = rows = (j0, j1, x0, x1, d * inv, -b * inv, a * inv)
+        return rows
 
     def apply(self, v0: float, v1: float) -> tuple[float, float, float]:
         """J_M# v for a task velocity v = (v0, v1) [m/s]; returns (3,) [rad/s, m/s, rad/s]."""
-        y0 = self._ia * v0 + self._ib * v1
-        y1 = self._ib * v0 + self._id * v1
-        x0, x1 = self._x0, self._x1
+        _, _, x0, x1, ia, ib, id_ = self.rows
+        y0 = ia * v0 + ib * v1
+        y1 = ib * v0 + id_ * v1
         return (x0[0] * y0 + x1[0] * y1, x0[1] * y0 + x1[1] * y1, x0[2] * y0 + x1[2] * y1)
 
     def task_of(self, g0: float, g1: float, g2: float) -> tuple[float, float]:
         """J g for a joint vector g (3,): its task velocity [m/s]."""
-        j0, j1 = self._j0, self._j1
+        j0, j1 = self.rows[:2]
         return (j0[0] * g0 + j0[1] * g1 + j0[2] * g2, j1[0] * g0 + j1[1] * g1 + j1[2] * g2)
 
     def matrix(self) -> np.ndarray:
         """J_M# (3, 2) at the last update (not on the per-step path)."""
-        inv = np.array([[self._ia, self._ib], [self._ib, self._id]])
-        return self.X.T @ inv
+        _, _, _, _, ia, ib, id_ = self.rows
+        return self.X.T @ np.array([[ia, ib], [ib, id_]])
 
 
 def weighted_pseudoinverse(M: np.ndarray, J: np.ndarray, *, sigma_min: float = 0.0,
