@@ -199,6 +199,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            _check_gl_backend()
             try:
                 self._renderer = mujoco.Renderer(self.model, *self._size)
             except Exception as exc:  # MuJoCo raises FatalError or RuntimeError without GL
@@ -213,6 +214,21 @@ class TestbedEnv(gym.Env, abc.ABC):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _check_gl_backend() -> None:
+    """Refuse to render where MuJoCo would abort the process (GLFW without a display)."""
+    import os
+
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # another MuJoCo layout: let the Renderer report
+        return
+    backend = getattr(gl_context, "_MUJOCO_GL", "egl")
+    if backend in ("", "glfw", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY"):
+        raise RuntimeError(
+            "rgb_array rendering without a display needs MUJOCO_GL=egl or osmesa, set before "
+            "mujoco is first imported (import sim first, or set it in the environment)")
 
 
 def box(low: Any, high: Any) -> gym.spaces.Box:
