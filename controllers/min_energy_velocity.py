@@ -54,12 +54,12 @@ class MinEnergyVelocity:
         self.error = (0.0, 0.0)  # (2,) [m]
         self.p0 = (0.0, 0.0)  # p(0) [m]
         self.t0 = 0.0  # [s]
-        self._ee = np.zeros(3)  # (3,) view on data.site_xpos[site] once reset [m]
+        self._ee = memoryview(np.zeros(3))  # (3,) data.site_xpos[site] once bound [m]
         self._data: mujoco.MjData | None = None  # the MjData the views belong to
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the views of ``data`` the step reads (done by ``reset``)."""
-        self._ee = data.site_xpos[self.site_id]  # (3,) live view, read each step
+        self._ee = memoryview(data.site_xpos[self.site_id])  # (3,) live, read each step
         self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -84,7 +84,7 @@ class MinEnergyVelocity:
         """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
         if data is not self._data:
             self.bind(data)
-        _, _, (u0, u1, u2), (w0, w1, w2), ia, ib, id_ = self.pinv.update(model, data)
+        _, _, _, _, _, _, u0, u1, u2, w0, w1, w2, ia, ib, id_ = self.pinv.update(model, data)
         # Task velocity v = p'_d + kp (p_d(t) - p), inlined from task_velocity.
         t = data.time - self.t0
         px, py, _ = self._ee.tolist()

@@ -37,6 +37,8 @@ LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
 
 _sqrt = math.sqrt
 _hypot = math.hypot
+# ``closest`` before a first step: a distance to it is nan, never above a tolerance.
+_NO_POINT = (math.nan, math.nan)
 
 # Closest feature of the body: (H [m], link, a_x, a_y [m], gap to the next link [m],
 # b_x, b_y: the next link's point nearest P_obs [m]).
@@ -105,20 +107,20 @@ class ObstacleAvoidance(MinEnergyVelocity):
             link_of[g - self._lo] = k
         self._half_rows = tuple(half_rows)
         self._link_of = tuple(link_of)
-        # The step's clearance: unrolled when the rows are the three links in order.
-        self._closest_fast = self._closest3 if self._link_of == (0, 1, 2) else self._closest
+        # The step's clearance is unrolled when the rows are the three links in order.
+        self._unrolled = self._link_of == (0, 1, 2)
         self._coef = _gradient_coefficients(model, self.body_ids, self.geom_ids, self.site_id)
         self.H = math.inf  # [m]
         self.grad: tuple[float, ...] = (0.0,) * model.nv  # (3,)
-        self.closest = (0.0, 0.0)  # (2,) [m]
+        self.closest = _NO_POINT  # (2,) [m]
         self.used_fd = False
         self.link = -1
         self.n_fd = 0
-        self._has_prev = False  # whether ``closest`` holds the previous step's point
         self._fd_data = mujoco.MjData(model)
         self._fd_grad = np.zeros(model.nv)  # (3,)
         self._gpos = np.zeros((self._hi - self._lo, 3))  # views on data, bound in bind()
         self._gaxis = np.zeros((self._hi - self._lo, 2))
+        self._pos3 = self._axis3 = memoryview(np.zeros(9))
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the views of ``data`` the step reads (done by ``reset``)."""
@@ -126,11 +128,14 @@ class ObstacleAvoidance(MinEnergyVelocity):
         lo, hi = self._lo, self._hi
         self._gpos = data.geom_xpos[lo:hi]  # (k, 3) capsule centres [m]
         self._gaxis = data.geom_xmat[lo:hi, 2:6:3]  # (k, 2) x, y of each capsule's z axis
+        if self._unrolled:  # flat (9,) views: one 1-D tolist each
+            self._pos3 = memoryview(data.geom_xpos[lo:hi].reshape(-1))  # centres x, y, z
+            self._axis3 = memoryview(data.geom_xmat[lo:hi].reshape(-1)[2::3])  # z axes
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Start the line here; forget the previous closest point."""
         super().reset(model, data)
-        self._has_prev = False
+        self.closest = _NO_POINT  # no previous step: no jump of the closest point
         self._fd_data = mujoco.MjData(model)
 
     def _closest(self, pos: list[list[float]], axis: list[list[float]]) -> Closest:
@@ -159,51 +164,6 @@ class ObstacleAvoidance(MinEnergyVelocity):
                 elif dist < second:
                     second, bx, by = dist, px, py
             k += 1
-        near = _sqrt(best)
-        return near - self.radius, link, ax, ay, _sqrt(second) - near, bx, by
-
-    def _closest3(self, pos: list[list[float]], axis: list[list[float]]) -> Closest:
-        """``_closest`` unrolled for three rods that are rows 0, 1, 2 of the slice, in order.
-
-        The same operations in the same order as the loop (so the same bits), without
-        its per-row overhead: this runs every control step.
-        """
-        cx, cy = self.center
-        h0, h1, h2 = self._half_rows
-        (x0, y0, _), (x1, y1, _), (x2, y2, _) = pos
-        (zx0, zy0), (zx1, zy1), (zx2, zy2) = axis
-        s = (cx - x0) * zx0 + (cy - y0) * zy0
-        s = h0 if s > h0 else -h0 if s < -h0 else s
-        ax = x0 + s * zx0
-        ay = y0 + s * zy0
-        s = (cx - x1) * zx1 + (cy - y1) * zy1
-        s = h1 if s > h1 else -h1 if s < -h1 else s
-        p1x = x1 + s * zx1
-        p1y = y1 + s * zy1
-        s = (cx - x2) * zx2 + (cy - y2) * zy2
-        s = h2 if s > h2 else -h2 if s < -h2 else s
-        p2x = x2 + s * zx2
-        p2y = y2 + s * zy2
-        dx = ax - cx
-        dy = ay - cy
-        best = dx * dx + dy * dy  # squared distances [m^2]
-        dx = p1x - cx
-        dy = p1y - cy
-        d1 = dx * dx + dy * dy
-        dx = p2x - cx
-        dy = p2y - cy
-        d2 = dx * dx + dy * dy
-        link = 0
-        if d1 < best:
-            second, bx, by = best, ax, ay
-            best, link, ax, ay = d1, 1, p1x, p1y
-        else:
-            second, bx, by = d1, p1x, p1y
-        if d2 < best:
-            second, bx, by = best, ax, ay
-            best, link, ax, ay = d2, 2, p2x, p2y
-        elif d2 < second:
-            second, bx, by = d2, p2x, p2y
         near = _sqrt(best)
         return near - self.radius, link, ax, ay, _sqrt(second) - near, bx, by
 
@@ -243,7 +203,8 @@ class ObstacleAvoidance(MinEnergyVelocity):
         """
         if data is not self._data:
             self.bind(data)
-        j0, j1, (u0, u1, u2), (w0, w1, w2), ia, ib, id_ = self.pinv.update(model, data)
+        (a0, a1, a2, b0, b1, b2, u0, u1, u2, w0, w1, w2,
+         ia, ib, id_) = self.pinv.update(model, data)
         # Task velocity v = p'_d + kp (p_d(t) - p), eq. (2).
         t = data.time - self.t0
         px, py, _ = self._ee.tolist()
@@ -254,18 +215,61 @@ class ObstacleAvoidance(MinEnergyVelocity):
         v0 = vx + kp * e0
         v1 = vy + kp * e1
         # Clearance (7) and its closest point a.
-        h, link, ax, ay, gap, bx, by = self._closest_fast(self._gpos.tolist(),
-                                                          self._gaxis.tolist())
+        cx, cy = self.center
+        if self._unrolled:
+            # _closest unrolled for rows 0, 1, 2: the same operations in the same order
+            # (the same bits), without the loop's per-row overhead.
+            h0, h1, h2 = self._half_rows
+            x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
+            zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
+            s = (cx - x0) * zx0 + (cy - y0) * zy0
+            s = h0 if s > h0 else -h0 if s < -h0 else s
+            ax = x0 + s * zx0
+            ay = y0 + s * zy0
+            s = (cx - x1) * zx1 + (cy - y1) * zy1
+            s = h1 if s > h1 else -h1 if s < -h1 else s
+            p1x = x1 + s * zx1
+            p1y = y1 + s * zy1
+            s = (cx - x2) * zx2 + (cy - y2) * zy2
+            s = h2 if s > h2 else -h2 if s < -h2 else s
+            p2x = x2 + s * zx2
+            p2y = y2 + s * zy2
+            dx = ax - cx
+            dy = ay - cy
+            best = dx * dx + dy * dy  # squared distances [m^2]
+            dx = p1x - cx
+            dy = p1y - cy
+            d1 = dx * dx + dy * dy
+            dx = p2x - cx
+            dy = p2y - cy
+            d2 = dx * dx + dy * dy
+            link = 0
+            if d1 < best:
+                second, bx, by = best, ax, ay
+                best, link, ax, ay = d1, 1, p1x, p1y
+            else:
+                second, bx, by = d1, p1x, p1y
+            if d2 < best:
+                second, bx, by = best, ax, ay
+                best, link, ax, ay = d2, 2, p2x, p2y
+            elif d2 < second:
+                second, bx, by = d2, p2x, p2y
+            norm = _sqrt(best)  # ||a - P_obs|| [m]
+            h = norm - self.radius
+            gap = _sqrt(second) - norm
+        else:
+            h, link, ax, ay, gap, bx, by = self._closest(self._gpos.tolist(),
+                                                         self._gaxis.tolist())
+            norm = h + self.radius
         prev = self.closest
         self.H = h
         self.closest = (ax, ay)
         self.link = link
-        cx, cy = self.center
-        nx, ny = ax - cx, ay - cy
-        norm = _hypot(nx, ny)
+        nx = ax - cx
+        ny = ay - cy
         tol = self.switch_tol
         # Footnote 2: the closest point jumped, or two links tie at distinct points.
-        if self._has_prev and _hypot(ax - prev[0], ay - prev[1]) > tol \
+        if _hypot(ax - prev[0], ay - prev[1]) > tol \
                 or gap < tol and _hypot(bx - ax, by - ay) > tol or norm <= 1e-12:
             self.grad = g0, g1, g2 = self._gradient_fd(model, data)
             self.used_fd = True
@@ -277,13 +281,10 @@ class ObstacleAvoidance(MinEnergyVelocity):
             ny /= norm
             m0, m1, m2, r0, r1, r2 = self._coef[link]
             w = (ax - px) * ny - (ay - py) * nx  # (z x (a - P)) . n [m]
-            a0, a1, a2 = j0
-            b0, b1, b2 = j1
             self.grad = g0, g1, g2 = (m0 * (a0 * nx + b0 * ny) + r0 * w,
                                       m1 * (a1 * nx + b1 * ny) + r1 * w,
                                       m2 * (a2 * nx + b2 * ny) + r2 * w)
             self.used_fd = False
-        self._has_prev = True
         # Eq. (6), both applications of J_M# fused: with y = (J M^-1 J^T)^-1 v and
         # z = y - alpha (J M^-1 J^T)^-1 J grad, J_M# v = M^-1 J^T y and
         # q'_r^[ii] = alpha grad + M^-1 J^T z.
@@ -291,8 +292,6 @@ class ObstacleAvoidance(MinEnergyVelocity):
         y1 = ib * v0 + id_ * v1
         self.qdot_task = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
         al = self.alpha
-        a0, a1, a2 = j0
-        b0, b1, b2 = j1
         s0 = al * (a0 * g0 + a1 * g1 + a2 * g2)  # alpha J grad (2,) [m/s]
         s1 = al * (b0 * g0 + b1 * g1 + b2 * g2)
         z0 = y0 - ia * s0 - ib * s1

@@ -64,14 +64,17 @@ class VelocityLoop:
         adr = _dense_addresses(model) if model.nv == 3 else None
         self._madr = operator.itemgetter(*adr) if adr is not None else None
         self._data: mujoco.MjData | None = None
-        self._qvel = self._bias = self._ctrl = self._M = np.zeros(0)
+        self._qvel = self._bias = self._ctrl = np.zeros(0)
+        self._mv = (memoryview(self._qvel),) * 4
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the state views of ``data`` (done by ``reset``)."""
         self._qvel = data.qvel
         self._bias = data.qfrc_bias
         self._ctrl = data.ctrl
-        self._M = data.M
+        # The same memory as memoryviews: reading and item writes skip numpy's dispatch.
+        self._mv = (memoryview(data.qvel), memoryview(data.M), memoryview(data.qfrc_bias),
+                    memoryview(data.ctrl))
         self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -88,11 +91,13 @@ class VelocityLoop:
         madr = self._madr
         if madr is not None:  # scalar: any numpy call on 3 numbers costs more
             r0, r1, r2 = r
-            v0, v1, v2 = self._qvel.tolist()
-            e0, e1, e2 = kv * (r0 - v0), kv * (r1 - v1), kv * (r2 - v2)
-            m00, m10, m11, m20, m21, m22 = madr(self._M.tolist())
-            c0, c1, c2 = self._bias.tolist()
-            ctrl = self._ctrl
+            qvel, M, bias, ctrl = self._mv
+            v0, v1, v2 = qvel.tolist()
+            e0 = kv * (r0 - v0)
+            e1 = kv * (r1 - v1)
+            e2 = kv * (r2 - v2)
+            m00, m10, m11, m20, m21, m22 = madr(M.tolist())
+            c0, c1, c2 = bias.tolist()
             ctrl[0] = m00 * e0 + m10 * e1 + m20 * e2 + c0
             ctrl[1] = m10 * e0 + m11 * e1 + m21 * e2 + c1
             ctrl[2] = m20 * e0 + m21 * e1 + m22 * e2 + c2

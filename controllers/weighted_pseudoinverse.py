@@ -19,8 +19,10 @@ import numpy as np
 _jac_site = mujoco.mj_jacSite
 _solve_m = mujoco.mj_solveM
 
-# What ``update`` returns: J rows, M^-1 J^T rows (as lists) and (J M^-1 J^T)^-1 entries.
-Rows = tuple[list[float], list[float], list[float], list[float], float, float, float]
+# What ``update`` returns, 15 floats: J row-major (x row, y row), M^-1 J^T as the rows
+# M^-1 J_x^T, M^-1 J_y^T, and the entries (0, 0), (0, 1), (1, 1) of (J M^-1 J^T)^-1.
+Rows = tuple[float, float, float, float, float, float, float, float, float, float, float,
+             float, float, float, float]
 
 
 class WeightedPseudoinverse:
@@ -50,28 +52,23 @@ class WeightedPseudoinverse:
         self.jacp = self._buf[:3]  # (3, nv) site Jacobian
         self.J = self._buf[:2]  # (2, nv) task Jacobian: the x, y rows
         self.X = self._buf[3:]  # (2, nv) rows M^-1 J_k^T
+        self._flat = memoryview(self._buf.reshape(-1))  # (15,) the same memory, flat
         self.damped = False  # whether the last update used the damped solve
         self.n_damped = 0  # number of damped updates since construction
-        zero = [0.0] * model.nv
-        # The last update's floats (see ``update``).
-        self.rows: Rows = (zero, zero, zero, zero, 0.0, 0.0, 0.0)
+        self.rows: Rows = (0.0,) * 15  # the last update's floats (see ``update``)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> Rows:
         """Compute J, M^-1 J^T and (J M^-1 J^T)^-1 at the current state.
 
         Returns:
-            (J row x (3,), J row y (3,), M^-1 J_x^T (3,), M^-1 J_y^T (3,), and the
-            entries (0, 0), (0, 1), (1, 1) of the symmetric (J M^-1 J^T)^-1), as plain
-            floats, for callers that fuse their algebra with J_M# (eq. (6)); also kept
-            in ``rows``.
+            15 plain floats (``Rows``): J row x (3,), J row y (3,), M^-1 J_x^T (3,),
+            M^-1 J_y^T (3,), and the entries (0, 0), (0, 1), (1, 1) of the symmetric
+            (J M^-1 J^T)^-1, for callers that fuse their algebra with J_M# (eq. (6));
+            also kept in ``rows``.
         """
         _jac_site(model, data, self.jacp, None, self.site_id)
         _solve_m(model, data, self.X, self.J)
-        j0, j1, _, x0, x1 = self._buf.tolist()
-        a0, a1, a2 = j0
-        b0, b1, b2 = j1
-        u0, u1, u2 = x0
-        w0, w1, w2 = x1
+        a0, a1, a2, b0, b1, b2, _, _, _, u0, u1, u2, w0, w1, w2 = self._flat.tolist()
         # A = J M^-1 J^T (2x2, symmetric positive semi-definite).
         a = a0 * u0 + a1 * u1 + a2 * u2
         b = a0 * w0 + a1 * w1 + a2 * w2
@@ -90,24 +87,25 @@ class WeightedPseudoinverse:
         else:
             self.damped = False
         inv = 1.0 / det
-        self.rows = rows = (j0, j1, x0, x1, d * inv, -b * inv, a * inv)
+        self.rows = rows = (a0, a1, a2, b0, b1, b2, u0, u1, u2, w0, w1, w2,
+                            d * inv, -b * inv, a * inv)
         return rows
 
     def apply(self, v0: float, v1: float) -> tuple[float, float, float]:
         """J_M# v for a task velocity v = (v0, v1) [m/s]; returns (3,) [rad/s, m/s, rad/s]."""
-        _, _, x0, x1, ia, ib, id_ = self.rows
+        _, _, _, _, _, _, u0, u1, u2, w0, w1, w2, ia, ib, id_ = self.rows
         y0 = ia * v0 + ib * v1
         y1 = ib * v0 + id_ * v1
-        return (x0[0] * y0 + x1[0] * y1, x0[1] * y0 + x1[1] * y1, x0[2] * y0 + x1[2] * y1)
+        return (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
 
     def task_of(self, g0: float, g1: float, g2: float) -> tuple[float, float]:
         """J g for a joint vector g (3,): its task velocity [m/s]."""
-        j0, j1 = self.rows[:2]
-        return (j0[0] * g0 + j0[1] * g1 + j0[2] * g2, j1[0] * g0 + j1[1] * g1 + j1[2] * g2)
+        a0, a1, a2, b0, b1, b2 = self.rows[:6]
+        return (a0 * g0 + a1 * g1 + a2 * g2, b0 * g0 + b1 * g1 + b2 * g2)
 
     def matrix(self) -> np.ndarray:
         """J_M# (3, 2) at the last update (not on the per-step path)."""
-        _, _, _, _, ia, ib, id_ = self.rows
+        ia, ib, id_ = self.rows[12:]
         return self.X.T @ np.array([[ia, ib], [ib, id_]])
 
 
