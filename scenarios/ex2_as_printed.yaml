@@ -7,10 +7,10 @@ description: >-
   q(T')), qdot_T and rest_drift (E8: the robot is still moving at qdot0 (1 - 1/T') at T'
   and drifts on). qddot_0 and peak_accel_ratio pass: the printed (14), (15) and (16) agree
   with each other (a peak of 1 under the printed law); the printed k = 1.333 is not the
-  k = 2.667 the corrected plan needs (E9), which gives it a peak ratio of 2 (see
-  tests/test_ex2.py, E9). Timestep 1e-4 s as in ex2_rpr.
+  k = 2.667 the corrected plan needs (E9, shown on its own by ex2_printed_k).
+  Timestep 1e-4 s as in ex2_rpr.
 expect: fail
-errata: [E5, E6, E7, E8, E9]
+errata: [E5, E6, E7, E8]
 model: rpr
 initial:
   q: [0.3, 0.25, -0.785]     # [rad, m, rad]
