@@ -68,7 +68,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
         qdot_task: (3,) tuple, its task part J_M# v (= q'_r^[i] at the same state).
         H: clearance H_obs at the last state [m] (signed).
         grad: (3,) tuple, grad H_obs at the last state.
-        closest: (2,) tuple, closest point a of the body [m].
+        closest: (2,) tuple, closest point a of the body [m] ((nan, nan) before a step).
         link: index of the closest link.
         used_fd: whether the last gradient came from finite differences.
         n_fd: number of finite-difference gradients since construction.

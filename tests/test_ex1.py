@@ -11,7 +11,11 @@ import pytest
 import yaml
 
 from controllers.min_energy_velocity import MinEnergyVelocity, min_energy_velocity
-from controllers.obstacle_avoidance import ObstacleAvoidance, obstacle_avoidance
+from controllers.obstacle_avoidance import (
+    ObstacleAvoidance,
+    clearance_gradient_reference,
+    obstacle_avoidance,
+)
 from controllers.velocity_loop import VelocityLoop, velocity_loop_torque
 from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim import runner
@@ -263,6 +267,119 @@ def test_damped_solves_reach_the_metrics():
     r = run(data)
     assert r.metrics["damped_solves"] == 1  # the one step of the scenario
     assert np.all(np.isfinite(r.trajectory.signals["qdot_r"]))
+
+
+# --- the step path's shortcuts, each against MuJoCo's own call or the plain loop ----------
+
+
+def forward_at(m, q, qdot=None):
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    if qdot is not None:
+        d.qvel[:] = qdot
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def test_gradient_from_the_site_jacobian_equals_mj_jac_at_the_closest_point():
+    # The step takes da/dq from J_P plus z x (a - P) per hinge; mj_jac at a is the reference.
+    rng = np.random.default_rng(23)
+    robot = build("rpr")
+    m = robot.model
+    links = []
+    for _ in range(80):
+        q, _ = random_state(rng, robot)
+        d = forward_at(m, q)
+        law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=rng.uniform(-1, 1, 2),
+                                radius=0.05, alpha=1.0)
+        law.reset(m, d)
+        law(m, d)
+        if law.used_fd:
+            continue
+        ref = clearance_gradient_reference(m, d, law.body_ids[law.link], law.closest,
+                                           law.center)
+        np.testing.assert_allclose(law.grad, ref, rtol=0, atol=1e-12)
+        links.append(law.link)
+    assert set(links) == {0, 1, 2}
+
+
+def test_unrolled_clearance_of_the_step_is_the_loop_bit_for_bit():
+    rng = np.random.default_rng(24)
+    robot = build("rpr")
+    m = robot.model
+    for k in range(80):
+        q, _ = random_state(rng, robot)
+        d = forward_at(m, q)
+        # Half the obstacles near the joint of links 1 and 2 (link 1's end lies on link 2).
+        center = (rng.uniform(-1, 1, 2) if k % 2 else
+                  d.xpos[m.body("link2").id, :2] + rng.normal(scale=0.05, size=2))
+        law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=0.05, alpha=1.0)
+        assert law._unrolled  # the RPR's three rods are consecutive geoms, in link order
+        law.reset(m, d)
+        law(m, d)
+        h, link, ax, ay, _, _, _ = law.clearance_of(d)  # the plain loop over the rods
+        assert (law.H, law.link, law.closest) == (h, link, (ax, ay))
+
+
+def test_damped_switch_without_sqrt_is_the_singular_value_test():
+    # sigma_min just above / below the smallest singular value of J M^-1 J^T.
+    rng = np.random.default_rng(25)
+    robot = build("rpr")
+    m = robot.model
+    for _ in range(30):
+        q, _ = random_state(rng, robot)
+        d = forward_at(m, q)
+        M = full_mass_matrix(m, d)
+        jacp = np.zeros((3, 3))
+        mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
+        J = jacp[:2]
+        lam = np.linalg.svd(J @ np.linalg.solve(M, J.T), compute_uv=False).min()
+        for sigma in (lam * (1 - 1e-6), lam * (1 + 1e-6), 0.3 * lam, 3.0 * lam):
+            w = WeightedPseudoinverse(m, sigma_min=sigma, damping=1e-3)
+            w.update(m, d)
+            ref, damped = weighted_pseudoinverse(M, J, sigma_min=sigma, damping=1e-3)
+            assert w.damped == damped == (sigma > lam)
+            np.testing.assert_allclose(w.matrix(), ref, rtol=0, atol=1e-9)
+
+
+def test_velocity_loop_scalar_torque_equals_its_mj_mulM_path():
+    rng = np.random.default_rng(26)
+    robot = build("rpr")
+    m = robot.model
+    for _ in range(20):
+        q, qdot = random_state(rng, robot)
+        pdot_d = rng.normal(size=2)
+        out = []
+        for scalar in (True, False):
+            d = forward_at(m, q, qdot)
+            loop = VelocityLoop(m, MinEnergyVelocity(m, pdot_d=pdot_d), kv=150.0)
+            if not scalar:
+                loop._madr = None  # the path of models whose M is not dense
+            loop.reset(m, d)
+            loop(m, d)
+            out.append(d.ctrl.copy())
+        np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-9)
+
+
+def test_a_law_called_with_another_MjData_reads_that_data():
+    robot = build("rpr")
+    m = robot.model
+    d1, d2 = forward_at(m, QBAR), forward_at(m, [0.3, 0.5, 1.0], [0.1, -0.2, 0.3])
+    law = ObstacleAvoidance(m, pdot_d=(0.2, -0.2), center=P_OBS, radius=0.05, alpha=0.5)
+    loop = VelocityLoop(m, law, kv=150.0)
+    loop.reset(m, d1)
+    loop(m, d2)
+    assert law.H == law.clearance_of(d2)[0]
+    tau = velocity_loop_torque(full_mass_matrix(m, d2), d2.qfrc_bias, law.qdot_r, d2.qvel, 150.0)
+    np.testing.assert_allclose(d2.ctrl, tau, rtol=0, atol=1e-9)
+    assert not d1.ctrl.any()
+
+
+def test_gradient_shortcut_rejects_a_robot_that_is_not_planar():
+    m = build("rpr").model
+    m.jnt_axis[0] = [1.0, 0.0, 0.0]  # joint 1 about x: z x (a - o) is no longer its column
+    with pytest.raises(ValueError, match="hinge about z"):
+        ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=(0.5, 0.0), radius=0.05, alpha=1.0)
 
 
 def test_velocity_loop_is_a_first_order_response_of_bandwidth_kv():
