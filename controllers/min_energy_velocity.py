@@ -54,12 +54,12 @@ class MinEnergyVelocity:
         self.error = (0.0, 0.0)  # (2,) [m]
         self.p0 = (0.0, 0.0)  # p(0) [m]
         self.t0 = 0.0  # [s]
-        self._ee = memoryview(np.zeros(3))  # (3,) data.site_xpos[site] once bound [m]
+        self._ee = np.zeros(3).data  # (3,) data.site_xpos[site] once bound [m]
         self._data: mujoco.MjData | None = None  # the MjData the views belong to
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the views of ``data`` the step reads (done by ``reset``)."""
-        self._ee = memoryview(data.site_xpos[self.site_id])  # (3,) live, read each step
+        self._ee = data.site_xpos[self.site_id].data  # (3,) live, read each step
         self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:

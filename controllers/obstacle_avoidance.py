@@ -120,7 +120,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self._fd_grad = np.zeros(model.nv)  # (3,)
         self._gpos = np.zeros((self._hi - self._lo, 3))  # views on data, bound in bind()
         self._gaxis = np.zeros((self._hi - self._lo, 2))
-        self._pos3 = self._axis3 = memoryview(np.zeros(9))
+        self._pos3 = self._axis3 = np.zeros(9).data
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the views of ``data`` the step reads (done by ``reset``)."""
@@ -129,8 +129,8 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self._gpos = data.geom_xpos[lo:hi]  # (k, 3) capsule centres [m]
         self._gaxis = data.geom_xmat[lo:hi, 2:6:3]  # (k, 2) x, y of each capsule's z axis
         if self._unrolled:  # flat (9,) views: one 1-D tolist each
-            self._pos3 = memoryview(data.geom_xpos[lo:hi].reshape(-1))  # centres x, y, z
-            self._axis3 = memoryview(data.geom_xmat[lo:hi].reshape(-1)[2::3])  # z axes
+            self._pos3 = data.geom_xpos[lo:hi].reshape(-1).data  # centres x, y, z
+            self._axis3 = data.geom_xmat[lo:hi].reshape(-1)[2::3].data  # z axes
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Start the line here; forget the previous closest point."""

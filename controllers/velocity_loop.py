@@ -65,7 +65,7 @@ class VelocityLoop:
         self._madr = operator.itemgetter(*adr) if adr is not None else None
         self._data: mujoco.MjData | None = None
         self._qvel = self._bias = self._ctrl = np.zeros(0)
-        self._mv = (memoryview(self._qvel),) * 4
+        self._mv = (self._qvel.data,) * 4
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the state views of ``data`` (done by ``reset``)."""
@@ -73,8 +73,8 @@ class VelocityLoop:
         self._bias = data.qfrc_bias
         self._ctrl = data.ctrl
         # The same memory as memoryviews: reading and item writes skip numpy's dispatch.
-        self._mv = (memoryview(data.qvel), memoryview(data.M), memoryview(data.qfrc_bias),
-                    memoryview(data.ctrl))
+        self._mv = (data.qvel.data, data.M.data, data.qfrc_bias.data,
+                    data.ctrl.data)
         self._data = data
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -52,7 +52,7 @@ class WeightedPseudoinverse:
         self.jacp = self._buf[:3]  # (3, nv) site Jacobian
         self.J = self._buf[:2]  # (2, nv) task Jacobian: the x, y rows
         self.X = self._buf[3:]  # (2, nv) rows M^-1 J_k^T
-        self._flat = memoryview(self._buf.reshape(-1))  # (15,) the same memory, flat
+        self._flat = self._buf.reshape(-1).data  # (15,) the same memory, flat
         self.damped = False  # whether the last update used the damped solve
         self.n_damped = 0  # number of damped updates since construction
         self.rows: Rows = (0.0,) * 15  # the last update's floats (see ``update``)
@@ -70,9 +70,9 @@ class WeightedPseudoinverse:
         _solve_m(model, data, self.X, self.J)
         a0, a1, a2, b0, b1, b2, _, _, _, u0, u1, u2, w0, w1, w2 = self._flat.tolist()
         # A = J M^-1 J^T (2x2, symmetric positive semi-definite).
-        a = a0 * u0 + a1 * u1 + a2 * u2
-        b = a0 * w0 + a1 * w1 + a2 * w2
-        d = b0 * w0 + b1 * w1 + b2 * w2
+        a: float = a0 * u0 + a1 * u1 + a2 * u2
+        b: float = a0 * w0 + a1 * w1 + a2 * w2
+        d: float = b0 * w0 + b1 * w1 + b2 * w2
         det = a * d - b * b
         # Smallest eigenvalue (= singular value) of the SPD A below s, without the sqrt:
         # (a + d)/2 - sqrt(((a - d)/2)^2 + b^2) < s  <=>  a + d < 2 s  or
