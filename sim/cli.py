@@ -7,16 +7,19 @@ failed; 130 interrupted. No traceback unless ``--debug``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sim import errors
-from sim.errors import ScenarioError, TestbedError
+from sim.errors import ScenarioError, SimulationError, TestbedError
 
 
 def _fmt(x: Any) -> str:
@@ -40,13 +43,40 @@ def format_table(result: Any) -> str:
     lines.insert(1, "  ".join("-" * w for w in widths))
     s = result.scenario
     verdict = "passed" if result.passed else "FAILED"
-    if s.expect == "fail":
+    if s.expect == "fail" and result.failure is None:
         verdict += " (expected to fail: it runs a printed formula the errata show wrong)"
     head = f"{s.name}: {verdict}"
     if s.description:
         head += f"\n  {s.description.strip()}"
+    if result.failure is not None:
+        # A diverged run has no checks: say what failed and how far it got.
+        n = result.trajectory.n_steps
+        return "\n".join([head, f"  {result.failure['message']}",
+                          f"  no checks: the run stopped after {n} step(s) of "
+                          f"{s.n_steps}; what was run is in the recording"])
     metrics = "  ".join(f"{k}={_fmt(v)}" for k, v in result.metrics.items())
     return "\n".join([head, *lines, *(["metrics: " + metrics] if metrics else [])])
+
+
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[None]:
+    """Hold Ctrl-C (SIGINT) while a scenario's files are written; raise it after.
+
+    Each file is written under a temporary name and renamed, but a scenario's results
+    are several files (json, npz, rrd): an interrupt between two renames would leave a
+    mix of two runs. Outside the main thread (no signal handlers there) it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _write_recording(result: Any, path: Path) -> Path:
@@ -63,7 +93,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its checks, and record it (logs/<scenario>.rrd)."""
     from sim import runner
 
-    result = runner.run(args.file)
+    failure: SimulationError | None = None
+    try:
+        result = runner.run(args.file)
+    except SimulationError as exc:
+        if exc.result is None:
+            raise
+        failure, result = exc, exc.result  # record what was run, then exit 3
     # With --json, stdout holds the JSON object only: every other line goes to stderr.
     info = sys.stderr if args.json else sys.stdout
     if args.json:
@@ -73,6 +109,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.no_log:
         path = Path(args.log) if args.log else Path(args.logs) / f"{result.scenario.name}.rrd"
         print(f"recording: {_write_recording(result, path)}", file=info)
+    if failure is not None:
+        print(f"testbed: {failure}", file=sys.stderr)
+        return failure.exit_code
     if args.viewer:
         from sim import render
 
@@ -96,31 +135,55 @@ def cmd_check(args: argparse.Namespace) -> int:
     files = scenario_files(Path(args.dir))
     worst = errors.EXIT_OK
     good = 0
-    for path in files:
-        try:
-            result = runner.run(path)
-            if not args.no_log:
-                _save_results(result, Path(args.logs))
-        except TestbedError as exc:
-            print(f"ERROR  {path.name}: {exc}")
-            worst = max(worst, exc.exit_code)
-            continue
-        n_fail = sum(not c.passed for c in result.checks)
-        n = len(result.checks)
-        if result.as_expected:
-            good += 1
-            status = "ok   "
-        else:
-            status = "BAD  "
-            worst = max(worst, errors.EXIT_CHECK_FAILED)
-        if result.scenario.expect == "fail":
-            detail = f"{n_fail}/{n} checks fail, as the errata predict" if n_fail else \
-                     f"all {n} checks pass, but the scenario expects a failure"
-        else:
-            detail = f"{n - n_fail}/{n} checks pass"
-        print(f"{status}{result.scenario.name}: {detail}")
-        if result.interrupted:
-            return errors.EXIT_INTERRUPTED
+    finished = 0
+    try:
+        for path in files:
+            failure: SimulationError | None = None
+            try:
+                try:
+                    result = runner.run(path)
+                except SimulationError as exc:
+                    if exc.result is None:
+                        raise
+                    failure, result = exc, exc.result  # saved and reported as failed
+                if result.interrupted:
+                    # Its checks would be of a partial run: nothing is saved for it, and
+                    # the results of an earlier complete run of it stay as they were.
+                    print(f"INTERRUPT {result.scenario.name}: stopped at t = "
+                          f"{result.trajectory.t[-1]:.6g} s, nothing saved for it")
+                    raise KeyboardInterrupt
+                if not args.no_log:
+                    with _deferred_interrupt():
+                        _save_results(result, Path(args.logs))
+            except TestbedError as exc:
+                print(f"ERROR  {path.name}: {exc}")
+                worst = max(worst, exc.exit_code)
+                finished += 1
+                continue
+            finished += 1
+            if failure is not None:
+                print(f"FAILED {result.scenario.name}: {failure}")
+                worst = max(worst, failure.exit_code)
+                continue
+            n_fail = sum(not c.passed for c in result.checks)
+            n = len(result.checks)
+            if result.as_expected:
+                good += 1
+                status = "ok   "
+            else:
+                status = "BAD  "
+                worst = max(worst, errors.EXIT_CHECK_FAILED)
+            if result.scenario.expect == "fail":
+                detail = f"{n_fail}/{n} checks fail, as the errata predict" if n_fail else \
+                         f"all {n} checks pass, but the scenario expects a failure"
+            else:
+                detail = f"{n - n_fail}/{n} checks pass"
+            print(f"{status}{result.scenario.name}: {detail}")
+    except KeyboardInterrupt:
+        kept = "" if args.no_log else f"; their results are in {args.logs}"
+        print(f"testbed: interrupted after {finished} of {len(files)} scenarios{kept}",
+              file=sys.stderr)
+        return errors.EXIT_INTERRUPTED
     print(f"{len(files)} scenarios: {good} as expected, {len(files) - good} not")
     if not (args.no_log or args.no_report):
         print(_report(args.dir, args.logs))
@@ -173,8 +236,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from sim import sweep
 
     progress = None if args.json else sweep.terminal_progress()
-    result = sweep.sweep(args.file, n=args.n, seed=args.seed, nthread=args.threads,
-                         progress=progress)
+    try:
+        result = sweep.sweep(args.file, n=args.n, seed=args.seed, nthread=args.threads,
+                             progress=progress)
+    except KeyboardInterrupt:
+        # The episodes are stepped in lockstep: none has finished, and a sweep writes no
+        # file, so there is nothing to keep. End the progress line first.
+        if progress is not None:
+            print(file=sys.stderr)
+        print("testbed: sweep interrupted; its episodes run in lockstep, none had "
+              "finished, no file was written", file=sys.stderr)
+        return errors.EXIT_INTERRUPTED
     print(json.dumps(result.as_dict()) if args.json else sweep.format_table(result))
     return errors.EXIT_OK if result.passed else errors.EXIT_CHECK_FAILED
 

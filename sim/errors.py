@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -35,7 +37,18 @@ class ScenarioError(TestbedError):
 
 
 class SimulationError(TestbedError):
-    """The physics went wrong during a run: a MuJoCo warning or a non-finite state."""
+    """The physics went wrong during a run: a MuJoCo warning or a non-finite state.
+
+    Attributes:
+        step: the failing step (its state is the last sane one recorded).
+        time: its time [s].
+        joint: the joint MuJoCo or the largest acceleration points at.
+        warning: names of the MuJoCo warnings raised, comma-separated.
+        trajectory: the rows before the failing step (a sim.loop.Trajectory), set by
+            the stepping loop; None where a run keeps no trajectory (the batched sweep).
+        result: the failed run as a sim.runner.Result (no checks, ``failure`` set), set
+            by the runner, so that the CLI can record and report what was run.
+    """
 
     exit_code = EXIT_SIMULATION_FAILED
 
@@ -52,6 +65,8 @@ class SimulationError(TestbedError):
         self.time = time
         self.joint = joint
         self.warning = warning
+        self.trajectory: Any = None
+        self.result: Any = None
         where = f"step {step} (t = {time:.6g} s)"
         if joint:
             where += f", joint {joint}"

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NoReturn, Protocol
 
 import mujoco
 import numpy as np
@@ -36,13 +36,14 @@ _MAXVAL = 1e10
 
 
 # MuJoCo's default warning handler prints to stdout and appends to MUJOCO_LOG.TXT in
-# the working directory; the loop reads the counters instead, and keeps the last text
-# for its error message.
+# the working directory; the loop reads the counters instead, and keeps the first text
+# since the run started (the cause, not a consequence) for its error message.
 _last_warning: list[str] = [""]
 
 
 def _on_warning(message: str) -> None:
-    _last_warning[0] = message.strip()
+    if not _last_warning[0]:
+        _last_warning[0] = message.strip()
 
 
 def _install_warning_handler() -> None:
@@ -194,7 +195,9 @@ class Simulation:
         the per-step path allocates.
 
         Raises:
-            SimulationError: a MuJoCo warning or a non-finite state, naming the step.
+            SimulationError: a MuJoCo warning or a non-finite state, naming the step (also
+                when the controller raised on a state MuJoCo had flagged); its
+                ``trajectory`` holds the rows before the failing step.
         """
         m, d = self.model, self.data
         nq, nv, nu = m.nq, m.nv, m.nu
@@ -219,21 +222,30 @@ class Simulation:
         t0 = d.time
         controller.reset(m, d)
         self.interrupted = False
+        _last_warning[0] = ""  # a text left by some other MjData is not this run's
         k = 0
         try:
             while k < n_steps:
                 end = min(k + _CHECK_EVERY, n_steps)
-                for j in range(k, end):
-                    Q[j] = qpos
-                    V[j] = qvel
-                    if j % spc == 0:
-                        controller(m, d)
-                    step2(m, d)
-                    U[j] = ctrl
-                    A[j] = qacc
-                    for probe, out in outs:
-                        probe(m, d, out[j])
-                    step1(m, d)
+                j = k
+                try:
+                    for j in range(k, end):
+                        Q[j] = qpos
+                        V[j] = qvel
+                        if j % spc == 0:
+                            controller(m, d)
+                        step2(m, d)
+                        U[j] = ctrl
+                        A[j] = qacc
+                        for probe, out in outs:
+                            probe(m, d, out[j])
+                        step1(m, d)
+                except Exception:
+                    # The controller or a probe raised at step j. On a state MuJoCo had
+                    # already flagged (the counters are read once a chunk) that is the
+                    # divergence showing, reported as such; otherwise it is a bug: re-raise.
+                    self._check_chunk(traj, k, j, failed_at=j)
+                    raise
                 self._check_chunk(traj, k, end)
                 k = end
         except KeyboardInterrupt:
@@ -242,6 +254,11 @@ class Simulation:
             traj = traj.truncated(k)
             traj.t[:] = t0 + h * np.arange(k + 1)
             return traj
+        except SimulationError as exc:
+            # What was run before the failing step stays available (recording, report).
+            exc.trajectory = part = traj.truncated(exc.step)
+            part.t[:] = t0 + h * np.arange(exc.step + 1)
+            raise
         Q[n_steps] = qpos
         V[n_steps] = qvel
         T[:] = t0 + h * np.arange(n_steps + 1)
@@ -261,7 +278,13 @@ class Simulation:
                                                  and np.isfinite(d.qvel).all()):
             self._fail(step=step, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
 
-    def _check_chunk(self, traj: Trajectory, start: int, end: int) -> None:
+    def _check_chunk(self, traj: Trajectory, start: int, end: int, *,
+                     failed_at: int | None = None) -> None:
+        """Raise if MuJoCo warned or the state is non-finite after rows [start, end).
+
+        ``failed_at``: the step whose controller call raised (rows up to ``end`` =
+        ``failed_at`` are complete); it is the failing step when no recorded row is.
+        """
         d = self.data
         finite = np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
         if finite and not self._warnings.any():
@@ -272,10 +295,13 @@ class Simulation:
             return (np.abs(np.nan_to_num(x, nan=np.inf)) > _MAXVAL).any(axis=1)
 
         bad = insane(traj.qacc[rows]) | insane(traj.ctrl[rows])
+        if not bad.any() and failed_at is not None:
+            self._fail(step=failed_at, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
         k = start + int(np.argmax(bad)) if bad.any() else end - 1
         self._fail(step=k, qacc=traj.qacc[k], qpos=traj.q[k], qvel=traj.qdot[k])
 
-    def _fail(self, *, step: int, qacc: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def _fail(self, *, step: int, qacc: np.ndarray, qpos: np.ndarray,
+              qvel: np.ndarray) -> NoReturn:
         m, d = self.model, self.data
         names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
                  for i in range(len(self._warnings)) if self._warnings[i]]

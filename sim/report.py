@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from sim.errata import ERRATA
-from sim.errors import TestbedError
+from sim.errors import SimulationError, TestbedError
 from sim.loop import Trajectory
 from sim.recording import (
     format_value,
@@ -63,7 +63,11 @@ def save_trajectory(traj: Trajectory, path: str | Path) -> None:
     arrays.update({f"signal:{k}": v for k, v in traj.signals.items()})
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]
+    try:
+        np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]
+    except BaseException:  # Ctrl-C or a full disk: leave no half-written temporary
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(path)
 
 
@@ -78,7 +82,11 @@ def load_trajectory(path: str | Path) -> Trajectory:
 
 def _write_text(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+    except BaseException:  # Ctrl-C or a full disk: leave no half-written temporary
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(path)
 
 
@@ -151,8 +159,14 @@ def load_run(path: str | Path, logs_dir: str | Path = LOGS_DIR) -> Run:
             pass  # unreadable: run it again
     try:
         result = runner.run(scenario)
+    except SimulationError as exc:
+        if exc.result is None:
+            return Run(path=path, scenario=scenario, error=str(exc), rerun=True)
+        result = exc.result  # diverged: what was run is saved and shown as failed
     except TestbedError as exc:
         return Run(path=path, scenario=scenario, error=str(exc), rerun=True)
+    if result.interrupted:
+        raise KeyboardInterrupt  # a partial run is no result to save or report
     save_run(result, logs_dir)
     return Run(path=path, scenario=scenario, summary=result.as_dict(),
                trajectory=result.trajectory, rerun=True)
@@ -510,6 +524,13 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         if r.summary is None:
             rows.append([f"[{r.name}](#{_anchor(r.name)})", "-", "-", "-", "ERROR"])
             continue
+        failure = r.summary.get("failure")
+        if failure:
+            rows.append([f"[{r.name}](#{_anchor(r.name)})",
+                         r.scenario.model if r.scenario else "-",
+                         r.summary.get("expect", "pass"), "-",
+                         f"NO: simulation failed at step {failure['step']}"])
+            continue
         checks = r.summary.get("checks", [])
         n_pass = sum(c["passed"] for c in checks)
         expect = r.summary.get("expect", "pass")
@@ -541,14 +562,20 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         if r.summary is None:
             doc.p(f"Could not run: `{r.error}`")
             continue
-        doc.table(["check", "analytic", "simulated", "error", "tol", "pass", "note"],
-                  _check_rows(r.summary))
+        failure = r.summary.get("failure")
+        if failure:
+            n = r.trajectory.n_steps if r.trajectory is not None else 0
+            doc.p(f"**FAILED**: `{failure['message']}`. No checks: the run stopped after "
+                  f"{n} step(s); the figures and `{r.name}.rrd` show what was run.")
+        else:
+            doc.table(["check", "analytic", "simulated", "error", "tol", "pass", "note"],
+                      _check_rows(r.summary))
         metrics = r.summary.get("metrics", {})
         if metrics:
             doc.p("Metrics: " + ", ".join(f"{k} = {format_value(v)}" for k, v in metrics.items()))
         for caption, png in r.figures:
             doc.image(caption, str(_relative(png, rel)))
-        if not r.figures and r.trajectory is not None:
+        if not r.figures and r.trajectory is not None and not failure:
             doc.p(f"A run of {r.trajectory.n_steps} step(s): its checks are about the command "
                   "at t = 0; there is no time history to plot.")
 

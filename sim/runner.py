@@ -10,7 +10,7 @@ import numpy as np
 
 from sim import exercises
 from sim.checks import Check
-from sim.errors import ScenarioError
+from sim.errors import ScenarioError, SimulationError
 from sim.loop import Simulation, Trajectory
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
@@ -27,6 +27,9 @@ class Result:
         checks: analytic vs simulated, in the exercise's order.
         metrics: named numbers of the run.
         interrupted: Ctrl-C cut the run short (checks are then of the partial run).
+        failure: the simulation failed (diverged): message, step, time [s], joint and
+            MuJoCo warning; the trajectory is then the rows before the failing step and
+            there are no checks. None for a run that went to its end.
     """
 
     scenario: Scenario
@@ -35,16 +38,20 @@ class Result:
     checks: list[Check]
     metrics: dict[str, float] = field(default_factory=dict)
     interrupted: bool = False
+    failure: dict[str, Any] | None = None
 
     @property
     def passed(self) -> bool:
-        """Every check passed."""
-        return all(c.passed for c in self.checks)
+        """Every check passed, and the simulation did not fail."""
+        return self.failure is None and all(c.passed for c in self.checks)
 
     @property
     def as_expected(self) -> bool:
-        """The outcome matches the scenario's ``expect`` (pass, or fail for as-printed)."""
-        return self.passed == (self.scenario.expect == "pass")
+        """The outcome matches the scenario's ``expect`` (pass, or fail for as-printed).
+
+        A failed simulation is never as expected: ``expect: fail`` means failing checks.
+        """
+        return self.failure is None and self.passed == (self.scenario.expect == "pass")
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON object of ``testbed run --json``."""
@@ -54,6 +61,8 @@ class Result:
             "expect": self.scenario.expect,
             "checks": [c.as_dict() for c in self.checks],
             "metrics": {k: _number(v) for k, v in self.metrics.items()},
+            "interrupted": self.interrupted,
+            "failure": self.failure,
         }
 
 
@@ -90,14 +99,41 @@ def prepare(scenario: Scenario) -> Prepared:
     return Prepared(scenario=scenario, robot=robot, experiment=experiment, simulation=simulation)
 
 
+def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError) -> Result:
+    """The Result of a run that failed: what was run before the failing step, no checks.
+
+    The exercises' checks compare a finished run with closed forms; on a diverged,
+    truncated run they would compare nothing meaningful, so there are none.
+    """
+    traj = exc.trajectory
+    if traj is None:  # nothing recorded: the initial state alone
+        m = robot.model
+        traj = Trajectory(timestep=m.opt.timestep, t=np.zeros(1), q=np.zeros((1, m.nq)),
+                          qdot=np.zeros((1, m.nv)), ctrl=np.zeros((0, m.nu)),
+                          qacc=np.zeros((0, m.nv)))
+    failure = {"message": str(exc), "step": exc.step, "time": exc.time, "joint": exc.joint,
+               "warning": exc.warning}
+    return Result(scenario=scenario, robot=robot, trajectory=traj, checks=[], failure=failure)
+
+
 def run(scenario: Scenario | str | Path) -> Result:
-    """Run a scenario (or a scenario file) headless and check it."""
+    """Run a scenario (or a scenario file) headless and check it.
+
+    Raises:
+        ScenarioError: bad input, before any stepping.
+        SimulationError: the simulation failed; its ``result`` is the failed run
+            (``failed_result``), to record and report.
+    """
     if not isinstance(scenario, Scenario):
         scenario = load(scenario)
     p = prepare(scenario)
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
-    traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
+    try:
+        traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
+    except SimulationError as exc:
+        exc.result = failed_result(scenario, p.robot, exc)
+        raise
     return Result(
         scenario=scenario,
         robot=p.robot,
