@@ -126,6 +126,8 @@ class Experiment:
         self.pdot_d = np.array(scenario.task.pdot_d, dtype=float)  # (2,) [m/s]
         self.obstacle = obstacle
         self.duration = float(scenario.duration)
+        _check_feasible(self.params, self.q0, self.pdot_d, self.duration, obstacle,
+                        q2_range=robot.joint_range(1), source=src)
         model = robot.model
         self.law = self._make_law(model)
         self.controller = VelocityLoop(model, self.law, kv=cfg.kv)
@@ -325,6 +327,63 @@ class Experiment:
         if self.avoid:
             m["fd_fallbacks"] = int(sig["fd_fallback"].sum())
         return m
+
+
+def reach(p: Any, q2_range: tuple[float, float] | None = None) -> tuple[float, float]:
+    """Radii (r_min, r_max) [m] of the annulus of points P the RPR can reach.
+
+    In the frame turned by q1, p = (l1 + l3 c3, q2 + l3 s3) (the direct kinematics above
+    eq. (3)): P lies on the circle of radius l3 around the point (l1, q2), whose distance
+    from the base, rho = sqrt(l1^2 + q2^2), spans [rho_lo, rho_hi] over q2's range
+    ([l1, sqrt(l1^2 + l2^2)] for q2 in [0, l2]). That circle covers the distances
+    [|rho - l3|, rho + l3], and q1, q3 turn through full circles (mjcf/rpr.xml), so
+
+        r_max = rho_hi + l3,   r_min = max(0, rho_lo - l3, l3 - rho_hi).
+
+    Args:
+        p: RPR parameters (l1, l2, l3).
+        q2_range: (lo, hi) of the prismatic joint [m]; default [0, l2].
+    """
+    lo, hi = q2_range if q2_range is not None else (0.0, p.l2)
+    ends = (math.hypot(p.l1, lo), math.hypot(p.l1, hi))
+    rho_lo = p.l1 if lo <= 0.0 <= hi else min(ends)
+    rho_hi = max(ends)
+    return max(0.0, rho_lo - p.l3, p.l3 - rho_hi), rho_hi + p.l3
+
+
+def _check_feasible(p: Any, q0: np.ndarray, pdot_d: np.ndarray, duration: float,
+                    obstacle: Any, *, q2_range: tuple[float, float] | None,
+                    source: str) -> None:
+    """Refuse, before any stepping, a body starting in the obstacle or a path out of reach.
+
+    Raises:
+        ScenarioError: H_obs(q0) <= 0 (eq. (7)), or the desired line p_d(t) = p(0) +
+            pdot_d t, t in [0, duration], leaves the annulus of ``reach``.
+    """
+    if obstacle is not None:
+        c = clearance.rpr_clearance(p, q0, np.array(obstacle.center, dtype=float),
+                                    obstacle.radius)
+        if c.value <= 0.0:
+            raise ScenarioError(
+                f"expected the robot's body outside the obstacle at t = 0 (H_obs(q0) > 0, "
+                f"eq. (7)), got H_obs = {c.value:.4g} m: link {c.link + 1} starts inside it",
+                source=source, key="initial.q")
+    r_min, r_max = reach(p, q2_range)
+    p0 = rpr.fk(p, q0)  # (2,) [m]
+    # |p_d(t)| is convex in t: its largest value is at an end, its smallest at the foot
+    # of the perpendicular from the base (clipped to [0, duration]).
+    vv = float(pdot_d @ pdot_d)
+    t_near = 0.0 if vv == 0.0 else min(max(-float(p0 @ pdot_d) / vv, 0.0), duration)
+    t_far = duration if np.linalg.norm(p0 + pdot_d * duration) >= np.linalg.norm(p0) else 0.0
+    r_near = float(np.linalg.norm(p0 + pdot_d * t_near))
+    r_far = float(np.linalg.norm(p0 + pdot_d * t_far))
+    tol = 1e-9  # [m] rounding of fk
+    if r_far > r_max + tol or r_near < r_min - tol:
+        t, r = (t_far, r_far) if r_far > r_max + tol else (t_near, r_near)
+        raise ScenarioError(
+            f"expected the desired path p_d(t) = p(0) + pdot_d t, t in [0, {duration:g}] s, "
+            f"within the RPR's reach {r_min:.4g} m <= |p| <= {r_max:.4g} m, got "
+            f"|p_d({t:.4g} s)| = {r:.4g} m", source=source, key="task.pdot_d")
 
 
 def _integral(t: np.ndarray, y: np.ndarray) -> float:
