@@ -20,6 +20,12 @@ without the call. Where the closest link switches (footnote 2) the gradient is c
 differences of H_obs instead, evaluated with mj_kinematics on a scratch MjData, and
 counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
 ``clearance_gradient_reference`` the one of (8) through ``mj_jac``.
+
+The step path (``__call__``) costs two MuJoCo calls (mj_jacSite, mj_solveM, inside
+WeightedPseudoinverse.update) and a few 1-D reads through memoryviews bound once per
+MjData (``bind``); the three rods of the RPR are unrolled (the same operations as the
+loop of ``_closest``, so the same bits), and the two applications of J_M# in (6) share
+one 2x2 solve. All of it is plain float arithmetic, no numpy call on 2- or 3-vectors.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ h kv < 2 and without overshoot for h kv <= 1.
 c + g is MuJoCo's qfrc_bias and M is MuJoCo's own inertia, both of the state mj_step1
 computed. For 3 dofs of a serial chain the product M kv (q'_r - q') is done in plain
 floats on the six entries of the sparse lower triangle ``data.M`` (addresses looked up
-once); otherwise through mj_mulM.
+once) and written through memoryviews of the MjData arrays; otherwise through mj_mulM.
+
 The actuator limits (params.tau_max) are the motors' ctrlrange: MuJoCo clamps the
 torque there, and the response is then slower than first order.
 """
