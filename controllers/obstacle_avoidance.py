@@ -122,6 +122,9 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self.used_fd = False
         self.link = -1
         self.n_fd = 0
+        # Scratch data of the central differences: they set its qpos and run mj_kinematics,
+        # so one per model serves every run (an MjData costs ~0.4 ms to allocate).
+        self._fd_model = model
         self._fd_data = mujoco.MjData(model)
         self._fd_grad = np.zeros(model.nv)  # (3,)
         self._gpos = np.zeros((self._hi - self._lo, 3))  # views on data, bound in bind()
@@ -142,7 +145,9 @@ class ObstacleAvoidance(MinEnergyVelocity):
         """Start the line here; forget the previous closest point."""
         super().reset(model, data)
         self.closest = _NO_POINT  # no previous step: no jump of the closest point
-        self._fd_data = mujoco.MjData(model)
+        if model is not self._fd_model:
+            self._fd_model = model
+            self._fd_data = mujoco.MjData(model)
 
     def _closest(self, pos: list[list[float]], axis: list[list[float]]) -> Closest:
         """Signed H_obs, eq. (7), of capsules with centres ``pos`` and z axes ``axis``."""
