@@ -125,7 +125,8 @@ def test_qdot_r_ii_E3_with_the_printed_half_gradient_misses_printed_9():
 @pytest.mark.parametrize("over", [
     {"params": {"l1": 0.55}},
     {"params": {"m3": 6.0, "mp": 1.0, "Ip": 0.05}},
-    {"params": {"l2": 0.9, "l3": 0.3, "m1": 4.0, "m2": 12.0}},
+    # Link 2 longer: move the obstacle so that the body starts outside it (exit 2 else).
+    {"params": {"l2": 0.9, "l3": 0.3, "m1": 4.0, "m2": 12.0}, "obstacle": {"center": [0.9, -0.1]}},
     {"initial": {"q": [0.3, 0.5, 1.0]}},
     {"task": {"pdot_d": [-0.4, 0.7]}},
     {"obstacle": {"center": [0.2, 0.8], "radius": 0.1}},
