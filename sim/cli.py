@@ -48,12 +48,16 @@ def format_table(result: Any) -> str:
     head = f"{s.name}: {verdict}"
     if s.description:
         head += f"\n  {s.description.strip()}"
+    n = result.trajectory.n_steps
     if result.failure is not None:
         # A diverged run has no checks: say what failed and how far it got.
-        n = result.trajectory.n_steps
         return "\n".join([head, f"  {result.failure['message']}",
                           f"  no checks: the run stopped after {n} step(s) of "
                           f"{s.n_steps}; what was run is in the recording"])
+    if result.interrupted:
+        return "\n".join([f"{s.name}: INTERRUPTED at t = {result.trajectory.t[-1]:.6g} s",
+                          f"  no checks: the run stopped after {n} step(s) of {s.n_steps}; "
+                          "what was run is in the recording"])
     metrics = "  ".join(f"{k}={_fmt(v)}" for k, v in result.metrics.items())
     return "\n".join([head, *lines, *(["metrics: " + metrics] if metrics else [])])
 

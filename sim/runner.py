@@ -26,7 +26,8 @@ class Result:
         trajectory: the recorded time series.
         checks: analytic vs simulated, in the exercise's order.
         metrics: named numbers of the run.
-        interrupted: Ctrl-C cut the run short (checks are then of the partial run).
+        interrupted: Ctrl-C cut the run short: the trajectory is what was run, and
+            there are no checks.
         failure: the simulation failed (diverged): message, step, time [s], joint and
             MuJoCo warning; the trajectory is then the rows before the failing step and
             there are no checks. None for a run that went to its end.
@@ -42,8 +43,8 @@ class Result:
 
     @property
     def passed(self) -> bool:
-        """Every check passed, and the simulation did not fail."""
-        return self.failure is None and all(c.passed for c in self.checks)
+        """Every check passed, and the run went to its end (not failed, not interrupted)."""
+        return self.failure is None and not self.interrupted and all(c.passed for c in self.checks)
 
     @property
     def as_expected(self) -> bool:
@@ -84,18 +85,45 @@ class Prepared:
     simulation: Simulation
 
 
-def prepare(scenario: Scenario) -> Prepared:
-    """Build the model and the experiment; every input error is raised here."""
+def build_robot(scenario: Scenario) -> Robot:
+    """The scenario's robot (sim.model.build); its errors name the scenario file first.
+
+    Raises:
+        ScenarioError: bad parameters, or the MJCF file MuJoCo could not load or refused
+            (then its file and MuJoCo's message follow the scenario's).
+    """
+    src = scenario.source
     try:
-        robot = build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
-                      timestep=scenario.timestep, integrator=scenario.integrator)
+        return build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
+                     timestep=scenario.timestep, integrator=scenario.integrator)
     except ScenarioError as exc:
-        if exc.source is None:  # name the scenario file when the model did not
-            raise ScenarioError(str(exc), source=scenario.source) from None
-        raise
+        if exc.source == src:
+            raise
+        # Name the scenario file first (the model's file, if any, after it).
+        named = ScenarioError(str(exc), source=src)
+        named.key = exc.key
+        raise named from None
+    except ArithmeticError as exc:  # e.g. l**2 of a length near the float range's end
+        raise ScenarioError(f"expected parameters whose inertias are finite numbers, got "
+                            f"{exc}", source=src, key="params") from None
+
+
+def prepare(scenario: Scenario) -> Prepared:
+    """Build the model and the experiment; every input error is raised here.
+
+    Raises:
+        ScenarioError: anything wrong with the input, naming the scenario file first
+            (then the MJCF file and MuJoCo's message when MuJoCo refused the model).
+    """
+    src = scenario.source
+    robot = build_robot(scenario)
     experiment = exercises.create(scenario, robot)
     simulation = Simulation(robot.model, steps_per_control=scenario.steps_per_control)
-    simulation.reset(experiment.q0, experiment.qdot0)
+    try:
+        simulation.reset(experiment.q0, experiment.qdot0)
+    except SimulationError as exc:  # MuJoCo flags the state before any step: bad input
+        raise ScenarioError(f"expected an initial state MuJoCo accepts, got {exc}",
+                            source=src, key="initial") from None
     return Prepared(scenario=scenario, robot=robot, experiment=experiment, simulation=simulation)
 
 
@@ -134,6 +162,11 @@ def run(scenario: Scenario | str | Path) -> Result:
     except SimulationError as exc:
         exc.result = failed_result(scenario, p.robot, exc)
         raise
+    if p.simulation.interrupted:
+        # Ctrl-C: the exercises' checks read the run at T and at its end, which a cut
+        # run has not reached; it keeps what was run, for the recording, and no checks.
+        return Result(scenario=scenario, robot=p.robot, trajectory=traj, checks=[],
+                      interrupted=True)
     return Result(
         scenario=scenario,
         robot=p.robot,

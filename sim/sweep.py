@@ -32,7 +32,8 @@ from controllers.stop_to_rest import BatchedStopToRest
 from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises.ex2 import Experiment, Summary
-from sim.model import Robot, build
+from sim.model import Robot
+from sim.runner import build_robot
 from sim.scenario import Initial, Scenario, load
 
 Progress = Callable[[int, int], None]
@@ -341,13 +342,7 @@ def sweep(
     if n < 1:
         raise ScenarioError(f"expected at least 1 episode, got {n}", source=scenario.source)
     _check_sweepable(scenario)
-    try:
-        robot = build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
-                      timestep=scenario.timestep, integrator=scenario.integrator)
-    except ScenarioError as exc:
-        if exc.source is None:
-            raise ScenarioError(str(exc), source=scenario.source) from None
-        raise
+    robot = build_robot(scenario)  # the one-run path's build, with its error naming
     q0, qdot0, experiments, rejected = draw_episodes(scenario, robot, n, seed)
     start = time.perf_counter()
     run = run_batched(robot, experiments, nthread=nthread, progress=progress)
