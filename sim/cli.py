@@ -114,6 +114,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         path = Path(args.log) if args.log else Path(args.logs) / f"{result.scenario.name}.rrd"
         print(f"recording: {_write_recording(result, path)}", file=info)
     if failure is not None:
+        if args.debug:
+            raise failure  # recorded; now the traceback asked for
         print(f"testbed: {failure}", file=sys.stderr)
         return failure.exit_code
     if args.viewer:

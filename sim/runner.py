@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -94,8 +95,13 @@ def build_robot(scenario: Scenario) -> Robot:
     """
     src = scenario.source
     try:
-        return build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
-                     timestep=scenario.timestep, integrator=scenario.integrator)
+        # MuJoCo's compile reports a warning about the model at qpos0 as a Python
+        # UserWarning (two lines on stderr, with a source line). The loop checks the
+        # actual initial state right after, with MuJoCo's own text if it is flagged.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
+                         timestep=scenario.timestep, integrator=scenario.integrator)
     except ScenarioError as exc:
         if exc.source == src:
             raise
@@ -122,7 +128,9 @@ def prepare(scenario: Scenario) -> Prepared:
     try:
         simulation.reset(experiment.q0, experiment.qdot0)
     except SimulationError as exc:  # MuJoCo flags the state before any step: bad input
-        raise ScenarioError(f"expected an initial state MuJoCo accepts, got {exc}",
+        text = str(exc).split(": ", 1)[-1]
+        raise ScenarioError(f"expected an initial state MuJoCo accepts, got MuJoCo warning "
+                            f"{exc.warning or 'none'} (joint {exc.joint}): {text}",
                             source=src, key="initial") from None
     return Prepared(scenario=scenario, robot=robot, experiment=experiment, simulation=simulation)
 

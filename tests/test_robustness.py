@@ -245,7 +245,9 @@ def test_missing_or_malformed_mjcf_exits_2_with_mujocos_message_and_the_file(
 @pytest.mark.parametrize(("params", "words"), [
     ({"l2": 1e-92, "l3": 1e-92}, "MuJoCo rejected the model: Error: fromto points too close"),
     ({"l1": 1e300}, "params: expected parameters whose inertias are finite numbers"),
-], ids=["lengths-mujoco-refuses", "length-whose-inertia-overflows"])
+    ({"Ip": 1e300}, "initial: expected an initial state MuJoCo accepts, got MuJoCo warning "
+                    "INERTIA (joint q1): Inertia matrix is too close to singular"),
+], ids=["lengths-mujoco-refuses", "length-whose-inertia-overflows", "inertia-mujoco-flags"])
 def test_parameters_in_range_but_unusable_exit_2_naming_the_scenario(tmp_path, cli, no_stepping,
                                                                      params, words):
     # Found by the fuzz test below: positive and finite, yet no model can be built.
