@@ -601,7 +601,9 @@ def test_ctrl_c_during_check_keeps_the_finished_results_and_exits_130(tmp_path):
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in err
     assert err.strip() == f"testbed: interrupted after 1 of 3 scenarios; their results are in {logs}"
-    assert "ok   ex1_i: 4/4 checks pass" in out and "INTERRUPT b_long: stopped at t = " in out
+    assert "ok   ex1_i: 4/4 checks pass" in out
+    # Stepping when the signal came (the usual case), or still setting it up.
+    assert "INTERRUPT b_long: stopped at t = " in out or "b_long" not in out
     # The finished scenario's results load; nothing of the interrupted one was written,
     # its earlier results are as they were; the third never ran; no temporary is left.
     assert json.loads((logs / "ex1_i.json").read_text())["passed"] is True
