@@ -37,7 +37,6 @@ from sim import report, runner
 from sim.analytic import planar3r, rpr
 from sim.analytic.pr_segment import PRSegment
 from sim.errors import EXIT_BAD_INPUT, ScenarioError, SimulationError
-from sim.exercises.ex1 import reach
 from sim.loop import Simulation
 from sim.model import MJCF_DIR, build, full_mass_matrix
 from sim.params import Planar3RParams, PRSegmentParams, RPRParams
@@ -278,7 +277,7 @@ def test_check_writes_no_results_for_a_bad_file(tmp_path, cli):
 def test_reach_is_the_annulus_mujocos_end_effector_covers(params):
     robot = build("rpr", params)
     p, m = robot.params, robot.model
-    r_min, r_max = reach(p, robot.joint_range(1))
+    r_min, r_max = rpr.reach(p, robot.joint_range(1))
     d = mujoco.MjData(m)
     ee = m.site("ee").id
 
@@ -312,7 +311,7 @@ def test_reach_is_the_annulus_mujocos_end_effector_covers(params):
 def test_path_check_is_tight_at_the_outer_radius(target, accepted):
     # A radial line from p(0) ending 1 mm inside or outside r_max.
     p0 = _p0()
-    r_max = reach(RPRParams())[1]
+    r_max = rpr.reach(RPRParams())[1]
     v = (r_max + target - np.linalg.norm(p0)) / 0.5 * p0 / np.linalg.norm(p0)
     sc = parse(merged(EX1, task__pdot_d=v.tolist(), duration=0.5), source="edge.yaml")
     if accepted:
@@ -390,7 +389,7 @@ def _gradient_bound(p: RPRParams) -> np.ndarray:
     at unit speed, q3 turns link 3 about joint 3 (|a - Q3| <= l3). H_obs is a minimum of
     such distances, so its central differences at a switch obey the same bound.
     """
-    return np.array([reach(p)[1], 1.0, p.l3])
+    return np.array([rpr.reach(p)[1], 1.0, p.l3])
 
 
 def _avoid(**changes) -> dict:
@@ -789,7 +788,7 @@ def valid_documents(draw) -> dict:
         p = RPRParams(l1=draw(pos), l2=draw(pos), l3=draw(pos), m1=draw(pos), m2=draw(pos),
                       m3=draw(pos))
         q = [draw(st.floats(-3.0, 3.0)), draw(st.floats(0.0, p.l2)), draw(st.floats(-3.0, 3.0))]
-        r_min, r_max = reach(p)
+        r_min, r_max = rpr.reach(p)
         assume(r_min + 0.02 < np.linalg.norm(rpr.fk(p, np.array(q))) < r_max - 0.02)
         far = r_max + 0.2
         return {"model": "rpr", "params": p.model_dump(exclude={"tau_max"}),

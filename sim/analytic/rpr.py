@@ -237,3 +237,24 @@ def point_jacobian(p: RPRParams, q: np.ndarray, link: int, u: float) -> np.ndarr
             [p.l1 * c1 - q2 * s1 + w * c13, c1, w * c13],
         ])
     raise ValueError(f"link must be 0, 1 or 2, got {link}")
+
+
+def reach(p: RPRParams, q2_range: tuple[float, float] | None = None) -> tuple[float, float]:
+    """Radii (r_min, r_max) [m] of the annulus of points P the RPR can reach.
+
+    In the frame turned by q1, p = (l1 + l3 c3, q2 + l3 s3) (the direct kinematics fk):
+    P lies on the circle of radius l3 around the point (l1, q2), whose distance from the base, rho = sqrt(l1^2 + q2^2), spans [rho_lo, rho_hi] over q2's range
+    ([l1, sqrt(l1^2 + l2^2)] for q2 in [0, l2]). That circle covers the distances
+    [|rho - l3|, rho + l3], and q1, q3 turn through full circles (their joint ranges), so
+
+        r_max = rho_hi + l3,   r_min = max(0, rho_lo - l3, l3 - rho_hi).
+
+    Args:
+        p: RPR parameters (l1, l2, l3).
+        q2_range: (lo, hi) of the prismatic joint [m]; default [0, l2].
+    """
+    lo, hi = q2_range if q2_range is not None else (0.0, p.l2)
+    ends = (math.hypot(p.l1, lo), math.hypot(p.l1, hi))
+    rho_lo = p.l1 if lo <= 0.0 <= hi else min(ends)
+    rho_hi = max(ends)
+    return max(0.0, rho_lo - p.l3, p.l3 - rho_hi), rho_hi + p.l3

@@ -329,28 +329,6 @@ class Experiment:
         return m
 
 
-def reach(p: Any, q2_range: tuple[float, float] | None = None) -> tuple[float, float]:
-    """Radii (r_min, r_max) [m] of the annulus of points P the RPR can reach.
-
-    In the frame turned by q1, p = (l1 + l3 c3, q2 + l3 s3) (the direct kinematics above
-    eq. (3)): P lies on the circle of radius l3 around the point (l1, q2), whose distance
-    from the base, rho = sqrt(l1^2 + q2^2), spans [rho_lo, rho_hi] over q2's range
-    ([l1, sqrt(l1^2 + l2^2)] for q2 in [0, l2]). That circle covers the distances
-    [|rho - l3|, rho + l3], and q1, q3 turn through full circles (mjcf/rpr.xml), so
-
-        r_max = rho_hi + l3,   r_min = max(0, rho_lo - l3, l3 - rho_hi).
-
-    Args:
-        p: RPR parameters (l1, l2, l3).
-        q2_range: (lo, hi) of the prismatic joint [m]; default [0, l2].
-    """
-    lo, hi = q2_range if q2_range is not None else (0.0, p.l2)
-    ends = (math.hypot(p.l1, lo), math.hypot(p.l1, hi))
-    rho_lo = p.l1 if lo <= 0.0 <= hi else min(ends)
-    rho_hi = max(ends)
-    return max(0.0, rho_lo - p.l3, p.l3 - rho_hi), rho_hi + p.l3
-
-
 def _check_feasible(p: Any, q0: np.ndarray, pdot_d: np.ndarray, duration: float,
                     obstacle: Any, *, q2_range: tuple[float, float] | None,
                     source: str) -> None:
@@ -368,7 +346,7 @@ def _check_feasible(p: Any, q0: np.ndarray, pdot_d: np.ndarray, duration: float,
                 f"expected the robot's body outside the obstacle at t = 0 (H_obs(q0) > 0, "
                 f"eq. (7)), got H_obs = {c.value:.4g} m: link {c.link + 1} starts inside it",
                 source=source, key="initial.q")
-    r_min, r_max = reach(p, q2_range)
+    r_min, r_max = rpr.reach(p, q2_range)
     p0 = rpr.fk(p, q0)  # (2,) [m]
     # |p_d(t)| is convex in t: its largest value is at an end, its smallest at the foot
     # of the perpendicular from the base (clipped to [0, duration]).
