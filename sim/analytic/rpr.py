@@ -243,8 +243,9 @@ def reach(p: RPRParams, q2_range: tuple[float, float] | None = None) -> tuple[fl
     """Radii (r_min, r_max) [m] of the annulus of points P the RPR can reach.
 
     In the frame turned by q1, p = (l1 + l3 c3, q2 + l3 s3) (the direct kinematics fk):
-    P lies on the circle of radius l3 around the point (l1, q2), whose distance from the base, rho = sqrt(l1^2 + q2^2), spans [rho_lo, rho_hi] over q2's range
-    ([l1, sqrt(l1^2 + l2^2)] for q2 in [0, l2]). That circle covers the distances
+    P lies on the circle of radius l3 around the point (l1, q2), whose distance from the
+    base, rho = sqrt(l1^2 + q2^2), spans [rho_lo, rho_hi] over q2's range ([l1,
+    sqrt(l1^2 + l2^2)] for q2 in [0, l2]). That circle covers the distances
     [|rho - l3|, rho + l3], and q1, q3 turn through full circles (their joint ranges), so
 
         r_max = rho_hi + l3,   r_min = max(0, rho_lo - l3, l3 - rho_hi).
