@@ -289,8 +289,14 @@ class _Writer:
                         [f"simulated[{i}]" for i in range(s.size)]
             row = np.concatenate([a, s])
             self.series(f"checks/{safe_name(c.name)}", t, np.tile(row, (2, 1)), names)
-        self.rec.log("checks/table", rr.TextDocument(checks_markdown(self.result.checks),
-                                                     media_type="text/markdown"), static=True)
+        table = checks_markdown(self.result.checks)
+        failure = getattr(self.result, "failure", None)
+        if failure:
+            table = f"**simulation failed**: {failure['message']}\n\n{table}"
+        if getattr(self.result, "interrupted", False):
+            table = f"**interrupted**: the run was cut short, no checks\n\n{table}"
+        self.rec.log("checks/table", rr.TextDocument(table, media_type="text/markdown"),
+                     static=True)
 
     def scene(self) -> None:
         m, rec = self.model, self.rec

@@ -949,3 +949,15 @@ def test_pr_segment_closed_forms_equal_mujoco_at_random_configurations(L, d2, m,
     _assert_close(an.inertia(q2), full_mass_matrix(mm, d)[:2, :2], "M")
     _assert_close(an.gravity(q2), g[:2], "g (E10)")
     _assert_close(an.coriolis(q2, v2), (bias - g)[:2], "c")
+
+
+def test_recording_of_a_failed_run_says_why_in_its_checks_table(tmp_path):
+    from sim import recording
+    from tests.test_recording import chunks
+
+    exc = _diverged()
+    path = recording.record(exc.result, tmp_path / "diverge.rrd")
+    _, static = chunks(path)
+    text = static["/checks/table"][0].to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    assert text.startswith("**simulation failed**: simulation failed at step 10")
+    assert f"joint {exc.joint}" in text
