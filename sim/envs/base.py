@@ -106,6 +106,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         self.command: Any = Command(self.model.nu)
         self.failure = ""
         self._action: np.ndarray | None = None
+        self._t_end = self.scenario.duration - 0.5 * self.model.opt.timestep  # [s]
         self._bounds: tuple[np.ndarray, ...] = ()
 
     # --- what each environment defines ------------------------------------------
@@ -191,7 +192,7 @@ class TestbedEnv(gym.Env, abc.ABC):
             obs = np.clip(np.nan_to_num(obs, nan=0.0), space.low, space.high)
             info["failure"] = self.failure
             return obs, 0.0, True, False, info
-        truncated = self.data.time >= self.scenario.duration - 0.5 * self.model.opt.timestep
+        truncated = self.data.time >= self._t_end
         return obs, float(self._reward(a)), bool(self._terminated()), bool(truncated), info
 
     def render(self):

@@ -47,8 +47,11 @@ class PRSegmentEnv(TestbedEnv):
         self._normal = NormalForce(m, self.experiment.model)
         self._lam = np.zeros(1)
         self._site = m.site("ee").id
-        self._robot_q = [int(m.joint(j).qposadr[0]) for j in self.robot.joints]
-        self._robot_v = [int(m.joint(j).dofadr[0]) for j in self.robot.joints]
+        q_adr = [int(m.joint(j).qposadr[0]) for j in self.robot.joints]
+        v_adr = [int(m.joint(j).dofadr[0]) for j in self.robot.joints]
+        if q_adr != [0, 1] or v_adr != [0, 1]:
+            raise ValueError("PRSegment expects the robot's joints q1, q2 first in qpos and qvel")
+        self._robot_q = self._robot_v = slice(0, 2)
         self.force_penalty = float(force_penalty)
         self.goal_tol = float(goal_tol)
         limit = p.tau_max or (torque_limit, torque_limit)
@@ -56,38 +59,40 @@ class PRSegmentEnv(TestbedEnv):
         reach = p.L + max(abs(p.A[1]), abs(p.B[1])) + 10.0
         self.observation_space = box([-reach, -np.pi, -qdot_max, -qdot_max, -reach, -force_max],
                                      [reach, np.pi, qdot_max, qdot_max, reach, force_max])
-        self._s_prev = 0.0
+        self._ee = self.data.site_xpos[self._site]  # live (3,) view of P
+        self._s_prev = self._s_now = 0.0  # s before and after the last step [m]
+        self._obs = np.zeros(6)
 
     def _after_step2(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self._normal(model, data, self._lam)
 
     def _s(self) -> float:
-        x = self.data.site_xpos[self._site]
+        x, _, z = self._ee.tolist()
         a = self.robot.params.A
-        return (x[0] - a[0]) * self._u[0] + (x[2] - a[1]) * self._u[1]
+        return (x - a[0]) * self._u[0] + (z - a[1]) * self._u[1]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at A at rest (the inverse kinematics of exercise 3)."""
         self._lam[0] = 0.0
-        obs, info = super().reset(seed=seed, options=options)
-        self._s_prev = self._s()
-        return obs, info
-
-    def step(self, action: Any):
-        """One control period; lambda is read after each mj_step2."""
-        self._s_prev = self._s()
-        return super().step(action)
+        return super().reset(seed=seed, options=options)
 
     def _advance(self) -> None:
+        self._s_prev = self._s_now
         self.sim.step(self.command, self._after_step2)
 
     def _observation(self) -> np.ndarray:
-        d = self.data
-        return np.array([*d.qpos[self._robot_q], *d.qvel[self._robot_v], self._s(), self._lam[0]])
+        d, obs = self.data, self._obs
+        self._s_now = s = self._s()
+        obs[0:2] = d.qpos[self._robot_q]
+        obs[2:4] = d.qvel[self._robot_v]
+        obs[4] = s
+        obs[5] = self._lam[0]
+        return obs.copy()
 
     def _reward(self, action: np.ndarray) -> float:
-        return (self._s() - self._s_prev) - self.force_penalty * abs(self._lam[0]) * self.dt
+        return (self._s_now - self._s_prev) - self.force_penalty * abs(float(self._lam[0])) * self.dt
 
     def _terminated(self) -> bool:
-        v = self.data.qvel[self._robot_v]
-        return abs(self._s() - self.length) < self.goal_tol and bool(np.abs(v).max() < self.goal_tol)
+        if abs(self._s_now - self.length) >= self.goal_tol:
+            return False
+        return bool(np.abs(self.data.qvel[self._robot_v]).max() < self.goal_tol)

@@ -79,12 +79,23 @@ class NormalForce:
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
         """Write n . f_connect of the step just taken."""
-        types, ids, force = data.efc_type, data.efc_id, data.efc_force
+        i = self._row(data)
+        if i < 0:
+            out[0] = 0.0  # equality disabled
+            return
+        force = data.efc_force
+        out[0] = self._n[0] * force[i] + self._n[1] * force[i + 2]
+
+    def _row(self, data: mujoco.MjData) -> int:
+        """First efc row of the equality, or -1 (equalities come first: usually row 0)."""
+        eq = mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        types, ids = data.efc_type, data.efc_id
+        if data.nefc >= 3 and types[0] == eq and ids[0] == self._eq:
+            return 0
         for i in range(data.nefc):
-            if types[i] == mujoco.mjtConstraint.mjCNSTR_EQUALITY and ids[i] == self._eq:
-                out[0] = self._n[0] * force[i] + self._n[1] * force[i + 2]
-                return
-        out[0] = 0.0  # equality disabled
+            if types[i] == eq and ids[i] == self._eq:
+                return i
+        return -1
 
 
 class EndEffector:
