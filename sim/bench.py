@@ -69,8 +69,14 @@ def interleaved(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, 
 
 def closed_loop_ratio(scenario_file: Path, *, n_steps: int, rounds: int, name: str,
                       target: float = 4.0) -> Figure:
-    """(controller + physics step) over a bare mj_step, on the scenario's model and state."""
-    prepared = runner.prepare(load(scenario_file))
+    """(controller + physics step) over a bare mj_step, on the scenario's model and state.
+
+    At most the scenario's own number of steps: past its duration a law may meet states
+    the scenario never reaches (exercise 1 [ii] then switches to finite differences).
+    """
+    scenario = load(scenario_file)
+    n_steps = min(n_steps, scenario.n_steps)
+    prepared = runner.prepare(scenario)
     sim, controller = prepared.simulation, prepared.experiment.controller
     m, d = sim.model, sim.data
     q0, v0 = prepared.experiment.q0, prepared.experiment.qdot0
@@ -185,6 +191,8 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, with the machine it ran on."""
     rounds = 5 if quick else 9
     steps = 1000 if quick else 3000
+    # Realtime factors of runs that last (a one-step scenario checks a command, not a motion).
+    timed = [p for p in sorted(SCENARIOS.glob("*.yaml")) if load(p).duration >= 0.1]
     figures = [
         closed_loop_ratio(SCENARIOS / "ex1_avoid_ii.yaml", n_steps=steps, rounds=rounds,
                           name="closed_loop_ratio_ex1"),
@@ -198,8 +206,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         gym_overhead("testbed/PRSegment-v0", n_steps=steps, rounds=rounds),
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
     ]
-    for path in sorted(SCENARIOS.glob("*.yaml")):
-        figures.append(realtime_factor(path, rounds=3))
+    figures += [realtime_factor(path, rounds=3) for path in timed]
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
 
 
