@@ -204,6 +204,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
         gym_overhead("testbed/StopToRest-v0", n_steps=steps, rounds=rounds),
         gym_overhead("testbed/PRSegment-v0", n_steps=steps, rounds=rounds),
+        gym_overhead("testbed/RPRVelocity-v0", n_steps=steps, rounds=rounds),
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]

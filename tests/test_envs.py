@@ -151,3 +151,17 @@ def test_non_finite_action_is_refused():
     env.reset()
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([0.0, np.nan, 0.0]))
+
+
+def test_rpr_velocity_clearance_is_the_closed_form_of_eq_7():
+    """The observation's H_obs (MuJoCo's capsule axes) equals sim.analytic.clearance."""
+    from sim.analytic import clearance
+
+    env = gym.make("testbed/RPRVelocity-v0")
+    raw = env.unwrapped
+    env.reset(seed=0)
+    o = raw.obstacle
+    for action in np.random.default_rng(3).uniform(-0.5, 0.5, size=(40, 3)):
+        obs, *_ = env.step(action)
+        h = clearance.rpr_clearance(raw.robot.params, raw.data.qpos, np.asarray(o.center), o.radius)
+        assert abs(obs[-1] - h.value) <= 1e-12

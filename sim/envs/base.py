@@ -107,7 +107,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         self.failure = ""
         self._action: np.ndarray | None = None
         self._t_end = self.scenario.duration - 0.5 * self.model.opt.timestep  # [s]
-        self._bounds: tuple[np.ndarray, ...] = ()
+        self._bounds: tuple[Any, ...] = ()
 
     # --- what each environment defines ------------------------------------------
 
@@ -172,8 +172,9 @@ class TestbedEnv(gym.Env, abc.ABC):
         if a is None:  # allocated once: the spaces are set by the subclass's __init__
             a = self._action = np.zeros(self.action_space.shape)
             self._bounds = (self.action_space.low, self.action_space.high,
-                            self.observation_space.low, self.observation_space.high)
-        a_lo, a_hi, o_lo, o_hi = self._bounds
+                            tuple(zip(self.observation_space.low.tolist(),
+                                      self.observation_space.high.tolist(), strict=True)))
+        a_lo, a_hi, o_bounds = self._bounds
         a[...] = action
         if not math.isfinite(a.dot(a)):
             raise ValueError(f"action must be finite, got {a}")
@@ -184,7 +185,9 @@ class TestbedEnv(gym.Env, abc.ABC):
         except SimulationError as exc:
             self.failure = str(exc)
         obs = self._observation()
-        if not self.failure and ((obs < o_lo).any() or (obs > o_hi).any()):
+        # Plain floats: on a handful of numbers this beats numpy's comparisons and any().
+        if not self.failure and not all(lo <= x <= hi for x, (lo, hi)
+                                        in zip(obs.tolist(), o_bounds, strict=True)):
             self.failure = "the observation left its bounds (speed or workspace limit)"
         space = self.observation_space
         info = self._info()

@@ -7,8 +7,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from controllers.obstacle_avoidance import ObstacleAvoidance
 from controllers.velocity_loop import VelocityLoop
-from sim.analytic import clearance
 from sim.envs.base import TestbedEnv, box
 
 
@@ -73,6 +73,10 @@ class RPRVelocityEnv(TestbedEnv):
         self._site = self.model.site("ee").id
         self._p0 = np.zeros(2)
         self._h = np.inf
+        # The clearance of law [ii] (links as MuJoCo's capsule axes, eq. (7)), as a measure.
+        self._rods = None if obstacle is None else ObstacleAvoidance(
+            self.model, pdot_d=tuple(self.pdot_d), center=obstacle.center,
+            radius=obstacle.radius, alpha=0.0)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at the scenario's state; the line starts at P(0)."""
@@ -81,11 +85,9 @@ class RPRVelocityEnv(TestbedEnv):
         return self._observation(), info
 
     def _clearance(self) -> float:
-        if self.obstacle is None:
+        if self._rods is None:
             return float(self.observation_space.high[-1])
-        c = clearance.rpr_clearance(self.robot.params, self.data.qpos,
-                                    np.asarray(self.obstacle.center), self.obstacle.radius)
-        return c.value
+        return float(self._rods.clearance_of(self.data)[0])
 
     def _observation(self) -> np.ndarray:
         d = self.data
