@@ -28,6 +28,8 @@ import numpy.typing as npt
 
 from sim.errors import SimulationError
 
+_step1, _step2 = mujoco.mj_step1, mujoco.mj_step2
+
 # Steps between two reads of the warning counters during run(); a failure is then
 # located at its exact step from the recorded arrays.
 _CHECK_EVERY = 100
@@ -173,14 +175,17 @@ class Simulation:
         """
         m, d = self.model, self.data
         controller(m, d)
-        for i in range(self.steps_per_control):
-            if i:
-                mujoco.mj_step1(m, d)
-            mujoco.mj_step2(m, d)
+        _step2(m, d)
+        if after_step2 is not None:
+            after_step2(m, d)
+        for _ in range(self.steps_per_control - 1):
+            _step1(m, d)
+            _step2(m, d)
             if after_step2 is not None:
                 after_step2(m, d)
-        mujoco.mj_step1(m, d)
-        self._check(step=int(round(d.time / m.opt.timestep)))
+        _step1(m, d)
+        if self._warnings.any():  # the step index is worked out only on failure
+            self._check(step=int(round(d.time / m.opt.timestep)))
 
     def run(
         self,
