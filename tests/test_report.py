@@ -207,13 +207,9 @@ def test_still_is_rendered_when_a_backend_works(checked):
 def test_link_clearance_from_mujoco_geometry_matches_the_recorded_H_obs():
     """Two independent measures of exercise 1's clearance agree where the links are clear."""
     path = Path(__file__).resolve().parent.parent / "scenarios" / "ex1_avoid_ii.yaml"
-    if not path.is_file():
-        pytest.skip("exercise 1's avoidance scenario is not there")
     from sim import runner
 
     res = runner.run(path)
-    if "H_obs" not in res.trajectory.signals:
-        pytest.skip("exercise 1 records no H_obs signal")
     t, h = report.link_clearance(res.robot, res.trajectory, max_points=len(res.trajectory.q))
     recorded = res.trajectory.signals["H_obs"].reshape(-1)
     np.testing.assert_allclose(h[:-1], recorded, rtol=0, atol=1e-9)
