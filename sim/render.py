@@ -75,8 +75,18 @@ def render_scenario(scenario_file: str | Path, out: str | Path) -> Path:
     mujoco.mj_forward(m, d)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = m.stat.center
-    cam.distance = 1.6 * float(m.stat.extent)
+    # Frame the robot as posed (m.stat is of qpos0): the box around its geoms' ends,
+    # planes left out.
+    ends = []
+    for g in range(m.ngeom):
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            continue
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+        half = m.geom_size[g, 1] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+        ends += [d.geom_xpos[g] + half * axis, d.geom_xpos[g] - half * axis]
+    lo, hi = np.min(ends, axis=0), np.max(ends, axis=0)
+    cam.lookat[:] = (lo + hi) / 2
+    cam.distance = 1.8 * max(float(np.max(hi - lo)), 0.2)
     m.vis.headlight.ambient[:] = 0.4  # flat planar robots read better evenly lit
     angles = camera_for(s.model)
     cam.azimuth, cam.elevation = angles["azimuth"], angles["elevation"]
