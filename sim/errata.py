@@ -15,7 +15,7 @@ class Erratum:
     """One error of the printed solution.
 
     Attributes:
-        id: "E1" ... "E14".
+        id: "E1" ... "E14" (the errata document), "T1", "T2" (found by the testbed).
         exercise: 1, 2 or 3.
         summary: the printed form against the correct one, in one line.
     """
@@ -42,6 +42,11 @@ ERRATA: tuple[Erratum, ...] = (
     Erratum("E13", 3, "v = D qdot is not the path speed: v_d = (yA - yB) (dq2/ds) sdot_d"),
     Erratum("E14", 3, "the printed solution stops before giving tau(0); the testbed "
                       "computes it for the cubic on the path length (or on q2)"),
+    # Found by the testbed, not in the errata document (tests/test_analytic_pr_segment.py).
+    Erratum("T1", 3, "q0: the printed q1 = y_A - sqrt(1 - (x_A/L)^2) drops a factor L; "
+                     "q1 = y_A - L sin q2 (right as printed only for L = 1)"),
+    Erratum("T2", 3, "F^T M E Adot F: the printed scalar squares Adot's bracket where F's "
+                     "bracket belongs (the testbed builds it from the matrices)"),
 )
 
 BY_ID: dict[str, Erratum] = {e.id: e for e in ERRATA}

@@ -323,3 +323,46 @@ def test_path_length_s_of_either_law_is_the_arc_length_of_P(params, law):
             assert sddot == pytest.approx(fd_t(lambda x: plan.s(x)[1], t), abs=1e-7)
         assert plan.sddot(t) == sddot
     assert plan.s(1.3)[0] == pytest.approx(an.delta, abs=1e-12)
+
+
+# --- Slips of the printed solution that errata.md does not list (T1, T2) -------------
+
+
+def test_q0_T1_printed_formula_drops_a_factor_L():
+    """Printed q0 = (y_A - sqrt(1 - (x_A/L)^2), arccos(x_A/L)) puts P at A only for L = 1.
+
+    The inverse kinematics is q1 = y_A - L sin q2 = y_A - sqrt(L^2 - x_A^2).
+    """
+    for L, at_A in ((1.0, True), (1.3, False), (0.8, False)):
+        robot = PRSegment.from_params(build("pr_segment", {"L": L}).params)
+        xa, ya = robot.A
+        printed = np.array([ya - math.sqrt(1.0 - (xa / L) ** 2), math.acos(xa / L)])
+        miss = np.abs(robot.fk(printed) - np.asarray(robot.A)).max()
+        assert (miss < 1e-12) == at_A
+        assert np.abs(robot.fk(robot.ik(np.asarray(robot.A))) - np.asarray(robot.A)).max() < 1e-12
+
+
+def test_FT_M_E_Adot_F_T2_printed_scalar_squares_the_Adot_bracket():
+    """The printed F^T M E Adot F uses (L c2/dx - L s2/dy)^2 where F's bracket belongs.
+
+    From the matrices: F^T M E (Adot F) = a qdot2 (F1 (m1 + m2) + F2 m2 d2 c2), with
+    a = L c2/dx - L s2/dy and F1 = -(L c2/dy + L s2/dx): the printed first term is
+    -(m1 + m2) a^2 qdot2 instead of -(m1 + m2) a (L c2/dy + L s2/dx) qdot2.
+    """
+    robot = PRSegment.from_params(build("pr_segment").params)
+    dx, dy, L = robot.dx, robot.dy, robot.L
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(20):
+        q = np.array([rng.uniform(-1, 1), rng.uniform(0.2, 1.4)])
+        qdot = rng.normal(size=2)
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        F, M, E = robot.F(q), robot.inertia(q), robot.E
+        exact = float(F @ M @ E) * float(robot.A_dot(q, qdot) @ F)
+        a = L * c2 / dx - L * s2 / dy
+        beta = L * c2 / dy + L * s2 / dx
+        from_matrices = a * qdot[1] * (-(robot.m1 + robot.m2) * beta + robot.m2 * robot.d2 * c2 / dy)
+        printed = (-(robot.m1 + robot.m2) * a**2 + robot.m2 * robot.d2 * c2 / dy * a) * qdot[1]
+        assert exact == pytest.approx(from_matrices, rel=1e-12, abs=1e-12)
+        worst = max(worst, abs(printed - exact))
+    assert worst > 1.0  # [N m s^2 / rad ...] far from rounding: a different formula
