@@ -157,9 +157,9 @@ def test_errata_table_maps_each_erratum_to_its_scenarios(checked):
             assert row.rstrip().endswith("| - |"), row
 
 
-def test_errata_ids_are_the_exams_fourteen():
-    assert [e.id for e in ERRATA] == [f"E{i}" for i in range(1, 15)]
-    assert [e.exercise for e in ERRATA] == [1] * 4 + [2] * 5 + [3] * 5
+def test_errata_ids_are_the_exams_fourteen_then_the_testbeds_own():
+    assert [e.id for e in ERRATA] == [f"E{i}" for i in range(1, 15)] + ["T1", "T2"]
+    assert [e.exercise for e in ERRATA] == [1] * 4 + [2] * 5 + [3] * 5 + [3, 3]
     assert BY_ID["E11"].exercise == 3
 
 
