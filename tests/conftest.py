@@ -40,9 +40,15 @@ def write_scenario(tmp_path):
 
 
 @pytest.fixture
-def cli(capsys):
-    """Run ``testbed ARGS`` in-process; returns exit code, stdout and stderr."""
+def cli(capsys, tmp_path, monkeypatch):
+    """Run ``testbed ARGS`` in-process; returns exit code, stdout and stderr.
+
+    It runs in a temporary folder, so the default logs/ of a run lands there, not in
+    the project's.
+    """
     from sim.cli import main
+
+    monkeypatch.chdir(tmp_path)
 
     def run(*args: str) -> CliResult:
         code = main([str(a) for a in args])
