@@ -127,18 +127,24 @@ def logging_overhead(scenario_file: Path, *, rounds: int, target: float = 0.5) -
 
 
 def gym_overhead(env_id: str, *, n_steps: int, rounds: int, target: float = 2.0) -> Figure:
-    """env.step minus the bare controlled step with the same command, in microseconds."""
+    """env.step minus the bare controlled step with the same command, in microseconds.
+
+    The bare step is the environment's own controller on the same action, then mj_step2
+    and mj_step1, as Simulation.step does, without the gymnasium API around it.
+    """
     import gymnasium
 
     import sim  # noqa: F401 (registers the environments)
-    from sim.envs.base import Command, TestbedEnv
+    from sim.envs.base import TestbedEnv
 
     env = gymnasium.make(env_id)
     raw = env.unwrapped
     assert isinstance(raw, TestbedEnv)
     action = np.zeros(raw.action_space.shape)
     m, d = raw.model, raw.data
-    command = Command(m.nu)
+    raw.reset(seed=0)
+    raw._apply_action(action)
+    command = raw.command  # the env's own controller (e.g. the velocity loop) on that action
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2
 
     def bare() -> None:
