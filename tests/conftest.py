@@ -58,6 +58,19 @@ def cli(capsys, tmp_path, monkeypatch):
     return run
 
 
+def forward(robot, q, qdot=None):
+    """A fresh MjData of ``robot`` at (q, qdot) after mj_forward; returns (model, data)."""
+    import mujoco
+
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[: len(q)] = q
+    if qdot is not None:
+        d.qvel[: len(qdot)] = qdot
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
 def run_subprocess(*args: str, cwd: Path = ROOT) -> CliResult:
     """Run ``python -m sim ARGS`` in a fresh interpreter (for exit codes and streams)."""
     proc = subprocess.run([sys.executable, "-m", "sim", *map(str, args)], cwd=cwd,

@@ -9,6 +9,7 @@ import pytest
 from sim.analytic import planar3r as a
 from sim.model import build, full_mass_matrix
 from sim.params import Planar3RParams
+from tests.conftest import forward
 
 N_STATES = 60
 ATOL = 1e-9
@@ -30,15 +31,6 @@ def robot(request):
     return build("planar3r", PARAM_SETS[request.param])
 
 
-def _set(robot, q, qdot):
-    m = robot.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = q
-    d.qvel[:] = qdot
-    mujoco.mj_forward(m, d)
-    return m, d
-
-
 def _xz(v: np.ndarray) -> np.ndarray:
     """The x-z components of a world vector (3,) or of a Jacobian's rows (3, n)."""
     return v[[0, 2]]
@@ -47,7 +39,7 @@ def _xz(v: np.ndarray) -> np.ndarray:
 def test_fk_joints_and_ee_match_mujoco(robot):
     p = robot.params
     for q, qdot in _states(1):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         joints = a.joint_positions(p, q)
         for i, name in enumerate(("link1", "link2", "link3")):
             np.testing.assert_allclose(joints[i], _xz(d.body(name).xpos), rtol=0, atol=ATOL)
@@ -59,7 +51,7 @@ def test_fk_joints_and_ee_match_mujoco(robot):
 def test_com_positions_match_mujoco(robot):
     p = robot.params
     for q, qdot in _states(2):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         coms = a.com_positions(p, q)
         for i, name in enumerate(("link1", "link2", "link3")):
             np.testing.assert_allclose(coms[i], _xz(d.body(name).xipos), rtol=0, atol=ATOL)
@@ -70,7 +62,7 @@ def test_jacobian_matches_mj_jacsite(robot):
     jacp = np.zeros((3, 3))
     jacr = np.zeros((3, 3))
     for q, qdot in _states(3):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         mujoco.mj_jacSite(m, d, jacp, jacr, m.site("ee").id)
         np.testing.assert_allclose(a.jacobian(p, q), _xz(jacp), rtol=0, atol=ATOL)
         np.testing.assert_allclose(jacp[1], 0.0, rtol=0, atol=ATOL)
@@ -92,7 +84,7 @@ def test_jacobian_matches_central_differences(robot):
 def test_inertia_matches_mj_fullM(robot):
     p = robot.params
     for q, qdot in _states(5):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         M = a.inertia(p, q)
         np.testing.assert_allclose(M, full_mass_matrix(m, d), rtol=0, atol=ATOL)
         np.testing.assert_array_equal(M, M.T)
@@ -115,7 +107,7 @@ def test_gravity_matches_mj_rne_at_zero_velocity(robot):
     p = robot.params
     out = np.zeros(3)
     for q, _ in _states(7):
-        m, d = _set(robot, q, np.zeros(3))
+        m, d = forward(robot, q, np.zeros(3))
         mujoco.mj_rne(m, d, 0, out)
         np.testing.assert_allclose(a.gravity(p, q), out, rtol=0, atol=ATOL)
 
@@ -133,7 +125,7 @@ def test_coriolis_matches_bias_minus_gravity(robot):
     p = robot.params
     g = np.zeros(3)
     for q, qdot in _states(9):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         d0 = mujoco.MjData(m)
         d0.qpos[:] = q
         mujoco.mj_forward(m, d0)
@@ -167,7 +159,7 @@ def test_changing_a_length_changes_both_models_alike():
     q = np.array([0.3, -0.7, 1.1])
     Ms = []
     for robot in (base, longer):
-        m, d = _set(robot, q, np.zeros(3))
+        m, d = forward(robot, q, np.zeros(3))
         np.testing.assert_allclose(a.inertia(robot.params, q), full_mass_matrix(m, d),
                                    rtol=0, atol=ATOL)
         Ms.append(full_mass_matrix(m, d))
@@ -177,7 +169,7 @@ def test_changing_a_length_changes_both_models_alike():
 def test_kinetic_energy_matches_mujoco(robot):
     p = robot.params
     for q, qdot in _states(12):
-        m, d = _set(robot, q, qdot)
+        m, d = forward(robot, q, qdot)
         mujoco.mj_energyPos(m, d)
         mujoco.mj_energyVel(m, d)
         assert a.kinetic_energy(p, q, qdot) == pytest.approx(d.energy[1], abs=ATOL)

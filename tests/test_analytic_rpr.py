@@ -11,6 +11,7 @@ import pytest
 from sim.analytic import rpr
 from sim.model import build, full_mass_matrix
 from sim.params import RPRParams
+from tests.conftest import forward
 
 QBAR = np.array([math.pi / 4, 0.25, -math.pi / 4])
 N_STATES = 60
@@ -22,15 +23,6 @@ def random_states(seed: int, p: RPRParams, n: int = N_STATES):
         q = rng.uniform([-math.pi, 0.0, -math.pi], [math.pi, p.l2, math.pi])
         qdot = rng.normal(scale=2.0, size=3)
         yield q, qdot
-
-
-def forward(robot, q, qdot):
-    m = robot.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = q
-    d.qvel[:] = qdot
-    mujoco.mj_forward(m, d)
-    return m, d
 
 
 PARAM_SETS = [
