@@ -272,9 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="testbed",
         description="Run the exam's controllers in MuJoCo and check them against the closed forms.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    # --debug also after the subcommand (testbed run FILE --debug); SUPPRESS keeps the
+    # top-level value when it is not given there.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("run", help="run one scenario and print its checks")
+    p = sub.add_parser("run", parents=[common], help="run one scenario and print its checks")
     p.add_argument("file", help="scenario YAML file")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.add_argument("--log", metavar="PATH", help="write the recording here "
@@ -285,23 +290,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="then show the run in MuJoCo's viewer in real time (needs a display)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("check", help="run every scenario of a folder, record each, write the report")
+    p = sub.add_parser("check", parents=[common],
+                       help="run every scenario of a folder, record each, write the report")
     p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
     p.add_argument("--no-log", action="store_true", help="write no results, recordings or report")
     p.add_argument("--no-report", action="store_true", help="write results but no report")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("report", help="write LOGS/report.md and report.html from the results")
+    p = sub.add_parser("report", parents=[common],
+                       help="write LOGS/report.md and report.html from the results")
     p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("play", help="open a recording (.rrd) in the rerun viewer")
+    p = sub.add_parser("play", parents=[common], help="open a recording (.rrd) in the rerun viewer")
     p.add_argument("file", help="recording file (.rrd)")
     p.set_defaults(func=cmd_play)
 
-    p = sub.add_parser("sweep", help="run a scenario from N random initial states")
+    p = sub.add_parser("sweep", parents=[common], help="run a scenario from N random initial states")
     p.add_argument("file", help="scenario YAML file (with a sweep section)")
     p.add_argument("--n", type=int, default=1000, help="episodes (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
@@ -309,7 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("bench", help="measure speed against a bare mj_step (not a test)")
+    p = sub.add_parser("bench", parents=[common],
+                       help="measure speed against a bare mj_step (not a test)")
     p.add_argument("--quick", action="store_true", help="fewer steps, rounds and episodes")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_bench)
@@ -320,7 +328,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    debug = args.debug or "--debug" in (argv if argv is not None else sys.argv[1:])
+    debug = args.debug
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

@@ -83,3 +83,13 @@ def test_check_reports_bad_files_and_exits_2(tmp_path, cli):
 
 def test_check_of_a_missing_folder_exits_2(cli):
     assert cli("check", "no_such_folder").code == 2
+
+
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_debug_shows_the_error_before_or_after_the_subcommand(write_scenario, cli, where):
+    from sim.errors import ScenarioError
+
+    path = write_scenario(GOOD.replace("duration", "duraton"))
+    args = ["--debug", "run", path] if where == "before" else ["run", path, "--debug"]
+    with pytest.raises(ScenarioError, match="duraton: unknown key"):
+        cli(*args)
