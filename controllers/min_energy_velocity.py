@@ -69,23 +69,12 @@ class MinEnergyVelocity:
         self.p0 = (float(x[0]), float(x[1]))
         self.t0 = float(data.time)
 
-    def task_velocity(self, data: mujoco.MjData) -> tuple[float, float]:
-        """V = p'_d + kp (p_d(t) - p) [m/s] at the current state (also sets ``error``)."""
-        if data is not self._data:
-            self.bind(data)
-        t = data.time - self.t0
-        px, py, _ = self._ee.tolist()
-        e0 = self.p0[0] + self.pdot_d[0] * t - px
-        e1 = self.p0[1] + self.pdot_d[1] * t - py
-        self.error = (e0, e1)
-        return self.pdot_d[0] + self.kp * e0, self.pdot_d[1] + self.kp * e1
-
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
         if data is not self._data:
             self.bind(data)
         _, _, _, _, _, _, u0, u1, u2, w0, w1, w2, ia, ib, id_ = self.pinv.update(model, data)
-        # Task velocity v = p'_d + kp (p_d(t) - p), inlined from task_velocity.
+        # Task velocity v = p'_d + kp (p_d(t) - p), eq. (2).
         t = data.time - self.t0
         px, py, _ = self._ee.tolist()
         (ox, oy), (vx, vy), kp = self.p0, self.pdot_d, self.kp

@@ -98,11 +98,6 @@ class WeightedPseudoinverse:
         y1 = ib * v0 + id_ * v1
         return (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
 
-    def task_of(self, g0: float, g1: float, g2: float) -> tuple[float, float]:
-        """J g for a joint vector g (3,): its task velocity [m/s]."""
-        a0, a1, a2, b0, b1, b2 = self.rows[:6]
-        return (a0 * g0 + a1 * g1 + a2 * g2, b0 * g0 + b1 * g1 + b2 * g2)
-
     def matrix(self) -> np.ndarray:
         """J_M# (3, 2) at the last update (not on the per-step path)."""
         ia, ib, id_ = self.rows[12:]

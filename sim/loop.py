@@ -221,7 +221,7 @@ class Simulation:
         T, Q, V, U, A = traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc
         outs = [(p, traj.signals[p.name]) for p in probes]
         qpos, qvel, ctrl, qacc = d.qpos, d.qvel, d.ctrl, d.qacc
-        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        step1, step2 = _step1, _step2
         spc = self.steps_per_control
         h = m.opt.timestep
         t0 = d.time

@@ -97,14 +97,3 @@ PARAMS: dict[str, type[_Params]] = {
     "pr_segment": PRSegmentParams,
     "planar3r": Planar3RParams,
 }
-
-
-def Vec(n: int | None = None) -> Any:  # noqa: N802 (reads as a type)
-    """Tuple-of-n-numbers type; prefer the aliases Vec2, Vec3, VecN (mypy reads those)."""
-    return {2: Vec2, 3: Vec3, None: VecN}.get(n) or Annotated[tuple[float, ...], _numbers(n)]
-
-
-def PosVec(n: int | None = None) -> Any:  # noqa: N802 (reads as a type)
-    """Positive variant of Vec; prefer PosVec2, PosVec3, PosVecN."""
-    return {2: PosVec2, 3: PosVec3, None: PosVecN}.get(n) or Annotated[
-        tuple[float, ...], _numbers(n, positive=True)]

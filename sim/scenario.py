@@ -109,12 +109,14 @@ ControllerConfig = Annotated[
     | ConstrainedInverseDynamicsConfig,
     Field(discriminator="type"),
 ]
-CONTROLLER_TYPES = (
-    "min_energy_velocity",
-    "min_energy_velocity_avoid",
-    "stop_to_rest",
-    "constrained_inverse_dynamics",
-)
+# type -> schema, for messages and "did you mean"; the union above is what validates.
+_CONTROLLER_CLASSES: dict[str, type[_Schema]] = {
+    "min_energy_velocity": MinEnergyVelocityConfig,
+    "min_energy_velocity_avoid": MinEnergyVelocityAvoidConfig,
+    "stop_to_rest": StopToRestConfig,
+    "constrained_inverse_dynamics": ConstrainedInverseDynamicsConfig,
+}
+CONTROLLER_TYPES = tuple(_CONTROLLER_CLASSES)
 
 
 class Scenario(_Schema):
@@ -211,12 +213,7 @@ def _allowed_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
 
 
 def _controller_class(kind: Any) -> Any:
-    return {
-        "min_energy_velocity": MinEnergyVelocityConfig,
-        "min_energy_velocity_avoid": MinEnergyVelocityAvoidConfig,
-        "stop_to_rest": StopToRestConfig,
-        "constrained_inverse_dynamics": ConstrainedInverseDynamicsConfig,
-    }.get(kind) if isinstance(kind, str) else None
+    return _CONTROLLER_CLASSES.get(kind) if isinstance(kind, str) else None
 
 
 def _errors(exc: ValidationError, data: Any, prefix: tuple[Any, ...] = ()) -> list[str]:
