@@ -19,12 +19,14 @@ analytic model; the tests hold the two to 1e-9.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from types import SimpleNamespace
 from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
-from sim.analytic.pr_segment import PRSegment
+from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
 
 Formulas = Literal["corrected", "printed"]
 
@@ -32,7 +34,13 @@ Formulas = Literal["corrected", "printed"]
 class ConstrainedInverseDynamics:
     """Law (25) with lambda_d = 0 along a timing law on the segment AB.
 
+    A law of the sim.law contract: ``ConstrainedInverseDynamics(model, setup)`` builds
+    the analytic robot from ``params`` and the timing law from ``controller.{T, timing,
+    formulas}``; a keyword argument overrides the setup.
+
     Args:
+        model: the compiled model (unused until reset: names are looked up there).
+        setup: the scenario's data (sim.law), or None when robot and plan are given.
         robot: the analytic model (geometry of the line, for F, E, Adot).
         plan: a timing law of sim.analytic.pr_segment (``vdot_d(t)``; ``sddot(t)`` for
             the printed law).
@@ -44,13 +52,24 @@ class ConstrainedInverseDynamics:
 
     def __init__(
         self,
-        robot: PRSegment,
-        plan: Any,
+        model: mujoco.MjModel | None = None,
+        setup: Mapping[str, Any] | None = None,
         *,
-        formulas: Formulas = "corrected",
+        robot: PRSegment | None = None,
+        plan: Any = None,
+        formulas: Formulas | None = None,
         joints: tuple[str, str] = ("q1", "q2"),
         actuators: tuple[str, str] = ("f1", "tau2"),
     ):
+        cfg: Mapping[str, Any] = (setup or {}).get("controller") or {}
+        if robot is None:
+            if setup is None:
+                raise ValueError("expected a setup or an analytic robot")
+            robot = PRSegment.from_params(SimpleNamespace(**setup["params"]))
+        if plan is None:
+            plan = TIMING_LAWS[cfg.get("timing", "path_cubic")](robot, float(cfg.get("T", 2.0)))
+        if formulas is None:
+            formulas = cfg.get("formulas", "corrected")
         if formulas not in ("corrected", "printed"):
             raise ValueError(f"expected formulas 'corrected' or 'printed', got {formulas!r}")
         self.robot = robot
@@ -75,6 +94,8 @@ class ConstrainedInverseDynamics:
             if int(a.trnid[0]) != j.id or float(a.gear[0]) != 1.0:
                 raise ValueError(f"actuator {a.name} must drive joint {j.name} with gear 1")
         self._u1, self._u2 = a1.id, a2.id
+        if {self._u1, self._u2} != {0, 1} or model.nu != 2:
+            raise ValueError("expected the two motors to be the model's only actuators")
         # Addresses of M11, M21, M22 in the sparse lower triangle data.M (None: zero).
         self._m11 = _sparse_address(model, self._d1, self._d1)
         self._m21 = _sparse_address(model, self._d2, self._d1)
@@ -87,8 +108,8 @@ class ConstrainedInverseDynamics:
         self._data = data
         self._ready = True
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Write tau of (25) for the state after mj_step1 into ``data.ctrl``."""
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float]:
+        """tau of (25) (f1, tau2) for the state after mj_step1, in actuator order."""
         if not self._ready or data is not self._data:
             self.reset(model, data)
         L, dx, dy = self._L, self._dx, self._dy
@@ -104,9 +125,10 @@ class ConstrainedInverseDynamics:
         Mv = self._M
         m11, m22 = Mv[self._m11], Mv[self._m22]
         m21 = Mv[self._m21] if self._m21 is not None else 0.0
-        bias, ctrl = self._bias, self._ctrl
-        ctrl[self._u1] = m11 * qdd1 + m21 * qdd2 + bias[self._d1]  # M qddot_d + c + g
-        ctrl[self._u2] = m21 * qdd1 + m22 * qdd2 + bias[self._d2]
+        bias = self._bias
+        tau1 = m11 * qdd1 + m21 * qdd2 + bias[self._d1]  # M qddot_d + c + g
+        tau2 = m21 * qdd1 + m22 * qdd2 + bias[self._d2]
+        return (tau1, tau2) if self._u1 == 0 else (tau2, tau1)
 
 
 def _sparse_address(model: mujoco.MjModel, i: int, j: int) -> int | None:

@@ -15,7 +15,8 @@ reference of the same formula.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -26,8 +27,13 @@ from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_p
 class MinEnergyVelocity:
     """q'_r^[i] of eq. (2) along the line p_d(t) = p(0) + p'_d t.
 
+    A law of the sim.law contract: ``MinEnergyVelocity(model, setup)`` reads
+    ``task.pdot_d`` and ``controller.{kp, sigma_min, damping}`` from the scenario's
+    setup; a keyword argument overrides the setup's value.
+
     Args:
         model: the compiled RPR model.
+        setup: the scenario's data (sim.law), or None when every keyword is given.
         pdot_d: (2,) desired end-effector velocity p'_d [m/s].
         kp: task-space position gain [1/s]; 0 gives the exam's open-loop command.
         sigma_min: threshold of the damped solve (see WeightedPseudoinverse).
@@ -41,8 +47,16 @@ class MinEnergyVelocity:
         pinv: the weighted pseudoinverse at the last state.
     """
 
-    def __init__(self, model: mujoco.MjModel, *, pdot_d: Sequence[float], kp: float = 0.0,
-                 sigma_min: float = 1e-4, damping: float = 1e-3, site: str = "ee"):
+    def __init__(self, model: mujoco.MjModel, setup: Mapping[str, Any] | None = None, *,
+                 pdot_d: Sequence[float] | None = None, kp: float | None = None,
+                 sigma_min: float | None = None, damping: float | None = None,
+                 site: str = "ee"):
+        cfg = option_source(setup, "controller")
+        if pdot_d is None:
+            pdot_d = option_source(setup, "task")["pdot_d"]
+        kp = cfg.get("kp", 0.0) if kp is None else kp
+        sigma_min = cfg.get("sigma_min", 1e-4) if sigma_min is None else sigma_min
+        damping = cfg.get("damping", 1e-3) if damping is None else damping
         if len(pdot_d) != 2:
             raise ValueError(f"expected pdot_d of 2 numbers, got {len(pdot_d)}")
         self.pinv = WeightedPseudoinverse(model, site, sigma_min=sigma_min, damping=damping)
@@ -89,6 +103,13 @@ class MinEnergyVelocity:
         self.qdot_r = self.qdot_task = r = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1,
                                             u2 * y0 + w2 * y1)
         return r
+
+
+def option_source(setup: Mapping[str, Any] | None, section: str) -> Mapping[str, Any]:
+    """Section ``section`` of a law's setup (an empty mapping when absent)."""
+    if setup is None:
+        return {}
+    return setup.get(section) or {}
 
 
 def min_energy_velocity(M: np.ndarray, J: np.ndarray, v: np.ndarray, *, sigma_min: float = 0.0,

@@ -31,12 +31,13 @@ one 2x2 solve. All of it is plain float arithmetic, no numpy call on 2- or 3-vec
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from controllers.min_energy_velocity import MinEnergyVelocity
+from controllers.min_energy_velocity import MinEnergyVelocity, option_source
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 
 LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
@@ -54,8 +55,13 @@ Closest = tuple[float, int, float, float, float, float, float]
 class ObstacleAvoidance(MinEnergyVelocity):
     """q'_r^[ii] of eq. (6) along the line p_d(t) = p(0) + p'_d t.
 
+    A law of the sim.law contract: ``ObstacleAvoidance(model, setup)`` reads what
+    MinEnergyVelocity reads, plus ``obstacle.{center, radius}`` and
+    ``controller.{alpha, switch_tol, fd_step}``; a keyword argument overrides the setup.
+
     Args:
         model: the compiled RPR model.
+        setup: the scenario's data (sim.law), or None when every keyword is given.
         pdot_d: (2,) desired end-effector velocity [m/s].
         center: (2,) obstacle centre P_obs [m].
         radius: obstacle radius r [m].
@@ -80,13 +86,21 @@ class ObstacleAvoidance(MinEnergyVelocity):
         n_fd: number of finite-difference gradients since construction.
     """
 
-    def __init__(self, model: mujoco.MjModel, *, pdot_d: Sequence[float],
-                 center: Sequence[float], radius: float, alpha: float, kp: float = 0.0,
-                 sigma_min: float = 1e-4, damping: float = 1e-3, switch_tol: float = 1e-3,
-                 fd_step: float = 1e-3, link_geoms: Sequence[str] = LINK_GEOMS,
+    def __init__(self, model: mujoco.MjModel, setup: Mapping[str, Any] | None = None, *,
+                 pdot_d: Sequence[float] | None = None, center: Sequence[float] | None = None,
+                 radius: float | None = None, alpha: float | None = None,
+                 kp: float | None = None, sigma_min: float | None = None,
+                 damping: float | None = None, switch_tol: float | None = None,
+                 fd_step: float | None = None, link_geoms: Sequence[str] = LINK_GEOMS,
                  site: str = "ee"):
-        super().__init__(model, pdot_d=pdot_d, kp=kp, sigma_min=sigma_min, damping=damping,
-                         site=site)
+        super().__init__(model, setup, pdot_d=pdot_d, kp=kp, sigma_min=sigma_min,
+                         damping=damping, site=site)
+        cfg, obstacle = option_source(setup, "controller"), option_source(setup, "obstacle")
+        center = obstacle["center"] if center is None else center
+        radius = obstacle["radius"] if radius is None else radius
+        alpha = cfg.get("alpha", 1.0) if alpha is None else alpha
+        switch_tol = cfg.get("switch_tol", 1e-3) if switch_tol is None else switch_tol
+        fd_step = cfg.get("fd_step", 1e-3) if fd_step is None else fd_step
         self.center = (float(center[0]), float(center[1]))  # [m]
         self.radius = float(radius)  # [m]
         self.alpha = float(alpha)

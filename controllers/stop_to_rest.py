@@ -20,7 +20,9 @@ Three forms of the same law:
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -49,18 +51,52 @@ def _check_actuation(model: mujoco.MjModel) -> None:
         raise ValueError("stop_to_rest expects one joint motor of gear 1 per dof, in dof order")
 
 
+def scaled_time(qdot0: Sequence[float], A_max: Sequence[float], *,
+                formulas: Formulas = "corrected") -> float:
+    """T' = k T, the minimum uniform time scaling of (16) that keeps |qddot_i| <= A_max,i.
+
+    The cubic's largest acceleration is at t = 0, 2 |qdot0_i| / T' (E7), so the worst
+    joint i* = argmax |qdot0_i| / A_max,i sets T' = 2 |qdot0_i*| / A_max,i* (E9);
+    "printed" uses the printed k = (1/T) sqrt(2 |qdot0_i*| / A_max,i*), so that
+    T' = k T = sqrt(2 |qdot0_i*| / A_max,i*). Either way T' does not depend on T.
+    """
+    ratios = [abs(v) / a for v, a in zip(qdot0, A_max, strict=True)]
+    i = max(range(len(ratios)), key=ratios.__getitem__)
+    if formulas == "printed":
+        return math.sqrt(2.0 * abs(qdot0[i]) / A_max[i])
+    return 2.0 * abs(qdot0[i]) / A_max[i]
+
+
 class StopToRest:
     """tau = M(q) u(t) + c(q, qdot) + g(q), eq. (10) with u of (15); any n joints.
 
+    A law of the sim.law contract: ``StopToRest(model, setup)`` reads ``controller.{T,
+    formulas, A_max, scale_time, time_scaling}``; with ``scale_time`` the motion time is
+    T' = k T of (16), from the qdot0 found at reset. The command is tau, one value per
+    motor (motor i drives dof i with gear 1).
+
     Args:
-        T: motion time [s] (after any time scaling).
+        model: the compiled model (its motors are checked at reset).
+        setup: the scenario's data (sim.law), or None when T is given.
+        T: motion time [s], overriding the setup's (then no time scaling).
         formulas: "corrected" (errata E8 applied) or "printed" (eq. (15) as printed).
     """
 
-    def __init__(self, T: float, *, formulas: Formulas = "corrected"):
-        if not T > 0:
+    def __init__(self, model: mujoco.MjModel | None = None,
+                 setup: Mapping[str, Any] | None = None, *, T: float | None = None,
+                 formulas: Formulas | None = None):
+        cfg: Mapping[str, Any] = (setup or {}).get("controller") or {}
+        self.scale_time = T is None and bool(cfg.get("scale_time", False))
+        self.A_max = cfg.get("A_max")
+        if T is None:
+            T = cfg.get("T")
+        if T is None or not T > 0:
             raise ValueError(f"T must be positive, got {T}")
-        self.T = float(T)  # [s]
+        if formulas is None:
+            formulas = cfg.get("formulas", "corrected")
+        self.time_scaling: Formulas = cfg.get("time_scaling") or formulas
+        self.T_plan = float(T)  # [s] before any scaling
+        self.T = float(T)  # [s] the motion time run
         self.formulas: Formulas = formulas
         self.qdot0 = np.zeros(0)  # (n,) [rad/s], set by reset
         self.t0 = 0.0  # [s] time at reset
@@ -69,10 +105,14 @@ class StopToRest:
         self._Mu = np.zeros(0)  # (n,) [N m]
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Capture qdot0 and the start time; allocate the buffers."""
+        """Capture qdot0 and the start time (and T' of (16)); allocate the buffers."""
         _check_actuation(model)
         self.qdot0 = data.qvel.copy()
         self.t0 = float(data.time)
+        if self.scale_time:
+            if self.A_max is None:
+                raise ValueError("scale_time needs controller.A_max")
+            self.T = scaled_time(self.qdot0.tolist(), self.A_max, formulas=self.time_scaling)
         self._slope = _slope(self.qdot0, self.T, self.formulas)
         self._u = np.zeros(model.nv)
         self._Mu = np.zeros(model.nv)
@@ -83,16 +123,17 @@ class StopToRest:
             return np.zeros_like(self._slope)
         return self._slope * (t / self.T - 1.0)
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Write tau into data.ctrl; data is after mj_step1 (M factorized, qfrc_bias)."""
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """tau (nv,) of the state after mj_step1 (M factorized, qfrc_bias), a buffer."""
         t = data.time - self.t0
         if t >= self.T:
             # u = 0: tau = c + g, which holds the robot at rest.
-            data.ctrl[:] = data.qfrc_bias
-            return
+            self._Mu[:] = data.qfrc_bias
+            return self._Mu
         np.multiply(self._slope, t / self.T - 1.0, out=self._u)
         mujoco.mj_mulM(model, data, self._Mu, self._u)
-        np.add(self._Mu, data.qfrc_bias, out=data.ctrl)
+        self._Mu += data.qfrc_bias
+        return self._Mu
 
 
 def reference_torque(

@@ -22,10 +22,13 @@ torque there, and the response is then slower than first order.
 from __future__ import annotations
 
 import operator
+from collections.abc import Sequence
 from typing import Protocol
 
 import mujoco
 import numpy as np
+
+from sim.law import check_command, law_raised
 
 
 class VelocityCommand(Protocol):
@@ -34,17 +37,24 @@ class VelocityCommand(Protocol):
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Capture what the law needs at t = 0."""
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Sequence[float]:
         """The command q'_r of the current state."""
 
 
 class VelocityLoop:
     """The sim.loop.Controller: a velocity command plus the computed-torque loop.
 
+    The loop is the testbed's, not the law's: it realizes whatever q'_r the law returns,
+    after checking that it is nv numbers (sim.law.check_command).
+
     Args:
         model: the compiled model; motor i must drive dof i with gear 1.
-        command: the high-level law (e.g. MinEnergyVelocity).
+        command: the high-level law (e.g. MinEnergyVelocity, or a user's law).
         kv: bandwidth of each joint's velocity response [rad/s].
+
+    Attributes:
+        law: the high-level law (``command``).
+        command_size: nv, the length of q'_r.
     """
 
     def __init__(self, model: mujoco.MjModel, command: VelocityCommand, *, kv: float):
@@ -56,7 +66,8 @@ class VelocityLoop:
             jnt = int(model.actuator_trnid[i, 0])
             if int(model.jnt_dofadr[jnt]) != i or model.actuator_gear[i, 0] != 1.0:
                 raise ValueError(f"expected actuator {i} to drive dof {i} with gear 1")
-        self.command = command
+        self.command = self.law = command
+        self.command_size = int(model.nv)
         self.kv = float(kv)  # [rad/s]
         self._e = np.zeros(model.nv)  # (nv,) kv (q'_r - q') [rad/s^2, m/s^2]
         self._tau = np.zeros(model.nv)  # (nv,) M kv (q'_r - q')
@@ -80,14 +91,23 @@ class VelocityLoop:
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Reset the command and bind the state views of ``data``."""
-        self.command.reset(model, data)
+        try:
+            self.command.reset(model, data)
+        except Exception as exc:
+            raise law_raised(exc, self.command) from exc
         self.bind(data)
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Write the torque M kv (q'_r - q') + c + g into data.ctrl."""
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Sequence[float]:
+        """Write the torque M kv (q'_r - q') + c + g into data.ctrl; return q'_r."""
         if data is not self._data:
             self.bind(data)
-        r = self.command(model, data)
+        try:
+            r = self.command(model, data)
+            sized = len(r) == self.command_size
+        except Exception as exc:
+            raise law_raised(exc, self.command) from exc
+        if not sized:
+            check_command(self.command, r, self.command_size)
         kv = self.kv
         madr = self._madr
         if madr is not None:  # scalar: any numpy call on 3 numbers costs more
@@ -102,11 +122,13 @@ class VelocityLoop:
             ctrl[0] = m00 * e0 + m10 * e1 + m20 * e2 + c0
             ctrl[1] = m10 * e0 + m11 * e1 + m21 * e2 + c1
             ctrl[2] = m20 * e0 + m21 * e1 + m22 * e2 + c2
+            return r
         else:
             e = self._e
             e[:] = [kv * (a - b) for a, b in zip(r, self._qvel.tolist(), strict=True)]
             mujoco.mj_mulM(model, data, self._tau, e)
             np.add(self._tau, self._bias, out=self._ctrl)
+        return r
 
 
 def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...] | None:

@@ -9,7 +9,7 @@ description: >-
   with each other (a peak of 1 under the printed law); the printed k = 1.333 is not the
   k = 2.667 the corrected plan needs (E9, shown on its own by ex2_printed_k).
   Timestep 1e-4 s as in ex2_rpr.
-expect: fail
+expect: {fail: [q_f, qdot_T, rest_drift, plan_qdot_0]}
 errata: [E5, E6, E7, E8]
 model: rpr
 initial:

@@ -5,7 +5,7 @@ description: >-
   k = 2 |qdot0_i*| / (A_max_i* T). The corrected motion's peak acceleration falls as 1/k
   (not 1/k^2), so the printed k leaves the peak of max_i |qddot_i| / A_max_i away from 1:
   the peak_accel_ratio check fails. The robot still stops at rest at T' (q_f, qdot_T pass).
-expect: fail
+expect: {fail: [peak_accel_ratio]}
 errata: [E9]
 model: rpr
 initial:

@@ -4,7 +4,7 @@ description: >-
   vdot_d = sddot_d, the path acceleration taken for the pseudo-acceleration v = D qdot
   (E13). The printed numbers give tau(0) = (381.03, 61.15), not (185.78, 28.65); the
   command pushes P against the line (a normal force appears) and P does not stop at B.
-expect: fail
+expect: {fail: [F_q0, lambda_max, p_T, qdot_T, Delta, sddot_0, vdot_d_0, tau_0]}
 errata: [E11, E13, E14]
 model: pr_segment
 params:

@@ -1,15 +1,34 @@
 """Checks: an analytic value beside the simulated one, with a tolerance and a verdict.
 
-A check knows nothing of how either side was computed; it only compares and names.
+A check knows nothing of how either side was computed; it only compares and names. Two
+shapes of check:
+
+- a comparison (``compare``): |analytic - simulated| <= tol in every entry;
+- a bound (``not_above``, ``at_least``, ``below``): the simulated value against a
+  bound, shown as the analytic side; ``error`` is how far past the bound it went (0 when
+  it holds) and ``margin`` how far inside it stayed.
+
+Each check is of one kind (``KINDS``): a *requirement* of the task, which any correct law
+meets; a closed form of the exam's own *design* (dropped for a law of another design,
+``design: own``); or a *model* fact, the exam's closed form of the robot against MuJoCo,
+which no law changes.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+
+Kind = Literal["requirement", "design", "model"]
+KINDS: dict[str, str] = {
+    "requirement": "what the task asks of any correct law",
+    "design": "a closed form of the exam's own design (its plan, its choice of law)",
+    "model": "the exam's closed form of the robot vs MuJoCo, whatever the law",
+}
+Relation = Literal["=", "<=", ">=", "<"]
 
 
 @dataclass(frozen=True)
@@ -18,12 +37,16 @@ class Check:
 
     Attributes:
         name: short identifier (``qdot_r_ii``, ``tau_0``...).
-        analytic: the closed form's value (number or nested list).
-        simulated: what the simulation (or the controller run on MuJoCo) gave.
-        error: max |analytic - simulated| over all entries.
-        tol: the absolute tolerance ``error`` must not exceed.
+        analytic: the closed form's value (number or nested list), or the bound.
+        simulated: what MuJoCo recorded (or a quantity of the recorded run).
+        error: max |analytic - simulated| over all entries; for a bound, how far past it.
+        tol: the absolute tolerance ``error`` must not exceed (0 for a bound).
         passed: error <= tol (False for any non-finite value).
         note: where the value comes from, or the errata id it shows.
+        kind: "requirement", "design" or "model" (see KINDS).
+        relation: "=" for a comparison; "<=", ">=" or "<" for a bound.
+        margin: for a bound, how far inside it the value stayed (negative: outside);
+            None for a comparison.
     """
 
     name: str
@@ -33,15 +56,22 @@ class Check:
     tol: float
     passed: bool
     note: str = ""
+    kind: Kind = "requirement"
+    relation: Relation = "="
+    margin: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {
             "name": self.name,
+            "kind": self.kind,
+            "relation": self.relation,
             "analytic": self.analytic,
             "simulated": self.simulated,
             "error": self.error if math.isfinite(self.error) else None,
             "tol": self.tol,
+            "margin": (self.margin if self.margin is None or math.isfinite(self.margin)
+                       else None),
             "passed": self.passed,
             **({"note": self.note} if self.note else {}),
         }
@@ -53,7 +83,8 @@ def _plain(x: Any) -> Any:
     return float(a) if a.ndim == 0 else a.tolist()
 
 
-def compare(name: str, analytic: Any, simulated: Any, tol: float, *, note: str = "") -> Check:
+def compare(name: str, analytic: Any, simulated: Any, tol: float, *, note: str = "",
+            kind: Kind = "requirement") -> Check:
     """Check that ``simulated`` equals ``analytic`` within ``tol`` in every entry.
 
     Raises:
@@ -68,31 +99,35 @@ def compare(name: str, analytic: Any, simulated: Any, tol: float, *, note: str =
     if not (np.isfinite(a).all() and np.isfinite(s).all()):
         error = math.inf
     return Check(name=name, analytic=_plain(a), simulated=_plain(s), error=error,
-                 tol=float(tol), passed=bool(error <= tol), note=note)
+                 tol=float(tol), passed=bool(error <= tol), note=note, kind=kind)
 
 
-def at_most(name: str, simulated: float, limit: float, *, note: str = "") -> Check:
-    """Check that a non-negative measured quantity is at most ``limit`` (analytic 0)."""
-    return compare(name, 0.0, simulated, limit, note=note)
-
-
-def not_above(name: str, simulated: float, bound: float, *, note: str = "") -> Check:
-    """Check that a measured quantity does not exceed ``bound`` (shown as the analytic side).
-
-    The error is how far above the bound it lies (0 when it holds).
-    """
+def _bound(name: str, simulated: float, bound: float, relation: Relation, note: str,
+           kind: Kind) -> Check:
     s = float(simulated)
-    excess = max(0.0, s - bound) if math.isfinite(s) else math.inf
-    return Check(name=name, analytic=float(bound), simulated=s, error=excess, tol=0.0,
-                 passed=bool(math.isfinite(s) and s <= bound), note=note)
+    b = float(bound)
+    margin = (b - s) if relation in ("<=", "<") else (s - b)
+    if not math.isfinite(s):
+        margin = -math.inf
+    holds = margin > 0.0 if relation == "<" else margin >= 0.0
+    return Check(name=name, analytic=b, simulated=s, error=max(0.0, -margin), tol=0.0,
+                 passed=bool(math.isfinite(s) and holds), note=note, kind=kind,
+                 relation=relation, margin=margin)
 
 
-def at_least(name: str, simulated: float, bound: float, *, note: str = "") -> Check:
-    """Check that a measured quantity is at least ``bound`` (e.g. a clearance > 0).
+def not_above(name: str, simulated: float, bound: float, *, note: str = "",
+              kind: Kind = "requirement") -> Check:
+    """Check that a measured quantity is at most ``bound`` (shown as the analytic side)."""
+    return _bound(name, simulated, bound, "<=", note, kind)
 
-    The error is how far below the bound it falls (0 when it holds).
-    """
-    s = float(simulated)
-    shortfall = max(0.0, bound - s) if math.isfinite(s) else math.inf
-    return Check(name=name, analytic=float(bound), simulated=s, error=shortfall, tol=0.0,
-                 passed=bool(math.isfinite(s) and s >= bound), note=note)
+
+def at_least(name: str, simulated: float, bound: float, *, note: str = "",
+             kind: Kind = "requirement") -> Check:
+    """Check that a measured quantity is at least ``bound`` (e.g. a clearance margin)."""
+    return _bound(name, simulated, bound, ">=", note, kind)
+
+
+def below(name: str, simulated: float, bound: float, *, note: str = "",
+          kind: Kind = "requirement") -> Check:
+    """Check that a measured quantity is strictly below ``bound``."""
+    return _bound(name, simulated, bound, "<", note, kind)

@@ -31,23 +31,43 @@ def _fmt(x: Any) -> str:
     return "[" + ", ".join(_fmt(row) for row in a) + "]"
 
 
+_RELATION = {"<=": "<= ", ">=": ">= ", "<": "< "}
+
+
 def format_table(result: Any) -> str:
-    """The checks of one result as an aligned text table."""
-    rows = [("check", "analytic", "simulated", "error", "tol", "pass")]
+    """The checks of one result as an aligned text table.
+
+    A comparison shows its tolerance; a bound shows the bound as the analytic side (``<=
+    0.01``) and the margin left inside it (negative: how far past it).
+    """
+    rows = [("check", "kind", "analytic", "simulated", "error", "tol", "margin", "pass")]
     for c in result.checks:
-        rows.append((c.name, _fmt(c.analytic), _fmt(c.simulated), f"{c.error:.3g}",
-                     f"{c.tol:.3g}", "yes" if c.passed else "NO"))
+        bound = c.relation != "="
+        rows.append((c.name, c.kind, _RELATION.get(c.relation, "") + _fmt(c.analytic),
+                     _fmt(c.simulated), f"{c.error:.3g}", "-" if bound else f"{c.tol:.3g}",
+                     f"{c.margin:.3g}" if c.margin is not None else "-",
+                     "yes" if c.passed else "NO"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
              for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     s = result.scenario
     verdict = "passed" if result.passed else "FAILED"
-    if s.expect == "fail" and result.failure is None:
-        verdict += " (expected to fail: it runs a printed formula the errata show wrong)"
+    expected = s.expected_failures
+    if expected and result.failure is None:
+        verdict += (" as expected" if result.as_expected else ", NOT as expected") + \
+            f" (it runs a printed formula the errata show wrong; expected to fail: " \
+            f"{', '.join(expected)})"
     head = f"{s.name}: {verdict}"
     if s.description:
         head += f"\n  {s.description.strip()}"
+    law = getattr(result, "law", "")
+    if law:
+        head += f"\n  law: {law}"
+    dropped = getattr(result, "dropped", [])
+    if dropped:
+        head += (f"\n  design: own: the exam's design checks are not applied "
+                 f"({', '.join(dropped)})")
     n = result.trajectory.n_steps
     if result.failure is not None:
         # A diverged run has no checks: say what failed and how far it got.
@@ -99,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     failure: SimulationError | None = None
     try:
-        result = runner.run(args.file)
+        result = runner.run(args.file, law=args.law)
     except SimulationError as exc:
         if exc.result is None:
             raise
@@ -111,7 +131,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         print(format_table(result))
     if not args.no_log:
-        path = Path(args.log) if args.log else Path(args.logs) / f"{result.scenario.name}.rrd"
+        path = Path(args.log) if args.log else Path(args.logs) / f"{result.name}.rrd"
         print(f"recording: {_write_recording(result, path)}", file=info)
     if failure is not None:
         if args.debug:
@@ -179,9 +199,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             else:
                 status = "BAD  "
                 worst = max(worst, errors.EXIT_CHECK_FAILED)
-            if result.scenario.expect == "fail":
-                detail = f"{n_fail}/{n} checks fail, as the errata predict" if n_fail else \
-                         f"all {n} checks pass, but the scenario expects a failure"
+            expected = result.scenario.expected_failures
+            if expected:
+                failed = result.failed_checks
+                if result.as_expected:
+                    detail = f"{n_fail}/{n} checks fail, as the errata predict ({', '.join(failed)})"
+                else:
+                    detail = (f"expected to fail {', '.join(expected)}; failed "
+                              f"{', '.join(failed) or 'none'}")
             else:
                 detail = f"{n - n_fail}/{n} checks pass"
             print(f"{status}{result.scenario.name}: {detail}")
@@ -281,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", parents=[common], help="run one scenario and print its checks")
     p.add_argument("file", help="scenario YAML file")
+    p.add_argument("--law", metavar="FILE.py:Class",
+                   help="the law under test instead of the scenario's (or package.module:Class); "
+                   "its results are named <scenario>--<law>")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.add_argument("--log", metavar="PATH", help="write the recording here "
                    "(default: LOGS/<scenario>.rrd)")

@@ -20,13 +20,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NoReturn, Protocol
+from typing import Any, NoReturn, Protocol
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
 from sim.errors import SimulationError
+from sim.law import LawError, non_finite
 
 _step1, _step2 = mujoco.mj_step1, mujoco.mj_step2
 
@@ -54,17 +55,27 @@ def _install_warning_handler() -> None:
 
 
 class Controller(Protocol):
-    """A control law: from the state in MjData (after mj_step1) to ``data.ctrl``.
+    """What the loop steps: a law and its actuation, from the state (after mj_step1) to
+    ``data.ctrl``, returning the command it applied (recorded in Trajectory.command).
 
-    Any state the law needs is set in ``reset`` (called once at t = 0, after
-    mj_forward) and kept on the object, never global.
+    A law under test (sim.law) is wrapped in one: sim.law.Torque (the command is the
+    actuators' ctrl) or controllers.velocity_loop.VelocityLoop (the command is q'_r).
+    Any state is set in ``reset`` (called once at t = 0, after mj_forward) and kept on
+    the object, never global.
+
+    Attributes:
+        command_size: number of values in one command.
+        law: the law whose command it is (named in failure messages).
     """
+
+    command_size: int
+    law: Any
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Capture what the law needs at t = 0 (e.g. q(0), qdot(0))."""
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Write the command of the current state into ``data.ctrl``."""
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Sequence[float]:
+        """Write the ctrl of the current state into ``data.ctrl``; return the command."""
 
 
 class Probe(Protocol):
@@ -87,16 +98,18 @@ class Probe(Protocol):
 class Trajectory:
     """Time series of one run, as arrays.
 
-    Row k of ``ctrl``, ``qacc`` and each signal belongs to the step that started from
-    state k; the state arrays have one row more (the final state).
+    Row k of ``command``, ``ctrl``, ``qacc`` and each signal belongs to the step that
+    started from state k; the state arrays have one row more (the final state).
 
     Attributes:
         timestep: physics timestep [s].
         t: (N+1,) times [s].
         q: (N+1, nq) joint positions.
         qdot: (N+1, nv) joint velocities.
-        ctrl: (N, nu) command applied during each step.
+        ctrl: (N, nu) actuator controls applied during each step.
         qacc: (N, nv) acceleration MuJoCo computed in each step.
+        command: (N, n_command) the command the law returned for each step (held over a
+            control period): q'_r for a velocity command, else the same as ctrl.
         signals: probe name -> (N, *shape).
         n_steps: number of steps actually taken (N), less than planned if interrupted.
     """
@@ -108,6 +121,7 @@ class Trajectory:
     ctrl: np.ndarray
     qacc: np.ndarray
     signals: dict[str, np.ndarray] = field(default_factory=dict)
+    command: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def n_steps(self) -> int:
@@ -128,6 +142,7 @@ class Trajectory:
             ctrl=self.ctrl[:n],
             qacc=self.qacc[:n],
             signals={k: v[:n] for k, v in self.signals.items()},
+            command=self.command[:n],
         )
 
 
@@ -206,6 +221,7 @@ class Simulation:
         """
         m, d = self.model, self.data
         nq, nv, nu = m.nq, m.nv, m.nu
+        nc = int(getattr(controller, "command_size", nu))
         for p in probes:
             if len(p.shape) < 1:
                 raise ValueError(f"probe {p.name}: shape must have at least one dimension, got ()")
@@ -217,18 +233,21 @@ class Simulation:
             ctrl=np.empty((n_steps, nu)),
             qacc=np.empty((n_steps, nv)),
             signals={p.name: np.empty((n_steps, *p.shape)) for p in probes},
+            command=np.empty((n_steps, nc)),
         )
-        T, Q, V, U, A = traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc
+        T, Q, V, U, A, C = traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc, traj.command
         outs = [(p, traj.signals[p.name]) for p in probes]
         qpos, qvel, ctrl, qacc = d.qpos, d.qvel, d.ctrl, d.qacc
         step1, step2 = _step1, _step2
         spc = self.steps_per_control
         h = m.opt.timestep
         t0 = d.time
+        law = getattr(controller, "law", controller)
         controller.reset(m, d)
         self.interrupted = False
         _last_warning[0] = ""  # a text left by some other MjData is not this run's
         k = 0
+        command: Sequence[float] = ()
         try:
             while k < n_steps:
                 end = min(k + _CHECK_EVERY, n_steps)
@@ -238,19 +257,25 @@ class Simulation:
                         Q[j] = qpos
                         V[j] = qvel
                         if j % spc == 0:
-                            controller(m, d)
+                            command = controller(m, d)
+                        C[j] = command
                         step2(m, d)
                         U[j] = ctrl
                         A[j] = qacc
                         for probe, out in outs:
                             probe(m, d, out[j])
                         step1(m, d)
-                except Exception:
+                except Exception as exc:
                     # The controller or a probe raised at step j. On a state MuJoCo had
                     # already flagged (the counters are read once a chunk) that is the
-                    # divergence showing, reported as such; otherwise it is a bug: re-raise.
+                    # divergence showing, reported as such; a law's own failure is placed
+                    # at step j; anything else is a bug: re-raise.
+                    self._check_commands(traj, law, k, j, t0)
                     self._check_chunk(traj, k, j, failed_at=j)
+                    if isinstance(exc, LawError):
+                        raise exc.at(j, t0 + j * h) from exc.__cause__
                     raise
+                self._check_commands(traj, law, k, end, t0)
                 self._check_chunk(traj, k, end)
                 k = end
         except KeyboardInterrupt:
@@ -268,6 +293,19 @@ class Simulation:
         V[n_steps] = qvel
         T[:] = t0 + h * np.arange(n_steps + 1)
         return traj
+
+    def _check_commands(self, traj: Trajectory, law: Any, start: int, end: int,
+                        t0: float) -> None:
+        """Raise LawError at the first step in [start, end) whose command is not finite.
+
+        Checked before MuJoCo's counters: a NaN command makes MuJoCo warn (BADCTRL), but
+        the failure is the law's.
+        """
+        rows = traj.command[start:end]
+        if np.isfinite(rows).all():
+            return
+        k = start + int(np.argmax(~np.isfinite(rows).all(axis=1)))
+        raise non_finite(law, traj.command[k].tolist()).at(k, t0 + k * self.model.opt.timestep)
 
     # --- safety checks --------------------------------------------------------------
 

@@ -94,7 +94,7 @@ def save_run(result: Any, logs_dir: str | Path = LOGS_DIR, *, recording: bool = 
     """Write a run's results: ``<name>.json`` (as ``run --json``), ``.npz`` and ``.rrd``."""
     from sim import recording as rec
 
-    files = result_files(logs_dir, result.scenario.name)
+    files = result_files(logs_dir, result.name)
     files["json"].parent.mkdir(parents=True, exist_ok=True)
     _write_text(files["json"], json.dumps(result.as_dict(), indent=1) + "\n")
     save_trajectory(result.trajectory, files["npz"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 from sim import exercises
 from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
+from sim.law import LawChoice, LawError
 from sim.loop import Simulation, Trajectory
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
@@ -29,9 +31,15 @@ class Result:
         metrics: named numbers of the run.
         interrupted: Ctrl-C cut the run short: the trajectory is what was run, and
             there are no checks.
-        failure: the simulation failed (diverged): message, step, time [s], joint and
-            MuJoCo warning; the trajectory is then the rows before the failing step and
-            there are no checks. None for a run that went to its end.
+        failure: the simulation failed (diverged, or the law failed): message, step,
+            time [s], joint and MuJoCo warning (and the law's file:line and what it
+            returned); the trajectory is then the rows before the failing step and there
+            are no checks. None for a run that went to its end.
+        law: the law that ran, ``module:Class`` or ``FILE.py:Class``.
+        dropped: the exam-design checks left out for ``design: own``.
+        name: the name of the run's results: the scenario's, or ``<scenario>--<law>``
+            for a law given by the caller (``testbed run --law``), so that a user's law
+            never overwrites the scenario's own results.
     """
 
     scenario: Scenario
@@ -41,6 +49,13 @@ class Result:
     metrics: dict[str, float] = field(default_factory=dict)
     interrupted: bool = False
     failure: dict[str, Any] | None = None
+    law: str = ""
+    dropped: list[str] = field(default_factory=list)
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            self.name = self.scenario.name
 
     @property
     def passed(self) -> bool:
@@ -48,19 +63,46 @@ class Result:
         return self.failure is None and not self.interrupted and all(c.passed for c in self.checks)
 
     @property
-    def as_expected(self) -> bool:
-        """The outcome matches the scenario's ``expect`` (pass, or fail for as-printed).
+    def failed_checks(self) -> list[str]:
+        """Names of the checks that failed, in the table's order."""
+        return [c.name for c in self.checks if not c.passed]
 
-        A failed simulation is never as expected: ``expect: fail`` means failing checks.
+    @property
+    def as_expected(self) -> bool:
+        """The outcome matches the scenario's ``expect``.
+
+        ``pass``: every check passed. ``{fail: [names]}``: exactly those checks failed,
+        no other. A failed or interrupted simulation is never as expected.
         """
-        return self.failure is None and self.passed == (self.scenario.expect == "pass")
+        expected = self.scenario.expected_failures
+        if not expected:
+            return self.passed
+        return (self.failure is None and not self.interrupted
+                and set(self.failed_checks) == set(expected))
+
+    def check(self, name: str) -> Check:
+        """The check called ``name``.
+
+        Raises:
+            KeyError: no check of that name (the message lists them).
+        """
+        for c in self.checks:
+            if c.name == name:
+                return c
+        raise KeyError(f"no check {name!r}; checks: {', '.join(c.name for c in self.checks)}")
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON object of ``testbed run --json``."""
         return {
             "scenario": self.scenario.name,
+            "name": self.name,
             "passed": self.passed,
-            "expect": self.scenario.expect,
+            "expect": (self.scenario.expect if isinstance(self.scenario.expect, str)
+                       else {"fail": list(self.scenario.expected_failures)}),
+            "as_expected": self.as_expected,
+            "design": self.scenario.design,
+            "law": self.law,
+            "dropped_design_checks": self.dropped,
             "checks": [c.as_dict() for c in self.checks],
             "metrics": {k: _number(v) for k, v in self.metrics.items()},
             "interrupted": self.interrupted,
@@ -114,16 +156,24 @@ def build_robot(scenario: Scenario) -> Robot:
                             f"{exc}", source=src, key="params") from None
 
 
-def prepare(scenario: Scenario) -> Prepared:
+def prepare(scenario: Scenario, *, law: LawChoice = None) -> Prepared:
     """Build the model and the experiment; every input error is raised here.
+
+    Args:
+        scenario: the validated scenario.
+        law: the law under test, overriding ``controller.law``: a spec
+            ``"FILE.py:Class"`` (relative to the working folder) or
+            ``"package.module:Class"``, or a factory ``(model, setup) -> law``.
 
     Raises:
         ScenarioError: anything wrong with the input, naming the scenario file first
-            (then the MJCF file and MuJoCo's message when MuJoCo refused the model).
+            (then the MJCF file and MuJoCo's message when MuJoCo refused the model), or
+            a law that cannot be loaded.
+        sim.law.LawError: the law raised in its constructor.
     """
     src = scenario.source
     robot = build_robot(scenario)
-    experiment = exercises.create(scenario, robot)
+    experiment = exercises.create(scenario, robot, law=law)
     simulation = Simulation(robot.model, steps_per_control=scenario.steps_per_control)
     try:
         simulation.reset(experiment.q0, experiment.qdot0)
@@ -135,7 +185,8 @@ def prepare(scenario: Scenario) -> Prepared:
     return Prepared(scenario=scenario, robot=robot, experiment=experiment, simulation=simulation)
 
 
-def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError) -> Result:
+def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError,
+                  law: str = "") -> Result:
     """The Result of a run that failed: what was run before the failing step, no checks.
 
     The exercises' checks compare a finished run with closed forms; on a diverged,
@@ -149,37 +200,78 @@ def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError) -> Res
                           qacc=np.zeros((0, m.nv)))
     failure = {"message": str(exc), "step": exc.step, "time": exc.time, "joint": exc.joint,
                "warning": exc.warning}
-    return Result(scenario=scenario, robot=robot, trajectory=traj, checks=[], failure=failure)
+    if isinstance(exc, LawError):
+        failure.update({"law": exc.where, "returned": exc.returned or None})
+    return Result(scenario=scenario, robot=robot, trajectory=traj, checks=[], failure=failure,
+                  law=law)
 
 
-def run(scenario: Scenario | str | Path) -> Result:
+def run(scenario: Scenario | str | Path, *, law: LawChoice = None) -> Result:
     """Run a scenario (or a scenario file) headless and check it.
 
+    Args:
+        scenario: a Scenario or the path of a scenario file.
+        law: the law under test instead of the scenario's (see ``prepare``).
+
     Raises:
-        ScenarioError: bad input, before any stepping.
-        SimulationError: the simulation failed; its ``result`` is the failed run
-            (``failed_result``), to record and report.
+        ScenarioError: bad input, before any stepping (a law that cannot be loaded too).
+        SimulationError: the simulation failed (sim.law.LawError: the law failed); its
+            ``result`` is the failed run (``failed_result``), to record and report.
     """
     if not isinstance(scenario, Scenario):
         scenario = load(scenario)
-    p = prepare(scenario)
+    try:
+        p = prepare(scenario, law=law)
+    except LawError as exc:  # the law raised in its constructor: no step was run
+        robot = build_robot(scenario)
+        exc.result = failed_result(scenario, robot, exc, law=law_label(scenario, law))
+        exc.result.name = run_name(scenario, law)
+        raise
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
     try:
         traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
     except SimulationError as exc:
-        exc.result = failed_result(scenario, p.robot, exc)
+        exc.result = failed_result(scenario, p.robot, exc, law=exp.law_name)
+        exc.result.name = run_name(scenario, law)
         raise
     if p.simulation.interrupted:
         # Ctrl-C: the exercises' checks read the run at T and at its end, which a cut
         # run has not reached; it keeps what was run, for the recording, and no checks.
         return Result(scenario=scenario, robot=p.robot, trajectory=traj, checks=[],
-                      interrupted=True)
+                      interrupted=True, law=exp.law_name, name=run_name(scenario, law))
+    checks = list(exp.checks(traj))
+    dropped: list[str] = []
+    if scenario.design == "own":
+        dropped = [c.name for c in checks if c.kind == "design"]
+        checks = [c for c in checks if c.kind != "design"]
     return Result(
         scenario=scenario,
         robot=p.robot,
         trajectory=traj,
-        checks=list(exp.checks(traj)),
+        checks=checks,
         metrics=dict(exp.metrics(traj)),
         interrupted=p.simulation.interrupted,
+        law=exp.law_name,
+        dropped=dropped,
+        name=run_name(scenario, law),
     )
+
+
+def run_name(scenario: Scenario, law: LawChoice) -> str:
+    """``<scenario>`` or, for a law given by the caller, ``<scenario>--<file>-<Class>``."""
+    if law is None:
+        return scenario.name
+    target, _, cls = law_label(scenario, law).rpartition(":")
+    stem = Path(target).stem if target.endswith(".py") else target
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{stem}-{cls}").strip("_")
+    return f"{scenario.name}--{slug}"
+
+
+def law_label(scenario: Scenario, law: LawChoice) -> str:
+    """How a run's law is named in results: the override, the scenario's, or built-in."""
+    if isinstance(law, str):
+        return law
+    if law is not None:
+        return f"{getattr(law, '__module__', '?')}:{getattr(law, '__qualname__', '?')}"
+    return scenario.controller.law or exercises.builtin_law(scenario.controller.type)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from sim.errors import ScenarioError
 from sim.params import PARAMS, NonNegative, Positive, PosVecN, Vec2, VecN
@@ -40,6 +40,8 @@ class Obstacle(_Schema):
     # (min_clearance > 0, collided = 0), "collision" (the law ignores the obstacle and the
     # run reports that the rods crossed it); None: clearance reported as metrics only.
     outcome: Literal["clear", "collision"] | None = None
+    # [m] the clearance "clear" must keep over the run: touching (0) is not clear
+    min_clearance: Positive = 1e-3
 
 
 class Task(_Schema):
@@ -53,7 +55,15 @@ class Task(_Schema):
 # --- Controllers: one schema per control law, selected by ``type``. -----------------
 
 
-class MinEnergyVelocityConfig(_Schema):
+class _ControllerConfig(_Schema):
+    """Keys every controller section has."""
+
+    # The law under test: "FILE.py:Class" (FILE relative to the scenario file) or
+    # "package.module:Class" (sim.law); None: the exam's law of this type (controllers/).
+    law: str | None = None
+
+
+class MinEnergyVelocityConfig(_ControllerConfig):
     """Exercise 1 [i], eq. (2): qdot_r = J_M# (pdot_d + kp (p_d - p))."""
 
     type: Literal["min_energy_velocity"]
@@ -74,7 +84,7 @@ class MinEnergyVelocityAvoidConfig(MinEnergyVelocityConfig):
     fd_step: Positive = 1e-3  # [rad | m]
 
 
-class StopToRestConfig(_Schema):
+class StopToRestConfig(_ControllerConfig):
     """Exercise 2: tau = M u + c + g with the cubic state-to-rest plan, eq. (10)-(15)."""
 
     type: Literal["stop_to_rest"]
@@ -93,7 +103,7 @@ class Sweep(_Schema):
     qdot_max: PosVecN  # [rad/s | m/s] per joint: qdot0_i uniform in [-qdot_max_i, qdot_max_i]
 
 
-class ConstrainedInverseDynamicsConfig(_Schema):
+class ConstrainedInverseDynamicsConfig(_ControllerConfig):
     """Exercise 3: constrained inverse dynamics (25) with zero constraint force."""
 
     type: Literal["constrained_inverse_dynamics"]
@@ -119,12 +129,23 @@ _CONTROLLER_CLASSES: dict[str, type[_Schema]] = {
 CONTROLLER_TYPES = tuple(_CONTROLLER_CLASSES)
 
 
+class ExpectFail(_Schema):
+    """The checks a scenario that runs a printed formula must fail, and no others."""
+
+    fail: tuple[str, ...] = Field(min_length=1)  # check names
+
+
 class Scenario(_Schema):
     """One validated scenario file."""
 
     name: str = ""  # defaults to the file's stem
     description: str = ""
-    expect: Literal["pass", "fail"] = "pass"  # fail: it runs a printed formula the errata show wrong
+    # "pass", or {fail: [names]}: it runs a printed formula the errata show wrong, and
+    # exactly these checks must fail (``testbed check`` counts it as expected then).
+    expect: Literal["pass"] | ExpectFail = "pass"
+    # "exam": the law follows the exam's design, and its closed forms are checked too;
+    # "own": a law of another design, judged by the task's requirements only.
+    design: Literal["exam", "own"] = "exam"
     errata: tuple[str, ...] = ()  # ids of errata.md entries this scenario shows
     model: Literal["rpr", "pr_segment", "planar3r"]
     params: dict[str, Any] = Field(default_factory=dict)  # validated per model below
@@ -138,6 +159,18 @@ class Scenario(_Schema):
     control_period: Positive | None = None  # [s] None: every timestep
     integrator: Literal["euler", "implicitfast"] = "euler"
     source: str = ""  # the file it was read from (set by the loader)
+
+    @field_validator("expect", mode="before")
+    @classmethod
+    def _expect_form(cls, value: Any) -> Any:
+        if value == "pass" or isinstance(value, dict | ExpectFail):
+            return value
+        raise ValueError(f"expected 'pass' or {{fail: [check names]}}, got {value!r}")
+
+    @property
+    def expected_failures(self) -> tuple[str, ...]:
+        """Names of the checks that must fail (empty when the scenario must pass)."""
+        return self.expect.fail if isinstance(self.expect, ExpectFail) else ()
 
     @property
     def robot_params(self) -> Any:

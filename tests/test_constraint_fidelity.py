@@ -48,6 +48,7 @@ class RandomPush:
         push = self.robot.jacobian(q).T @ self.robot.normal \
             * (self.f0 + self.f1 * np.sin(self.w * t + self.phase))
         d.ctrl[:] = self.robot.tau(q, qdot, self.plan.vdot_d(t)) + r * (push + self.tau_r)
+        return d.ctrl
 
 
 def simulate(seed, *, timestep=2e-4, ramp=0.1, params=None):

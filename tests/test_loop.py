@@ -23,6 +23,7 @@ class GravityHold:
     def __call__(self, m, d):
         self.calls += 1
         d.ctrl[:] = d.qfrc_bias
+        return d.ctrl
 
 
 class Scripted:
@@ -36,6 +37,7 @@ class Scripted:
 
     def __call__(self, m, d):
         d.ctrl[:] = self.command if d.time >= self.t0 - 1e-12 else 0.0
+        return d.ctrl
 
 
 def arm():
@@ -132,6 +134,7 @@ def test_interrupt_keeps_what_was_run():
             super().__call__(m, d)
             if self.calls == 250:
                 raise KeyboardInterrupt
+            return d.ctrl
 
     sim = Simulation(arm().model)
     sim.reset([0.0, 0.0, 0.0])

@@ -44,6 +44,7 @@ class PD:
     def __call__(self, model, data):
         data.ctrl[:] = 40.0 * (Q_GOAL - data.qpos) - 4.0 * data.qvel + data.qfrc_bias
         self.calls += 1
+        return data.ctrl
 
 
 class EEPoint:

@@ -554,6 +554,7 @@ class Scripted:
         if self.fail_at is not None and d.time >= self.fail_at - 1e-12:
             raise ZeroDivisionError("a bug of the law")
         d.ctrl[:] = self.command if d.time >= self.t0 - 1e-12 else 0.0
+        return d.ctrl
 
 
 def test_controller_failing_on_a_state_mujoco_flagged_is_the_divergence():

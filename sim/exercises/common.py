@@ -38,3 +38,45 @@ def check_in_range(q: np.ndarray, robot: Any, *, source: str, key: str) -> None:
             raise ScenarioError(
                 f"item {i} ({robot.joints[i]}): expected a value in [{rng[0]:.6g}, {rng[1]:.6g}],"
                 f" got {qi:.6g}", source=source, key=key)
+
+
+def make_setup(scenario: Any, robot: Any, q0: Any, qdot0: Any) -> dict[str, Any]:
+    """The ``setup`` a law is built with (sim.law): the scenario's data as plain values.
+
+    Keys: ``model`` (the robot's name), ``params`` (every exam symbol, defaults filled),
+    ``controller`` (the scenario's section, defaults filled), ``task``, ``obstacle``
+    (None when absent), ``initial`` (``q``, ``qdot`` of the robot's joints: the state
+    the run starts from), ``timestep``, ``control_period`` [s] and ``duration`` [s].
+    """
+
+    def plain(section: Any) -> Any:
+        return None if section is None else section.model_dump(mode="json")
+
+    return {
+        "model": scenario.model,
+        "params": robot.params.model_dump(mode="json"),
+        "controller": plain(scenario.controller),
+        "task": plain(scenario.task),
+        "obstacle": plain(scenario.obstacle),
+        "initial": {"q": [float(x) for x in q0], "qdot": [float(x) for x in qdot0]},
+        "timestep": float(scenario.timestep),
+        "control_period": float(scenario.timestep) * scenario.steps_per_control,
+        "duration": float(scenario.duration),
+    }
+
+
+def law_under_test(scenario: Any, robot: Any, choice: Any, setup: dict[str, Any]
+                   ) -> tuple[Any, str]:
+    """The law instance of the run and its name: ``choice`` (a sim.law.LawChoice), else
+    the scenario's ``controller.law``, else the exam's law of the controller type.
+
+    Raises:
+        ScenarioError: the law cannot be loaded (exit 2).
+        sim.law.LawError: the law raised in its constructor (exit 3).
+    """
+    from sim import exercises, law
+
+    factory, name = law.resolve(choice, scenario_law=scenario.controller.law,
+                                builtin=exercises.builtin_law(scenario.controller.type),
+                                source=scenario.source)
+    return law.instantiate(factory, robot.model, setup), name

@@ -1,55 +1,80 @@
 """Exercise 1 around the loop: the RPR's kinetic-energy-minimizing velocity command.
 
 Controller types ``min_energy_velocity`` (law [i], eq. (2)) and
-``min_energy_velocity_avoid`` (law [ii], eq. (6)), each realized on the simulated robot
-by the computed-torque velocity loop of controllers.velocity_loop (bandwidth kv).
+``min_energy_velocity_avoid`` (law [ii], eq. (6)). The law under test (the exam's, or a
+user's through sim.law) returns q'_r; the testbed realizes it with the computed-torque
+velocity loop of controllers.velocity_loop (bandwidth kv), and records it.
 
-Checks at the initial state: the closed forms of sim.analytic (errata E1-E3 applied)
-against what the controller computed from MuJoCo in the first step of the run.
+Every check reads what MuJoCo recorded (states, the applied command q'_r) and a closed
+form of sim.analytic that no law calls: the minimization of [i] is solved by its KKT
+system (sim.analytic.min_energy), never through J_M#.
 
-- ``J``: eq. (3) vs mj_jacSite; ``M``: eq. (4) vs mj_fullM.
-- ``qdot_r_i``: J_M# p'_d, eq. (2), vs the controller's task part.
-- ``kinetic_energy_i``: T of that command is at most T of the plain J# p'_d.
-- avoid only: ``H_obs`` eq. (7), ``grad_H_obs`` eq. (8), ``qdot_r_ii`` eq. (6).
+Model checks (the exam's closed forms of the RPR vs MuJoCo, at q(0)):
 
-Checks of the run (when the scenario asks, with ``obstacle.outcome`` and
-``task.max_tracking_error``), measured on MuJoCo's states after the run:
+- ``J``: eq. (3) vs mj_jacSite (E1); ``M``: eq. (4) vs mj_fullM (E2).
+- with an obstacle: ``H_obs``: eq. (7) on the exam's rods vs MuJoCo's capsule axes (E4);
+  law [ii]: ``grad_H_obs``: eq. (8) without the 1/2 (E3) vs central differences of
+  H_obs on MuJoCo's geometry.
 
-- ``min_clearance``: of the link rods (MuJoCo's capsule axes) from the obstacle; > 0
-  for outcome "clear", < 0 (the rods cross it) for "collision".
-- ``collided``: 1 if the rods touched or crossed the obstacle at any recorded state.
-  The obstacle geom is no collider in MuJoCo, by design: the clearance of the thin rods
-  is the measure, and a contact would hide the collision this metric reports.
-- ``max_tracking_error``: max_t ||p_d(t) - p(t)|| with p the site P.
-- ``kinetic_energy_integral``: int T dt with eq. (4) vs with MuJoCo's M, on the states.
-- ``joint_range``: how far the run went outside the joint ranges (0: limits never hit).
+Requirements (any correct law), at every control step of the run:
+
+- ``task_velocity``: J q'_r = p'_d + kp (p_d - p), J from mj_jacSite, p from site ee.
+- law [i]: ``qdot_r_i``, the command at t = 0 vs the least-energy command (5), and
+  ``kinetic_energy_excess``, T(q'_r) above the least T among commands with the same
+  J q'_r, over the run, on the closed-form J and M.
+- ``max_tracking_error`` (with ``task.max_tracking_error``), ``min_clearance`` (with
+  ``obstacle.outcome: clear``: at least ``obstacle.min_clearance``), ``joint_range``.
+
+Design (eq. (6), the exam's choice of law [ii]):
+
+- ``qdot_r_ii``: the command at t = 0 vs alpha grad H + its least-energy correction.
+- ``min_clearance`` with ``outcome: collision``: law [i] ignores the obstacle, and the
+  collision is reported (the obstacle geom is no collider in MuJoCo, by design).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from controllers.min_energy_velocity import MinEnergyVelocity, min_energy_velocity
-from controllers.obstacle_avoidance import LINK_GEOMS, ObstacleAvoidance, obstacle_avoidance
+from controllers.obstacle_avoidance import LINK_GEOMS
 from controllers.velocity_loop import VelocityLoop
-from controllers.weighted_pseudoinverse import pseudoinverse
-from sim.analytic import clearance, rpr
-from sim.checks import Check, at_least, at_most, compare, not_above
+from sim.analytic import clearance, min_energy, rpr
+from sim.checks import Check, at_least, below, compare, not_above
 from sim.errors import ScenarioError
-from sim.exercises.common import initial_state
+from sim.exercises.common import initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
 
 # Analytic vs MuJoCo of the same quantity at the same state: rounding only.
 TOL_EXACT = 1e-9
+# The least-energy command: a correct law computed another way (M^-1 by another
+# factorization, J_M# or the KKT system) agrees to rounding, ~1e-13 at the exam's data;
+# the plain pseudoinverse is 0.1 rad/s off.
+TOL_COMMAND = 1e-8  # [rad/s, m/s]
+# Law [ii] at t = 0: grad H_obs by central differences of step 1e-4 instead of eq. (8)
+# moves the command by ~1e-8 at the exam's data; the printed 1/2 (E3) by ~0.5.
+TOL_COMMAND_II = 1e-6  # [rad/s, m/s]
+# J q'_r = v: the rounding of a 2x2 solve; a command realizing another task velocity
+# (no kp term, a plain 0) misses by the order of |v|.
+TOL_TASK = 1e-8  # [m/s]
+# Kinetic energy above the least: quadratic in the distance from the minimizer, so a
+# command 1e-4 rad/s off it has an excess of ~1e-8 J at the exam's data; the plain
+# pseudoinverse has 2.15 J.
+TOL_EXCESS = 1e-9  # [J]
+# Central differences of H_obs on MuJoCo's geometry vs eq. (8): third-order terms of a
+# point-to-circle distance, 4e-8 at step 1e-4 at the exam's data.
+FD_STEP = 1e-4  # [rad | m]
+TOL_GRAD = 1e-6
 
 
 class AttrProbe:
     """Records an attribute of a law (a float, bool or tuple of floats) each step.
+
+    For the plots of a law that offers diagnostics (the exam's laws do); no check reads
+    these signals.
 
     Args:
         name: key in Trajectory.signals.
@@ -73,33 +98,62 @@ class AttrProbe:
             out[:] = value
 
 
+# The diagnostics a law may offer, recorded for the plots: (signal, attribute path, size).
+DIAGNOSTICS = (("qdot_task", "qdot_task", 3), ("damped", "pinv.damped", 1),
+               ("H_obs", "H", 1), ("grad_H_obs", "grad", 3), ("fd_fallback", "used_fd", 1))
+
+
+def diagnostic_probes(law: Any) -> list[AttrProbe]:
+    """Probes of the DIAGNOSTICS ``law`` has (none for a law that has none)."""
+    out = []
+    for name, path, size in DIAGNOSTICS:
+        *owners, attr = path.split(".")
+        obj = law
+        for o in owners:
+            obj = getattr(obj, o, None)
+        if obj is not None and hasattr(obj, attr):
+            out.append(AttrProbe(name, obj, attr, size))
+    return out
+
+
+def capsule_segments(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """(3, 2, 2) end points of the link capsules' axes in the plane [m] (kinematics done)."""
+    geoms = [m.geom(g).id for g in LINK_GEOMS]
+    half = m.geom_size[geoms, 1]  # (3,) [m]
+    # (3, 2) half-axis; a fromto capsule's z axis points from "to" to "from".
+    axis = d.geom_xmat[geoms][:, [2, 5]] * half[:, None]
+    centre = d.geom_xpos[geoms, :2]
+    return np.stack([centre + axis, centre - axis], axis=1)
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """What the run checks need, measured on the recorded states (N + 1 rows).
 
     Attributes:
-        tracking_error: (N+1,) ||p_d(t) - p(t)|| [m], p from MuJoCo's site.
+        p: (N+1, 2) site ee in the plane [m].
+        jacobian: (N+1, 2, 3) mj_jacSite of site ee.
+        tracking_error: (N+1,) ||p_d(t) - p(t)|| [m].
         clearance: (N+1,) H_obs of MuJoCo's link capsules [m] (empty without obstacle).
-        clearance_analytic: (N+1,) the same from the closed-form kinematics [m].
         closest_link: (N+1,) index of the closest link.
         kinetic_energy: (N+1,) T with MuJoCo's M [J].
-        kinetic_energy_analytic: (N+1,) T with eq. (4) [J].
-        range_violation: max over states and joints of the distance outside the range.
+        range_margin: min over states and limited joints of the distance inside the
+            range [rad | m] (negative: outside; inf without limited joints).
     """
 
+    p: np.ndarray
+    jacobian: np.ndarray
     tracking_error: np.ndarray
     clearance: np.ndarray
-    clearance_analytic: np.ndarray
     closest_link: np.ndarray
     kinetic_energy: np.ndarray
-    kinetic_energy_analytic: np.ndarray
-    range_violation: float
+    range_margin: float
 
 
 class Experiment:
-    """Exercise 1 on the RPR: law [i] or [ii], the velocity loop, probes and checks."""
+    """Exercise 1 on the RPR: law [i] or [ii], the velocity loop, and the checks."""
 
-    def __init__(self, scenario: Any, robot: Any):
+    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "rpr":
@@ -128,55 +182,38 @@ class Experiment:
         self.duration = float(scenario.duration)
         _check_feasible(self.params, self.q0, self.pdot_d, self.duration, obstacle,
                         q2_range=robot.joint_range(1), source=src)
-        model = robot.model
-        self.law = self._make_law(model)
-        self.controller = VelocityLoop(model, self.law, kv=cfg.kv)
-        self.probes: list[Any] = [
-            AttrProbe("qdot_r", self.law, "qdot_r", 3),
-            AttrProbe("qdot_task", self.law, "qdot_task", 3),
-            AttrProbe("damped", self.law.pinv, "damped", 1),
-        ]
-        if self.avoid:
-            self.probes += [
-                AttrProbe("H_obs", self.law, "H", 1),
-                AttrProbe("grad_H_obs", self.law, "grad", 3),
-                AttrProbe("fd_fallback", self.law, "used_fd", 1),
-            ]
+        self.setup = make_setup(scenario, robot, self.q0, self.qdot0)
+        self.law, self.law_name = law_under_test(scenario, robot, law, self.setup)
+        self.controller = VelocityLoop(robot.model, self.law, kv=cfg.kv)
+        self.probes: list[Any] = diagnostic_probes(self.law)
         self._summary: tuple[int, RunSummary] | None = None
-
-    def _make_law(self, model: mujoco.MjModel) -> MinEnergyVelocity:
-        cfg = self.scenario.controller
-        common = dict(pdot_d=tuple(self.pdot_d), kp=cfg.kp, sigma_min=cfg.sigma_min,
-                      damping=cfg.damping)
-        if not self.avoid:
-            return MinEnergyVelocity(model, **common)
-        assert self.obstacle is not None
-        return ObstacleAvoidance(model, center=self.obstacle.center, radius=self.obstacle.radius,
-                                 alpha=cfg.alpha, switch_tol=cfg.switch_tol, fd_step=cfg.fd_step,
-                                 **common)
 
     # --- closed forms at the initial state ------------------------------------------
 
     def analytic_initial(self) -> dict[str, Any]:
         """The closed forms at q(0), v = p'_d (the task error is 0 at t = 0)."""
-        cfg, p, q = self.scenario.controller, self.params, self.q0
+        p, q = self.params, self.q0
         J = rpr.jacobian(p, q)
         M = rpr.mass_matrix(p, q)
-        out: dict[str, Any] = {"J": J, "M": M, "qdot_r_i": min_energy_velocity(
-            M, J, self.pdot_d, sigma_min=cfg.sigma_min, damping=cfg.damping)}
-        if self.avoid:
-            assert self.obstacle is not None
-            grad, c, _ = clearance.rpr_gradient(
-                p, q, np.array(self.obstacle.center), self.obstacle.radius,
-                switch_tol=cfg.switch_tol, fd_step=cfg.fd_step)
-            out["H_obs"] = c.value
-            out["grad_H_obs"] = grad
-            out["qdot_r_ii"] = obstacle_avoidance(M, J, self.pdot_d, grad, alpha=cfg.alpha,
-                                                  sigma_min=cfg.sigma_min, damping=cfg.damping)
+        out: dict[str, Any] = {"J": J, "M": M,
+                               "qdot_r_i": min_energy.least_energy_command(M, J, self.pdot_d)}
+        if self.obstacle is not None:
+            cfg = self.scenario.controller
+            center = np.array(self.obstacle.center)
+            out["H_obs"] = clearance.rpr_clearance(p, q, center, self.obstacle.radius).value
+            if self.avoid:
+                grad, _, _ = clearance.rpr_gradient(p, q, center, self.obstacle.radius,
+                                                    switch_tol=cfg.switch_tol,
+                                                    fd_step=cfg.fd_step)
+                out["grad_H_obs"] = grad
+                # Eq. (6) is the least-energy correction of alpha grad H to the task.
+                out["qdot_r_ii"] = min_energy.least_energy_command(M, J, self.pdot_d,
+                                                                   cfg.alpha * grad)
         return out
 
-    def mujoco_initial(self) -> dict[str, np.ndarray]:
-        """J (mj_jacSite) and M (mj_fullM) of MuJoCo at q(0), on a scratch MjData."""
+    def mujoco_initial(self) -> dict[str, Any]:
+        """MuJoCo at q(0) on a scratch MjData: J (mj_jacSite), M (mj_fullM), and with an
+        obstacle H_obs of the capsules and its central differences (step FD_STEP)."""
         m = self.robot.model
         d = mujoco.MjData(m)
         d.qpos[:] = self.q0
@@ -186,21 +223,38 @@ class Experiment:
         mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
-        return {"J": jacp[:2].copy(), "M": M}
+        out: dict[str, Any] = {"J": jacp[:2].copy(), "M": M}
+        if self.obstacle is not None:
+            center = np.array(self.obstacle.center)
+
+            def h(q: np.ndarray) -> float:
+                d.qpos[:] = q
+                mujoco.mj_kinematics(m, d)
+                seg = capsule_segments(m, d)[None]
+                return float(clearance.min_clearance(seg, center, self.obstacle.radius)[0][0])
+
+            out["H_obs"] = h(self.q0)
+            grad = np.zeros(m.nv)
+            for i in range(m.nv):
+                e = np.zeros(m.nv)
+                e[i] = FD_STEP
+                grad[i] = (h(self.q0 + e) - h(self.q0 - e)) / (2 * FD_STEP)
+            out["grad_H_obs"] = grad
+        return out
 
     # --- the run, measured on MuJoCo's states -----------------------------------------
 
     def summarize(self, traj: Trajectory) -> RunSummary:
-        """Tracking, clearance and kinetic energy of every recorded state."""
+        """Kinematics, tracking, clearance and kinetic energy of every recorded state."""
         if self._summary is not None and self._summary[0] == id(traj):
             return self._summary[1]
         m = self.robot.model
         d = mujoco.MjData(m)
         n = len(traj.t)
         ee = m.site("ee").id
-        geoms = [m.geom(g).id for g in LINK_GEOMS]
-        half = m.geom_size[geoms, 1]  # (3,) [m]
         p = np.empty((n, 2))
+        jac = np.empty((n, 2, m.nv))
+        jacp = np.zeros((3, m.nv))
         seg = np.empty((n, 3, 2, 2))
         T = np.empty(n)
         Mv = np.zeros(m.nv)
@@ -209,98 +263,106 @@ class Experiment:
             d.qvel[:] = traj.qdot[k]
             mujoco.mj_fwdPosition(m, d)
             p[k] = d.site_xpos[ee, :2]
-            # (3, 2) half-axis; a fromto capsule's z axis points from "to" to "from".
-            axis = d.geom_xmat[geoms][:, [2, 5]] * half[:, None]
-            centre = d.geom_xpos[geoms, :2]
-            seg[k, :, 0] = centre + axis
-            seg[k, :, 1] = centre - axis
+            mujoco.mj_jacSite(m, d, jacp, None, ee)
+            jac[k] = jacp[:2]
+            seg[k] = capsule_segments(m, d)
             mujoco.mj_mulM(m, d, Mv, d.qvel)
             T[k] = 0.5 * float(Mv @ d.qvel)
-        T_a = np.array([rpr.kinetic_energy(self.params, q, v)
-                        for q, v in zip(traj.q, traj.qdot, strict=True)])
         p_d = p[0] + np.outer(traj.t - traj.t[0], self.pdot_d)
         if self.obstacle is not None:
-            center = np.array(self.obstacle.center)
-            h, link = clearance.min_clearance(seg, center, self.obstacle.radius)
-            h_a, _ = clearance.min_clearance(rpr.link_segments(self.params, traj.q), center,
-                                             self.obstacle.radius)
+            h, link = clearance.min_clearance(seg, np.array(self.obstacle.center),
+                                              self.obstacle.radius)
         else:
-            h = h_a = link = np.empty(0)
-        violation = 0.0
+            h = link = np.empty(0)
+        margin = np.inf
         for i in range(self.robot.n):
             rng = self.robot.joint_range(i)
             if rng is not None:
                 qi = traj.q[:, i]
-                violation = max(violation, float(np.max(rng[0] - qi)), float(np.max(qi - rng[1])))
-        s = RunSummary(tracking_error=np.linalg.norm(p_d - p, axis=1), clearance=h,
-                       clearance_analytic=h_a, closest_link=link, kinetic_energy=T,
-                       kinetic_energy_analytic=T_a, range_violation=max(0.0, violation))
+                margin = min(margin, float(np.min(qi - rng[0])), float(np.min(rng[1] - qi)))
+        s = RunSummary(p=p, jacobian=jac, tracking_error=np.linalg.norm(p_d - p, axis=1),
+                       clearance=h, closest_link=link, kinetic_energy=T, range_margin=margin)
         self._summary = (id(traj), s)
         return s
+
+    def control_rows(self, traj: Trajectory) -> np.ndarray:
+        """Rows of the steps at which the law was called (one per control period)."""
+        return np.arange(0, traj.n_steps, self.scenario.steps_per_control)
+
+    def task_velocity(self, traj: Trajectory, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 2) v = p'_d + kp (p_d(t) - p) the task asks for at those rows."""
+        r = self.summarize(traj)
+        t = traj.t[rows] - traj.t[0]
+        p_d = r.p[0] + np.outer(t, self.pdot_d)
+        return self.pdot_d + self.scenario.controller.kp * (p_d - r.p[rows])
 
     # --- checks and metrics -----------------------------------------------------------
 
     def checks(self, traj: Trajectory) -> list[Check]:
-        """The initial-state checks, then the run checks the scenario asks for."""
+        """The model checks at q(0), the command checks, then the run's."""
         a = self.analytic_initial()
         s = self.mujoco_initial()
-        sig = traj.signals
+        cmd = traj.command
         out = [
-            compare("J", a["J"], s["J"], TOL_EXACT, note="eq. (3), E1: vs mj_jacSite"),
-            compare("M", a["M"], s["M"], TOL_EXACT, note="eq. (4), E2: vs mj_fullM"),
-            compare("qdot_r_i", a["qdot_r_i"], sig["qdot_task"][0], TOL_EXACT,
-                    note="eq. (2): J_M# pdot_d vs the controller's, from mj_solveM"),
+            compare("J", a["J"], s["J"], TOL_EXACT, kind="model",
+                    note="eq. (3), E1: vs mj_jacSite"),
+            compare("M", a["M"], s["M"], TOL_EXACT, kind="model",
+                    note="eq. (4), E2: vs mj_fullM"),
         ]
-        # The point of the weighting: less kinetic energy than the plain J# pdot_d.
-        M = s["M"]
-        qi = sig["qdot_task"][0]
-        qp = pseudoinverse(s["J"]) @ self.pdot_d
-        t_i, t_p = 0.5 * float(qi @ M @ qi), 0.5 * float(qp @ M @ qp)
-        out.append(not_above("kinetic_energy_i", t_i, t_p,
-                             note="T of J_M# pdot_d [J] at most T of the plain J# pdot_d"))
+        if self.obstacle is not None:
+            out.append(compare("H_obs", a["H_obs"], s["H_obs"], TOL_EXACT, kind="model",
+                               note="eq. (7), rods vs MuJoCo's capsules; E4: exact P_obs"))
         if self.avoid:
-            out += [
-                compare("H_obs", a["H_obs"], sig["H_obs"][0, 0], TOL_EXACT,
-                        note="eq. (7), links as rods; E4: exact P_obs"),
-                compare("grad_H_obs", a["grad_H_obs"], sig["grad_H_obs"][0], TOL_EXACT,
-                        note="eq. (8) without the 1/2, E3: vs mj_jac at the closest point"),
-                compare("qdot_r_ii", a["qdot_r_ii"], sig["qdot_r"][0], TOL_EXACT,
-                        note="eq. (6)"),
-            ]
+            out.append(compare("grad_H_obs", a["grad_H_obs"], s["grad_H_obs"], TOL_GRAD,
+                               kind="model", note="eq. (8) without the 1/2, E3: vs central "
+                               f"differences of H_obs on MuJoCo (step {FD_STEP:g})"))
+        # Requirements at every control step: J q'_r = v and, for [i], least energy.
+        rows = self.control_rows(traj)
+        r = self.summarize(traj)
+        v = self.task_velocity(traj, rows)
+        realized = np.einsum("kij,kj->ki", r.jacobian[rows], cmd[rows])
+        miss = np.abs(realized - v).max(axis=1)
+        worst = int(np.argmax(miss))
+        out.append(not_above("task_velocity", float(miss[worst]), TOL_TASK,
+                             note=f"max |J q'_r - (p'_d + kp (p_d - p))| [m/s], J of "
+                             f"mj_jacSite (worst at t = {traj.t[rows[worst]]:.4g} s)"))
+        if not self.avoid:
+            out.append(compare("qdot_r_i", a["qdot_r_i"], cmd[0], TOL_COMMAND,
+                               note="(2)/(5): q'_r(0) vs the least-energy command (KKT)"))
+            excess = np.array([min_energy.kinetic_energy_excess(
+                rpr.mass_matrix(self.params, traj.q[k]), rpr.jacobian(self.params, traj.q[k]),
+                cmd[k]) for k in rows])
+            w = int(np.argmax(excess))
+            out.append(not_above("kinetic_energy_excess", float(excess[w]), TOL_EXCESS,
+                                 note="max T(q'_r) - least T with the same J q'_r [J], eqs. "
+                                 f"(3), (4) (worst at t = {traj.t[rows[w]]:.4g} s)"))
+        else:
+            out.append(compare("qdot_r_ii", a["qdot_r_ii"], cmd[0], TOL_COMMAND_II,
+                               kind="design", note="eq. (6): q'_r(0) vs alpha grad H + its "
+                               "least-energy correction (KKT)"))
         out += self._run_checks(traj)
         return out
 
     def _run_checks(self, traj: Trajectory) -> list[Check]:
         task, obstacle = self.scenario.task, self.obstacle
-        outcome = obstacle.outcome if obstacle is not None else None
-        if task.max_tracking_error is None and outcome is None:
-            return []
         r = self.summarize(traj)
         out: list[Check] = []
-        if outcome is not None:
+        if obstacle is not None and obstacle.outcome is not None:
             h = float(r.clearance.min())
-            collided = float(h <= 0.0)
-            if outcome == "clear":
-                out += [
-                    at_least("min_clearance", h, 0.0, note="of the link rods [m], over the run"),
-                    compare("collided", 0.0, collided, 0.0, note="rods never touch the obstacle"),
-                ]
+            if obstacle.outcome == "clear":
+                out.append(at_least("min_clearance", h, obstacle.min_clearance,
+                                    note="of the link rods [m], over the run"))
             else:
-                out += [
-                    _below("min_clearance", h, 0.0,
-                           note="[m] negative: the rods cross the obstacle, and it is reported"),
-                    compare("collided", 1.0, collided, 0.0,
-                            note="law [i] ignores the obstacle: the collision is reported"),
-                ]
+                out.append(below("min_clearance", h, 0.0, kind="design",
+                                 note="[m] negative: the rods cross the obstacle, and it is "
+                                 "reported"))
         if task.max_tracking_error is not None:
-            out.append(at_most("max_tracking_error", float(r.tracking_error.max()),
-                               task.max_tracking_error, note="max ||p_d(t) - p(t)|| [m]"))
-        e_sim = _integral(traj.t, r.kinetic_energy)
-        e_a = _integral(traj.t, r.kinetic_energy_analytic)
-        out.append(compare("kinetic_energy_integral", e_a, e_sim, TOL_EXACT * max(1.0, abs(e_a)),
-                           note="int T dt [J s]: eq. (4) vs MuJoCo's M on the run's states"))
-        out.append(at_most("joint_range", r.range_violation, 0.0,
-                           note="[rad | m] outside the joint ranges (q2 in [0, l2])"))
+            out.append(not_above("max_tracking_error", float(r.tracking_error.max()),
+                                 task.max_tracking_error, note="max ||p_d(t) - p(t)|| [m]"))
+        if np.isfinite(r.range_margin):
+            out.append(at_least("joint_range", r.range_margin, 0.0,
+                                note="[rad | m] closest approach to a joint limit "
+                                "(q2 in [0, l2]); negative: outside"))
         return out
 
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
@@ -311,10 +373,11 @@ class Experiment:
             "max_tracking_error": float(r.tracking_error.max()),
             "final_tracking_error": float(r.tracking_error[-1]),
             "kinetic_energy_integral": _integral(traj.t, r.kinetic_energy),
-            "damped_solves": int(sig["damped"].sum()),
             "max_abs_tau": np.abs(traj.ctrl).max(axis=0).tolist(),
-            "qdot_r_0": sig["qdot_r"][0].tolist(),
+            "qdot_r_0": traj.command[0].tolist(),
         }
+        if "damped" in sig:
+            m["damped_solves"] = int(sig["damped"].sum())
         limits = self.params.tau_max
         if limits is not None:
             m["saturated_steps"] = int((np.abs(traj.ctrl) > np.array(limits)).any(axis=1).sum())
@@ -324,7 +387,7 @@ class Experiment:
             m["min_clearance_time"] = float(traj.t[k])
             m["min_clearance_link"] = int(r.closest_link[k]) + 1
             m["collided"] = int(r.clearance[k] <= 0.0)
-        if self.avoid:
+        if "fd_fallback" in sig:
             m["fd_fallbacks"] = int(sig["fd_fallback"].sum())
         return m
 
@@ -371,9 +434,3 @@ def _integral(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
-def _below(name: str, simulated: float, bound: float, *, note: str = "") -> Check:
-    """Check that a measured quantity is strictly below ``bound`` (error: how far above)."""
-    s = float(simulated)
-    excess = max(0.0, s - bound) if math.isfinite(s) else math.inf
-    return Check(name=name, analytic=float(bound), simulated=s, error=excess, tol=0.0,
-                 passed=bool(math.isfinite(s) and s < bound), note=note)

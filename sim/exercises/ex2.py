@@ -1,24 +1,34 @@
 """Exercise 2 around the loop: the state-to-rest law, its time scaling and its checks.
 
-Checks of a run (the closed forms are sim.analytic.stop_to_rest, errata E5-E9 applied;
-``formulas: printed`` compares with the printed (13)-(16) instead and runs the printed
-law (15)):
+The law under test (the exam's controllers.stop_to_rest, or a user's through sim.law)
+returns one torque per motor. The checks read MuJoCo's recorded run and the closed forms
+of sim.analytic.stop_to_rest (errata E5-E9 applied; ``formulas: printed`` compares with
+the printed (13)-(16) instead), which the exam's law does not call.
+
+Requirements (any correct law; T is the motion time the scenario asks for, T' = k T
+with ``scale_time``):
+
+- ``qdot_T``: 0 vs the simulated qdot(T): at rest in exactly T.
+- ``rest_drift``: max |q(t) - q(T)| for t in [T, duration]: it stays there.
+- ``coordinated``: max over the run of the distance of q(t) - q0 from the line along
+  qdot0: one time profile for every joint (the exam's "coordinated joint motion").
+- ``tau_jump``: the largest change of the command between two control steps, at most 1 %
+  of the largest |tau| of the run: tau continuous in time.
+- with ``scale_time``, ``peak_accel_ratio``: 1 vs the measured peak of max_i
+  |qddot_i(t)| / A_max_i: the bounds hold, and k is the least that makes them hold.
+
+Design (the exam's cubic plan (12)-(16)):
 
 - ``q_f``: q0 + T qdot0 / 3 vs the simulated q(T).
-- ``qddot_0``: -2 qdot0 / T vs the acceleration MuJoCo computed in the first step (with
-  the linearization built from the M and qfrc_bias MuJoCo integrates with, qacc = u).
-- ``qdot_T``: 0 vs the simulated qdot(T).
-- ``rest_drift``: max |q(t) - q(T)| for t in [T, duration], 0 at rest.
+- ``qddot_0``: -2 qdot0 / T vs the acceleration MuJoCo computed in the first step.
 - with ``A_max`` and no scaling, ``k``: 2 |qdot0_i*| / (A_max_i* T) vs the measured peak
-  of max_i |qddot_i(t)| / A_max_i (the replanned peak falls as 1/k, so the two agree);
-- with ``scale_time``, ``peak_accel_ratio``: 1 vs that measured peak on the run over
-  T' = k T, and ``peak_joint``: i* vs the joint where it is reached.
+  ratio (the replanned peak falls as 1/k, so the two agree); with ``scale_time``,
+  ``peak_joint``: i* vs the joint where the peak is reached.
 - printed only, ``plan_qdot_0``: the printed plan's qdot_d(0) = qdot0 / T vs the robot's
   qdot(0) (E5).
 
-T here is the motion time actually run (T' when scaled). The per-run quantities the
-checks need are a small ``Summary``, which the batched sweep computes without storing
-trajectories, so both paths share these checks.
+The per-run quantities the checks need are a small ``Summary``, which the batched sweep
+computes without storing trajectories, so both paths share these checks.
 """
 
 from __future__ import annotations
@@ -28,18 +38,26 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controllers.stop_to_rest import StopToRest
 from sim.analytic import stop_to_rest as ex2
-from sim.checks import Check, at_most, compare
+from sim.checks import Check, compare, not_above
 from sim.errors import ScenarioError
-from sim.exercises.common import check_in_range, initial_state
+from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
+from sim.law import Torque
 from sim.loop import Trajectory
 
 # Tolerances. The integrator's: semi-implicit Euler with the command held over a step
 # misses q(T) and qdot(T) by O(h |qdot0|) (about 2e-4 at h = 1e-4 s, |qdot0| = 2 rad/s).
 TOL_STATE = 1e-3  # [rad], [rad/s]
-# Exact ones: MuJoCo's qacc = M^-1 (M u + c + g - qfrc_bias) = u up to rounding.
+# Exact ones: MuJoCo's qacc = M^-1 (M u + c + g - qfrc_bias) = u up to rounding; a law
+# with M from mj_fullM and another factorization agrees to ~1e-13.
 TOL_EXACT = 1e-9  # [rad/s^2], [-]
+# Coordination: q - q0 along qdot0 holds to rounding for a law that gives every joint one
+# time profile (the cubic, a quintic...), ~1e-13 rad; a joint stopped on a time of its
+# own leaves the line by the order of |qdot0| T.
+TOL_COORDINATED = 1e-6  # [rad]
+# tau continuous: a continuous law changes by |dtau/dt| h per step, ~1e-4 of its largest
+# value at h = 1e-4 s on the exam's 3R; a jump of M u(0) is of the order of that value.
+TAU_JUMP_FRACTION = 0.01
 # Samples of the predicted motion checked against the joint ranges before stepping.
 _RANGE_SAMPLES = 401
 
@@ -55,6 +73,9 @@ class Summary(NamedTuple):
         drift: max_i max_{t >= T} |q_i(t) - q_i(T)| [rad].
         peak_ratio: max over steps and joints of |qacc_i| / A_max_i (nan without A_max).
         peak_joint: joint where it is reached (-1 without A_max).
+        coordination: max_t of the distance of q(t) - q0 from the line along qdot0 [rad].
+        tau_jump: max over control steps of max_i |tau_i(k + 1) - tau_i(k)| [N m].
+        tau_peak: max over the run of max_i |tau_i| [N m].
     """
 
     q_T: np.ndarray
@@ -64,6 +85,17 @@ class Summary(NamedTuple):
     drift: float
     peak_ratio: float
     peak_joint: int
+    coordination: float
+    tau_jump: float
+    tau_peak: float
+
+
+def coordination(q: np.ndarray, q0: np.ndarray, qdot0: np.ndarray) -> float:
+    """max_t of the distance of q(t) - q0 (rows of q) from the line along qdot0 [rad]."""
+    u = qdot0 / np.linalg.norm(qdot0)
+    dq = q - q0
+    off = dq - np.outer(dq @ u, u)
+    return float(np.linalg.norm(off, axis=1).max())
 
 
 def rest_index(T: float, timestep: float) -> int:
@@ -74,7 +106,7 @@ def rest_index(T: float, timestep: float) -> int:
 class Experiment:
     """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
 
-    def __init__(self, scenario: Any, robot: Any):
+    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         q0, qdot0 = initial_state(scenario, robot)
@@ -94,6 +126,11 @@ class Experiment:
         if cfg.scale_time and A_max is None:
             raise ScenarioError("expected controller.A_max with scale_time: true, got none",
                                 source=src, key="controller.scale_time")
+        if cfg.scale_time and scenario.design == "own":
+            raise ScenarioError(
+                "expected the exam's design with scale_time: the judge's T' = k T comes from "
+                "the exam's cubic (16), another design has its own k; got design: own",
+                source=src, key="design")
         self.scenario = scenario
         self.robot = robot
         self.printed = cfg.formulas == "printed"
@@ -117,7 +154,9 @@ class Experiment:
                 f"expected a duration longer than the motion time T = {self.T:.6g} s, to see "
                 f"the robot at rest, got {self.duration:g} s", source=src, key="duration")
         self._check_motion_in_range()
-        self.controller = StopToRest(self.T, formulas=cfg.formulas)
+        self.setup = make_setup(scenario, robot, q0, qdot0)
+        self.law, self.law_name = law_under_test(scenario, robot, law, self.setup)
+        self.controller = Torque(robot.model, self.law)
         self.probes: list[Any] = []
 
     # --- set-up ---------------------------------------------------------------------
@@ -173,8 +212,12 @@ class Experiment:
             ratio = np.abs(traj.qacc) / self.A_max  # (N, n)
             flat = int(np.argmax(ratio))
             peak, joint = float(ratio.flat[flat]), flat % ratio.shape[1]
+        rows = traj.command[::self.scenario.steps_per_control]
+        jump = float(np.abs(np.diff(rows, axis=0)).max()) if len(rows) > 1 else 0.0
         return Summary(q_T=q_T.copy(), qdot_T=traj.qdot[i].copy(), qdot_start=traj.qdot[0].copy(),
-                       qacc_0=traj.qacc[0].copy(), drift=drift, peak_ratio=peak, peak_joint=joint)
+                       qacc_0=traj.qacc[0].copy(), drift=drift, peak_ratio=peak, peak_joint=joint,
+                       coordination=coordination(traj.q, self.q0, self.qdot0),
+                       tau_jump=jump, tau_peak=float(np.abs(traj.command).max()))
 
     def checks(self, traj: Trajectory) -> list[Check]:
         """The exercise's checks of a run."""
@@ -185,34 +228,41 @@ class Experiment:
         p = self.printed
         eq14 = "printed (14), E7" if p else "(14) corrected, E7"
         out = [
-            compare("q_f", self.final_configuration(), s.q_T, TOL_STATE,
+            compare("q_f", self.final_configuration(), s.q_T, TOL_STATE, kind="design",
                     note=f"{eq14}: q(T) at T = {self.T:.6g} s"),
-            compare("qddot_0", self.initial_acceleration(), s.qacc_0, TOL_EXACT,
+            compare("qddot_0", self.initial_acceleration(), s.qacc_0, TOL_EXACT, kind="design",
                     note=f"{eq14}: qacc of the first step"),
             compare("qdot_T", np.zeros_like(s.qdot_T), s.qdot_T, TOL_STATE,
-                    note="printed (15) does not stop the robot, E8" if p else "at rest at T"),
-            at_most("rest_drift", s.drift, TOL_STATE, note="max |q(t) - q(T)|, t in [T, end]"),
+                    note="printed (15) does not stop the robot, E8" if p
+                    else f"at rest at T = {self.T:.6g} s"),
+            not_above("rest_drift", s.drift, TOL_STATE,
+                      note="max |q(t) - q(T)| [rad], t in [T, end]"),
+            not_above("coordinated", s.coordination, TOL_COORDINATED,
+                      note="max distance of q(t) - q0 from the line along qdot0 [rad]"),
+            not_above("tau_jump", s.tau_jump, TAU_JUMP_FRACTION * s.tau_peak,
+                      note=f"max |tau(k+1) - tau(k)| [N m], bound {TAU_JUMP_FRACTION:.0%} of "
+                      f"max |tau| = {s.tau_peak:.4g}"),
         ]
         if p:
             out.append(compare("plan_qdot_0", ex2.printed_plan_velocity(self.qdot0, self.T, 0.0),
-                               s.qdot_start, TOL_STATE,
+                               s.qdot_start, TOL_STATE, kind="design",
                                note="printed (13) starts at qdot0 / T, not the robot's qdot0, E5"))
         if self.A_max is not None and not self.scaled:
-            out.append(compare("k", self.k, s.peak_ratio, TOL_EXACT,
+            out.append(compare("k", self.k, s.peak_ratio, TOL_EXACT, kind="design",
                                note=("printed (16), E9" if p else "(16) corrected, E9")
                                + ": vs peak max_i |qddot_i| / A_max_i"))
         if self.scaled:
             out.append(compare("peak_accel_ratio", 1.0, s.peak_ratio, TOL_EXACT,
                                note=f"on the run over T' = k T, k = {self.k:.6g}"
                                + (" from printed (16)" if p else "")))
-            out.append(compare("peak_joint", self.i_star, s.peak_joint, 0.0,
+            out.append(compare("peak_joint", self.i_star, s.peak_joint, 0.0, kind="design",
                                note="i* = argmax |qdot0_i| / A_max_i (0-based)"))
         return out
 
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""
         m: dict[str, Any] = {"T": self.T, "T_plan": self.T_plan,
-                             "max_abs_tau": float(np.abs(traj.ctrl).max()),
+                             "max_abs_tau": float(np.abs(traj.command).max()),
                              "tau_end": traj.ctrl[-1].tolist()}
         if self.A_max is not None:
             m["k"] = self.k

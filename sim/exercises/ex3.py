@@ -4,24 +4,38 @@ The initial state comes from A by the inverse kinematics (q2 = +arccos(x_A / L),
 rest, guide at s = 0), not from the YAML: changing A, B or L is enough. A scenario
 that sets ``initial.q`` (or a non-zero ``initial.qdot``) for this controller is refused.
 
-Checks of a run (closed forms: sim.analytic.pr_segment, errata E10-E14 applied):
+The law under test (the exam's controllers.constrained_inverse_dynamics, or a user's
+through sim.law) returns (f1, tau2). Every check reads MuJoCo's recorded run; where the
+exam's law uses a closed form (F, vdot_d of sim.analytic.pr_segment), the check's side
+is built another way: from MuJoCo's own Jacobian, inertia and gravity at q0, with the
+path direction dq/ds = J^-1 u of the site's kinematics (u the unit vector A -> B).
+
+Model checks (the exam's closed forms of the robot vs MuJoCo):
 
 - ``q_0``: inverse kinematics at A vs a Newton solve of MuJoCo's own kinematics
   (mj_kinematics, mj_jacSite) for site ee at A, from q2 = pi/2.
-- ``Delta``: |p_B - p_A| vs the length of the path P travelled in [0, T].
-- ``sddot_0``: P's planned acceleration along AB at t = 0 (6 Delta / T^2 for
-  path_cubic; from qddot2_d(0) for q2_cubic) vs the one in the first step,
-  u . J(q0) qacc(0) with MuJoCo's Jacobian.
-- ``M_q0``, ``g_q0``: M(q0), g(q0) vs mj_fullM and mj_rne at zero velocity.
+- ``M_q0``, ``g_q0``: M(q0), g(q0) vs mj_fullM and mj_rne at zero velocity (E10).
 - ``F_q0``: F(q0) vs the direction MuJoCo's constrained robot moves in at the start,
   qdot / (D qdot) at t = 10 ms. With ``formulas: printed`` the analytic side is the
   printed F(q0) (E11).
-- ``vdot_d_0``: vdot_d(0) (E13) vs D qacc(0); printed: sddot_d(0).
-- ``tau_0``: (26) with the corrected F and vdot_d (E14) vs the command of the first step.
-- ``lambda_max``: 0 vs the max |normal force| at P over the run (connect rows of
-  efc_force, projected on the line's normal).
+
+Requirements (any correct law): rest-to-rest from A to B in T, on the line, with no
+force on it.
+
+- ``lambda_max``: the max |normal force| at P over the run (connect rows of efc_force,
+  projected on the line's normal) at most 10 mN.
+- ``line_violation_max``: the max distance of P from the line, at most 0.1 mm.
 - ``p_T``: B vs P at t = T; ``qdot_T``: 0 vs qdot at T.
-- ``line_violation_max``: 0 vs the max distance of P from the line over the run.
+- ``Delta``: |p_B - p_A| vs the length of the path P travelled in [0, T] (no overshoot).
+
+Design (the exam's cubic timing law and (26)):
+
+- ``sddot_0``: P's planned acceleration along AB at t = 0 (6 Delta / T^2 for
+  path_cubic; qddot2_d(0) / (dq2/ds) for q2_cubic) vs u . J(q0) qacc(0).
+- ``vdot_d_0``: vdot_d(0) = (y_A - y_B) (dq2/ds) sddot_d(0) (E13) vs D qacc(0); printed:
+  sddot_d(0).
+- ``tau_0``: (26), tau(0) = M(q0) qddot_d(0) + g(q0) with qddot_d(0) = (dq/ds) sddot_d(0)
+  (E14), vs the command of the first step.
 """
 
 from __future__ import annotations
@@ -32,15 +46,16 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics
-from sim.analytic.pr_segment import TIMING_LAWS, PRSegment, TimingLaw
-from sim.checks import Check, at_most, compare
-from sim.errors import ScenarioError
+from sim.analytic.pr_segment import PRSegment
+from sim.checks import Check, compare, not_above
+from sim.errors import ScenarioError, SimulationError
+from sim.exercises.common import law_under_test, make_setup
+from sim.law import Torque
 from sim.loop import Trajectory
 
 # Tolerances, from the measured error budget in mjcf/pr_segment.xml.
 TOL_EXACT = 1e-9  # closed form vs MuJoCo's own M, g, kinematics
-TOL_TAU = 1e-6  # [N, N m] the fast law vs (26) (exact up to rounding)
+TOL_TAU = 1e-6  # [N, N m] a law on the closed forms vs (26) on MuJoCo's M, g, J: rounding, 1e-12
 # Relative, on first-step accelerations: the guide's inertia (0.3 g, dragged along AB by
 # P) takes m_guide / m_path of P's acceleration along the line, 2e-5 at the exam's data;
 # 1e-3 holds while the robot's inertia along the path m_path exceeds 0.3 kg.
@@ -78,11 +93,19 @@ class NormalForce:
         self._n = (float(nx), float(ny))
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> None:
-        """Write n . f_connect of the step just taken."""
+        """Write n . f_connect of the step just taken.
+
+        Raises:
+            SimulationError: the equality has no constraint row (disabled): there is no
+                force to read, and 0 would pass for none.
+        """
         i = self._row(data)
         if i < 0:
-            out[0] = 0.0  # equality disabled
-            return
+            step = int(round(data.time / model.opt.timestep)) - 1
+            raise SimulationError(
+                f"probe {self.name}: the equality {model.equality(self._eq).name!r} has no "
+                f"constraint row (disabled?), so the force on P cannot be read",
+                step=max(step, 0), time=max(step, 0) * model.opt.timestep)
         force = data.efc_force
         out[0] = self._n[0] * force[i] + self._n[1] * force[i + 2]
 
@@ -185,7 +208,7 @@ def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *, q1_dof: int = 0,
 class Experiment:
     """Exercise 3: rest-to-rest from A to B with zero contact force, law (25)."""
 
-    def __init__(self, scenario: Any, robot: Any):
+    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "pr_segment":
@@ -220,8 +243,6 @@ class Experiment:
         self.robot = robot
         self.timing = cfg.timing
         self.printed = cfg.formulas == "printed"
-        self.plan: TimingLaw = TIMING_LAWS[cfg.timing](self.model, self.T)
-        self.controller = ConstrainedInverseDynamics(self.model, self.plan, formulas=cfg.formulas)
         m = robot.model
         self._q1 = int(m.joint("q1").qposadr[0])
         self._q2 = int(m.joint("q2").qposadr[0])
@@ -231,27 +252,73 @@ class Experiment:
         self.q0 = np.zeros(m.nq)  # guide at s = 0, i.e. at A
         self.q0[self._q1], self.q0[self._q2] = self.q_start
         self.qdot0 = np.zeros(m.nv)
+        self.setup = make_setup(scenario, robot, self.q_start, np.zeros(2))
+        self.law, self.law_name = law_under_test(scenario, robot, law, self.setup)
+        self.controller = Torque(m, self.law)
         self.probes = [NormalForce(m, self.model), EndEffector(m), LineViolation(m, self.model)]
+        self._start = self._path_start()
 
-    # --- closed forms ---------------------------------------------------------------
+    # --- closed forms, built apart from the law's ------------------------------------
+
+    def _path_start(self) -> dict[str, Any]:
+        """MuJoCo at q0, at rest: M, g, the site Jacobian, and dq/ds along AB.
+
+        dq/ds = J^-1 u, with J the (x, y) rows of mj_jacSite on (q1, q2) and u the unit
+        vector from A to B: the joint velocity that moves P along the line at unit speed.
+        """
+        m = self.robot.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = self.q0
+        mujoco.mj_forward(m, d)
+        idx = [self._v1, self._v2]
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
+        gravity = np.zeros(m.nv)
+        mujoco.mj_rne(m, d, 0, gravity)  # qvel = 0: g(q0) (+ 0 on the guide, gravcomp'd)
+        A, B = np.asarray(self.model.A, float), np.asarray(self.model.B, float)
+        delta = float(np.linalg.norm(B - A))
+        J = jacp[[0, 2]][:, idx]  # (2, 2)
+        dq_ds = np.linalg.solve(J, (B - A) / delta)  # (2,) [m/m, rad/m]
+        return {"M": M[np.ix_(idx, idx)], "g": gravity[idx], "J": J, "dq_ds": dq_ds,
+                "delta": delta}
+
+    def path_acceleration_0(self) -> float:
+        """P's planned acceleration along AB at t = 0 [m/s^2]: the timing law's.
+
+        path_cubic: s_d = Delta (3 r^2 - 2 r^3), r = t / T, so sddot_d(0) = 6 Delta / T^2.
+        q2_cubic: qddot2_d(0) = 6 (q2_B - q2_A) / T^2 (q2 at A and B by Newton on MuJoCo's
+        kinematics), and sddot = qddot2 / (dq2/ds) at rest.
+        """
+        st = self._start
+        if self.timing == "path_cubic":
+            return 6.0 * st["delta"] / self.T**2
+        m = self.robot.model
+        kw = dict(q1_dof=self._q1, q2_dof=self._q2)
+        q2a = mujoco_ik(m, np.asarray(self.model.A), **kw)[1]
+        q2b = mujoco_ik(m, np.asarray(self.model.B), **kw)[1]
+        return 6.0 * (q2b - q2a) / self.T**2 / st["dq_ds"][1]
+
+    def qddot_d_0(self) -> np.ndarray:
+        """The joint acceleration of the planned motion at t = 0 (2,): (dq/ds) sddot_d(0)."""
+        return self._start["dq_ds"] * self.path_acceleration_0()
 
     def vdot_d_0(self) -> float:
-        """vdot_d(0) of the law that runs: corrected (E13) or printed (sddot_d(0))."""
-        return self.plan.sddot(0.0) if self.printed else self.plan.vdot_d(0.0)
+        """vdot_d(0) = D qddot_d(0) (E13); the printed law's is sddot_d(0)."""
+        if self.printed:
+            return self.path_acceleration_0()
+        return float(self.model.dy * self.qddot_d_0()[1])
 
     def F_q0(self) -> np.ndarray:
-        """F(q0) of the law that runs: corrected or with the printed sign (E11)."""
+        """F(q0) of eq. (22): corrected, or with the printed sign (E11)."""
         q0 = self.q_start
         return self.model.F_as_printed(q0) if self.printed else self.model.F(q0)
 
     def tau_0(self) -> np.ndarray:
-        """(26): tau(0) = M(q0) F(q0) vdot_d(0) + g(q0), corrected forms (E14)."""
-        q0, r = self.q_start, self.model
-        return r.inertia(q0) @ r.F(q0) * self.plan.vdot_d(0.0) + r.gravity(q0)
-
-    def path_acceleration_0(self) -> float:
-        """P's planned acceleration along AB at t = 0 [m/s^2] (6 Delta / T^2 on path_cubic)."""
-        return self.plan.sddot(0.0)
+        """(26): tau(0) = M(q0) qddot_d(0) + g(q0) on MuJoCo's M and g (E14)."""
+        st = self._start
+        return st["M"] @ self.qddot_d_0() + st["g"]
 
     # --- measurements ---------------------------------------------------------------
 
@@ -259,19 +326,11 @@ class Experiment:
         """MuJoCo's side of every check (and of the metrics)."""
         m = self.robot.model
         d = mujoco.MjData(m)
-        q0 = traj.q[0]
-        d.qpos[:] = q0
-        mujoco.mj_forward(m, d)
-        M = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, d, M)
-        jacp = np.zeros((3, m.nv))
-        mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
-        gravity = np.zeros(m.nv)
-        mujoco.mj_rne(m, d, 0, gravity)  # qvel = 0: g(q0) (+ 0 on the guide, gravcomp'd)
+        st = self._start
         idx = [self._v1, self._v2]
         qacc0 = traj.qacc[0]
         u = self.model.direction
-        a_p = jacp[[0, 2]] @ qacc0  # P's acceleration at rest [m/s^2]
+        a_p = st["J"] @ qacc0[idx]  # P's acceleration at rest [m/s^2]
         vdot0 = self.model.dy * qacc0[self._v2]
         iT = self.i_T
         d.qpos[:] = traj.q[iT]
@@ -283,11 +342,11 @@ class Experiment:
             "q_0": mujoco_ik(m, np.asarray(self.model.A), q1_dof=self._q1, q2_dof=self._q2),
             "Delta": float(np.linalg.norm(np.diff(travelled, axis=0), axis=1).sum()),
             "sddot_0": float(u @ a_p),
-            "M_q0": M[np.ix_(idx, idx)],
-            "g_q0": gravity[idx],
+            "M_q0": st["M"],
+            "g_q0": st["g"],
             "F_q0": self._motion_direction(traj),
             "vdot_d_0": float(vdot0),
-            "tau_0": traj.ctrl[0].copy(),
+            "tau_0": traj.command[0].copy(),
             "lambda_max": float(np.abs(traj.signals["normal_force"]).max()),
             "p_T": p_T,
             "qdot_T": traj.qdot[iT][idx],
@@ -318,32 +377,34 @@ class Experiment:
             return TOL_FIRST_STEP * max(1.0, float(np.abs(x).max()))
 
         return [
-            compare("q_0", self.q_start, s["q_0"], TOL_EXACT,
+            compare("q_0", self.q_start, s["q_0"], TOL_EXACT, kind="model",
                     note="IK at A, q2 = +arccos(x_A / L), vs Newton on MuJoCo's kinematics"),
-            compare("Delta", r.delta, s["Delta"], TOL_DELTA,
-                    note="path length travelled by P in [0, T]"),
-            compare("sddot_0", self.path_acceleration_0(), s["sddot_0"],
-                    rel(self.path_acceleration_0()),
-                    note="P's acceleration along AB in the first step"),
-            compare("M_q0", r.inertia(self.q_start), s["M_q0"], TOL_EXACT, note="mj_fullM"),
-            compare("g_q0", r.gravity(self.q_start), s["g_q0"], TOL_EXACT,
+            compare("M_q0", r.inertia(self.q_start), s["M_q0"], TOL_EXACT, kind="model",
+                    note="mj_fullM"),
+            compare("g_q0", r.gravity(self.q_start), s["g_q0"], TOL_EXACT, kind="model",
                     note="mj_rne at zero velocity (E10)"),
-            compare("F_q0", self.F_q0(), s["F_q0"], rel(self.F_q0()),
+            compare("F_q0", self.F_q0(), s["F_q0"], rel(self.F_q0()), kind="model",
                     note=("printed F(q0) sign, E11: " if p else "")
                     + f"vs qdot / (D qdot) of the constrained robot at t = {_T_F * 1e3:g} ms"),
-            compare("vdot_d_0", self.vdot_d_0(), s["vdot_d_0"], rel(self.vdot_d_0()),
-                    note=("printed vdot_d = sddot_d, E13: " if p else "v = D qdot, E13: ")
-                    + "vs D qacc(0)"),
-            compare("tau_0", self.tau_0(), s["tau_0"], TOL_TAU,
-                    note="(26), E14: vs the first command" + (" of the printed law" if p else "")),
-            at_most("lambda_max", s["lambda_max"], TOL_FORCE,
-                    note="max |normal force at P| [N] over the run"
-                    + (" (printed F pushes P off the line, E11)" if p else "")),
+            not_above("lambda_max", s["lambda_max"], TOL_FORCE,
+                      note="max |normal force at P| [N] over the run"
+                      + (" (printed F pushes P off the line, E11)" if p else "")),
+            not_above("line_violation_max", s["line_violation_max"], TOL_LINE,
+                      note="max distance of P from the line [m]"),
             compare("p_T", np.asarray(r.B), s["p_T"], TOL_P_T,
                     note="P at t = T" + (" (printed vdot_d overshoots B, E13)" if p else "")),
             compare("qdot_T", np.zeros(2), s["qdot_T"], TOL_QDOT_T, note="at rest at T"),
-            at_most("line_violation_max", s["line_violation_max"], TOL_LINE,
-                    note="max distance of P from the line [m]"),
+            compare("Delta", self._start["delta"], s["Delta"], TOL_DELTA,
+                    note="|AB| vs the path length travelled by P in [0, T]"),
+            compare("sddot_0", self.path_acceleration_0(), s["sddot_0"],
+                    rel(self.path_acceleration_0()), kind="design",
+                    note=f"the {self.timing} timing law: P's acceleration along AB in the "
+                    "first step"),
+            compare("vdot_d_0", self.vdot_d_0(), s["vdot_d_0"], rel(self.vdot_d_0()),
+                    kind="design", note=("printed vdot_d = sddot_d, E13: " if p else
+                                         "v = D qdot, E13: ") + "vs D qacc(0)"),
+            compare("tau_0", self.tau_0(), s["tau_0"], TOL_TAU, kind="design",
+                    note="(26), E14: vs the first command" + (" of the printed law" if p else "")),
         ]
 
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
