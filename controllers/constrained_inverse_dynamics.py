@@ -109,7 +109,7 @@ class ConstrainedInverseDynamics:
         self._ready = True
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float]:
-        """tau of (25) (f1, tau2) for the state after mj_step1, in actuator order."""
+        """Tau of (25) (f1, tau2) for the state after mj_step1, in actuator order."""
         if not self._ready or data is not self._data:
             self.reset(model, data)
         L, dx, dy = self._L, self._dx, self._dy

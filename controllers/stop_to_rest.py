@@ -124,7 +124,7 @@ class StopToRest:
         return self._slope * (t / self.T - 1.0)
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """tau (nv,) of the state after mj_step1 (M factorized, qfrc_bias), a buffer."""
+        """Tau (nv,) of the state after mj_step1 (M factorized, qfrc_bias), a buffer."""
         t = data.time - self.t0
         if t >= self.T:
             # u = 0: tau = c + g, which holds the robot at rest.

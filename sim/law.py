@@ -37,7 +37,6 @@ import mujoco
 
 from sim.errors import ScenarioError, SimulationError
 
-
 # What a caller may name as the law under test: a spec string, a factory
 # ``(model, setup) -> law`` (a class, or e.g. a proxy running the law in another
 # process), or None for the scenario's own.
@@ -92,7 +91,7 @@ def _describe(value: Any, limit: int = 200) -> str:
 
 def source_of(obj: Any) -> str:
     """``file:line`` of a law's ``__call__`` (or of the class), for messages."""
-    target = getattr(type(obj), "__call__", None) if not inspect.isclass(obj) else obj
+    target = obj if inspect.isclass(obj) else type(obj).__call__
     try:
         file = inspect.getsourcefile(target) or "?"  # type: ignore[arg-type]
         line = inspect.getsourcelines(target)[1]  # type: ignore[arg-type]
@@ -106,9 +105,9 @@ def raised_where(exc: BaseException, law: Any) -> str:
     law_file = source_of(law).rsplit(":", 1)[0]
     frames = traceback.extract_tb(exc.__traceback__)
     mine = [f for f in frames if f.filename == law_file]
-    frame = (mine or frames or [None])[-1]
-    if frame is None:
+    if not (mine or frames):
         return source_of(law)
+    frame = (mine or frames)[-1]
     return f"{frame.filename}:{frame.lineno}"
 
 

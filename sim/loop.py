@@ -54,9 +54,16 @@ def _install_warning_handler() -> None:
         mujoco.set_mju_user_warning(_on_warning)
 
 
+def _insane(x: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` with a non-finite entry or one beyond mjMAXVAL."""
+    return (np.abs(np.nan_to_num(x, nan=np.inf)) > _MAXVAL).any(axis=1)
+
+
 class Controller(Protocol):
-    """What the loop steps: a law and its actuation, from the state (after mj_step1) to
-    ``data.ctrl``, returning the command it applied (recorded in Trajectory.command).
+    """What the loop steps: a law and its actuation.
+
+    From the state (after mj_step1) to ``data.ctrl``, returning the command it applied
+    (recorded in Trajectory.command).
 
     A law under test (sim.law) is wrapped in one: sim.law.Torque (the command is the
     actuators' ctrl) or controllers.velocity_loop.VelocityLoop (the command is q'_r).
@@ -299,12 +306,15 @@ class Simulation:
         """Raise LawError at the first step in [start, end) whose command is not finite.
 
         Checked before MuJoCo's counters: a NaN command makes MuJoCo warn (BADCTRL), but
-        the failure is the law's.
+        the failure is the law's, unless the state had diverged at an earlier step (the
+        law then only met a state MuJoCo had flagged: ``_check_chunk`` reports that).
         """
         rows = traj.command[start:end]
         if np.isfinite(rows).all():
             return
         k = start + int(np.argmax(~np.isfinite(rows).all(axis=1)))
+        if _insane(traj.qacc[start:k]).any():
+            return
         raise non_finite(law, traj.command[k].tolist()).at(k, t0 + k * self.model.opt.timestep)
 
     # --- safety checks --------------------------------------------------------------
@@ -334,10 +344,7 @@ class Simulation:
             return
         # Locate the first bad step in the recorded rows of the chunk.
         rows = slice(start, end)
-        def insane(x: np.ndarray) -> np.ndarray:
-            return (np.abs(np.nan_to_num(x, nan=np.inf)) > _MAXVAL).any(axis=1)
-
-        bad = insane(traj.qacc[rows]) | insane(traj.ctrl[rows])
+        bad = _insane(traj.qacc[rows]) | _insane(traj.ctrl[rows])
         if not bad.any() and failed_at is not None:
             self._fail(step=failed_at, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
         k = start + int(np.argmax(bad)) if bad.any() else end - 1

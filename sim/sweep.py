@@ -250,6 +250,14 @@ def run_batched(
     dev = np.zeros(nsim)
     tau = np.zeros((nsim, nv))
     arange = np.arange(nsim)
+    # Coordination: distance of q - q0 from the line along qdot0; tau's jumps and peak.
+    u = qdot0 / np.linalg.norm(qdot0, axis=1, keepdims=True)  # (nsim, nv)
+    coord = np.zeros(nsim)
+    jump = np.zeros(nsim)
+    tau_peak = np.zeros(nsim)
+    tau_prev = np.zeros((nsim, nv))
+    dq = np.zeros((nsim, nv))
+    tmp = np.zeros(nsim)
 
     for j in range(n_steps):
         if record:
@@ -257,7 +265,16 @@ def run_batched(
             rec["qdot"][:, j] = qvel
         law(t_sim, M, bias, tau)
         ctrl[:] = tau
+        np.maximum(tau_peak, np.abs(tau).max(axis=1), out=tau_peak)
+        if j:
+            np.subtract(tau, tau_prev, out=dq)
+            np.maximum(jump, np.abs(dq).max(axis=1), out=jump)
+        tau_prev[:] = tau
         b.step(stage=vel_stage)
+        np.subtract(qpos, q0, out=dq)
+        np.einsum("ij,ij->i", dq, u, out=tmp)
+        dq -= tmp[:, None] * u
+        np.maximum(coord, np.sqrt(np.einsum("ij,ij->i", dq, dq)), out=coord)
         # State row j + 1 is now in qpos/qvel; qacc is the acceleration of step j.
         if record:
             rec["qacc"][:, j] = qacc
@@ -291,7 +308,8 @@ def run_batched(
         Summary(q_T=q_T[e].copy(), qdot_T=qdot_T[e].copy(), qdot_start=qdot0[e].copy(),
                 qacc_0=qacc_0[e].copy(), drift=float(drift[e]),
                 peak_ratio=float(peak[e]) if inv_A is not None else float("nan"),
-                peak_joint=int(peak_joint[e]))
+                peak_joint=int(peak_joint[e]), coordination=float(coord[e]),
+                tau_jump=float(jump[e]), tau_peak=float(tau_peak[e]))
         for e in range(nsim)
     ]
     return BatchRun(summaries=summaries, q=rec.get("q"), qdot=rec.get("qdot"),

@@ -20,7 +20,7 @@ from controllers.velocity_loop import VelocityLoop, velocity_loop_torque
 from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim import runner
 from sim.analytic import clearance as cl
-from sim.analytic import rpr
+from sim.analytic import min_energy, rpr
 from sim.errors import ScenarioError
 from sim.model import build, full_mass_matrix
 from sim.params import RPRParams
@@ -76,8 +76,8 @@ def random_state(rng, robot):
 def test_ex1_i_reproduces_printed_5_and_weighted_pseudoinverse():
     r = runner.run(SCENARIOS / "ex1_i.yaml")
     assert r.passed
-    np.testing.assert_allclose(r.trajectory.signals["qdot_r"][0], PRINTED_5, atol=5e-5)
-    assert np.array_equal(np.round(r.trajectory.signals["qdot_r"][0], 4), PRINTED_5)
+    np.testing.assert_allclose(r.trajectory.command[0], PRINTED_5, atol=5e-5)
+    assert np.array_equal(np.round(r.trajectory.command[0], 4), PRINTED_5)
     m = r.robot.model
     d = mujoco.MjData(m)
     d.qpos[:] = QBAR
@@ -96,7 +96,7 @@ def test_ex1_ii_json_reports_printed_9_and_passes(cli):
     np.testing.assert_allclose(c["simulated"], PRINTED_9, atol=1e-4)
     assert np.array_equal(np.round(c["simulated"], 4), PRINTED_9)
     names = [c["name"] for c in out["checks"]]
-    assert names[:3] == ["J", "M", "qdot_r_i"]
+    assert names[:2] == ["J", "M"] and "qdot_r_i" not in names
     assert {"H_obs", "grad_H_obs", "qdot_r_ii"} <= set(names)
 
 
@@ -141,7 +141,7 @@ def test_changing_the_scenario_changes_the_values_per_closed_form(over):
     qi, qii = closed_form(p, data["initial"]["q"], np.array(data["task"]["pdot_d"]),
                           ob["center"], ob["radius"], data["controller"]["alpha"])
     np.testing.assert_allclose(r.trajectory.signals["qdot_task"][0], qi, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(r.trajectory.signals["qdot_r"][0], qii, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.trajectory.command[0], qii, rtol=0, atol=1e-9)
     assert np.abs(qii - PRINTED_9).max() > 1e-3  # not the exam's numbers any more
     np.testing.assert_allclose(check(r, "M").simulated, rpr.mass_matrix(p, data["initial"]["q"]),
                                atol=1e-9)
@@ -229,15 +229,19 @@ def test_weighted_command_has_least_kinetic_energy_among_task_solutions():
         assert 0.5 * plain @ M @ plain >= t_i - 1e-12
 
 
-def test_kinetic_energy_check_compares_with_plain_pseudoinverse():
+def test_kinetic_energy_excess_is_that_of_the_plain_pseudoinverse():
+    # The exam's command has no excess; the plain J# pdot_d has T(J# v) - T(J_M# v).
     r = runner.run(SCENARIOS / "ex1_i.yaml")
-    c = check(r, "kinetic_energy_i")
-    assert c.passed and c.simulated < c.analytic
+    c = check(r, "kinetic_energy_excess")
+    assert c.passed and c.simulated < 1e-20 and c.relation == "<=" and c.margin > 0
     p = RPRParams()
     J, M = rpr.jacobian(p, QBAR), rpr.mass_matrix(p, QBAR)
-    plain = np.linalg.pinv(J) @ np.array([1.0, -1.0])
-    assert abs(c.analytic - 0.5 * plain @ M @ plain) < 1e-9
-    assert abs(c.simulated - 0.5 * PRINTED_5 @ M @ PRINTED_5) < 1e-2
+    v = np.array([1.0, -1.0])
+    plain = np.linalg.pinv(J) @ v
+    excess = min_energy.kinetic_energy_excess(M, J, plain)
+    assert abs(excess - (0.5 * plain @ M @ plain - 0.5 * PRINTED_5 @ M @ PRINTED_5)) < 1e-3
+    assert 2.0 < excess < 2.3  # 13.62 J - 11.47 J
+    np.testing.assert_allclose(min_energy.least_energy_command(M, J, v), PRINTED_5, atol=5e-5)
 
 
 def test_damped_solve_at_the_singularity_is_bounded_and_counted():
@@ -267,7 +271,7 @@ def test_damped_solves_reach_the_metrics():
     data["controller"] = {"type": "min_energy_velocity", "kv": 200.0}
     r = run(data)
     assert r.metrics["damped_solves"] == 1  # the one step of the scenario
-    assert np.all(np.isfinite(r.trajectory.signals["qdot_r"]))
+    assert np.all(np.isfinite(r.trajectory.command))
 
 
 # --- the step path's shortcuts, each against MuJoCo's own call or the plain loop ----------
@@ -386,8 +390,8 @@ def test_gradient_shortcut_rejects_a_robot_that_is_not_planar():
 def test_velocity_loop_is_a_first_order_response_of_bandwidth_kv():
     # qacc = kv (qdot_r - qdot) exactly: MuJoCo integrates M qacc = tau - c.
     r = run(scenario(duration=0.05, controller={"kv": 100.0}))
-    sig, traj = r.trajectory.signals, r.trajectory
-    np.testing.assert_allclose(traj.qacc, 100.0 * (sig["qdot_r"] - traj.qdot[:-1]), rtol=0,
+    traj = r.trajectory
+    np.testing.assert_allclose(traj.qacc, 100.0 * (traj.command - traj.qdot[:-1]), rtol=0,
                                atol=1e-8)
 
 
@@ -412,7 +416,8 @@ def test_avoid_ii_stays_clear_and_tracks(avoid_pair):
     assert rii.passed
     assert rii.metrics["collided"] == 0 and rii.metrics["min_clearance"] > 0.03
     assert rii.metrics["max_tracking_error"] < 5e-3
-    assert check(rii, "joint_range").simulated == 0.0
+    c = check(rii, "joint_range")  # closest approach to q2's limits: 0.133 m inside
+    assert c.passed and c.margin == c.simulated and 0.1 < c.simulated < 0.2
 
 
 def test_avoidance_costs_kinetic_energy(avoid_pair):
@@ -426,14 +431,17 @@ def test_avoid_i_checks_fail_when_no_collision_happens():
     data["obstacle"]["center"] = [-0.5, -0.5]
     data["duration"] = 0.2
     r = run(data)
-    assert not check(r, "collided").passed and not check(r, "min_clearance").passed
+    assert r.failed_checks == ["min_clearance"] and r.metrics["collided"] == 0
 
 
 def test_clearance_metric_agrees_with_the_closed_form_along_the_run(avoid_pair):
     _, rii = avoid_pair
     exp = runner.prepare(rii.scenario).experiment
     s = exp.summarize(rii.trajectory)
-    np.testing.assert_allclose(s.clearance, s.clearance_analytic, rtol=0, atol=1e-9)
+    ob = rii.scenario.obstacle
+    h_a, _ = cl.min_clearance(rpr.link_segments(rii.robot.params, rii.trajectory.q),
+                              np.array(ob.center), ob.radius)
+    np.testing.assert_allclose(s.clearance, h_a, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rii.trajectory.signals["H_obs"][:, 0], s.clearance[:-1],
                                rtol=0, atol=1e-9)
 

@@ -75,7 +75,7 @@ def test_rpr_scaled_peak_ratio_is_one_on_joint_i_star(results):
 
 def test_as_printed_fails_on_E5_E7_E8_and_the_rest_pass(results):
     r = results["ex2_as_printed"]
-    assert r.scenario.expect == "fail" and not r.passed and r.as_expected
+    assert r.scenario.expected_failures and not r.passed and r.as_expected
     failed = {c.name for c in r.checks if not c.passed}
     assert failed == {"plan_qdot_0", "q_f", "qdot_T", "rest_drift"}
     c = _checks(r)
@@ -224,6 +224,7 @@ def test_cli_run_json_of_the_as_printed_scenario(cli):
     res = cli("run", SCENARIOS / "ex2_as_printed.yaml", "--json", "--no-log")
     assert res.code == 1
     obj = json.loads(res.out)
-    assert obj["expect"] == "fail" and obj["passed"] is False
+    assert obj["expect"] == {"fail": ["q_f", "qdot_T", "rest_drift", "plan_qdot_0"]}
+    assert obj["passed"] is False and obj["as_expected"] is True
     assert {c["name"] for c in obj["checks"] if not c["passed"]} == {
         "plan_qdot_0", "q_f", "qdot_T", "rest_drift"}

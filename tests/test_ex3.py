@@ -22,8 +22,8 @@ from sim.model import build
 from sim.scenario import load
 from tests.conftest import SCENARIOS
 
-CHECKS = ["q_0", "Delta", "sddot_0", "M_q0", "g_q0", "F_q0", "vdot_d_0", "tau_0",
-          "lambda_max", "p_T", "qdot_T", "line_violation_max"]
+CHECKS = ["q_0", "M_q0", "g_q0", "F_q0", "lambda_max", "line_violation_max", "p_T", "qdot_T",
+          "Delta", "sddot_0", "vdot_d_0", "tau_0"]
 
 
 def by_name(result):
@@ -44,7 +44,7 @@ def test_exam_scenario_passes_every_check(exam_run):
     assert [c.name for c in exam_run.checks] == CHECKS
     failed = [(c.name, c.error, c.tol) for c in exam_run.checks if not c.passed]
     assert not failed
-    assert exam_run.scenario.expect == "pass"
+    assert exam_run.scenario.expect == "pass" and exam_run.as_expected
 
 
 def test_exam_scenario_meets_issue_5_bars(exam_run):
@@ -72,7 +72,7 @@ def test_exam_scenario_json_passes(cli):
 
 
 def test_as_printed_fails_where_the_errata_say(printed_run):
-    assert printed_run.scenario.expect == "fail"
+    assert printed_run.scenario.expected_failures
     assert printed_run.as_expected and not printed_run.passed
     c = by_name(printed_run)
     failed = {n for n, chk in c.items() if not chk.passed}
@@ -95,7 +95,8 @@ def test_as_printed_json_reports_the_expected_failure(cli):
     res = cli("run", SCENARIOS / "ex3_as_printed.yaml", "--json")
     assert res.code == 1
     out = json.loads(res.out)
-    assert out["passed"] is False and out["expect"] == "fail"
+    assert out["passed"] is False and out["as_expected"] is True
+    assert set(out["expect"]["fail"]) == {c["name"] for c in out["checks"] if not c["passed"]}
 
 
 def test_q2_cubic_scenario_passes_with_its_own_tau_0():
@@ -229,7 +230,7 @@ def test_fast_law_matches_numpy_reference(params, timing, formulas):
     an = PRSegment.from_params(robot.params)
     T = 1.7
     plan = (PathCubic if timing == "path_cubic" else Q2Cubic)(an, T)
-    law = ConstrainedInverseDynamics(an, plan, formulas=formulas)
+    law = ConstrainedInverseDynamics(m, robot=an, plan=plan, formulas=formulas)
     law.reset(m, d)
     rng = np.random.default_rng(7)
     for _ in range(50):
@@ -238,9 +239,9 @@ def test_fast_law_matches_numpy_reference(params, timing, formulas):
         d.qvel[:] = rng.normal(0, 1.5, 3)
         d.time = rng.uniform(-0.1, T + 0.1)
         mujoco.mj_forward(m, d)
-        law(m, d)
+        tau = law(m, d)
         ref = tau_reference(an, plan, d.qpos[:2], d.qvel[:2], d.time, formulas=formulas)
-        np.testing.assert_allclose(d.ctrl, ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(tau, ref, rtol=0, atol=1e-9)
 
 
 def test_same_scenario_twice_gives_the_same_bits(write_scenario):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sim.errors import SimulationError
+from sim.law import LawError
 from sim.loop import Simulation
 from sim.model import build
 
@@ -102,19 +103,27 @@ def test_same_run_twice_same_bits():
     assert np.array_equal(a.q, b.q) and np.array_equal(a.qdot, b.qdot)
 
 
-@pytest.mark.parametrize(
-    ("command", "joint", "warning"),
-    [([0.0, np.nan, 0.0], "q2", "BADCTRL"), ([0.0, 0.0, 1e30], "q3", "BADCTRL")],
-)
-def test_bad_command_stops_at_its_step_naming_joint(command, joint, warning):
+def test_huge_command_stops_at_its_step_naming_joint():
     sim = Simulation(arm().model)
     sim.reset([0.0, 0.0, 0.0])
     with pytest.raises(SimulationError) as info:
-        sim.run(Scripted(command, t0=0.25), 1000)
+        sim.run(Scripted([0.0, 0.0, 1e30], t0=0.25), 1000)
     err = info.value
-    assert (err.step, err.joint) == (250, joint)
-    assert warning in err.warning and "step 250" in str(err) and f"joint {joint}" in str(err)
+    assert (err.step, err.joint) == (250, "q3") and not isinstance(err, LawError)
+    assert "BADCTRL" in err.warning and "step 250" in str(err) and "joint q3" in str(err)
     assert err.exit_code == 3
+
+
+def test_non_finite_command_is_the_laws_failure_at_its_step():
+    # MuJoCo flags BADCTRL too, but the NaN came from the law: the law is named.
+    sim = Simulation(arm().model)
+    sim.reset([0.0, 0.0, 0.0])
+    with pytest.raises(LawError) as info:
+        sim.run(Scripted([0.0, np.nan, 0.0], t0=0.25), 1000)
+    err = info.value
+    assert err.step == 250 and err.exit_code == 3
+    assert "non-finite value at item 1" in str(err) and "[0.0, nan, 0.0]" in str(err)
+    assert err.where.startswith(__file__) and err.trajectory.n_steps == 250
 
 
 def test_divergence_of_a_tiny_mass_is_caught_not_reset():

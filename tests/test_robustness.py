@@ -353,7 +353,7 @@ def test_run_through_the_singularity_is_damped_counted_and_finite(singular_run):
     np.testing.assert_array_equal(damped[~borderline], lam[~borderline] < cfg.sigma_min)
     assert damped.sum() > 0 and r.metrics["damped_solves"] == damped.sum()
     # No NaN ever reaches MuJoCo's controls; the command stays bounded.
-    assert np.isfinite(tr.ctrl).all() and np.isfinite(tr.signals["qdot_r"]).all()
+    assert np.isfinite(tr.ctrl).all() and np.isfinite(tr.command).all()
     # The damped command is the numpy reference's damped solve at every damped state.
     p0 = rpr.fk(p, tr.q[0])
     pdot_d = np.array(r.scenario.task.pdot_d)
@@ -520,7 +520,7 @@ def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli):
     logs = tmp_path / "logs"
     res = cli("check", scn, "--logs", logs)
     assert res.code == 3
-    assert "ok   ex1_i: 4/4 checks pass" in res.out
+    assert "ok   ex1_i: 6/6 checks pass" in res.out
     assert "FAILED diverge: simulation failed at step" in res.out
     assert "2 scenarios: 1 as expected, 1 not" in res.out
     summary = json.loads((logs / "diverge.json").read_text())
@@ -601,7 +601,7 @@ def test_ctrl_c_during_check_keeps_the_finished_results_and_exits_130(tmp_path):
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in err
     assert err.strip() == f"testbed: interrupted after 1 of 3 scenarios; their results are in {logs}"
-    assert "ok   ex1_i: 4/4 checks pass" in out
+    assert "ok   ex1_i: 6/6 checks pass" in out
     # Stepping when the signal came (the usual case), or still setting it up.
     assert "INTERRUPT b_long: stopped at t = " in out or "b_long" not in out
     # The finished scenario's results load; nothing of the interrupted one was written,

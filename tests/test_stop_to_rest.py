@@ -173,16 +173,16 @@ def test_fast_law_matches_numpy_reference(robot, formulas):
     for _ in range(50):
         d0 = _random_data(robot, rng)
         T = rng.uniform(0.3, 2.0)
-        law = StopToRest(T, formulas=formulas)
+        law = StopToRest(T=T, formulas=formulas)
         law.reset(m, d0)
         qdot0 = d0.qvel.copy()
         d = _random_data(robot, rng)  # a later state of the run
         for t in (0.0, 0.37 * T, 0.99 * T, T, 1.5 * T):
             d.time = t
-            law(m, d)
+            out = law(m, d)
             tau = reference_torque(full_mass_matrix(m, d), d.qfrc_bias, qdot0, T, t,
                                    formulas=formulas)
-            np.testing.assert_allclose(d.ctrl, tau, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(out, tau, rtol=0, atol=1e-9)
 
 
 def test_fast_law_gives_qacc_equal_u(robot):
@@ -192,12 +192,12 @@ def test_fast_law_gives_qacc_equal_u(robot):
     for _ in range(30):
         d = _random_data(robot, rng)
         T = rng.uniform(0.3, 2.0)
-        law = StopToRest(T)
+        law = StopToRest(T=T)
         law.reset(m, d)
         t = rng.uniform(0, T)
         d.time = t
         mujoco.mj_step1(m, d)
-        law(m, d)
+        d.ctrl[:] = law(m, d)
         mujoco.mj_step2(m, d)
         np.testing.assert_allclose(d.qacc, law.acceleration(t), rtol=0, atol=1e-9)
         np.testing.assert_allclose(law.acceleration(t), s.command(law.qdot0, T, t), rtol=0,
@@ -208,11 +208,10 @@ def test_after_T_the_law_is_the_bias_torque(robot):
     m = robot.model
     rng = np.random.default_rng(9)
     d = _random_data(robot, rng)
-    law = StopToRest(0.5)
+    law = StopToRest(T=0.5)
     law.reset(m, d)
     d.time = 0.5
-    law(m, d)
-    np.testing.assert_array_equal(d.ctrl, d.qfrc_bias)
+    np.testing.assert_array_equal(law(m, d), d.qfrc_bias)
 
 
 @pytest.mark.parametrize("formulas", ["corrected", "printed"])
@@ -237,9 +236,9 @@ def test_batched_law_matches_numpy_reference(robot, formulas):
 
 def test_law_refuses_a_model_whose_ctrl_is_not_tau():
     robot = build("pr_segment")  # a guide dof without a motor
-    law = StopToRest(1.0)
+    law = StopToRest(T=1.0)
     d = mujoco.MjData(robot.model)
     with pytest.raises(ValueError, match="one joint motor of gear 1 per dof"):
         law.reset(robot.model, d)
     with pytest.raises(ValueError, match="T must be positive"):
-        StopToRest(0.0)
+        StopToRest(T=0.0)

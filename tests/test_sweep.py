@@ -49,6 +49,9 @@ def test_batched_trajectories_match_the_reference_loop(name, T, duration):
         np.testing.assert_allclose(got.qdot_T, want.qdot_T, rtol=0, atol=1e-9)
         np.testing.assert_allclose(got.qacc_0, want.qacc_0, rtol=0, atol=1e-9)
         assert got.drift == pytest.approx(want.drift, abs=1e-9)
+        assert got.coordination == pytest.approx(want.coordination, abs=1e-9)
+        assert got.tau_jump == pytest.approx(want.tau_jump, abs=1e-9)
+        assert got.tau_peak == pytest.approx(want.tau_peak, abs=1e-9)
         if exps[e].A_max is not None:
             assert got.peak_ratio == pytest.approx(want.peak_ratio, abs=1e-9)
             assert got.peak_joint == want.peak_joint
@@ -83,7 +86,8 @@ def test_sweep_reports_worst_errors_and_is_deterministic():
     sc = _short("ex2_rpr.yaml", T=0.3, duration=0.4)  # qdot_T misses by h qdot0 / T
     a = sweep.sweep(sc, n=30, seed=3)
     b = sweep.sweep(sc, n=30, seed=3)
-    assert [w.name for w in a.worst] == ["q_f", "qddot_0", "qdot_T", "rest_drift", "k"]
+    assert [w.name for w in a.worst] == ["q_f", "qddot_0", "qdot_T", "rest_drift", "coordinated",
+                                       "tau_jump", "k"]
     assert [w.error for w in a.worst] == [w.error for w in b.worst]
     assert a.passed and a.n == 30
     worst = {w.name: w for w in a.worst}
@@ -132,7 +136,8 @@ def test_cli_sweep_json(cli, write_scenario):
     assert res.code == 0, res.err
     obj = json.loads(res.out)
     assert obj["episodes"] == 8 and obj["seed"] == 2 and obj["passed"] is True
-    assert [c["name"] for c in obj["checks"]] == ["q_f", "qddot_0", "qdot_T", "rest_drift"]
+    assert [c["name"] for c in obj["checks"]] == ["q_f", "qddot_0", "qdot_T", "rest_drift",
+                                              "coordinated", "tau_jump"]
     res = cli("sweep", path, "--n", "4")
     assert res.code == 0
     assert "sweep of 4 episodes (seed 0) passed" in res.out

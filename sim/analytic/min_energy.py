@@ -28,7 +28,7 @@ import numpy as np
 
 def least_energy_command(M: np.ndarray, J: np.ndarray, v: np.ndarray,
                          w: np.ndarray | None = None) -> np.ndarray:
-    """argmin 1/2 (qdot - w)^T M (qdot - w) s.t. J qdot = v, (n,), by the KKT system.
+    """Argmin 1/2 (qdot - w)^T M (qdot - w) s.t. J qdot = v, (n,), by the KKT system.
 
     Args:
         M: (n, n) inertia matrix, positive definite.

@@ -39,7 +39,9 @@ def builtin_law(controller_type: str) -> str:
 
 
 def create(scenario: Any, robot: Any, *, law: Any = None) -> Any:
-    """The Experiment for ``scenario`` on the compiled ``robot``, with the law under test
-    (``law``: a sim.law.LawChoice overriding the scenario's)."""
+    """The Experiment for ``scenario`` on the compiled ``robot``.
+
+    ``law`` (a sim.law.LawChoice) is the law under test, overriding the scenario's.
+    """
     module = importlib.import_module(_MODULES[scenario.controller.type][0])
     return module.Experiment(scenario, robot, law=law)

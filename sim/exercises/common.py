@@ -67,8 +67,10 @@ def make_setup(scenario: Any, robot: Any, q0: Any, qdot0: Any) -> dict[str, Any]
 
 def law_under_test(scenario: Any, robot: Any, choice: Any, setup: dict[str, Any]
                    ) -> tuple[Any, str]:
-    """The law instance of the run and its name: ``choice`` (a sim.law.LawChoice), else
-    the scenario's ``controller.law``, else the exam's law of the controller type.
+    """The law instance of the run and its name.
+
+    The law is ``choice`` (a sim.law.LawChoice), else the scenario's ``controller.law``,
+    else the exam's law of the controller type.
 
     Raises:
         ScenarioError: the law cannot be loaded (exit 2).

@@ -212,8 +212,11 @@ class Experiment:
         return out
 
     def mujoco_initial(self) -> dict[str, Any]:
-        """MuJoCo at q(0) on a scratch MjData: J (mj_jacSite), M (mj_fullM), and with an
-        obstacle H_obs of the capsules and its central differences (step FD_STEP)."""
+        """MuJoCo at q(0), on a scratch MjData.
+
+        J (mj_jacSite), M (mj_fullM) and, with an obstacle, H_obs of the capsules and its
+        central differences (step FD_STEP).
+        """
         m = self.robot.model
         d = mujoco.MjData(m)
         d.qpos[:] = self.q0

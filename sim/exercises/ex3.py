@@ -295,9 +295,8 @@ class Experiment:
         if self.timing == "path_cubic":
             return 6.0 * st["delta"] / self.T**2
         m = self.robot.model
-        kw = dict(q1_dof=self._q1, q2_dof=self._q2)
-        q2a = mujoco_ik(m, np.asarray(self.model.A), **kw)[1]
-        q2b = mujoco_ik(m, np.asarray(self.model.B), **kw)[1]
+        q2a = mujoco_ik(m, np.asarray(self.model.A), q1_dof=self._q1, q2_dof=self._q2)[1]
+        q2b = mujoco_ik(m, np.asarray(self.model.B), q1_dof=self._q1, q2_dof=self._q2)[1]
         return 6.0 * (q2b - q2a) / self.T**2 / st["dq_ds"][1]
 
     def qddot_d_0(self) -> np.ndarray:
