@@ -93,8 +93,8 @@ def source_of(obj: Any) -> str:
     """``file:line`` of a law's ``__call__`` (or of the class), for messages."""
     target = obj if inspect.isclass(obj) else type(obj).__call__
     try:
-        file = inspect.getsourcefile(target) or "?"  # type: ignore[arg-type]
-        line = inspect.getsourcelines(target)[1]  # type: ignore[arg-type]
+        file = inspect.getsourcefile(target) or "?"
+        line = inspect.getsourcelines(target)[1]
     except (OSError, TypeError):
         return type(obj).__qualname__
     return f"{file}:{line}"
