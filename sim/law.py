@@ -206,8 +206,7 @@ def load_class(spec: str, *, base: Path | None = None, source: str | None = None
                             f"{'nothing' if cls is None else type(cls).__name__}",
                             source=source, key=key)
     for method in ("reset", "__call__"):
-        if not callable(getattr(cls, method, None)) or (
-                method == "__call__" and cls.__call__ is type.__call__):
+        if not any(callable(vars(k).get(method)) for k in cls.__mro__[:-1]):
             raise ScenarioError(f"expected class {name!r} in {label!r} to define {method}"
                                 f"(model, data)", source=source, key=key)
     return cls

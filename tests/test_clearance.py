@@ -176,3 +176,33 @@ def test_controller_clearance_and_gradient_match_analytic():
         np.testing.assert_allclose(law.grad, grad, rtol=0, atol=1e-9 if not used_fd else 1e-6)
         checked += 1
     assert checked == 60
+
+
+def test_controller_switches_to_finite_differences_at_a_tie_and_after_a_jump():
+    # Footnote 2 in the law itself: links 1 and 3 tie (the configuration of
+    # test_switch_uses_finite_differences_and_stays_bounded). Eq. (8) of either link alone
+    # is not the gradient there; the law must take central differences of H_obs.
+    q = np.array([0.0, 0.6, math.pi])
+    center, radius = (0.1, 0.3), R
+    robot = build("rpr", P, obstacle=Obstacle(center=center, radius=radius))
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=radius, alpha=1.0)
+    law.reset(m, d)
+    law(m, d)
+    fd, _, used = cl.rpr_gradient(P, q, np.array(center), radius)
+    assert used and law.used_fd and law.n_fd == 1
+    np.testing.assert_allclose(law.grad, fd, rtol=0, atol=1e-6)
+    one_link = [cl.gradient(rpr.point_jacobian(P, q, k, 0.5), cl.rpr_clearance(
+        P, q, np.array(center), radius).a, np.array(center)) for k in (0, 2)]
+    assert all(np.abs(g - fd).max() > 0.1 for g in one_link)
+    # A jump of the closest point between two calls (the state moved 0.2 rad) is one too.
+    d.qpos[:] = QBAR
+    mujoco.mj_forward(m, d)
+    law(m, d)
+    d.qpos[0] += 0.2
+    mujoco.mj_forward(m, d)
+    law(m, d)
+    assert law.used_fd

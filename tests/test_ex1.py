@@ -479,3 +479,15 @@ def test_scenario_files_load():
     for name in ("ex1_i", "ex1_ii", "ex1_avoid_i", "ex1_avoid_ii"):
         s = load(SCENARIOS / f"{name}.yaml")
         assert s.name == name and s.expect == "pass"
+
+
+def test_a_run_into_a_joint_limit_fails_joint_range():
+    # alpha = 1 drives q2 into its limit l2 (why ex1_avoid_ii uses 0.2): MuJoCo's limit
+    # stops it 1 mm past l2, and the check reports how far.
+    data = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
+    data["controller"]["alpha"] = 1.0
+    r = run(data)
+    c = check(r, "joint_range")
+    assert r.failed_checks == ["joint_range"]
+    assert -0.01 < c.simulated < 0.0 and c.margin == c.simulated and c.error == -c.simulated
+    assert r.trajectory.q[:, 1].max() == pytest.approx(r.robot.params.l2 - c.simulated, abs=1e-12)

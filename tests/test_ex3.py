@@ -18,6 +18,8 @@ import yaml
 from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics, tau_reference
 from sim import runner
 from sim.analytic.pr_segment import PathCubic, PRSegment, Q2Cubic
+from sim.errors import SimulationError
+from sim.exercises.ex3 import LineViolation, NormalForce
 from sim.model import build
 from sim.scenario import load
 from tests.conftest import SCENARIOS
@@ -251,3 +253,31 @@ def test_same_scenario_twice_gives_the_same_bits(write_scenario):
     np.testing.assert_array_equal(a.trajectory.q, b.trajectory.q)
     np.testing.assert_array_equal(a.trajectory.signals["normal_force"],
                                   b.trajectory.signals["normal_force"])
+
+
+def test_line_violation_probe_measures_the_distance_from_the_line():
+    # Off the line by a known distance: the probe reads it (a zero would pass any run).
+    robot = build("pr_segment")
+    m = robot.model
+    an = PRSegment.from_params(robot.params)
+    probe = LineViolation(m, an)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    out = np.zeros(1)
+    for _ in range(20):
+        d.qpos[:2] = [rng.uniform(0.5, 2.5), rng.uniform(0.2, 1.4)]
+        mujoco.mj_kinematics(m, d)
+        probe(m, d, out)
+        assert out[0] == pytest.approx(an.line_distance(an.fk(d.qpos[:2])), abs=1e-12)
+        assert abs(out[0]) > 1e-6
+
+
+def test_normal_force_probe_refuses_a_disabled_constraint():
+    robot = build("pr_segment")
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.eq_active[m.equality("on_segment").id] = 0
+    mujoco.mj_forward(m, d)
+    probe = NormalForce(m, PRSegment.from_params(robot.params))
+    with pytest.raises(SimulationError, match="no constraint row"):
+        probe(m, d, np.zeros(1))
