@@ -9,6 +9,7 @@ the exam's own law does on the same data.
 from __future__ import annotations
 
 import copy
+import json
 import math
 
 import numpy as np
@@ -215,3 +216,21 @@ def test_a_small_push_on_the_line_fails_lambda_max_alone():
     assert failed == ["lambda_max"] and 0.4 < c.simulated < 0.6
     assert "tau_0" in r.failed_checks
     assert c.margin == pytest.approx(0.01 - c.simulated) and c.relation == "<="
+
+
+README_USER = [("ex1_min_energy", "ex1_i"), ("ex1_avoid", "ex1_ii"), ("ex1_avoid", "ex1_avoid_ii"),
+               ("ex2_stop_to_rest", "ex2_planar3r"), ("ex2_stop_to_rest", "ex2_rpr"),
+               ("ex2_stop_to_rest", "ex2_rpr_scaled"), ("ex3_constrained", "ex3"),
+               ("ex3_constrained", "ex3_q2_cubic")]
+
+
+@pytest.mark.parametrize(("module", "name"), README_USER, ids=[f"{m}@{n}" for m, n in README_USER])
+def test_laws_of_a_readme_reader_get_the_exam_laws_verdicts_through_the_cli(cli, module, name):
+    # Written outside the package from the README's "Your own controller" alone.
+    law = f"{LAWS / 'readme_user' / module}.py:Law"
+    theirs = cli("run", SCENARIOS / f"{name}.yaml", "--law", law, "--json", "--no-log")
+    ours = cli("run", SCENARIOS / f"{name}.yaml", "--json", "--no-log")
+    a, b = json.loads(theirs.out), json.loads(ours.out)
+    assert theirs.code == ours.code == 0
+    assert [(c["name"], c["passed"]) for c in a["checks"]] == \
+        [(c["name"], c["passed"]) for c in b["checks"]]
