@@ -17,6 +17,7 @@ which no law changes.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -131,3 +132,43 @@ def below(name: str, simulated: float, bound: float, *, note: str = "",
           kind: Kind = "requirement") -> Check:
     """Check that a measured quantity is strictly below ``bound``."""
     return _bound(name, simulated, bound, "<", note, kind)
+
+
+# --- tables -------------------------------------------------------------------------
+
+
+CHECK_COLUMNS = ["check", "kind", "analytic", "simulated", "error", "tol", "margin", "pass"]
+
+
+def check_cells(c: Any) -> list[str]:
+    """The CHECK_COLUMNS of one check (a sim.checks.Check or its JSON object).
+
+    A bound shows its relation with the bound (``<= 0.01``), no tolerance, and its margin.
+    """
+    d = c if isinstance(c, dict) else c.as_dict()
+    relation = d.get("relation", "=")
+    bound = relation != "="
+    err, margin = d.get("error"), d.get("margin")
+    return [d["name"], d.get("kind", ""),
+            (f"{relation} " if bound else "") + format_value(d.get("analytic")),
+            format_value(d.get("simulated")), "inf" if err is None else f"{err:.3g}",
+            "-" if bound else f"{d['tol']:.3g}",
+            "-" if margin is None and not bound else format_value(margin),
+            "yes" if d["passed"] else "NO"]
+
+
+def checks_markdown(checks: Sequence[Any]) -> str:
+    """The checks as a markdown table (CHECK_COLUMNS)."""
+    lines = ["| " + " | ".join(CHECK_COLUMNS) + " |", "|" + "---|" * len(CHECK_COLUMNS)]
+    lines += ["| " + " | ".join(check_cells(c)) + " |" for c in checks]
+    return "\n".join(lines)
+
+
+def format_value(x: Any) -> str:
+    """A number or nested list, compactly (5-6 significant digits)."""
+    if x is None:
+        return "-"
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        return f"{float(a):.6g}"
+    return "[" + ", ".join(format_value(v) for v in a) + "]"

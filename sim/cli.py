@@ -31,22 +31,15 @@ def _fmt(x: Any) -> str:
     return "[" + ", ".join(_fmt(row) for row in a) + "]"
 
 
-_RELATION = {"<=": "<= ", ">=": ">= ", "<": "< "}
-
-
 def format_table(result: Any) -> str:
-    """The checks of one result as an aligned text table.
+    """The checks of one result as an aligned text table (sim.checks.CHECK_COLUMNS).
 
     A comparison shows its tolerance; a bound shows the bound as the analytic side (``<=
     0.01``) and the margin left inside it (negative: how far past it).
     """
-    rows = [("check", "kind", "analytic", "simulated", "error", "tol", "margin", "pass")]
-    for c in result.checks:
-        bound = c.relation != "="
-        rows.append((c.name, c.kind, _RELATION.get(c.relation, "") + _fmt(c.analytic),
-                     _fmt(c.simulated), f"{c.error:.3g}", "-" if bound else f"{c.tol:.3g}",
-                     f"{c.margin:.3g}" if c.margin is not None else "-",
-                     "yes" if c.passed else "NO"))
+    from sim.checks import CHECK_COLUMNS, check_cells
+
+    rows = [tuple(CHECK_COLUMNS), *(tuple(check_cells(c)) for c in result.checks)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
              for r in rows]

@@ -31,7 +31,6 @@ import shutil
 import subprocess
 import sys
 import uuid
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +39,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 import yaml
+
+from sim.checks import checks_markdown
 
 APP_ID = "testbed"
 TIMELINE = "sim_time"
@@ -215,26 +216,6 @@ def scenario_yaml(scenario: Any) -> str:
             pass
     data = scenario.model_dump(mode="json", exclude={"source"})
     return yaml.safe_dump(data, sort_keys=False)
-
-
-def checks_markdown(checks: Sequence[Any]) -> str:
-    """The checks as a markdown table (analytic, simulated, error, tolerance, pass)."""
-    lines = ["| check | analytic | simulated | error | tol | pass |", "|---|---|---|---|---|---|"]
-    for c in checks:
-        err = "inf" if not np.isfinite(c.error) else f"{c.error:.3g}"
-        lines.append(f"| {c.name} | {format_value(c.analytic)} | {format_value(c.simulated)} "
-                     f"| {err} | {c.tol:.3g} | {'yes' if c.passed else 'NO'} |")
-    return "\n".join(lines)
-
-
-def format_value(x: Any) -> str:
-    """A number or nested list, compactly (5-6 significant digits)."""
-    if x is None:
-        return "-"
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0:
-        return f"{float(a):.6g}"
-    return "[" + ", ".join(format_value(v) for v in a) + "]"
 
 
 class _Writer:

@@ -29,11 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from sim.checks import CHECK_COLUMNS, check_cells, format_value
 from sim.errata import ERRATA
 from sim.errors import SimulationError, TestbedError
 from sim.loop import Trajectory
 from sim.recording import (
-    format_value,
     plane_to_world,
     qpos_labels,
     signal_labels,
@@ -500,11 +500,18 @@ def _anchor(name: str) -> str:
 def _check_rows(summary: dict[str, Any]) -> list[list[str]]:
     rows = []
     for c in summary.get("checks", []):
-        err = c.get("error")
-        rows.append([c["name"], format_value(c.get("analytic")), format_value(c.get("simulated")),
-                     "inf" if err is None else f"{err:.3g}", f"{c['tol']:.3g}",
-                     "yes" if c["passed"] else "NO", c.get("note", "")])
+        rows.append(check_cells(c) + [c.get("note", "")])
     return rows
+
+
+def expectation(summary: dict[str, Any]) -> tuple[str, bool]:
+    """(what the scenario expects, whether the saved run met it) from its JSON object."""
+    expect = summary.get("expect", "pass")
+    label = "pass" if expect == "pass" else "fail: " + ", ".join(expect.get("fail", []))
+    if "as_expected" in summary:
+        return label, bool(summary["as_expected"])
+    failed = {c["name"] for c in summary.get("checks", []) if not c["passed"]}
+    return label, failed == set(expect.get("fail", [])) if expect != "pass" else not failed
 
 
 def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills_note: str,
@@ -517,8 +524,10 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
     doc.h(1, "Testbed report: the exam's controllers in MuJoCo, analytic vs simulated")
     doc.p(f"MuJoCo {mujoco.__version__}, rerun-sdk {rerun.__version__}. Each scenario's "
           "recording is `logs/<scenario>.rrd` (open it with `rerun logs/<scenario>.rrd`). "
-          "Scenarios with `expect: fail` run a formula as printed where the errata show it "
-          "wrong: their failing checks are the evidence.")
+          "Scenarios with `expect: {fail: [...]}` run a formula as printed where the errata "
+          "show it wrong: exactly those checks must fail, and they are the evidence. Each "
+          "check is a `requirement` (what any correct law meets), a `design` closed form "
+          "of the exam's own plan, or a `model` closed form of the robot against MuJoCo.")
     rows = []
     for r in runs:
         if r.summary is None:
@@ -528,13 +537,12 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         if failure:
             rows.append([f"[{r.name}](#{_anchor(r.name)})",
                          r.scenario.model if r.scenario else "-",
-                         r.summary.get("expect", "pass"), "-",
+                         expectation(r.summary)[0], "-",
                          f"NO: simulation failed at step {failure['step']}"])
             continue
         checks = r.summary.get("checks", [])
         n_pass = sum(c["passed"] for c in checks)
-        expect = r.summary.get("expect", "pass")
-        as_expected = (n_pass == len(checks)) == (expect == "pass")
+        expect, as_expected = expectation(r.summary)
         rows.append([f"[{r.name}](#{_anchor(r.name)})",
                      r.scenario.model if r.scenario else "-",
                      expect, f"{n_pass}/{len(checks)}", "yes" if as_expected else "NO"])
@@ -555,7 +563,8 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
             if s.description:
                 doc.p(" ".join(s.description.split()))
             facts = [f"robot `{s.model}`", f"controller `{s.controller.type}`",
-                     f"expect `{s.expect}`", f"recording `{s.name}.rrd`"]
+                     f"expect `{expectation(r.summary)[0] if r.summary else s.expect}`",
+                     f"recording `{s.name}.rrd`"]
             if s.errata:
                 facts.append("errata " + ", ".join(s.errata))
             doc.p("; ".join(facts) + ".")
@@ -568,8 +577,7 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
             doc.p(f"**FAILED**: `{failure['message']}`. No checks: the run stopped after "
                   f"{n} step(s); the figures and `{r.name}.rrd` show what was run.")
         else:
-            doc.table(["check", "analytic", "simulated", "error", "tol", "pass", "note"],
-                      _check_rows(r.summary))
+            doc.table(CHECK_COLUMNS + ["note"], _check_rows(r.summary))
         metrics = r.summary.get("metrics", {})
         if metrics:
             doc.p("Metrics: " + ", ".join(f"{k} = {format_value(v)}" for k, v in metrics.items()))

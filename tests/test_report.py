@@ -92,7 +92,7 @@ def test_report_contains_every_scenario_and_its_checks(checked):
     assert "Could not run" in md and "initial.q" in md
     for c in stored["checks"]:
         assert re.search(rf"^\| {re.escape(c['name'])} \|", md, re.MULTILINE), c["name"]
-    assert "| check | analytic | simulated | error | tol | pass |" in md
+    assert "| check | kind | analytic | simulated | error | tol | margin | pass | note |" in md
 
 
 def test_figures_written_and_not_blank(checked):

@@ -54,9 +54,11 @@ TOL_EXACT = 1e-9
 # factorization, J_M# or the KKT system) agrees to rounding, ~1e-13 at the exam's data;
 # the plain pseudoinverse is 0.1 rad/s off.
 TOL_COMMAND = 1e-8  # [rad/s, m/s]
-# Law [ii] at t = 0: grad H_obs by central differences of step 1e-4 instead of eq. (8)
-# moves the command by ~1e-8 at the exam's data; the printed 1/2 (E3) by ~0.5.
-TOL_COMMAND_II = 1e-6  # [rad/s, m/s]
+# Law [ii] at t = 0: grad H_obs by central differences instead of eq. (8) moves the
+# command by alpha times the O(step^2) error of the differences, projected: 1.2e-6 at the
+# scenario's default fd_step = 1e-3 on ex1_avoid_ii, 1e-8 at step 1e-4. The printed 1/2
+# (E3) moves it by ~0.5 alpha.
+TOL_COMMAND_II = 1e-4  # [rad/s, m/s]
 # J q'_r = v: the rounding of a 2x2 solve; a command realizing another task velocity
 # (no kp term, a plain 0) misses by the order of |v|.
 TOL_TASK = 1e-8  # [m/s]

@@ -21,6 +21,7 @@ class _Task:
         ob = setup.get("obstacle") or {}
         self.center = np.array(ob.get("center", (0.0, 0.0)), float)
         self.radius = float(ob.get("radius", 0.0))
+        self.fd_step = float(setup["controller"].get("fd_step", 1e-4))
         self.scratch = mujoco.MjData(model)
         self.geoms = [model.geom(g).id for g in LINKS]
 
@@ -51,8 +52,9 @@ class _Task:
             best = min(best, float(np.linalg.norm(c + s * z - self.center)))
         return best - self.radius
 
-    def gradient(self, model, q, step=1e-4):
-        """grad H_obs by central differences of step ``step``."""
+    def gradient(self, model, q):
+        """grad H_obs by central differences of the scenario's step ``fd_step``."""
+        step = self.fd_step
         out = np.zeros(len(q))
         for i in range(len(q)):
             e = np.zeros(len(q))
@@ -76,7 +78,7 @@ class MinEnergy(_Task):
 
 
 class Avoid(_Task):
-    """Correct [ii], eq. (6), grad H_obs by central differences (step 1e-4)."""
+    """Correct [ii], eq. (6), grad H_obs by central differences (the scenario's fd_step)."""
 
     half = 1.0
 
