@@ -228,3 +228,30 @@ def test_cli_run_json_of_the_as_printed_scenario(cli):
     assert obj["passed"] is False and obj["as_expected"] is True
     assert {c["name"] for c in obj["checks"] if not c["passed"]} == {
         "plan_qdot_0", "q_f", "qdot_T", "rest_drift"}
+
+
+def test_expect_fail_is_met_only_by_exactly_the_named_checks(tmp_path, cli):
+    # The errata predict q_f, qdot_T, rest_drift, plan_qdot_0: a list with one of them
+    # missing, or one too many, is not what the run shows.
+    text = (SCENARIOS / "ex2_as_printed.yaml").read_text()
+    folder = tmp_path / "sc"
+    folder.mkdir()
+    for name, fail in [("right", "[q_f, qdot_T, rest_drift, plan_qdot_0]"),
+                       ("missing", "[q_f, qdot_T, rest_drift]"),
+                       ("extra", "[q_f, qdot_T, rest_drift, plan_qdot_0, qddot_0]")]:
+        (folder / f"{name}.yaml").write_text(
+            text.replace("expect: {fail: [q_f, qdot_T, rest_drift, plan_qdot_0]}",
+                         f"expect: {{fail: {fail}}}").replace("name: ex2_as_printed", f"name: {name}"))
+    res = cli("check", folder, "--no-log")
+    assert res.code == 1
+    assert "ok   right: 4/9 checks fail, as the errata predict" in res.out
+    assert "BAD  missing: expected to fail q_f, qdot_T, rest_drift; failed q_f, qdot_T, " \
+           "rest_drift, plan_qdot_0" in res.out
+    assert "BAD  extra:" in res.out and "3 scenarios: 1 as expected, 2 not" in res.out
+
+
+def test_the_old_expect_fail_is_refused_with_the_new_form(write_scenario):
+    path = write_scenario((SCENARIOS / "ex2_as_printed.yaml").read_text().replace(
+        "expect: {fail: [q_f, qdot_T, rest_drift, plan_qdot_0]}", "expect: fail"))
+    with pytest.raises(ScenarioError, match=r"expect: expected 'pass' or \{fail: \[check names\]\}"):
+        load(path)
