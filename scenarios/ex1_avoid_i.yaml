@@ -1,6 +1,6 @@
 name: ex1_avoid_i
 description: >
-  Exercise 1 [i] along a line past an obstacle: law (2) minimizes kinetic energy and ignores the obstacle, so the lower part of link 2 sweeps through it. The run must report the collision (min_clearance < 0, collided = 1) while tracking the line under 5 mm. Its twin ex1_avoid_ii adds the null-space term of (6) and stays clear.
+  Exercise 1 [i] along a line past an obstacle: law (2) minimizes kinetic energy and ignores the obstacle, so the lower part of link 2 sweeps through it. The run must report the collision (min_clearance < 0; metric collided = 1) while tracking the line under 5 mm. Its twin ex1_avoid_ii adds the null-space term of (6) and stays clear.
 model: rpr
 params:
   tau_max: [1000.0, 1000.0, 200.0]   # [N, N, N m] motor limits of the velocity loop

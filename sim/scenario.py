@@ -37,7 +37,7 @@ class Obstacle(_Schema):
     center: Vec2  # [m]
     radius: Positive  # [m]
     # What the run must show about the body and the obstacle (checked): "clear"
-    # (min_clearance > 0, collided = 0), "collision" (the law ignores the obstacle and the
+    # (min_clearance >= min_clearance below), "collision" (the law ignores the obstacle and the
     # run reports that the rods crossed it); None: clearance reported as metrics only.
     outcome: Literal["clear", "collision"] | None = None
     # [m] the clearance "clear" must keep over the run: touching (0) is not clear
