@@ -15,8 +15,8 @@
 
   <default>
     <default class="arm">
-      <joint type="hinge" axis="0 -1 0" damping="0" armature="0" frictionloss="0"
-             range="-3.14159265 3.14159265"/>
+      <!-- No range: a hinge wraps freely (a scenario may limit it, params.joint_range). -->
+      <joint type="hinge" axis="0 -1 0" damping="0" armature="0" frictionloss="0"/>
       <default class="visual">
         <geom type="capsule" size="0.02" contype="0" conaffinity="0" group="2" density="0"/>
       </default>

@@ -73,9 +73,9 @@
       <inertial pos="0 0 0" mass="15" diaginertia="1e-3 1e-3 1e-3"/>
       <geom name="carriage_geom" class="visual" type="box" size="0.05 0.03 0.05" material="carriage"/>
 
-      <!-- Link 2: revolute q2, centre of mass at d2, P at L. -->
+      <!-- Link 2: revolute q2, centre of mass at d2, P at L; no range, it wraps freely. -->
       <body name="link2">
-        <joint name="q2" type="hinge" axis="0 -1 0" range="-3.14159265 3.14159265"/>
+        <joint name="q2" type="hinge" axis="0 -1 0"/>
         <inertial pos="0.6 0 0" mass="8" diaginertia="1e-6 1.2 1.2"/>
         <geom name="link2_geom" class="visual" fromto="0 0 0 1 0 0" material="link"/>
         <site name="ee" pos="1 0 0" size="0.015"/>

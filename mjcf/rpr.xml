@@ -41,9 +41,10 @@
           contype="0" conaffinity="0"/>
     <site name="origin" pos="0 0 0" size="0.01"/>
 
-    <!-- Link 1: revolute q1 about z, rod along its local x. -->
+    <!-- Link 1: revolute q1 about z, rod along its local x. The hinges have no range:
+         they wrap freely (a scenario may limit them, params.joint_range). -->
     <body name="link1" childclass="rpr">
-      <joint name="q1" type="hinge" axis="0 0 1" range="-3.14159265 3.14159265"/>
+      <joint name="q1" type="hinge" axis="0 0 1"/>
       <inertial pos="0.225 0 0" mass="10" diaginertia="1e-6 0.16875 0.16875"/>
       <geom name="link1_geom" class="visual" fromto="0 0 0 0.45 0 0" material="link"/>
 
@@ -55,7 +56,7 @@
 
         <!-- Link 3: revolute q3 at the end of link 2; at q3 = 0 it is parallel to link 1. -->
         <body name="link3">
-          <joint name="q3" type="hinge" axis="0 0 1" range="-3.14159265 3.14159265"/>
+          <joint name="q3" type="hinge" axis="0 0 1"/>
           <inertial pos="0.175 0 0" mass="4" diaginertia="1e-6 0.04083333 0.04083333"/>
           <geom name="link3_geom" class="visual" fromto="0 0 0 0.35 0 0" material="link"/>
 

@@ -150,6 +150,24 @@ def _build_planar3r(spec: mujoco.MjSpec, p: Planar3RParams, obstacle: Any) -> No
     _actuator_limits(spec, ["tau1", "tau2", "tau3"], p.tau_max)
 
 
+def _joint_ranges(spec: mujoco.MjSpec, joints: tuple[str, ...],
+                  ranges: dict[str, tuple[float, ...]]) -> None:
+    """Limit the joints a scenario gives a range (``params.joint_range``); others keep the file's."""
+    for name, (lo, hi) in ranges.items():
+        key = f"params.joint_range.{name}"
+        if name not in joints:
+            raise ScenarioError(f"unknown joint; expected one of {', '.join(joints)}", key=key)
+        joint = spec.joint(name)
+        if joint.limited == mujoco.mjtLimited.mjLIMITED_TRUE or (
+                joint.limited == mujoco.mjtLimited.mjLIMITED_AUTO and joint.range[0] < joint.range[1]):
+            own_lo, own_hi = float(joint.range[0]), float(joint.range[1])
+            if not own_lo <= lo < hi <= own_hi:
+                raise ScenarioError(f"expected a range inside the joint's own [{own_lo:.6g}, "
+                                    f"{own_hi:.6g}], got [{lo:.6g}, {hi:.6g}]", key=key)
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.range = [lo, hi]
+
+
 _BUILDERS: dict[str, tuple[Callable[[mujoco.MjSpec, Any, Any], None], tuple[str, ...]]] = {
     "rpr": (_build_rpr, ("q1", "q2", "q3")),
     "pr_segment": (_build_pr_segment, ("q1", "q2")),
@@ -196,6 +214,7 @@ def build(
     except (ValueError, OSError) as exc:  # MuJoCo reports XML and file errors as ValueError
         raise ScenarioError(f"cannot load MJCF: {exc}", source=str(path)) from None
     builder(spec, params, obstacle)
+    _joint_ranges(spec, joints, params.joint_range)
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 # A strictly positive, finite number.
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -52,6 +52,19 @@ PosVecN = Annotated[tuple[float, ...], _numbers(None, positive=True)]
 
 class _Params(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # Joint limits by joint name, (lower, upper) [rad | m]. A hinge without one is
+    # unlimited: it wraps through +/- pi, as in the exam's closed forms. A joint the model
+    # limits itself (the RPR's prismatic q2, [0, l2]) only takes a range inside its own.
+    joint_range: dict[str, Vec2] = Field(default_factory=dict)
+
+    @field_validator("joint_range")
+    @classmethod
+    def _lower_below_upper(cls, ranges: dict[str, tuple[float, ...]]) -> dict[str, tuple[float, ...]]:
+        for name, (lo, hi) in ranges.items():
+            if not lo < hi:
+                raise ValueError(f"{name}: expected lower < upper, got [{lo:g}, {hi:g}]")
+        return ranges
 
 
 class RPRParams(_Params):

@@ -73,7 +73,7 @@ def test_draws_are_seeded_and_within_the_bounds():
     vmax = np.array(sc.sweep.qdot_max)
     assert (np.abs(qdot0) <= vmax).all()
     for i in range(robot.n):
-        lo, hi = robot.joint_range(i)
+        lo, hi = robot.joint_range(i) or (-np.pi, np.pi)  # unlimited hinges: one turn
         assert (q0[:, i] >= lo).all() and (q0[:, i] <= hi).all()
     # Every accepted draw keeps its whole motion inside the prismatic joint's range.
     for e, exp in enumerate(exps):
