@@ -18,7 +18,8 @@ finiteness of the state, stopping with a SimulationError that names step, time a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NoReturn, Protocol
 
@@ -151,6 +152,28 @@ class Trajectory:
             signals={k: v[:n] for k, v in self.signals.items()},
             command=self.command[:n],
         )
+
+
+def row_widths(model: mujoco.MjModel, probes: Sequence[Probe] = ()) -> dict[str, int]:
+    """Floats per step of each array of a run's Trajectory, by name.
+
+    One entry per array of ``Trajectory`` (``signals.<name>`` for each probe), so
+    ``trajectory_bytes`` counts an array added there once it has its entry here.
+    """
+    widths = {"t": 1, "q": model.nq, "qdot": model.nv, "ctrl": model.nu, "qacc": model.nv}
+    for p in probes:
+        widths[f"signals.{p.name}"] = math.prod(p.shape)
+    return widths
+
+
+def trajectory_bytes(n_steps: int, widths: Mapping[str, int] | Sequence[int]) -> int:
+    """Bytes of the Trajectory of an ``n_steps`` run whose rows have these widths.
+
+    Float64 throughout, and every array counted with n_steps + 1 rows (the state arrays
+    have them; the others one fewer). A Python int: no overflow for any step count.
+    """
+    total = sum(widths.values()) if isinstance(widths, Mapping) else sum(widths)
+    return 8 * (int(n_steps) + 1) * int(total)
 
 
 class Simulation:

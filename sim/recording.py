@@ -13,7 +13,9 @@ the stepping loop. The file holds:
   from the scenario, and ``scene/<signal>`` for recorded signals that are points;
 - ``timeseries/q``, ``timeseries/qdot`` (one row per state), ``timeseries/ctrl``,
   ``timeseries/qacc`` and ``timeseries/<signal>`` for every signal the exercise
-  recorded (one row per step), at full rate;
+  recorded (one row per step), at full rate up to ``SERIES_MAX_ROWS`` rows; a longer
+  series keeps every k-th row and its last, k = ceil(rows / SERIES_MAX_ROWS) (the
+  checks are computed on every step before recording);
 - ``checks/<name>``: each check's analytic value beside the simulated one, and
   ``checks/table``, the checks as a markdown table;
 - the recording's properties: SDK version, MuJoCo version, scenario name and YAML text.
@@ -43,7 +45,8 @@ import yaml
 
 APP_ID = "testbed"
 TIMELINE = "sim_time"
-SCENE_RATE = 100.0  # [Hz] pose rate of the scene; time series keep every step
+SCENE_RATE = 100.0  # [Hz] pose rate of the scene; time series keep every step...
+SERIES_MAX_ROWS = 100_000  # ...up to this many rows (10 s at 10 kHz), then decimate
 PROPERTIES = "testbed"  # name of the recording property holding versions and the scenario
 
 # Exam coordinates (x, y) of each robot's plane in world coordinates: the RPR moves on a
@@ -70,6 +73,16 @@ def scene_rows(n_states: int, stride: int) -> np.ndarray:
     if rows[-1] != n_states - 1:
         rows = np.append(rows, n_states - 1)
     return rows
+
+
+def series_rows(n_rows: int, max_rows: int = SERIES_MAX_ROWS) -> np.ndarray | slice:
+    """Rows of a time series that are recorded (all of them: ``slice(None)``).
+
+    All up to ``max_rows``; beyond, every k-th row and the last, k = ceil(n_rows / max_rows).
+    """
+    if n_rows <= max_rows:
+        return slice(None)
+    return scene_rows(n_rows, -(-n_rows // max_rows))
 
 
 def plane_to_world(model_name: str, xy: np.ndarray) -> np.ndarray:
@@ -192,11 +205,13 @@ def _circle(center: np.ndarray, radius: float, n: int = 64) -> np.ndarray:
     return np.stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)], axis=-1)
 
 
-def _segment_ab(scenario: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    try:
-        params = scenario.robot_params
-    except Exception:  # noqa: BLE001 (no parameters, no segment)
-        return None
+def _segment_ab(robot: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """A and B [m] of the robot the run simulated (pr_segment), None for a robot without.
+
+    Read from the parameters the model was built from (sim.model.Robot.params), so any
+    error there is the defect it is, not a segment silently left out of the scene.
+    """
+    params = robot.params
     if not (hasattr(params, "A") and hasattr(params, "B")):
         return None
     return np.asarray(params.A, float), np.asarray(params.B, float)
@@ -252,9 +267,11 @@ class _Writer:
 
     def series(self, path: str, t: np.ndarray, values: np.ndarray, names: list[str]) -> None:
         """One multi-series entity: ``values`` (rows, k), series named ``names``."""
-        rows = len(t)
-        if rows == 0:
+        if len(t) == 0:
             return
+        keep = series_rows(len(t))
+        t, values = t[keep], values[keep]
+        rows = len(t)
         k = values.shape[1]
         self.rec.log(path, rr.SeriesLines(names=names), static=True)
         self.rec.send_columns(
@@ -355,7 +372,7 @@ class _Writer:
                 [plane_to_world(name, _circle(center, s.obstacle.radius))],
                 radii=[0.003], colors=[_OVERLAY_RGBA["obstacle"]],
                 labels=[f"obstacle r = {s.obstacle.radius:g} m"]), static=True)
-        ab = _segment_ab(s)
+        ab = _segment_ab(self.result.robot)
         if ab is not None:
             pts = plane_to_world(name, np.stack(ab))
             rec.log("scene/segment_AB", rr.LineStrips3D(

@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from sim import exercises
+from sim import exercises, memory
 from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, LawError
-from sim.loop import Simulation, Trajectory
+from sim.loop import Simulation, Trajectory, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
 
@@ -229,6 +229,8 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None) -> Result:
         raise
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
+    # Every step is kept in memory: a run that cannot be is refused before any step.
+    memory.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes))
     try:
         traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
     except SimulationError as exc:

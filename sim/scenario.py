@@ -291,15 +291,26 @@ def parse(data: Any, *, source: str = "<scenario>") -> Scenario:
     return scenario
 
 
+# Most physics steps a scenario may ask for: beyond 2^53 a float step count is no longer
+# a whole number, and far before it no run fits in memory (sim.memory refuses it).
+MAX_STEPS = 2**53
+
+
 def _check_timing(s: Scenario) -> None:
     ratio = s.duration / s.timestep
+    if not ratio <= MAX_STEPS:  # also inf (1e300 / 1e-300)
+        # The timestep is to blame when the duration would be fine at a 0.1 ms step.
+        key = "timestep" if s.duration / 1e-4 <= MAX_STEPS else "duration"
+        raise ScenarioError(
+            f"expected at most {MAX_STEPS:.3g} timesteps, got {s.duration:g} s / "
+            f"{s.timestep:g} s = {ratio:.3g} steps", source=s.source, key=key)
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
         raise ScenarioError(
             f"expected a whole number of timesteps ({s.timestep:g} s), got {s.duration:g} s",
             source=s.source, key="duration")
     if s.control_period is not None:
         k = s.control_period / s.timestep
-        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+        if not k <= MAX_STEPS or abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
             raise ScenarioError(
                 f"expected a whole multiple of timestep {s.timestep:g} s, got {s.control_period:g} s",
                 source=s.source, key="control_period")
