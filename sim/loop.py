@@ -18,10 +18,11 @@ finiteness of the state, stopping with a SimulationError that names step, time a
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, NoReturn, Protocol
+from typing import Any, NoReturn, Protocol, TypeVar, cast
 
 import mujoco
 import numpy as np
@@ -39,20 +40,28 @@ _CHECK_EVERY = 100
 _MAXVAL = 1e10
 
 
-# MuJoCo's default warning handler prints to stdout and appends to MUJOCO_LOG.TXT in
-# the working directory; the loop reads the counters instead, and keeps the first text
-# since the run started (the cause, not a consequence) for its error message.
-_last_warning: list[str] = [""]
+_Method = TypeVar("_Method", bound=Callable[..., Any])
 
 
-def _on_warning(message: str) -> None:
-    if not _last_warning[0]:
-        _last_warning[0] = message.strip()
+def _catching_warnings(method: _Method) -> _Method:
+    """Run a Simulation method with MuJoCo's warning handler set to the Simulation's own.
 
+    The handler is process-wide. MuJoCo's default one prints to stdout and appends to
+    MUJOCO_LOG.TXT in the working directory, and a program embedding the testbed (a
+    notebook, a grader) may have its own: the loop installs its handler only while it
+    steps, and puts back whatever was there, also when the method raises.
+    """
 
-def _install_warning_handler() -> None:
-    if mujoco.get_mju_user_warning() is not _on_warning:
-        mujoco.set_mju_user_warning(_on_warning)
+    @functools.wraps(method)
+    def wrapper(self: Simulation, *args: Any, **kwargs: Any) -> Any:
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self._on_warning)
+        try:
+            return method(self, *args, **kwargs)
+        finally:
+            mujoco.set_mju_user_warning(previous)
+
+    return cast(_Method, wrapper)
 
 
 def _insane(x: np.ndarray) -> np.ndarray:
@@ -194,23 +203,32 @@ class Simulation:
         self.data = mujoco.MjData(model)
         self.steps_per_control = int(steps_per_control)
         self._warnings = self.data.warning.number  # live view of MuJoCo's counters
-        _install_warning_handler()
+        # MuJoCo's first warning text since the run (or the reset) began: the cause, not
+        # a consequence, for the error message. Kept per Simulation, by its own handler.
+        self.last_warning = ""
         self.interrupted = False  # set by run() when Ctrl-C cut it short
+
+    def _on_warning(self, message: str) -> None:
+        if not self.last_warning:
+            self.last_warning = message.strip()
 
     @property
     def time(self) -> float:
         """Simulation time [s]."""
         return float(self.data.time)
 
+    @_catching_warnings
     def reset(self, q: npt.ArrayLike, qdot: npt.ArrayLike | None = None) -> None:
         """Set the state at t = 0, zero the controls, and compute everything derived."""
         m, d = self.model, self.data
+        self.last_warning = ""
         mujoco.mj_resetData(m, d)
         d.qpos[:] = q
         d.qvel[:] = 0.0 if qdot is None else qdot
         mujoco.mj_forward(m, d)
         self._check(step=0, full=True)
 
+    @_catching_warnings
     def step(self, controller: Controller,
              after_step2: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> None:
         """Advance one control period: the controller is called once, at its start.
@@ -232,6 +250,7 @@ class Simulation:
         if self._warnings.any():  # the step index is worked out only on failure
             self._check(step=int(round(d.time / m.opt.timestep)))
 
+    @_catching_warnings
     def run(
         self,
         controller: Controller,
@@ -275,7 +294,7 @@ class Simulation:
         law = getattr(controller, "law", controller)
         controller.reset(m, d)
         self.interrupted = False
-        _last_warning[0] = ""  # a text left by some other MjData is not this run's
+        self.last_warning = ""  # a text left before this run is not this run's
         k = 0
         command: Sequence[float] = ()
         try:
@@ -398,7 +417,6 @@ class Simulation:
         joint = None
         if dof is not None:
             joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[dof]))
-        what = _last_warning[0] if warning and _last_warning[0] else "non-finite state"
-        _last_warning[0] = ""
+        what = self.last_warning if warning and self.last_warning else "non-finite state"
         raise SimulationError(what, step=step, time=step * m.opt.timestep, joint=joint,
                               warning=warning)

@@ -166,3 +166,65 @@ def test_stepping_one_period_at_a_time_gives_the_run_bits():
         sim.step(ctl)
         qs.append(sim.data.qpos.copy())
     assert np.array_equal(np.array(qs), traj.q[::2])
+
+
+# --- MuJoCo's warning handler: the loop's only while it steps, the text per Simulation --
+
+
+@pytest.fixture
+def user_handler():
+    """A handler of the embedding program's own, installed before the testbed runs."""
+    seen: list[str] = []
+
+    def handler(message):
+        seen.append(message)
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(handler)
+    yield handler, seen
+    mujoco.set_mju_user_warning(previous)
+
+
+def test_a_users_warning_handler_survives_reset_step_and_failing_runs(user_handler):
+    handler, seen = user_handler
+    sim = Simulation(arm().model)
+    assert mujoco.get_mju_user_warning() is handler
+    sim.reset([0.0, 0.0, 0.0])
+    sim.step(GravityHold())
+    sim.run(GravityHold(), 10)
+    assert mujoco.get_mju_user_warning() is handler
+    with pytest.raises(SimulationError, match="step 5.*Nan, Inf or huge value in CTRL"):
+        sim.run(Scripted([0.0, np.nan, 0.0], t0=sim.time + 0.005), 20)
+    assert mujoco.get_mju_user_warning() is handler, "the loop left its handler installed"
+    assert seen == [], "the loop's own warning reached the user's handler"
+    assert "CTRL" in sim.last_warning
+    # Stepping outside the testbed warns through the user's handler again.
+    m = arm().model
+    d = mujoco.MjData(m)
+    d.ctrl[0] = np.nan
+    mujoco.mj_step(m, d)
+    assert len(seen) == 1 and "CTRL" in seen[0]
+
+
+def test_one_step_at_a_time_names_the_warning_and_restores_the_handler(user_handler):
+    handler, seen = user_handler
+    sim = Simulation(arm().model)
+    sim.reset([0.0, 0.0, 0.0])
+    with pytest.raises(SimulationError, match="Nan, Inf or huge value in CTRL"):
+        sim.step(Scripted([np.nan, 0.0, 0.0]))
+    assert mujoco.get_mju_user_warning() is handler and seen == []
+
+
+def test_the_last_warning_is_kept_per_simulation():
+    bad, good = Simulation(arm().model), Simulation(arm().model)
+    bad.reset([0.0, 0.0, 0.0])
+    good.reset([0.0, 0.0, 0.0])
+    with pytest.raises(SimulationError):
+        bad.run(Scripted([0.0, 0.0, 1e30]), 10)
+    good.run(GravityHold(), 10)
+    assert "CTRL" in bad.last_warning and good.last_warning == ""
+    # A new run of the failed Simulation starts without the old text.
+    bad.reset([0.0, 0.0, 0.0])
+    assert bad.last_warning == ""
+    bad.run(GravityHold(), 10)
+    assert bad.last_warning == ""
