@@ -24,7 +24,9 @@ GOOD = """
         (GOOD.replace("model: planar3r", "model: planar3r\n    params: {m: [4, -3, 2]}"),
          "params.m: item 1: expected a positive number"),
         (GOOD.replace("[0.1, 0.2, 0.3]", "[0.1, 0.2]"), "initial.q: expected 3 numbers, got 2"),
-        (GOOD.replace("[0.1, 0.2, 0.3]", "[0.1, 4.0, 0.3]"), "initial.q: item 1 (q2): expected a value in"),
+        (GOOD.replace("[0.1, 0.2, 0.3]", "[0.1, 4.0, 0.3]").replace(
+            "model: planar3r", "model: planar3r\n    params: {joint_range: {q2: [-3.14, 3.14]}}"),
+         "initial.q: item 1 (q2): expected a value in [-3.14, 3.14], got 4"),
         (GOOD.replace("planar3r", "scara"), "model: Input should be"),
         (GOOD.replace("stop_to_rest", "pid"), "controller: unknown controller type 'pid'"),
         ("model: [rpr\n", "not valid YAML"),
