@@ -1,7 +1,8 @@
 """The ``testbed`` command: parse, load, call the library, print, exit with a status.
 
-Exit status: 0 all checks passed; 1 a check failed; 2 bad input; 3 the simulation
-failed; 130 interrupted. No traceback unless ``--debug``.
+Each command's exit statuses are in ``EXIT_STATUS`` (the epilog of ``testbed --help``
+and the README's table). Every error is one line on stderr, no traceback unless
+``--debug``; a bad argument too (status 2).
 """
 
 from __future__ import annotations
@@ -11,15 +12,71 @@ import contextlib
 import json
 import signal
 import sys
+import textwrap
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
 from sim import errors
 from sim.errors import ScenarioError, SimulationError, TestbedError
+
+# Exit statuses of every command: (command, status, meaning), in the order shown. The
+# epilog of ``testbed --help`` and the README's table are written from it; a new command
+# adds its rows here. Status 2 for a bad argument holds for every command.
+EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
+    ("every command", errors.EXIT_BAD_INPUT, "bad argument (unknown option, missing or invalid value)"),
+    ("every command", errors.EXIT_INTERRUPTED, "interrupted (Ctrl-C)"),
+    ("run", errors.EXIT_OK, "all checks passed"),
+    ("run", errors.EXIT_CHECK_FAILED, "a check failed"),
+    ("run", errors.EXIT_BAD_INPUT, "bad input: the file, its YAML, the schema, a parameter, an "
+                                   "infeasible set-up, a run that does not fit in memory"),
+    ("run", errors.EXIT_SIMULATION_FAILED, "the simulation failed (a MuJoCo warning or a "
+                                           "non-finite state, with its step, time and joint), "
+                                           "or the law under test failed (it raised, or "
+                                           "returned a wrong or non-finite command, with its "
+                                           "file, line, step and what it returned); what was "
+                                           "run is recorded"),
+    ("check", errors.EXIT_OK, "every scenario came out as expected"),
+    ("check", errors.EXIT_CHECK_FAILED, "a scenario did not come out as expected"),
+    ("check", errors.EXIT_BAD_INPUT, "no such folder, or a scenario file is bad input"),
+    ("check", errors.EXIT_SIMULATION_FAILED, "a scenario's simulation or law failed"),
+    ("report", errors.EXIT_OK, "report written (bad scenarios are listed in it)"),
+    ("report", errors.EXIT_BAD_INPUT, "no such folder, or the report cannot be written"),
+    ("play", errors.EXIT_OK, "viewer opened, or how to view the file printed"),
+    ("play", errors.EXIT_BAD_INPUT, "no such file"),
+    ("sweep", errors.EXIT_OK, "every check passed in every episode"),
+    ("sweep", errors.EXIT_CHECK_FAILED, "a check failed in some episode"),
+    ("sweep", errors.EXIT_BAD_INPUT, "bad input: the scenario, no sweep section, N < 1"),
+    ("sweep", errors.EXIT_SIMULATION_FAILED, "an episode's simulation failed"),
+    ("bench", errors.EXIT_OK, "measured (whether or not the targets are met)"),
+)
+
+
+def exit_status_text() -> str:
+    """EXIT_STATUS as aligned plain text (the epilog of ``testbed --help``)."""
+    width = max(len(c) for c, _, _ in EXIT_STATUS)
+    indent = " " * (width + 9)
+    rows = [textwrap.fill(meaning, 88, initial_indent=f"  {c:<{width}}  {code:>3}  ",
+                          subsequent_indent=indent) for c, code, meaning in EXIT_STATUS]
+    return "\n".join(["exit status:", *rows, "",
+                      "Errors are one line on stderr; --debug shows tracebacks."])
+
+
+def exit_status_markdown() -> str:
+    """EXIT_STATUS as a markdown table (the README's)."""
+    rows = [f"| {c} | {code} | {meaning} |" for c, code, meaning in EXIT_STATUS]
+    return "\n".join(["| command | status | meaning |", "|---|---|---|", *rows])
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (argparse prints the usage block first)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Exit 2 with ``<prog>: <message> (see <prog> --help)`` on one line."""
+        self.exit(errors.EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def _fmt(x: Any) -> str:
@@ -246,7 +303,10 @@ def _report(scenario_dir: str, logs: str) -> str:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Write logs/report.md and logs/report.html from the results (running what is missing)."""
-    print(_report(args.dir, args.logs))
+    try:
+        print(_report(args.dir, args.logs))
+    except OSError as exc:
+        raise ScenarioError(f"cannot write the report: {exc}", source=str(args.logs)) from None
     return errors.EXIT_OK
 
 
@@ -293,13 +353,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``testbed``."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="testbed",
-        description="Run the exam's controllers in MuJoCo and check them against the closed forms.")
+        description="Run the exam's controllers in MuJoCo and check them against the closed forms.",
+        epilog=exit_status_text(), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     # --debug also after the subcommand (testbed run FILE --debug); SUPPRESS keeps the
     # top-level value when it is not given there.
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -628,8 +628,9 @@ def write_report(scenario_dir: str | Path = "scenarios", logs_dir: str | Path = 
 
     logs = Path(logs_dir)
     fig_dir = logs / FIGURES
+    files = scenario_files(scenario_dir)  # no such folder: nothing is written
     fig_dir.mkdir(parents=True, exist_ok=True)
-    runs = [load_run(p, logs) for p in scenario_files(scenario_dir)]
+    runs = [load_run(p, logs) for p in files]
     for r in runs:
         r.figures = figures_of(r, fig_dir)
     per_robot: dict[str, Path] = {}

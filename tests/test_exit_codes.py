@@ -1,0 +1,63 @@
+"""Every command: a bad argument is one line on stderr, status 2, no traceback; the exit
+statuses are listed in ``testbed --help`` and in the README, from one table."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim import cli, errors
+from tests.conftest import ROOT, SCENARIOS, run_subprocess
+
+COMMANDS = ("run", "check", "report", "play", "sweep", "bench")
+
+# (arguments, text the one line must hold)
+BAD = [
+    (["run", "missing.yaml"], "testbed: missing.yaml: no such file"),
+    (["run"], "testbed run: the following arguments are required: file (see testbed run --help)"),
+    (["run", SCENARIOS / "ex1_i.yaml", "--frob"], "testbed: unrecognized arguments: --frob"),
+    (["check", "no_such_folder"], "testbed: no_such_folder: expected a folder of scenario files"),
+    (["report", "no_such_folder"], "testbed: no_such_folder: expected a folder of scenario files"),
+    (["play", "missing.rrd"], "testbed: missing.rrd: no such file"),
+    (["sweep", SCENARIOS / "ex3.yaml", "--n", "2"], "controller.type: expected controller type "
+                                                     "stop_to_rest for a sweep"),
+    (["sweep", SCENARIOS / "ex2_rpr.yaml", "--n", "abc"], "testbed sweep: argument --n: invalid int "
+                                                          "value: 'abc' (see testbed sweep --help)"),
+    (["bench", "--rounds", "3"], "testbed: unrecognized arguments: --rounds 3 (see testbed --help)"),
+    (["frob"], "testbed: argument command: invalid choice: 'frob'"),
+]
+
+
+@pytest.mark.parametrize(("args", "text"), BAD, ids=[" ".join(map(str, a[0][:1] + a[0][2:]))
+                                                     for a in BAD])
+def test_a_bad_argument_is_one_line_status_2_no_traceback(tmp_path, args, text):
+    r = run_subprocess(*args, cwd=tmp_path)
+    assert r.code == errors.EXIT_BAD_INPUT
+    assert r.out == ""
+    lines = r.err.splitlines()
+    assert len(lines) == 1, r.err
+    assert "Traceback" not in r.err
+    assert text in lines[0]
+    assert not list(tmp_path.iterdir()), "a refused command wrote files"
+
+
+def test_every_command_is_covered_by_the_table_and_the_bad_argument_cases():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert set(sub.choices) == set(COMMANDS)
+    in_table = {c for c, _, _ in cli.EXIT_STATUS} - {"every command"}
+    assert in_table == set(COMMANDS)
+    assert {a[0] for a, _ in BAD} >= set(COMMANDS)
+    for c in COMMANDS:
+        assert (c, 0) in {(row[0], row[1]) for row in cli.EXIT_STATUS}, c
+
+
+def test_help_epilog_and_readme_list_every_status(capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert cli.exit_status_text() in out
+    for command, _, meaning in cli.EXIT_STATUS:
+        assert f"  {command}" in out and meaning.split()[0] in out
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert cli.exit_status_markdown() in readme, "README's exit table is not EXIT_STATUS"
