@@ -1,16 +1,25 @@
 # Two commands on a fresh machine: `make run` and `make test`. Both create .venv and
-# install the project (with its pinned dependencies) on first use.
+# install the locked dependencies on first use: requirements.lock pins every package
+# (exact versions, made by uv's `uv pip compile` from pyproject.toml's ranges and the
+# extras in LOCK_EXTRAS), then the project itself is installed with --no-deps.
+# After a change of the dependencies in pyproject.toml, `make lock` rewrites the lock.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
+LOCK_EXTRAS := dev
+UV_VERSION := 0.13.15
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench lock clean
 
-$(STAMP): pyproject.toml
+$(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev]"
+
+$(STAMP): pyproject.toml $(LOCK) | $(PY)
+	$(PY) -m pip install --quiet -r $(LOCK)
+	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -22,6 +31,13 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
+
+# Resolve pyproject.toml's ranges (and the extras LOCK_EXTRAS) to exact versions for
+# every platform and Python the project supports (--universal).
+lock: | $(PY)
+	$(PY) -m pip install --quiet "uv==$(UV_VERSION)"
+	$(VENV)/bin/uv pip compile pyproject.toml $(addprefix --extra ,$(LOCK_EXTRAS)) \
+	  --universal --quiet --custom-compile-command "make lock" -o $(LOCK)
 
 clean:
 	rm -rf $(VENV) logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/figures
