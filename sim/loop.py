@@ -163,13 +163,15 @@ class Trajectory:
         )
 
 
-def row_widths(model: mujoco.MjModel, probes: Sequence[Probe] = ()) -> dict[str, int]:
-    """Floats per step of each array of a run's Trajectory, by name.
+def row_widths(model: mujoco.MjModel, probes: Sequence[Probe] = (),
+               controller: Controller | None = None) -> dict[str, int]:
+    """Floats per step of each array of the Trajectory ``run(controller, probes=probes)`` fills.
 
     One entry per array of ``Trajectory`` (``signals.<name>`` for each probe), so
     ``trajectory_bytes`` counts an array added there once it has its entry here.
     """
-    widths = {"t": 1, "q": model.nq, "qdot": model.nv, "ctrl": model.nu, "qacc": model.nv}
+    widths = {"t": 1, "q": model.nq, "qdot": model.nv, "ctrl": model.nu, "qacc": model.nv,
+              "command": int(getattr(controller, "command_size", model.nu))}
     for p in probes:
         widths[f"signals.{p.name}"] = math.prod(p.shape)
     return widths

@@ -230,7 +230,7 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None) -> Result:
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
     # Every step is kept in memory: a run that cannot be is refused before any step.
-    memory.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes))
+    memory.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes, exp.controller))
     try:
         traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
     except SimulationError as exc:

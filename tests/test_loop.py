@@ -194,7 +194,7 @@ def test_a_users_warning_handler_survives_reset_step_and_failing_runs(user_handl
     sim.run(GravityHold(), 10)
     assert mujoco.get_mju_user_warning() is handler
     with pytest.raises(SimulationError, match="step 5.*Nan, Inf or huge value in CTRL"):
-        sim.run(Scripted([0.0, np.nan, 0.0], t0=sim.time + 0.005), 20)
+        sim.run(Scripted([0.0, 1e30, 0.0], t0=sim.time + 0.005), 20)
     assert mujoco.get_mju_user_warning() is handler, "the loop left its handler installed"
     assert seen == [], "the loop's own warning reached the user's handler"
     assert "CTRL" in sim.last_warning
@@ -211,7 +211,7 @@ def test_one_step_at_a_time_names_the_warning_and_restores_the_handler(user_hand
     sim = Simulation(arm().model)
     sim.reset([0.0, 0.0, 0.0])
     with pytest.raises(SimulationError, match="Nan, Inf or huge value in CTRL"):
-        sim.step(Scripted([np.nan, 0.0, 0.0]))
+        sim.step(Scripted([1e30, 0.0, 0.0]))
     assert mujoco.get_mju_user_warning() is handler and seen == []
 
 

@@ -17,11 +17,16 @@ GiB = 1024**3
 
 
 class Hold:
+    """Gravity compensation whose recorded command is 2 wide (not nu = 3)."""
+
+    command_size = 2
+
     def reset(self, model, data):
         pass
 
     def __call__(self, model, data):
         data.ctrl[:] = data.qfrc_bias
+        return data.ctrl[:2]
 
 
 class Tip:
@@ -42,12 +47,14 @@ def test_estimate_is_the_trajectory_that_run_allocates():
     sim = Simulation(robot.model)
     sim.reset([0.1, 0.2, 0.3])
     traj = sim.run(Hold(), 57, probes=[Tip()])
-    widths = row_widths(robot.model, [Tip()])
-    assert widths == {"t": 1, "q": 3, "qdot": 3, "ctrl": 3, "qacc": 3, "signals.tip": 6}
-    arrays = [traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc, *traj.signals.values()]
+    widths = row_widths(robot.model, [Tip()], Hold())
+    assert widths == {"t": 1, "q": 3, "qdot": 3, "ctrl": 3, "qacc": 3, "command": 2,
+                      "signals.tip": 6}
+    arrays = [traj.t, traj.q, traj.qdot, traj.ctrl, traj.qacc, traj.command,
+              *traj.signals.values()]
     actual = sum(a.nbytes for a in arrays)
     # Every array counted with N + 1 rows: one spare row of those with N.
-    assert trajectory_bytes(57, widths) == actual + 8 * (3 + 3 + 6)
+    assert trajectory_bytes(57, widths) == actual + 8 * (3 + 3 + 2 + 6)
     # A list of widths works the same; one more array is one more entry.
     assert trajectory_bytes(57, list(widths.values())) == trajectory_bytes(57, widths)
     assert trajectory_bytes(57, [*widths.values(), 3]) - trajectory_bytes(57, widths) == 8 * 58 * 3
@@ -58,19 +65,19 @@ def test_ten_minutes_at_10khz_fits_and_1e7_seconds_does_not():
     widths = row_widths(robot.model)
     sc = parse(_ex2(duration=600.0), source="long.yaml")
     need = memory.check_fits(sc, sc.n_steps, widths, available=int(20.1 * GiB))
-    assert sc.n_steps == 6_000_000 and need == 8 * 6_000_001 * 13  # 624 MB
+    assert sc.n_steps == 6_000_000 and need == 8 * 6_000_001 * 16  # 768 MB
     huge = parse(_ex2(duration=1e7), source="scenarios/ex2_planar3r.yaml")
     with pytest.raises(ScenarioError) as info:
         memory.check_fits(huge, huge.n_steps, widths, available=int(20.1 * GiB))
     assert str(info.value) == (
         "scenarios/ex2_planar3r.yaml: duration: expected a run that fits in memory: 1e+11 "
-        "steps (duration 1e+07 s / timestep 0.0001 s) need 9.46 TiB, 20.1 GiB available")
+        "steps (duration 1e+07 s / timestep 0.0001 s) need 11.6 TiB, 20.1 GiB available")
 
 
 def test_a_tiny_timestep_is_blamed_on_the_timestep():
     sc = parse(_ex2(timestep=1e-12), source="x.yaml")
     with pytest.raises(ScenarioError, match=r"^x\.yaml: timestep: expected a run that fits in "
-                                            r"memory: 2\.5e\+12 steps .* need 236 TiB, "):
+                                            r"memory: 2\.5e\+12 steps .* need 291 TiB, "):
         runner.run(sc)
 
 
