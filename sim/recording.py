@@ -268,6 +268,8 @@ class _Writer:
         acts = _names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu, "ctrl")
         if m.nu:
             self.series("timeseries/ctrl", self.t_steps, tr.ctrl, acts)
+        if has_own_command(tr):  # q'_r of a velocity law; a torque law's command is ctrl
+            self.series("timeseries/command", self.t_steps, tr.command, dof_labels(m))
         self.series("timeseries/qacc", self.t_steps, tr.qacc, dof_labels(m))
         for name, values in tr.signals.items():
             v = np.asarray(values, float)
@@ -404,6 +406,13 @@ class _Writer:
         ))
 
 
+def has_own_command(traj: Any) -> bool:
+    """Whether the law's recorded command is not simply ctrl (a velocity command)."""
+    c = getattr(traj, "command", None)
+    return c is not None and c.size > 0 and (c.shape != traj.ctrl.shape
+                                              or not np.array_equal(c, traj.ctrl))
+
+
 def blueprint(result: Any) -> rrb.Blueprint:
     """The default layout: the scene and the checks beside a grid of time-series plots."""
     trace = rrb.VisibleTimeRanges([rr.VisibleTimeRange(
@@ -412,7 +421,10 @@ def blueprint(result: Any) -> rrb.Blueprint:
     scene = rrb.Spatial3DView(origin="scene", name="scene",
                               overrides={"scene/ee_trace": trace})
     plots = [rrb.TimeSeriesView(origin="timeseries/q", name="q [rad | m]"),
-             rrb.TimeSeriesView(origin="timeseries/ctrl", name="command ctrl [N | N m]")]
+             rrb.TimeSeriesView(origin="timeseries/ctrl", name="ctrl [N | N m]")]
+    if has_own_command(result.trajectory):
+        plots.append(rrb.TimeSeriesView(origin="timeseries/command",
+                                        name="the law's command q'_r [rad/s | m/s]"))
     for name in result.trajectory.signals:
         plots.append(rrb.TimeSeriesView(origin=f"timeseries/{safe_name(name)}", name=name))
     plots += [rrb.TimeSeriesView(origin="timeseries/qdot", name="qdot [rad/s | m/s]"),

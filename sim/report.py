@@ -59,7 +59,7 @@ def result_files(logs_dir: str | Path, name: str) -> dict[str, Path]:
 def save_trajectory(traj: Trajectory, path: str | Path) -> None:
     """The recorded arrays of a run as one ``.npz`` (signals under ``signal:<name>``)."""
     arrays = {"timestep": np.asarray(traj.timestep), "t": traj.t, "q": traj.q,
-              "qdot": traj.qdot, "ctrl": traj.ctrl, "qacc": traj.qacc}
+              "qdot": traj.qdot, "ctrl": traj.ctrl, "qacc": traj.qacc, "command": traj.command}
     arrays.update({f"signal:{k}": v for k, v in traj.signals.items()})
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.npz")
@@ -77,7 +77,8 @@ def load_trajectory(path: str | Path) -> Trajectory:
         return Trajectory(
             timestep=float(z["timestep"]), t=z["t"], q=z["q"], qdot=z["qdot"],
             ctrl=z["ctrl"], qacc=z["qacc"],
-            signals={k.removeprefix("signal:"): z[k] for k in z.files if k.startswith("signal:")})
+            signals={k.removeprefix("signal:"): z[k] for k in z.files if k.startswith("signal:")},
+            command=z["command"] if "command" in z.files else z["ctrl"])
 
 
 def _write_text(path: Path, text: str) -> None:

@@ -17,13 +17,14 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from sim import recording
+from sim import recording, report, runner
 from sim.checks import compare
 from sim.cli import main
 from sim.loop import Simulation
 from sim.model import build
 from sim.runner import Result
 from sim.scenario import load
+from tests.conftest import SCENARIOS
 
 SCENARIO = """\
 model: planar3r
@@ -327,3 +328,19 @@ def test_viewer_command_is_the_venvs_rerun():
     if exe is None:
         pytest.skip("rerun CLI not installed")
     assert Path(exe).name == "rerun" and (Path(exe).is_file() or shutil.which(exe))
+
+
+def test_a_velocity_laws_command_is_recorded_beside_ctrl(tmp_path):
+    # Exercise 1's law returns q'_r, which the velocity loop turns into ctrl: the
+    # recording and the saved arrays keep both; a torque law's command is its ctrl.
+    res = runner.run(SCENARIOS / "ex1_avoid_ii.yaml")
+    path = recording.record(res, tmp_path / "ex1.rrd")
+    temporal, _ = chunks(path)
+    _, cmd = column(temporal["/timeseries/command"], "Scalars:scalars")
+    np.testing.assert_array_equal(np.array(cmd), res.trajectory.command)
+    assert not np.array_equal(res.trajectory.command, res.trajectory.ctrl)
+    report.save_trajectory(res.trajectory, tmp_path / "ex1.npz")
+    back = report.load_trajectory(tmp_path / "ex1.npz")
+    np.testing.assert_array_equal(back.command, res.trajectory.command)
+    torque = runner.run(SCENARIOS / "ex2_rpr.yaml")
+    assert not recording.has_own_command(torque.trajectory)
