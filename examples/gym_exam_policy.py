@@ -8,7 +8,7 @@ the exam's law (25) reads the state and returns the torque as the action.
 
 import gymnasium as gym
 
-import sim  # noqa: F401 (registers the testbed/... environments)
+import sim.envs  # noqa: F401 (registers the testbed/... environments)
 
 env = gym.make("testbed/PRSegment-v0", scenario="scenarios/ex3.yaml")
 obs, info = env.reset(seed=0)

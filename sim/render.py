@@ -31,6 +31,24 @@ def backends() -> tuple[str, ...]:
     return ((user,) if user else ()) + tuple(b for b in _BACKENDS if b != user)
 
 
+def offscreen_gl() -> str:
+    """Make in-process off-screen rendering possible; return the GL backend in use.
+
+    Without a display and with no ``MUJOCO_GL`` set by the user, this sets it to EGL (only
+    then: a user's choice is kept) and re-reads MuJoCo's GL module, which chose its
+    backend when MuJoCo was first imported. Called by the renderers (the environments'
+    rgb_array), never on import.
+    """
+    import importlib
+
+    from mujoco.rendering.classic import gl_context
+
+    if not os.environ.get("DISPLAY") and not os.environ.get("MUJOCO_GL"):
+        os.environ["MUJOCO_GL"] = "egl"
+        importlib.reload(gl_context)
+    return str(getattr(gl_context, "_MUJOCO_GL", "") or "glfw")
+
+
 def camera_for(robot: str) -> dict[str, float]:
     """Free-camera angles [deg] facing the robot's plane (x-y for the RPR, x-z otherwise)."""
     if robot == "rpr":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -79,6 +80,30 @@ class Result:
             return self.passed
         return (self.failure is None and not self.interrupted
                 and set(self.failed_checks) == set(expected))
+
+    def table(self) -> str:
+        """The checks as the aligned text table ``testbed run`` prints (sim.table)."""
+        from sim.table import format_table
+
+        return format_table(self)
+
+    def to_dataframe(self) -> Any:
+        """The run's time series as a pandas DataFrame, one row per step.
+
+        Columns: ``t``, ``q[i]``, ``qdot[i]`` (the state the step started from),
+        ``command[i]``, ``ctrl[i]``, ``qacc[i]`` and each signal's entries. pandas is not a
+        dependency of the testbed: this needs it installed.
+        """
+        import pandas as pd
+
+        tr = self.trajectory
+        n = tr.n_steps
+        cols: dict[str, np.ndarray] = {"t": tr.t[:n]}
+        for name, values in (("q", tr.q[:n]), ("qdot", tr.qdot[:n]), ("command", tr.command),
+                             ("ctrl", tr.ctrl), ("qacc", tr.qacc), *tr.signals.items()):
+            flat = np.asarray(values, float).reshape(n, -1)
+            cols.update({f"{name}[{i}]": flat[:, i] for i in range(flat.shape[1])})
+        return pd.DataFrame(cols)
 
     def check(self, name: str) -> Check:
         """The check called ``name``.
@@ -206,12 +231,15 @@ def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError,
                   law=law)
 
 
-def run(scenario: Scenario | str | Path, *, law: LawChoice = None) -> Result:
+def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
+        overrides: Mapping[str, Any] | None = None) -> Result:
     """Run a scenario (or a scenario file) headless and check it.
 
     Args:
         scenario: a Scenario or the path of a scenario file.
         law: the law under test instead of the scenario's (see ``prepare``).
+        overrides: dotted scenario keys to set, ``{"params.l1": 0.5}``, validated as a
+            file is (Scenario.with_overrides).
 
     Raises:
         ScenarioError: bad input, before any stepping (a law that cannot be loaded too).
@@ -220,6 +248,8 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None) -> Result:
     """
     if not isinstance(scenario, Scenario):
         scenario = load(scenario)
+    if overrides:
+        scenario = scenario.with_overrides(overrides)
     try:
         p = prepare(scenario, law=law)
     except LawError as exc:  # the law raised in its constructor: no step was run

@@ -9,7 +9,9 @@ Every error found is reported at once, each with its key path::
 
 from __future__ import annotations
 
+import copy
 import difflib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -167,6 +169,30 @@ class Scenario(_Schema):
             return value
         raise ValueError(f"expected 'pass' or {{fail: [check names]}}, got {value!r}")
 
+    def model_copy(self, *, update: Mapping[str, Any] | None = None,
+                   deep: bool = False) -> Scenario:
+        """A copy with ``update`` applied, validated as a file is (errors name the key).
+
+        Raises:
+            ScenarioError: the updated scenario is not valid.
+        """
+        copy = super().model_copy(update=update, deep=deep)
+        if not update:
+            return copy
+        return parse(copy.model_dump(mode="json", exclude={"source"}), source=self.source)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
+        """A copy with dotted keys set, ``{"params.l1": 0.5, "controller.T": 2.0}``.
+
+        Validated as a file is; a mapping value is merged into the section it names.
+
+        Raises:
+            ScenarioError: an override makes the scenario invalid (the key is named).
+        """
+        data = self.model_dump(mode="json", exclude={"source"}, exclude_defaults=True)
+        data["name"] = self.name
+        return parse(apply_overrides(data, overrides), source=self.source)
+
     @property
     def expected_failures(self) -> tuple[str, ...]:
         """Names of the checks that must fail (empty when the scenario must pass)."""
@@ -285,8 +311,8 @@ def parse(data: Any, *, source: str = "<scenario>") -> Scenario:
     if problems:
         raise ScenarioError("; ".join(dict.fromkeys(problems)), source=source)
     assert scenario is not None
-    if not scenario.name:
-        scenario = scenario.model_copy(update={"name": Path(source).stem})
+    if not scenario.name:  # not model_copy: that would validate all over again
+        scenario = BaseModel.model_copy(scenario, update={"name": Path(source).stem})
     _check_timing(scenario)
     return scenario
 
@@ -314,6 +340,27 @@ def _check_timing(s: Scenario) -> None:
             raise ScenarioError(
                 f"expected a whole multiple of timestep {s.timestep:g} s, got {s.control_period:g} s",
                 source=s.source, key="control_period")
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` (a scenario mapping) with dotted keys set, e.g. ``{"params.l1": 0.5}``.
+
+    A mapping value is merged into the mapping already there; anything else replaces it.
+    """
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        *parents, last = str(key).split(".")
+        node = out
+        for part in parents:
+            child = node.get(part)
+            if not isinstance(child, dict):
+                child = node[part] = {}
+            node = child
+        if isinstance(value, Mapping) and isinstance(node.get(last), dict):
+            node[last] = {**node[last], **value}
+        else:
+            node[last] = value
+    return out
 
 
 def load(path: str | Path) -> Scenario:

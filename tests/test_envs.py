@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import sim  # noqa: F401 (registers the environments)
+import sim.envs  # noqa: F401 (registers the environments)
 from sim import runner
 from tests.conftest import SCENARIOS
 

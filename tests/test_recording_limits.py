@@ -59,7 +59,9 @@ def test_a_long_series_is_recorded_decimated_with_its_exact_values(ex3_result, t
 def test_segment_ab_comes_from_the_simulated_robot_not_a_swallowed_error(ex3_result, tmp_path):
     """A scenario whose parameters no longer validate used to drop the segment silently."""
     r = ex3_result
-    broken = r.scenario.model_copy(update={"params": {"no_such_symbol": 1.0}})
+    # model_construct: a copy that skips validation on purpose (model_copy validates).
+    broken = type(r.scenario).model_construct(**{**dict(r.scenario),
+                                                 "params": {"no_such_symbol": 1.0}})
     with pytest.raises(ValueError):
         broken.robot_params  # noqa: B018 (the property raises)
     path = recording.record(dataclasses.replace(r, scenario=broken), tmp_path / "ab.rrd")

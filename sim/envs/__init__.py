@@ -1,4 +1,4 @@
-"""The testbed's gymnasium environments, registered as ``testbed/<Name>-v0`` on ``import sim``.
+"""The testbed's gymnasium environments, registered as ``testbed/<Name>-v0`` on ``import sim.envs``.
 
 Example::
 
@@ -23,3 +23,6 @@ def register() -> None:
     for env_id, entry_point in ENVIRONMENTS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=entry_point)
+
+
+register()  # importing sim.envs registers the environments (gymnasium's "module:id" too)

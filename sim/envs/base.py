@@ -203,6 +203,9 @@ class TestbedEnv(gym.Env, abc.ABC):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            from sim.render import offscreen_gl
+
+            offscreen_gl()
             _check_gl_backend()
             try:
                 self._renderer = mujoco.Renderer(self.model, *self._size)
