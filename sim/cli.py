@@ -349,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer steps, rounds and episodes")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_bench)
+
+    from sim.grading import cli as grading_cli
+
+    grading_cli.add_parser(sub, [common])
     return parser
 
 

@@ -112,7 +112,13 @@ def raised_where(exc: BaseException, law: Any) -> str:
 
 
 def law_raised(exc: Exception, law: Any) -> LawError:
-    """The LawError of a law that raised ``exc``."""
+    """The LawError of a law that raised ``exc``.
+
+    A LawError raised by the law object itself (a law run in another process, which
+    already says where and what) is kept as it is.
+    """
+    if isinstance(exc, LawError):
+        return LawError(exc.detail, where=exc.where, returned=exc.returned)
     return LawError(f"{type(exc).__name__}: {exc}", where=raised_where(exc, law))
 
 
