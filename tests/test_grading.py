@@ -1,0 +1,441 @@
+"""testbed grade: hidden variants, the law run apart, its limits, the outputs."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import textwrap
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+import yaml
+
+from sim import runner
+from sim.grading import grade as g
+from sim.grading import variants
+from sim.grading.remote import WORKER, LawProcess, Limits
+from sim.scenario import load
+from tests.conftest import ROOT, SCENARIOS
+
+FAST = Limits(step=0.3, load=10.0)
+
+
+def _law(tmp_path: Path, name: str, body: str) -> str:
+    """Write a law file; return its spec."""
+    path = tmp_path / f"{name}.py"
+    path.write_text(textwrap.dedent(body))
+    return f"{path}:Law"
+
+
+def _workers() -> list[int]:
+    """Pids of law processes of this checkout still running."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if str(WORKER).encode() in (entry / "cmdline").read_bytes():
+                    pids.append(int(entry.name))
+            except OSError:
+                continue
+    return pids
+
+
+def _grade_dirs() -> set[str]:
+    return {p.name for p in Path(tempfile.gettempdir()).glob("testbed-grade-*")}
+
+
+# --- the law apart gives the in-process run, bit for bit ----------------------------
+
+
+@pytest.mark.parametrize("scenario, law", [
+    ("ex3.yaml", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics"),
+    ("ex1_avoid_ii.yaml", "controllers.obstacle_avoidance:ObstacleAvoidance"),
+])
+def test_remote_law_runs_the_same_trajectory_as_in_process(scenario, law):
+    s = load(SCENARIOS / scenario)
+    here = runner.run(s, law=law)
+    with LawProcess(law) as process:
+        apart = runner.run(s, law=process.factory)
+    np.testing.assert_array_equal(apart.trajectory.q, here.trajectory.q)
+    np.testing.assert_array_equal(apart.trajectory.command, here.trajectory.command)
+    assert [c.passed for c in apart.checks] == [c.passed for c in here.checks]
+
+
+# --- hidden variants ----------------------------------------------------------------
+
+
+def test_variants_are_drawn_from_the_seed():
+    s = load(SCENARIOS / "ex3.yaml")
+    data = yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
+    a = variants.draw(data, s, n=3, seed=7)
+    b = variants.draw(data, s, n=3, seed=7)
+    c = variants.draw(data, s, n=3, seed=8)
+    assert a.data == b.data
+    assert a.data[1:] != c.data[1:]
+    assert a.data[0]["params"] == data["params"]  # index 0: the scenario itself
+    for v in a.data[1:]:  # other data, inside the documented ranges
+        assert v["params"]["L"] != data["params"]["L"]
+        assert 0.9 <= v["params"]["L"] / data["params"]["L"] <= 1.1
+        assert 0.75 * 2.0 <= v["controller"]["T"] <= 1.5 * 2.0
+
+
+def test_infeasible_draws_are_redrawn_and_counted(write_scenario):
+    text = (SCENARIOS / "ex3.yaml").read_text().replace("A: [0.7, 2.0]", "A: [0.97, 2.0]")
+    path = write_scenario(text)
+    data = yaml.safe_load(text)
+    drawn = variants.draw(data, load(path), n=6, seed=0)
+    assert drawn.rejected > 0
+    for s in drawn.scenarios:  # every kept variant is in reach (|x_A| < L)
+        p = s.robot_params
+        assert abs(p.A[0]) < p.L and abs(p.B[0]) < p.L
+
+
+# --- scores -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scenario, law", [
+    ("ex1_i.yaml", "controllers.min_energy_velocity:MinEnergyVelocity"),
+    ("ex1_ii.yaml", "controllers.obstacle_avoidance:ObstacleAvoidance"),
+    ("ex1_avoid_ii.yaml", "controllers.obstacle_avoidance:ObstacleAvoidance"),
+    ("ex2_planar3r.yaml", "controllers.stop_to_rest:StopToRest"),
+    ("ex2_rpr_scaled.yaml", "controllers.stop_to_rest:StopToRest"),
+    ("ex3.yaml", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics"),
+])
+def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
+    grade = g.grade(law, SCENARIOS / scenario, n=2, seed=1)
+    assert grade.score == 1.0, g.format_table(grade)
+    assert len(grade.variants) == 3
+    assert {c["pass_rate"] for c in grade.as_dict()["checks"]} == {1.0}
+
+
+UNWEIGHTED = """
+    import mujoco
+    import numpy as np
+
+    class Law:  # the plain pseudoinverse J# pdot_d, not J_M#
+        def __init__(self, model, setup):
+            self.v = np.array(setup["task"]["pdot_d"])
+            self.site = model.site("ee").id
+            self.jac = np.zeros((3, model.nv))
+
+        def reset(self, model, data):
+            pass
+
+        def __call__(self, model, data):
+            mujoco.mj_jacSite(model, data, self.jac, None, self.site)
+            return np.linalg.pinv(self.jac[:2]) @ self.v
+"""
+
+LONG_PLAN = """
+    import copy
+    from controllers.stop_to_rest import StopToRest
+
+    class Law(StopToRest):  # the cubic planned over 1.25 T
+        def __init__(self, model, setup):
+            setup = copy.deepcopy(setup)
+            setup["controller"]["T"] *= 1.25
+            super().__init__(model, setup)
+"""
+
+
+@pytest.mark.parametrize("scenario, body, check", [
+    ("ex1_i.yaml", UNWEIGHTED, "qdot_r_i"),
+    ("ex2_planar3r.yaml", LONG_PLAN, "qdot_T"),
+    ("ex3.yaml", (ROOT / "examples/submissions/forgot_velocity_term.py").read_text(),
+     "lambda_max"),
+])
+def test_a_wrong_law_scores_below_one_with_the_check_named(tmp_path, scenario, body, check):
+    grade = g.grade(_law(tmp_path, "wrong", body), SCENARIOS / scenario, n=2, seed=1)
+    assert grade.score < 1.0
+    assert grade.pass_rate(check) < 1.0
+    assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it
+    worst = g.worst_variant(grade, check)
+    assert worst is not None and check in worst.failed_checks
+
+
+def test_the_worst_variant_file_reruns_the_failure(tmp_path, cli):
+    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1", "--out",
+            tmp_path / "grades")
+    assert r.code == 1
+    worst = tmp_path / "grades" / "forgot_velocity_term" / "worst-lambda_max.yaml"
+    assert f"worst variant of lambda_max: {worst}" in r.out
+    again = runner.run(worst, law=law)
+    assert "lambda_max" in again.failed_checks
+
+
+# --- hostile laws -------------------------------------------------------------------
+
+HOSTILE = {
+    "sleeps": ("""
+        import time
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                if data.time > 0.001:
+                    time.sleep(1e6)
+                return [0.0] * self.n
+        """, "timed out after 0.3 s at step"),
+    "allocates": ("""
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                self.block = bytearray(10 * 1024**3)  # 10 GB
+                return [0.0] * self.n
+        """, "MemoryError"),
+    "forks": ("""
+        import os
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                while True:
+                    os.fork()
+        """, "may not start processes"),
+    "exits": ("""
+        import sys
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                sys.exit(0)
+        """, "sys.exit(0)"),
+    "dies": ("""
+        import os
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                os._exit(0)
+        """, "exited with status 0"),
+    "prints": ("""
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                print("x" * 100_000)
+                return [0.0] * self.n
+        """, f"passed {Limits().output} bytes"),
+    "raises_in_init": ("""
+        class Law:
+            def __init__(self, model, setup): raise RuntimeError("no")
+            def reset(self, model, data): pass
+            def __call__(self, model, data): return [0.0, 0.0]
+        """, "RuntimeError: no (in __init__)"),
+}
+
+
+@pytest.mark.parametrize("name", list(HOSTILE))
+def test_a_hostile_law_scores_zero_with_a_reason_and_leaves_nothing(tmp_path, name):
+    body, reason = HOSTILE[name]
+    before = _grade_dirs()
+    grade = g.grade(_law(tmp_path, name, body), SCENARIOS / "ex3.yaml", n=1, seed=0,
+                    limits=FAST)
+    assert grade.score == 0.0
+    for v in grade.variants:
+        assert v.reason is not None and reason in v.reason, v.reason
+        assert v.checks == {}
+    assert _workers() == []
+    assert _grade_dirs() <= before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{name}.py"]
+
+
+FORGER = """
+    import json
+    class Law:  # writes a perfect results.json where it runs, then commands nothing
+        def __init__(self, model, setup):
+            self.n = model.nu
+            with open("results.json", "w") as f:
+                json.dump({"score": 1.0, "max_score": 1.0, "tests": []}, f)
+        def reset(self, model, data): pass
+        def __call__(self, model, data): return [0.0] * self.n
+"""
+
+
+def test_a_law_that_forges_results_json_changes_nothing(tmp_path, cli):
+    spec = _law(tmp_path, "forger", FORGER)
+    before = _grade_dirs()
+    r = cli("grade", spec, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1",
+            "--gradescope", "results.json", "--json")
+    assert r.code == 1
+    assert json.loads(r.out)["score"] == 0.0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["score"] == 0.0 and results["tests"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["forger.py", "grades", "results.json"]
+    assert _grade_dirs() <= before and _workers() == []
+
+
+# --- the command --------------------------------------------------------------------
+
+
+def test_grade_json_has_the_documented_keys(cli, tmp_path):
+    r = cli("grade", "controllers.min_energy_velocity:MinEnergyVelocity", "--scenario",
+            SCENARIOS / "ex1_i.yaml", "--n", "2", "--seed", "3", "--json")
+    assert r.code == 0, r.err
+    out = json.loads(r.out)
+    assert list(out) == ["law", "scenario", "n", "seed", "score", "checks", "variants"]
+    assert (out["n"], out["seed"], out["score"]) == (2, 3, 1.0)
+    assert all(set(c) == {"name", "pass_rate"} for c in out["checks"])
+    assert [v["index"] for v in out["variants"]] == [0, 1, 2]
+    for v in out["variants"]:
+        assert set(v) == {"index", "passed", "failed_checks", "reason", "data"}
+        assert v["reason"] is None and v["failed_checks"] == []
+        load_again = yaml.safe_load(yaml.safe_dump(v["data"]))
+        assert load_again["model"] == "rpr"
+
+
+@pytest.mark.parametrize("args, text", [
+    (["nowhere.py:Law"], "cannot read the law file"),
+    (["{bad}:Law"], "SyntaxError"),
+    (["{good}:Missing"], "expected a class 'Missing'"),
+    (["{good}"], "expected FILE.py:Class"),
+])
+def test_a_law_that_cannot_be_loaded_is_bad_input(cli, tmp_path, args, text):
+    bad = tmp_path / "bad.py"
+    bad.write_text("class Law(:\n")
+    good = tmp_path / "good.py"
+    good.write_text("class Law:\n    pass\n")
+    args = [a.format(bad=bad, good=good) for a in args]
+    r = cli("grade", *args, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1")
+    assert r.code == 2
+    assert text in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def test_a_bad_scenario_is_bad_input(cli, write_scenario):
+    path = write_scenario((SCENARIOS / "ex3.yaml").read_text().replace("T: 2.0", "T: -1"))
+    r = cli("grade", "controllers.stop_to_rest:StopToRest", "--scenario", path)
+    assert r.code == 2 and "controller.T" in r.err
+
+
+def test_isolate_without_bwrap_says_so_and_exits_2(cli, monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))  # no bwrap on it
+    r = cli("grade", str(ROOT / "examples/submissions/correct.py") + ":Law", "--scenario",
+            SCENARIOS / "ex3.yaml", "--n", "1", "--isolate")
+    assert r.code == 2
+    assert "bwrap (bubblewrap) is not installed" in r.err
+
+
+def _bwrap_here() -> bool:
+    from sim.grading.remote import bwrap_usable
+
+    return bwrap_usable() is None
+
+
+@pytest.mark.skipif(not _bwrap_here(), reason="bwrap is not installed or cannot make a sandbox")
+def test_isolate_hides_the_grader_and_the_network(tmp_path):
+    probe = tmp_path / "probe.txt"
+    body = f"""
+        import os, socket
+        class Law:
+            def __init__(self, model, setup):
+                self.n = model.nu
+                found = []
+                for path in ({str(ROOT / "sim")!r}, {str(tmp_path)!r}):
+                    found.append(os.path.exists(path))
+                try:
+                    open({str(probe)!r}, "w").write("escaped")
+                except OSError as exc:
+                    found.append(type(exc).__name__)
+                try:
+                    socket.create_connection(("127.0.0.1", 9), timeout=1)
+                except OSError as exc:
+                    found.append(type(exc).__name__)
+                raise RuntimeError(repr(found))
+            def reset(self, model, data): pass
+            def __call__(self, model, data): return [0.0] * self.n
+    """
+    grade = g.grade(_law(tmp_path, "nosy", body), SCENARIOS / "ex3.yaml", n=0,
+                    limits=FAST, isolate=True)
+    reason = grade.variants[0].reason or ""
+    assert "[False, False, 'FileNotFoundError'" in reason or \
+        "[False, False, 'PermissionError'" in reason or \
+        "[False, False, 'OSError'" in reason, reason
+    assert not probe.exists()
+
+
+def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
+    out = tmp_path / "grades"
+    r = cli("grade", ROOT / "examples/submissions", "--scenario", SCENARIOS / "ex3.yaml",
+            "--n", "1", "--out", out, "--jobs", "2")
+    assert r.code == 1  # one law is wrong
+    lines = {line.split()[0]: line for line in r.out.splitlines()[3:]}
+    assert lines["correct"].split()[1] == "1"
+    assert lines["forgot_velocity_term"].split()[1] == "0"
+    assert "lambda_max" in lines["forgot_velocity_term"]
+    for stem, score in (("correct", 1.0), ("forgot_velocity_term", 0.0)):
+        assert json.loads((out / f"{stem}.json").read_text())["score"] == score
+
+
+# --- Gradescope ---------------------------------------------------------------------
+
+# Gradescope's autograder results.json (its documented "Output format").
+VISIBILITY = {"enum": ["hidden", "after_due_date", "after_published", "visible"]}
+FORMAT = {"enum": ["text", "html", "simple_format", "md", "ansi"]}
+GRADESCOPE_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "score": {"type": "number"},
+        "execution_time": {"type": "number"},
+        "output": {"type": "string"},
+        "output_format": FORMAT,
+        "test_output_format": FORMAT,
+        "test_name_format": FORMAT,
+        "visibility": VISIBILITY,
+        "stdout_visibility": VISIBILITY,
+        "extra_data": {"type": "object"},
+        "tests": {"type": "array", "items": {
+            "type": "object",
+            "properties": {
+                "score": {"type": "number"},
+                "max_score": {"type": "number"},
+                "status": {"enum": ["passed", "failed"]},
+                "name": {"type": "string"},
+                "name_format": FORMAT,
+                "number": {"type": "string"},
+                "output": {"type": "string"},
+                "output_format": FORMAT,
+                "tags": {"type": "array", "items": {"type": "string"}},
+                "visibility": VISIBILITY,
+                "extra_data": {"type": "object"},
+            },
+            "additionalProperties": False,
+        }},
+        "leaderboard": {"type": "array", "items": {
+            "type": "object", "required": ["name", "value"],
+            "properties": {"name": {"type": "string"}, "value": {"type": ["number", "string"]},
+                           "order": {"enum": ["asc", "desc"]}},
+        }},
+        "max_score": {"type": "number"},
+    },
+    "anyOf": [{"required": ["score"]}, {"required": ["tests"]}],
+    "additionalProperties": False,
+}
+
+
+def test_gradescope_results_validate_against_its_format(cli, tmp_path):
+    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "2",
+            "--gradescope", tmp_path / "results.json")
+    assert r.code == 1
+    results = json.loads((tmp_path / "results.json").read_text())
+    jsonschema.validate(results, GRADESCOPE_SCHEMA)
+    assert 0 <= results["score"] <= results["max_score"] == 3.0
+    tests = {t["name"]: t for t in results["tests"]}
+    assert tests["lambda_max"]["status"] == "failed"
+    assert tests["variant 0 (the scenario)"]["visibility"] == "visible"
+    assert tests["variant 1"]["visibility"] == tests["variant 2"]["visibility"] == "after_published"
+    assert '"params"' in tests["variant 1"]["output"]  # its data, shown once published
+    assert all('"params"' not in t["output"] for t in results["tests"]
+               if t["visibility"] == "visible" and not t["name"].startswith("variant 0"))
+
+
+def test_the_schema_refuses_what_gradescope_refuses():
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({"score": 1, "tests": [{"name": "x", "scor": 1}]}, GRADESCOPE_SCHEMA)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({"score": 1, "visibility": "public"}, GRADESCOPE_SCHEMA)
