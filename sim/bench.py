@@ -214,7 +214,33 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]
+    figures += grading_figures(quick=quick)
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
+
+
+def grading_figures(*, quick: bool) -> list[Figure]:
+    """Figures of ``testbed grade``: the per-step round trip, and a grade's time.
+
+    The round trip to the law process of a constant law; a grade's runs with the law
+    apart against the same runs in-process (target: at most 2x).
+    """
+    from sim.grading import bench as grading
+
+    calls = 2000 if quick else 20000
+    rt = grading.round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5)
+    figures = [Figure("grade_round_trip_us", rt["apart"], 5.0, "us",
+                      detail=f"a constant law's call apart (state out, its mj_forward "
+                             f"{rt['forward']:.2f} us, command back) vs {rt['here']:.2f} us "
+                             "in-process")]
+    for name, law, n in (
+            ("ex3", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics", 2),
+            ("ex2_planar3r", "controllers.stop_to_rest:StopToRest", 1)):
+        t = grading.grade_ratio(SCENARIOS / f"{name}.yaml", law, n=n if quick else 4 * n,
+                                rounds=1 if quick else 3)
+        figures.append(Figure(f"grade_time_ratio_{name}", t["apart"] / t["here"], 2.0, "x",
+                              detail=f"{t['apart']:.2f} s apart (law process start "
+                                     f"{t['start']:.2f} s) vs {t['here']:.2f} s in-process"))
+    return figures
 
 
 def format_figures(out: dict[str, Any]) -> str:

@@ -1,0 +1,97 @@
+"""Benchmark figures of ``testbed grade`` (sim.bench prints them).
+
+The per-step round trip to the law process, and a grade's runs with the law apart
+against the same runs in-process.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import yaml
+
+from sim import runner
+from sim.grading import variants
+from sim.grading.remote import LawProcess
+from sim.scenario import load
+
+# A law that costs nothing: its round trip is the hand-off, the state copies and the
+# law process's own mj_forward.
+_CONSTANT = """
+    class Law:
+        def __init__(self, model, setup):
+            self.command = [0.0] * model.nu
+
+        def reset(self, model, data):
+            pass
+
+        def __call__(self, model, data):
+            return self.command
+"""
+
+
+def round_trip(scenario_file: Path, *, n_calls: int, rounds: int) -> dict[str, float]:
+    """[us] per call of a constant law: apart (RemoteLaw), in-process, and mj_forward."""
+    from sim.bench import interleaved
+
+    prepared = runner.prepare(load(scenario_file))
+    m = prepared.robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = prepared.experiment.q0
+    mujoco.mj_forward(m, d)
+    setup = prepared.experiment.setup
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "constant.py"
+        path.write_text(textwrap.dedent(_CONSTANT))
+        namespace: dict[str, Any] = {}
+        exec(compile(path.read_text(), str(path), "exec"), namespace)  # noqa: S102 (the bench's own law)
+        here = namespace["Law"](m, setup)
+        with LawProcess(f"{path}:Law") as process:
+            apart = process.factory(m, setup)
+            apart.reset(m, d)
+
+            def calls(law: Any) -> Any:
+                def go() -> None:
+                    for _ in range(n_calls):
+                        law(m, d)
+                return go
+
+            def forwards() -> None:
+                for _ in range(n_calls):
+                    mujoco.mj_forward(m, d)
+
+            t = interleaved({"apart": calls(apart), "here": calls(here), "forward": forwards},
+                            rounds)
+    return {k: v / n_calls * 1e6 for k, v in t.items()}
+
+
+def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[str, float]:
+    """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
+
+    Apart: one law process, started once (its start is timed too, as ``start``).
+    """
+    from sim.bench import interleaved
+
+    scenario = load(scenario_file)
+    data = yaml.safe_load(Path(scenario_file).read_text(encoding="utf-8"))
+    drawn = variants.draw(data, scenario, n=n, seed=0)
+
+    def here() -> None:
+        for s in drawn.scenarios:
+            runner.run(s, law=law)
+
+    def apart() -> None:
+        t0 = time.perf_counter()
+        with LawProcess(law) as process:
+            timings["start"] = time.perf_counter() - t0
+            for s in drawn.scenarios:
+                runner.run(s, law=process.factory)
+
+    timings: dict[str, float] = {}
+    t = interleaved({"here": here, "apart": apart}, rounds)
+    return {**t, **timings}
