@@ -51,6 +51,11 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
     ("sweep", errors.EXIT_BAD_INPUT, "bad input: the scenario, no sweep section, N < 1"),
     ("sweep", errors.EXIT_SIMULATION_FAILED, "an episode's simulation failed"),
     ("bench", errors.EXIT_OK, "measured (whether or not the targets are met)"),
+    ("grade", errors.EXIT_OK, "every variant passed (a folder: for every law)"),
+    ("grade", errors.EXIT_CHECK_FAILED, "some variant failed a check or a limit (a folder: for "
+                                        "some law, or a law could not be loaded)"),
+    ("grade", errors.EXIT_BAD_INPUT, "bad input: the scenario, too many infeasible draws, a law "
+                                     "that cannot be loaded, --isolate without a usable bwrap"),
 )
 
 

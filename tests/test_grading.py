@@ -18,6 +18,7 @@ from sim.grading import variants
 from sim.grading.remote import WORKER, LawProcess, Limits
 from sim.scenario import load
 from tests.conftest import ROOT, SCENARIOS
+from tests.test_wrong_laws import WRONG, spec
 
 FAST = Limits(step=0.3, load=10.0)
 
@@ -110,46 +111,12 @@ def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
     assert {c["pass_rate"] for c in grade.as_dict()["checks"]} == {1.0}
 
 
-UNWEIGHTED = """
-    import mujoco
-    import numpy as np
-
-    class Law:  # the plain pseudoinverse J# pdot_d, not J_M#
-        def __init__(self, model, setup):
-            self.v = np.array(setup["task"]["pdot_d"])
-            self.site = model.site("ee").id
-            self.jac = np.zeros((3, model.nv))
-
-        def reset(self, model, data):
-            pass
-
-        def __call__(self, model, data):
-            mujoco.mj_jacSite(model, data, self.jac, None, self.site)
-            return np.linalg.pinv(self.jac[:2]) @ self.v
-"""
-
-LONG_PLAN = """
-    import copy
-    from controllers.stop_to_rest import StopToRest
-
-    class Law(StopToRest):  # the cubic planned over 1.25 T
-        def __init__(self, model, setup):
-            setup = copy.deepcopy(setup)
-            setup["controller"]["T"] *= 1.25
-            super().__init__(model, setup)
-"""
-
-
-@pytest.mark.parametrize("scenario, body, check", [
-    ("ex1_i.yaml", UNWEIGHTED, "qdot_r_i"),
-    ("ex2_planar3r.yaml", LONG_PLAN, "qdot_T"),
-    ("ex3.yaml", (ROOT / "examples/submissions/forgot_velocity_term.py").read_text(),
-     "lambda_max"),
-])
-def test_a_wrong_law_scores_below_one_with_the_check_named(tmp_path, scenario, body, check):
-    grade = g.grade(_law(tmp_path, "wrong", body), SCENARIOS / scenario, n=2, seed=1)
+@pytest.mark.parametrize(("module", "cls", "name", "check"), WRONG,
+                         ids=[f"{m}.{c}@{n}" for m, c, n, _ in WRONG])
+def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, check):
+    grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=1, seed=1)
     assert grade.score < 1.0
-    assert grade.pass_rate(check) < 1.0
+    assert grade.pass_rate(check) < 1.0, g.format_table(grade)
     assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it
     worst = g.worst_variant(grade, check)
     assert worst is not None and check in worst.failed_checks
