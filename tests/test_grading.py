@@ -187,6 +187,17 @@ HOSTILE = {
                 print("x" * 100_000)
                 return [0.0] * self.n
         """, f"passed {Limits().output} bytes"),
+    "prints_on": ("""
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                try:
+                    print("x" * 100_000)
+                except OSError:
+                    pass
+                return [0.0] * self.n
+        """, f"its output passed {Limits().output} bytes"),
     "raises_in_init": ("""
         class Law:
             def __init__(self, model, setup): raise RuntimeError("no")

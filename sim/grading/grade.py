@@ -141,6 +141,10 @@ def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, 
         result = runner.run(scenario, law=process.factory)
     except SimulationError as exc:
         return Variant(index, False, {}, _reason(exc), data)
+    if process.output_full():  # a law that caught its failed writes and went on
+        process.close()
+        return Variant(index, False, {}, f"its output passed {process.limits.output} bytes "
+                       "(stdout, stderr)", data)
     checks = {c.name: (bool(c.passed), _badness(c)) for c in result.checks}
     reason = None if result.failure is None else str(result.failure.get("message"))
     return Variant(index, result.passed, checks, reason, data)

@@ -439,6 +439,13 @@ class LawProcess:
                 raise _Failed(f"timed out after {self.limits.step:g} s")
             self.check_budget()
 
+    def output_full(self) -> bool:
+        """The law process's output reached its cap (it printed on past a failed write)."""
+        try:
+            return self.proc is not None and self._log_path.stat().st_size >= self.limits.output
+        except OSError:
+            return False
+
     def output(self) -> str:
         """What the law printed (stdout and stderr) so far, capped."""
         done = "".join(self.outputs)
