@@ -8,7 +8,7 @@ import pytest
 from sim import cli, errors
 from tests.conftest import ROOT, SCENARIOS, run_subprocess
 
-COMMANDS = ("run", "check", "report", "play", "sweep", "bench")
+COMMANDS = ("run", "check", "report", "play", "sweep", "bench", "grade")
 
 # (arguments, text the one line must hold)
 BAD = [
@@ -23,6 +23,8 @@ BAD = [
     (["sweep", SCENARIOS / "ex2_rpr.yaml", "--n", "abc"], "testbed sweep: argument --n: invalid int "
                                                           "value: 'abc' (see testbed sweep --help)"),
     (["bench", "--rounds", "3"], "testbed: unrecognized arguments: --rounds 3 (see testbed --help)"),
+    (["grade", "nowhere.py:Law", "--scenario", SCENARIOS / "ex3.yaml"],
+     "testbed: nowhere.py: cannot read the law file"),
     (["frob"], "testbed: argument command: invalid choice: 'frob'"),
 ]
 

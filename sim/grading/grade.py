@@ -166,8 +166,8 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
         why = bwrap_usable()
         if why is not None:
             raise ScenarioError(f"--isolate: {why}", key="--isolate")
-    drawn = hidden.draw(data, scenario, n=n, seed=seed)
     with LawProcess(law, limits=limits or Limits(), isolate=isolate) as process:
+        drawn = hidden.draw(data, scenario, n=n, seed=seed)
         runs = [run_variant(process, k, s, d)
                 for k, (s, d) in enumerate(zip(drawn.scenarios, drawn.data, strict=True))]
         process.close()
