@@ -11,6 +11,8 @@ import numpy as np
 
 
 class Law:
+    """The law of this file's docstring (the sim.law contract)."""
+
     def __init__(self, model, setup):
         p = setup["params"]
         self.L = p["L"]
@@ -24,9 +26,10 @@ class Law:
         self.Mqddot = np.zeros(model.nv)
 
     def reset(self, model, data):
-        pass
+        """Nothing to capture: the plan starts at t = 0."""
 
     def __call__(self, model, data):
+        """(f1, tau2) at this state."""
         t, T = data.time, self.T
         sddot = self.delta * (6.0 - 12.0 * t / T) / T**2 if t < T else 0.0
         c, s = math.cos(data.qpos[self.q2]), math.sin(data.qpos[self.q2])
