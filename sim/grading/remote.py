@@ -217,6 +217,8 @@ class LawProcess:
                                                             socket.SO_RCVTIMEO, nap)
         self._serving = False
         self._calls = 0
+        self._data: mujoco.MjData | None = None
+        self._views: tuple[Any, ...] = ()
         self._shm = shm
         self._buffer = b""
         self.mm = mmap.mmap(shm, w.SHM_SIZE)
@@ -387,12 +389,15 @@ class LawProcess:
             LawError: the process failed or timed out (it is then killed), or the law
                 raised (it stays alive).
         """
+        if data is not self._data:  # the views of data's arrays, looked up once
+            self._data, self._views = data, (data.qpos, data.qvel, data.act)
         a, b, c, e = layout
+        qpos, qvel, act = self._views
         state[0] = data.time
-        state[a:b] = data.qpos
-        state[b:c] = data.qvel
+        state[a:b] = qpos
+        state[b:c] = qvel
         if e > c:
-            state[c:e] = data.act
+            state[c:e] = act
         header = self.header
         seq = self.seq = self.seq + 1
         header[w.KIND] = kind

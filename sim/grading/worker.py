@@ -292,6 +292,8 @@ class Worker:
         """Answer requests after number ``seen``, until the judge sends a new variant."""
         header = channel.header
         bell = self.bell_in
+        times = channel.state  # a memoryview: its item 0 is a float, read fast
+        d_qpos, d_qvel, d_act, na = data.qpos, data.qvel, data.act, act.size  # views, once
         while True:
             want = seen + 1
             os.read(bell, 1)  # the judge rings once per request, and once for a new variant
@@ -299,11 +301,11 @@ class Worker:
                 return  # no request: the judge has sent a control message
             seen = want
             kind = header[KIND]
-            data.time = state[0]
-            data.qpos[:] = qpos
-            data.qvel[:] = qvel
-            if act.size:
-                data.act[:] = act
+            data.time = times[0]
+            d_qpos[:] = qpos
+            d_qvel[:] = qvel
+            if na:
+                d_act[:] = act
             forward(model, data)
             status, n = OK, 0
             try:
