@@ -18,7 +18,7 @@ import yaml
 from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics, tau_reference
 from sim import runner
 from sim.analytic.pr_segment import PathCubic, PRSegment, Q2Cubic
-from sim.errors import SimulationError
+from sim.errors import ScenarioError, SimulationError
 from sim.exercises.ex3 import LineViolation, NormalForce
 from sim.model import build
 from sim.scenario import load
@@ -281,3 +281,11 @@ def test_normal_force_probe_refuses_a_disabled_constraint():
     probe = NormalForce(m, PRSegment.from_params(robot.params))
     with pytest.raises(SimulationError, match="no constraint row"):
         probe(m, d, np.zeros(1))
+
+
+def test_parameters_mujoco_cannot_resolve_are_bad_input():
+    # Found by the scenario fuzz: a centre of mass at 1e300 m leaves MuJoCo's Jacobian of P
+    # singular at A; that is an exit 2 naming params, not a LinAlgError.
+    sc = load(SCENARIOS / "ex3.yaml").with_overrides({"params.d2": 1e300})
+    with pytest.raises(ScenarioError, match="params: expected parameters MuJoCo can resolve"):
+        runner.prepare(sc)

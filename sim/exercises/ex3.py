@@ -280,6 +280,12 @@ class Experiment:
         A, B = np.asarray(self.model.A, float), np.asarray(self.model.B, float)
         delta = float(np.linalg.norm(B - A))
         J = jacp[[0, 2]][:, idx]  # (2, 2)
+        if not (np.isfinite(J).all() and abs(np.linalg.det(J)) > 1e-12 * max(1.0, self.model.L)):
+            # L sin q2 = 0 never holds on the branch at A; what is left is a model MuJoCo
+            # cannot resolve (a centre of mass at 1e300 m cancels P's own motion).
+            raise ScenarioError(f"expected parameters MuJoCo can resolve: its Jacobian of P at "
+                                f"A is singular, {J.tolist()}", source=self.scenario.source,
+                                key="params")
         dq_ds = np.linalg.solve(J, (B - A) / delta)  # (2,) [m/m, rad/m]
         return {"M": M[np.ix_(idx, idx)], "g": gravity[idx], "J": J, "dq_ds": dq_ds,
                 "delta": delta}
