@@ -1,0 +1,108 @@
+"""The on-disk cache of derivations, one JSON file per robot description.
+
+The key hashes the description, the source of the derivation (sim/symbolic/derive.py)
+and sympy's version, so that changing any of them derives anew. The file is the object
+``testbed derive MODEL --json`` prints: every quantity as a sympy-parsable string.
+
+Folder: $TESTBED_CACHE_DIR if set, else $XDG_CACHE_HOME/testbed, else
+~/.cache/testbed; derivations go in its ``symbolic/`` subfolder. A folder that cannot
+be written is not an error: the derivation is then simply not cached.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import sympy as sp
+
+from sim.symbolic import derive as _derive
+from sim.symbolic.description import RobotDescription
+
+ENV = "TESTBED_CACHE_DIR"
+
+
+def cache_dir() -> Path:
+    """The folder of cached derivations."""
+    root = os.environ.get(ENV)
+    if root:
+        return Path(root) / "symbolic"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "testbed" / "symbolic"
+
+
+def key(desc: RobotDescription) -> str:
+    """Cache key of ``desc``: description, derivation source and sympy version."""
+    h = hashlib.sha256()
+    h.update(desc.digest().encode())
+    h.update(Path(_derive.__file__).read_bytes())
+    h.update(sp.__version__.encode())
+    return h.hexdigest()[:32]
+
+
+def path_of(desc: RobotDescription) -> Path:
+    """Where the derivation of ``desc`` is cached."""
+    return cache_dir() / f"{desc.name}-{key(desc)}.json"
+
+
+def to_json(d: _derive.Derivation) -> dict[str, Any]:
+    """The derivation as plain data: strings that sympy parses back (``sympify``)."""
+    quantities: dict[str, Any] = {}
+    shapes: dict[str, list[int]] = {}
+    for name, value in d.quantities.items():
+        if isinstance(value, sp.MatrixBase):
+            shapes[name] = list(value.shape)
+            if 1 in value.shape:
+                quantities[name] = [str(e) for e in value]
+            else:
+                quantities[name] = [[str(e) for e in row] for row in value.tolist()]
+        else:
+            quantities[name] = str(value)
+    return {"model": d.model, "digest": d.digest, "symbols": d.symbols.names,
+            "inputs": {k: list(_derive.inputs_of(k)) for k in d.quantities},
+            "shapes": shapes, "quantities": quantities}
+
+
+def from_json(obj: dict[str, Any], desc: RobotDescription) -> _derive.Derivation:
+    """A Derivation read back from ``to_json``'s object."""
+    s = _derive.symbols_of(desc)
+    table = s.table
+    quantities: dict[str, _derive.Quantity] = {}
+    for name, value in obj["quantities"].items():
+        if name in obj["shapes"]:
+            rows, cols = obj["shapes"][name]
+            flat = [e for row in value for e in row] if rows > 1 and cols > 1 else value
+            quantities[name] = sp.Matrix(rows, cols, [sp.sympify(e, locals=table) for e in flat])
+        else:
+            quantities[name] = sp.sympify(value, locals=table)
+    return _derive.Derivation(model=obj["model"], digest=obj["digest"], symbols=s,
+                              quantities=quantities)
+
+
+def load(desc: RobotDescription) -> _derive.Derivation | None:
+    """The cached derivation of ``desc``, or None (missing or unreadable)."""
+    path = path_of(desc)
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+        return from_json(obj, desc)
+    except (OSError, ValueError, KeyError, TypeError, sp.SympifyError):
+        return None
+
+
+def store(d: _derive.Derivation, desc: RobotDescription) -> Path | None:
+    """Write ``d`` to the cache (atomically); None when the folder cannot be written."""
+    path = path_of(desc)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(to_json(d), f)
+        os.replace(tmp, path)
+    except OSError:
+        return None
+    return path
