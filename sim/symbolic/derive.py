@@ -50,8 +50,8 @@ TIMING_LAWS = ("path_cubic", "q2_cubic")
 
 
 def inputs_of(name: str) -> tuple[str, ...]:
-    """Inputs of quantity ``name``; a named point ``p_<X>`` takes q."""
-    return INPUTS.get(name, ("q",) if name.startswith("p_") else ())
+    """Inputs of quantity ``name``; a point ``p_<X>`` or centre of mass ``pc_<body>`` takes q."""
+    return INPUTS.get(name, ("q",) if name.startswith(("p_", "pc_")) else ())
 
 
 @dataclass(frozen=True)
@@ -200,6 +200,7 @@ def derive_free(desc: RobotDescription, s: Symbols) -> dict[str, Quantity]:
     frames: dict[str, tuple[Expr, sp.Matrix]] = {}
     M = sp.zeros(n, n)
     U: Expr = sp.Integer(0)
+    coms: dict[str, sp.Matrix] = {}
     i = 0
     for body in desc.bodies:
         pu, pv, pw = _planar(desc, [_parse(x, table) for x in body.pos])
@@ -222,6 +223,7 @@ def derive_free(desc: RobotDescription, s: Symbols) -> dict[str, Quantity]:
         frames[body.name] = (theta, origin)
         cu, cv, _ = _planar(desc, [_parse(x, table) for x in body.com])
         com = origin + _rot(theta) * sp.Matrix([cu, cv])
+        coms[body.name] = com
         mass, inertia = _parse(body.mass, table), _parse(body.inertia, table)
         Jc = com.jacobian(q)  # (2, n)
         Jw = sp.Matrix([[sp.diff(theta, qk) for qk in q]])  # (1, n)
@@ -237,6 +239,8 @@ def derive_free(desc: RobotDescription, s: Symbols) -> dict[str, Quantity]:
         if k == 0:
             out["p"] = p
             out["J"] = p.jacobian(q).applyfunc(lambda e: tidy(e, q))
+    for name, com in coms.items():  # centres of mass, for the kinetic energy's terms
+        out[f"pc_{name}"] = com.applyfunc(lambda e: tidy(e, q))
     Ms = sp.zeros(n, n)
     for a in range(n):
         for b in range(a, n):
