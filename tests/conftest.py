@@ -76,3 +76,20 @@ def run_subprocess(*args: str, cwd: Path = ROOT) -> CliResult:
     proc = subprocess.run([sys.executable, "-m", "sim", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=120)
     return CliResult(proc.returncode, proc.stdout, proc.stderr)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def symbolic_cache(tmp_path_factory):
+    """Derivations cached in a temporary folder, shared by the session's tests.
+
+    Each robot is derived once per test session (cold, in this folder); the user's cache
+    folder is left alone.
+    """
+    folder = tmp_path_factory.mktemp("symbolic-cache")
+    previous = os.environ.get("TESTBED_CACHE_DIR")
+    os.environ["TESTBED_CACHE_DIR"] = str(folder)
+    yield folder
+    if previous is None:
+        os.environ.pop("TESTBED_CACHE_DIR", None)
+    else:
+        os.environ["TESTBED_CACHE_DIR"] = previous

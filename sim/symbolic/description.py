@@ -159,13 +159,23 @@ class RobotDescription:
         """The value of each symbol, from a sim.params instance or a mapping.
 
         A mapping may give symbol names (``{"xA": 0.7}``) or the parameter set's fields
-        (``{"A": [0.7, 2.0]}``); missing values keep the exam's data.
+        (``{"A": [0.7, 2.0]}``); missing values keep the exam's data. A robot that has no
+        parameter set in sim.params takes a mapping with every symbol.
 
         Raises:
             ScenarioError: a key that is neither a symbol nor a field (key ``params.<k>``).
         """
         from sim.params import PARAMS
 
+        if self.name not in PARAMS:  # a robot without a parameter set: symbols only
+            given = dict(params or {})
+            missing = [p.name for p in self.params if p.name not in given]
+            unknown = sorted(set(given) - {p.name for p in self.params})
+            if missing or unknown:
+                key = unknown[0] if unknown else missing[0]
+                raise ScenarioError(f"expected a value for each of {', '.join(p.name for p in self.params)}"
+                                    f" and nothing else", key=f"params.{key}")
+            return {p.name: float(given[p.name]) for p in self.params}
         cls = PARAMS[self.name]
         if isinstance(params, cls):
             obj = params

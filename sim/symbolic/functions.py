@@ -60,7 +60,10 @@ class Function:
         else:
             self.shape = ()
             body = expr
-        self._f: Callable[..., Any] = sp.lambdify(args, body, modules=["numpy"], cse=True)
+        # Scalars through the math module: its Piecewise is a lazy conditional, so the
+        # branch outside [0, T] of a timing law is never evaluated.
+        modules = ["math"] if self.shape == () else ["numpy"]
+        self._f: Callable[..., Any] = sp.lambdify(args, body, modules=modules, cse=True)
 
     def __call__(self, *args: Any) -> Any:
         if len(args) != len(self.inputs) + 1:

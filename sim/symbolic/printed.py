@@ -191,6 +191,7 @@ def _symbolic(key: str, exercise: int, title: str, errata: tuple[str, ...], prin
         raise ValueError(f"{key}: printed shape {P.shape} != derived shape {D.shape}")
     raw = (D - P).applyfunc(sp.together)
     X = raw.applyfunc(simplify_difference)
+    raw = sp.Matrix(raw.rows, raw.cols, [r if x != 0 else 0 for r, x in zip(raw, X, strict=True)])
     zero = all(e == 0 for e in X)
     if zero:
         where = ""
@@ -489,13 +490,11 @@ def _exercise3() -> list[Fact]:
     out.append(_numeric("vdot_d(0) value", 3, "vdot_d(0) at the exam's data", ("E13",), ["1.5297"],
                         [vd0], alternative=("sddot_d(0) = 6 Delta / T^2, the path acceleration", [sdd0])))
     tau0 = fns.tau_0_path_cubic(T_EX3, p)
-    # The printed numbers in (26): M(q0) F(q0) vdot_d(0) + g(q0) with F(q0), vdot_d(0) as printed.
-    printed_tau = (np.array([[23, 3.36], [3.36, 4.08]]) @ np.array([4.27, 1.0]) * 1.5297
-                   + np.array([225.63, 32.96]))
-    out.append(_numeric("26", 3, "tau_0 (the solution stops before its value)", ("E14",),
-                        [f"{x:.2f}" for x in printed_tau], tau0,
-                        alternative=("the printed numbers of M(q0), F(q0), vdot_d(0), g(q0) in (26)",
-                                     printed_tau)))
+    # The solution prints no tau(0): its law is (26) with F(q0) of the printed sign and
+    # vdot_d(0) = sddot_d(0), which is what it evaluates to.
+    printed_tau = fns.M(q0v, p) @ (F0 * [-1, 1]) * sdd0 + fns.g(q0v, p)
+    out.append(_numeric("26", 3, "tau_0; the solution stops before its value, here (26) with the "
+                        "printed F(q0) and vdot_d(0)", ("E14",), [f"{x:.2f}" for x in printed_tau], tau0))
     return out
 
 
