@@ -295,6 +295,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return errors.EXIT_OK
 
 
+def cmd_derive(args: argparse.Namespace) -> int:
+    """Print the derived kinematics and dynamics of a robot (sympy forms)."""
+    from sim.symbolic import report as derived
+
+    print(derived.render(args.model, fmt="json" if args.json else "latex" if args.latex else "text"))
+    return errors.EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``testbed``."""
     parser = _Parser(
@@ -358,6 +366,14 @@ def build_parser() -> argparse.ArgumentParser:
     from sim.grading import cli as grading_cli
 
     grading_cli.add_parser(sub, [common])
+
+    p = sub.add_parser("derive", parents=[common],
+                       help="print a robot's derived p, J, M, c, g (and constraint forms)")
+    p.add_argument("model", help="robot: rpr, planar3r or pr_segment")
+    fmt = p.add_mutually_exclusive_group()
+    fmt.add_argument("--json", action="store_true", help="one JSON object, sympy-parsable strings")
+    fmt.add_argument("--latex", action="store_true", help="LaTeX, one quantity a line")
+    p.set_defaults(func=cmd_derive)
     return parser
 
 

@@ -1,0 +1,70 @@
+"""Printing derivations (``testbed derive``) and rendering formulas offline.
+
+``render(model, fmt)`` gives the text, JSON or LaTeX of a robot's derived quantities.
+``formula_image(latex, path)`` draws a formula with matplotlib's mathtext into an SVG
+file: no TeX installation, no network, no script in the page.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import sympy as sp
+
+from sim.symbolic import cache, derive
+
+
+def render(model: str, fmt: str = "text") -> str:
+    """The derived quantities of ``model`` as "text", "json" or "latex".
+
+    Raises:
+        ScenarioError: unknown model (key ``model``).
+    """
+    d = derive(model)
+    if fmt == "json":
+        return json.dumps(cache.to_json(d))
+    lines = []
+    for name, value in d.quantities.items():
+        if fmt == "latex":
+            lines.append(f"{latex_name(name)} = {sp.latex(value)}")
+        else:
+            lines.append(f"{name} = {value}")
+    return "\n".join(lines)
+
+
+def latex_name(name: str) -> str:
+    """LaTeX of a quantity's name (``vdot_d_path_cubic`` -> ``\\dot{v}_{d,path\\_cubic}``)."""
+    special = {"lambda": r"\lambda", "Adot": r"\dot{A}", "vdot": r"\dot{v}", "tau": r"\tau",
+               "FtMF": "F^T M F", "FtMEAdotF": r"F^T M E \dot{A} F", "EtMF": "E^T M F",
+               "EtMEAdotF": r"E^T M E \dot{A} F", "MEAdot": r"M E \dot{A}", "q0": "q_0"}
+    if name in special:
+        return special[name]
+    head, _, tail = name.partition("_")
+    head = {"vdot": r"\dot{v}", "tau": r"\tau", "v": "v", "q2": "q_2", "p": "p", "pc": "p_c"}.get(head, head)
+    return f"{head}_{{{tail.replace('_', ' ')}}}" if tail else head
+
+
+def mathtext(expr: object) -> str:
+    """LaTeX of a sympy expression in the subset matplotlib's mathtext draws."""
+    s = sp.latex(expr, mat_delim="(", mat_str="matrix", fold_short_frac=True)
+    return s.replace(r"\operatorname{acos}", r"\arccos").replace(r"\left(\begin{matrix}", "(").replace(
+        r"\end{matrix}\right)", ")").replace(r"\\", "; ").replace("&", ", ")
+
+
+def formula_image(lines: list[str], path: Path, *, fontsize: float = 11.0) -> Path:
+    """Draw text lines (each may hold $...$ mathtext) into an SVG file; returns ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    height = 0.32 * len(lines) + 0.1
+    fig = plt.figure(figsize=(10, height))
+    for i, line in enumerate(lines):
+        fig.text(0.005, 1 - (i + 0.75) / len(lines) * (height - 0.1) / height, line,
+                 fontsize=fontsize, va="baseline", ha="left")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="svg", bbox_inches="tight", pad_inches=0.05)
+    plt.close(fig)
+    return path
