@@ -606,7 +606,21 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
     rows += [[eid, "?", "not an erratum id of the exam", ", ".join(names)]
              for eid, names in shown.items() if eid not in known]
     doc.table(["id", "exercise", "erratum", "shown by"], rows)
+    _errata_derived(doc, fig_dir, rel)
     return doc
+
+
+def _errata_derived(doc: _Doc, fig_dir: Path, rel: Path) -> None:
+    """Per erratum, the printed formula, the derived one and their difference (sim.symbolic)."""
+    from sim.symbolic.report import errata_section
+
+    doc.h(2, "Errata as computed differences: printed, derived, derived - printed")
+    doc.p("Each printed formula is written as printed and compared with the one sim.symbolic "
+          "derives from the robot's description; the difference is simplified exactly and "
+          "solved for where it vanishes. Printed numbers are compared to their own digits. "
+          "Drawn with matplotlib's mathtext: the report needs no network.")
+    for eid, title, png in errata_section(fig_dir):
+        doc.image(f"{eid}: {title}", str(_relative(png, rel)))
 
 
 def _relative(path: Path, base: Path) -> Path:

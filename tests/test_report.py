@@ -214,3 +214,16 @@ def test_link_clearance_from_mujoco_geometry_matches_the_recorded_H_obs():
     recorded = res.trajectory.signals["H_obs"].reshape(-1)
     np.testing.assert_allclose(h[:-1], recorded, rtol=0, atol=1e-9)
     assert h.min() > 0
+
+
+def test_errata_are_shown_printed_vs_derived_offline(checked):
+    _, logs, _, md, page = checked
+    section = md.split("## Errata as computed differences", 1)[1]
+    images = _images(section)
+    ids = {e.id for e in ERRATA}
+    shown = {line.split("![", 1)[1].split(":", 1)[0] for line in section.splitlines() if "![" in line}
+    assert shown == ids
+    for src in images:
+        assert (logs / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page
+    assert "<script" not in page

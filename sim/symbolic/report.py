@@ -1,7 +1,7 @@
 """Printing derivations (``testbed derive``) and rendering formulas offline.
 
 ``render(model, fmt)`` gives the text, JSON or LaTeX of a robot's derived quantities.
-``formula_image(latex, path)`` draws a formula with matplotlib's mathtext into an SVG
+``formula_image(lines, path)`` draws formulas with matplotlib's mathtext into a PNG
 file: no TeX installation, no network, no script in the page.
 """
 
@@ -53,7 +53,7 @@ def mathtext(expr: object) -> str:
 
 
 def formula_image(lines: list[str], path: Path, *, fontsize: float = 11.0) -> Path:
-    """Draw text lines (each may hold $...$ mathtext) into an SVG file; returns ``path``."""
+    """Draw text lines (each may hold $...$ mathtext) into a PNG file; returns ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,6 +65,49 @@ def formula_image(lines: list[str], path: Path, *, fontsize: float = 11.0) -> Pa
         fig.text(0.005, 1 - (i + 0.75) / len(lines) * (height - 0.1) / height, line,
                  fontsize=fontsize, va="baseline", ha="left")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="svg", bbox_inches="tight", pad_inches=0.05)
+    fig.savefig(path, format="png", dpi=110, bbox_inches="tight", pad_inches=0.08,
+                facecolor="white")
     plt.close(fig)
     return path
+
+
+def errata_section(fig_dir: Path) -> list[tuple[str, str, Path]]:
+    """Per erratum: (id, what, PNG of printed / derived / difference / where it vanishes)."""
+    from sim.errata import ERRATA
+    from sim.symbolic.printed import errata_facts
+
+    evidence = errata_facts()
+    out = []
+    for erratum in ERRATA:
+        for fact in evidence.get(erratum.id, []):
+            lines = [f"eq. {fact.key}: {fact.title}"]
+            for label, p, d, x in fact.entries():
+                if fact.numeric:
+                    lines += [f"printed: {_numbers(fact.printed_text)}",
+                              f"derived: {_numbers(d, 4)}",
+                              f"derived $-$ printed: {_numbers(x, 4)}"]
+                else:
+                    at = f" {label}" if label else ""
+                    lines += [f"printed{at}: ${mathtext(p)}$", f"derived{at}: ${mathtext(d)}$",
+                              f"derived $-$ printed{at}: ${mathtext(x)}$"]
+            lines.append(_plain(fact.vanishes))
+            slug = "".join(ch if ch.isalnum() else "_" for ch in fact.key)
+            out.append((erratum.id, fact.title,
+                        formula_image(lines, fig_dir / f"erratum_{erratum.id}_{slug}.png")))
+    return out
+
+
+def _numbers(x: object, digits: int | None = None) -> str:
+    import numpy as np
+
+    a = np.asarray(x, dtype=object if digits is None else float)
+    if digits is not None:
+        a = np.vectorize(lambda v: f"{v:.{digits}f}")(a)
+    return str(a.tolist()).replace("'", "")
+
+
+def _plain(text: str) -> str:
+    """Text safe for mathtext (its special characters escaped)."""
+    for ch in ("$", "_", "^", "%", "#", "&", "{", "}"):
+        text = text.replace(ch, "\\" + ch)
+    return text.replace("*", "·")
