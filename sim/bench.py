@@ -193,6 +193,35 @@ def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) 
     ]
 
 
+def symbolic_derivation(target_s: float = 5.0) -> list[Figure]:
+    """Cold derivation of each exam robot (sympy, no cache) and its warm load from the cache."""
+    import tempfile
+
+    from sim import symbolic
+    from sim.symbolic import cache
+
+    figures = []
+    with tempfile.TemporaryDirectory() as tmp:
+        previous = os.environ.get(cache.ENV)
+        os.environ[cache.ENV] = tmp
+        try:
+            for name in symbolic.DESCRIPTIONS:
+                symbolic._MEMO.clear()
+                cold = symbolic.derive(name)  # empty cache folder: derived, then stored
+                symbolic._MEMO.clear()
+                warm = symbolic.derive(name)  # read back from the cache file
+                assert not cold.cached and warm.cached
+                figures.append(Figure(f"symbolic_derive_cold_s_{name}", cold.seconds, target_s, "s",
+                                      detail=f"warm (from the cache) {warm.seconds * 1e3:.0f} ms"))
+        finally:
+            symbolic._MEMO.clear()
+            if previous is None:
+                os.environ.pop(cache.ENV, None)
+            else:
+                os.environ[cache.ENV] = previous
+    return figures
+
+
 def run_all(*, quick: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, with the machine it ran on."""
     rounds = 5 if quick else 9
@@ -215,6 +244,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]
     figures += grading_figures(quick=quick)
+    figures += symbolic_derivation()
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
 
 

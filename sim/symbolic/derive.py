@@ -234,13 +234,14 @@ def derive_free(desc: RobotDescription, s: Symbols) -> dict[str, Quantity]:
     for k, point in enumerate(desc.points):
         th, o = frames[point.body]
         pu, pv, _ = _planar(desc, [_parse(x, table) for x in point.pos])
-        p = (o + _rot(th) * sp.Matrix([pu, pv])).applyfunc(lambda e: tidy(e, q))
+        # Positions are linear in sin and cos of the accumulated angles: no reduction needed.
+        p = (o + _rot(th) * sp.Matrix([pu, pv])).applyfunc(sp.expand)
         out[f"p_{point.name}"] = p
         if k == 0:
             out["p"] = p
-            out["J"] = p.jacobian(q).applyfunc(lambda e: tidy(e, q))
+            out["J"] = p.jacobian(q).applyfunc(sp.expand)
     for name, com in coms.items():  # centres of mass, for the kinetic energy's terms
-        out[f"pc_{name}"] = com.applyfunc(lambda e: tidy(e, q))
+        out[f"pc_{name}"] = com.applyfunc(sp.expand)
     Ms = sp.zeros(n, n)
     for a in range(n):
         for b in range(a, n):
@@ -254,9 +255,10 @@ def derive_free(desc: RobotDescription, s: Symbols) -> dict[str, Quantity]:
             for k in range(n):
                 gamma = (dM[k][a, j] + dM[j][a, k] - dM[a][j, k]) / 2
                 acc += gamma * s.qdot[j] * s.qdot[k]
-        c.append(tidy(acc, q))
+        # dM/dq is linear in the sines of the folded angles: expanding suffices.
+        c.append(sp.expand(acc))
     out["c"] = _mat(c, n, 1)
-    out["g"] = _mat((tidy(sp.diff(U, qk), q) for qk in q), n, 1)
+    out["g"] = _mat((sp.expand(sp.diff(U, qk)) for qk in q), n, 1)
     return out
 
 
