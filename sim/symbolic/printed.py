@@ -193,6 +193,9 @@ def _symbolic(key: str, exercise: int, title: str, errata: tuple[str, ...], prin
     X = raw.applyfunc(simplify_difference)
     raw = sp.Matrix(raw.rows, raw.cols, [r if x != 0 else 0 for r, x in zip(raw, X, strict=True)])
     zero = all(e == 0 for e in X)
+    # Shown: the shorter of the reduced form and the factored difference as it comes.
+    shown = sp.Matrix(X.rows, X.cols, [min((x, sp.factor(r)), key=sp.count_ops)
+                                       for x, r in zip(X, raw, strict=True)])
     if zero:
         where = ""
     elif ratio:
@@ -205,7 +208,7 @@ def _symbolic(key: str, exercise: int, title: str, errata: tuple[str, ...], prin
         # state reads better from the factors of the difference as it comes.
         where = vanishing(X if solve_for else raw, solve_for, gens)
     shape_of = (lambda x: x) if isinstance(printed, sp.MatrixBase) else (lambda x: x[0])
-    return Fact(key, exercise, title, errata, shape_of(P), shape_of(D), shape_of(X), zero, where)
+    return Fact(key, exercise, title, errata, shape_of(P), shape_of(D), shape_of(shown), zero, where)
 
 
 def _decimals(text: str) -> int:

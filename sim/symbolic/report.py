@@ -59,11 +59,14 @@ def formula_image(lines: list[str], path: Path, *, fontsize: float = 11.0) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    height = 0.32 * len(lines) + 0.1
-    fig = plt.figure(figsize=(10, height))
-    for i, line in enumerate(lines):
-        fig.text(0.005, 1 - (i + 0.75) / len(lines) * (height - 0.1) / height, line,
-                 fontsize=fontsize, va="baseline", ha="left")
+    # Lines with a fraction need more room than plain ones [in].
+    heights = [0.55 if "\\frac" in line else 0.3 for line in lines]
+    total = sum(heights) + 0.1
+    fig = plt.figure(figsize=(10, total))
+    y = total - 0.05
+    for line, h in zip(lines, heights, strict=True):
+        y -= h
+        fig.text(0.005, (y + 0.3 * h) / total, line, fontsize=fontsize, va="baseline", ha="left")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png", dpi=110, bbox_inches="tight", pad_inches=0.08,
                 facecolor="white")
