@@ -110,7 +110,5 @@ def _numbers(x: object, digits: int | None = None) -> str:
 
 
 def _plain(text: str) -> str:
-    """Text safe for mathtext (its special characters escaped)."""
-    for ch in ("$", "_", "^", "%", "#", "&", "{", "}"):
-        text = text.replace(ch, "\\" + ch)
-    return text.replace("*", "·")
+    """Text outside $...$ for mathtext: only $ is special there."""
+    return text.replace("$", "\\$").replace("**", "^").replace("*", "·")
