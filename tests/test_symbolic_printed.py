@@ -7,6 +7,7 @@ import pytest
 from sim.errata import ERRATA
 from sim.symbolic import printed
 
+
 @pytest.fixture(scope="module")
 def FACTS(symbolic_cache):
     return printed.by_key()

@@ -22,7 +22,8 @@ Problems, their symbols and quantities (``QUANTITIES``):
 |---|---|---|---|
 | ex1 (RPR) | q1 q2 q3 l1 l2 l3 m1 m2 m3 mp Ip | p J M qdot_r | params, q, pdot_d |
 | ex2 (per joint) | q0 qdot0 T t A_max | q_f qddot_0 q_d u k | q0, qdot0, T, A_max (for k), t (for q_d, u) |
-| ex3 (PR on AB) | q1 q2 qdot1 qdot2 L d2 m1 m2 I2 g0 xA yA xB yB T | p J M c g h A F q0 vdot_d_0 tau_0 | params, T, timing, q, qdot |
+| ex3 (PR on AB) | q1 q2 qdot1 qdot2 L d2 m1 m2 I2 g0 xA yA xB yB T | p J M c g h A F q0 |  |
+|  |  | vdot_d_0 tau_0 | params, T, timing, q, qdot |
 
 In ex2, k is evaluated at the worst joint i* = argmax |qdot0_i| / A_max_i. In ex3, q
 defaults to q0 of the inverse kinematics at A and qdot to rest; tau_0 and vdot_d_0
@@ -296,7 +297,7 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
                 shown = diff[0] if diff.shape == (1, 1) else diff.tolist()
                 note = ("equal to the derived form" if symbolic_ok else
                         f"derived - answer = {shown}, not zero as a formula")
-            tol = simulated_tol if against_run else NUMERIC_TOL
+            tol: Any = simulated_tol if against_run else NUMERIC_TOL
         else:
             got = np.asarray(answer, float)
             symbolic_ok = True
@@ -312,12 +313,12 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
         worst = int(np.argmax(diff - tols)) if diff.size else 0
         within = bool(np.all(diff <= tols))
         err = float(diff.max()) if diff.size else 0.0
-        tol = float(tols.flat[worst]) if diff.size else float(np.max(tols))
+        shown_tol = float(tols.flat[worst]) if diff.size else float(np.max(tols))
         if not (np.isfinite(got).all() and np.isfinite(reference).all()):
             err, within = math.inf, False
         side = "the run" if against_run else "the derivation"
         checks.append(Check(name=key, analytic=reference.tolist() if reference.ndim else float(reference),
-                            simulated=got.tolist() if got.ndim else float(got), error=err, tol=float(tol),
+                            simulated=got.tolist() if got.ndim else float(got), error=err, tol=shown_tol,
                             passed=bool(symbolic_ok and within),
                             note=f"vs {side}" + (f"; {note}" if note else "")))
     return checks

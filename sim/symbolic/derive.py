@@ -23,13 +23,15 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import sympy as sp
 
 from sim.symbolic.description import RobotDescription
 
-Expr = sp.Expr
-Quantity = sp.Expr | sp.Matrix
+# sympy's own annotations are partial: expressions and matrices are typed loosely here.
+Expr = Any  # a sympy expression
+Quantity = Any  # a sympy expression or Matrix
 
 # The input kinds a quantity's callable takes, in this order (see sim.symbolic.functions).
 KINDS = ("q", "qdot", "tau", "vdot", "t", "T")
@@ -278,7 +280,7 @@ def derive_constrained(desc: RobotDescription, s: Symbols, free: dict[str, Quant
     con = desc.constraint
     assert con is not None
     table = s.table
-    q, qdot = sp.Matrix(s.q), sp.Matrix(s.qdot)
+    qdot = sp.Matrix(s.qdot)
     n = desc.n
     xA, yA = (_parse(x, table) for x in con.a)
     xB, yB = (_parse(x, table) for x in con.b)

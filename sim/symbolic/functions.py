@@ -66,6 +66,7 @@ class Function:
         self._f: Callable[..., Any] = sp.lambdify(args, body, modules=modules, cse=True)
 
     def __call__(self, *args: Any) -> Any:
+        """The quantity at (inputs..., params): a float or an array of ``shape``."""
         if len(args) != len(self.inputs) + 1:
             raise TypeError(f"{self.name}: expected ({', '.join([*self.inputs, 'params'])}), "
                             f"got {len(args)} arguments")

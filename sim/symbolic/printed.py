@@ -87,7 +87,7 @@ class Fact:
 
     @property
     def max_abs_difference(self) -> float:
-        """max |derived - printed| (numbers only)."""
+        """Max |derived - printed| (numbers only)."""
         return float(np.max(np.abs(self.difference)))
 
     def alternative_matches(self) -> bool:
@@ -431,7 +431,8 @@ def _exercise3() -> list[Fact]:
     U2_derived = m2 * g0 * d["pc_link2"][1]
     out.append(_symbolic("U2", 3, "U2, the potential energy of link 2", ("E10",), U2_printed,
                          U2_derived, solve_for=[d2], gens=[s2]))
-    out.append(_symbolic("17 g", 3, "g(q) = (dU/dq)^T", (), sp.Matrix([g0 * (m1 + m2), g0 * m2 * d2 * c2]), g))
+    g_printed = sp.Matrix([g0 * (m1 + m2), g0 * m2 * d2 * c2])
+    out.append(_symbolic("17 g", 3, "g(q) = (dU/dq)^T", (), g_printed, g))
     dM = [M.diff(x) for x in d.symbols.q]
     C = [sp.Matrix(2, 2, lambda j, k, i=i: (dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) / 2)
          for i in range(2)]

@@ -34,7 +34,7 @@ def render(model: str, fmt: str = "text") -> str:
 
 
 def latex_name(name: str) -> str:
-    """LaTeX of a quantity's name (``vdot_d_path_cubic`` -> ``\\dot{v}_{d,path\\_cubic}``)."""
+    r"""LaTeX of a quantity's name (``vdot_d_path_cubic`` -> ``\dot{v}_{d path cubic}``)."""
     special = {"lambda": r"\lambda", "Adot": r"\dot{A}", "vdot": r"\dot{v}", "tau": r"\tau",
                "FtMF": "F^T M F", "FtMEAdotF": r"F^T M E \dot{A} F", "EtMF": "E^T M F",
                "EtMEAdotF": r"E^T M E \dot{A} F", "MEAdot": r"M E \dot{A}", "q0": "q_0"}

@@ -28,7 +28,7 @@ SYMBOLS: dict[str, sp.Symbol] = {s.name: s for s in (q0, qdot0, T, t, A_max)}
 
 @cache
 def derive() -> dict[str, sp.Expr | sp.Matrix]:
-    """coefficients (a, b, c, d), q_d(t), q_f, qddot_0, u(t), k."""
+    """Coefficients (a, b, c, d), q_d(t), q_f, qddot_0, u(t), k."""
     a, b, c, d = sp.symbols("a b c d")
     sigma = t / T
     q = a * sigma**3 + b * sigma**2 + c * sigma + d
