@@ -82,3 +82,10 @@ def test_data_from_the_scenarios():
     problem, data = data_from_scenario(load(SCENARIOS / "ex2_planar3r.yaml"))
     assert problem == "ex2"
     assert check_answers(problem, {"q_f": "q0 + T*qdot0/3"}, data)[0].passed
+
+
+def test_the_motion_time_comes_from_the_data_not_a_default():
+    with pytest.raises(ScenarioError, match="answers: expected the motion time T"):
+        check_answers("ex3", {"tau_0": [185.78, 28.65]}, {"params": PRSegmentParams()})
+    assert check_answers("ex3", {"g": ["g0*(m1 + m2)", "g0*m2*d2*cos(q2)"]},
+                         {"params": PRSegmentParams()})[0].passed

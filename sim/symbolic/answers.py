@@ -70,6 +70,13 @@ class Problem:
     values: Callable[[Mapping[str, Any], str], dict[sp.Symbol, Any]]  # (data, quantity)
 
 
+def _motion_time(data: Mapping[str, Any]) -> float:
+    """The controller's motion time T [s] from the data (no default: it is the scenario's)."""
+    if data.get("T") is None:
+        raise ScenarioError("expected the motion time T in the data of the answers", key="answers")
+    return float(data["T"])
+
+
 def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
     from sim.symbolic import derive, functions
 
@@ -94,8 +101,8 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
         out: dict[sp.Symbol, Any] = dict(zip(s.q, q, strict=True))
         out.update(zip(s.qdot, qdot, strict=True))
         out.update({table[k]: v for k, v in fns.values(params).items()})
-        if "T" in table:
-            out[table["T"]] = float(data.get("T", 2.0))
+        if "T" in table and data.get("T") is not None:
+            out[table["T"]] = _motion_time(data)
         return out
 
     def generic(name: str) -> Known:
@@ -103,7 +110,7 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
 
         def value(data: Mapping[str, Any]) -> np.ndarray:
             q, qdot, params = state(data)
-            args = {"q": q, "qdot": qdot, "T": float(data.get("T", 2.0))}
+            args = {"q": q, "qdot": qdot, "T": _motion_time(data) if "T" in f.inputs else 0.0}
             return np.asarray(f(*(args[k] for k in f.inputs), params), float)
 
         return Known(d[name], value)
@@ -122,7 +129,7 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
             def value(data: Mapping[str, Any]) -> np.ndarray:
                 name = f"{base}_{data.get('timing', 'path_cubic')}"
                 f = fns[name]
-                T = float(data.get("T", 2.0))
+                T = _motion_time(data)
                 return np.asarray(f(0.0, T, data.get("params")) if at_zero else f(T, data.get("params")))
 
             return Known(None, value)
@@ -275,7 +282,11 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
         reference = np.asarray(simulated[name] if against_run else known.value(data), float)
         if isinstance(leaves[0], str):
             expr = _as_expr(answer, p, key)
-            got = _numeric(expr, p.values(data, name))
+            values = p.values(data, name)
+            missing = sorted(str(x) for x in _matrix(expr).free_symbols if x not in values)
+            if missing:
+                raise ScenarioError(f"the data give no value for {', '.join(missing)}", key=key)
+            got = _numeric(expr, values)
             if got.shape != reference.shape and got.size == reference.size:
                 got = got.reshape(reference.shape)
             if got.shape != reference.shape and got.ndim == 0:
