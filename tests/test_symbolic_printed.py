@@ -26,7 +26,7 @@ def test_every_erratum_is_shown_by_a_nonzero_difference(FACTS):
 
 def test_every_formula_the_errata_call_right_has_zero_difference(FACTS):
     right = [f for f in FACTS.values() if not f.errata]
-    assert len(right) == 34
+    assert len(right) == 38
     assert [f.key for f in right if not f.zero] == []
 
 
@@ -82,3 +82,20 @@ def test_a_printed_formula_with_a_slip_is_caught(FACTS):
     wrong[0, 1] = -wrong[0, 1]
     fact = printed._symbolic("4", 1, "M with m12 negated", (), wrong, f.derived, gens=[])
     assert not fact.zero and [e[0] for e in fact.entries()] == ["[1,2]"]
+
+
+def test_reduced_dynamics_multiplier_and_law_agree_with_the_kkt_system(FACTS):
+    for key in ("23", "24", "25"):
+        f = FACTS[key]
+        assert f.sampled == 200 and f.zero and float(f.difference) < 1e-12
+
+
+def test_the_kkt_comparison_catches_a_wrong_F():
+    from sim.symbolic import derive
+
+    d = derive("pr_segment")
+    F_wrong = d["F"].copy()
+    F_wrong[0] = -F_wrong[0]  # the sign of the printed number F(q0) (E11)
+    facts = printed._kkt_facts(d, d["M"], d["c"], d["g"], d["A"], d["Adot"], d["E"], F_wrong,
+                               d["D"], n_points=5)
+    assert [f.zero for f in facts] == [False, False, False]

@@ -70,6 +70,9 @@ class Fact:
         numeric: True for printed numbers.
         printed_text: the printed digits (numbers only).
         alternative: (what, value) reproducing wrong printed digits, if any.
+        sampled: for a form compared at random points rather than simplified (the
+            reduced dynamics against the KKT system, whose exact simplification takes
+            minutes), the number of points; the difference is then the largest relative one.
     """
 
     key: str
@@ -84,6 +87,7 @@ class Fact:
     numeric: bool = False
     printed_text: Any = None
     alternative: tuple[str, Any] | None = None
+    sampled: int = 0
 
     @property
     def max_abs_difference(self) -> float:
@@ -469,6 +473,12 @@ def _exercise3() -> list[Fact]:
     out.append(_symbolic("25 MEAdot", 3, "M E Adot", (), MEAdot_printed, d["MEAdot"]))
     q0_printed = sp.Matrix([yA - sp.sin(sp.acos(xA / L)), sp.acos(xA / L)])
     out.append(_symbolic("q0", 3, "q0 = f^-1(p_A)", ("T1",), q0_printed, d["q0"], solve_for=[L]))
+    tau0_printed = M_printed * sp.Matrix([-bF, 1 / dy]) * d.symbols.vdot + g_printed
+    at_rest = {x: 0 for x in d.symbols.qdot}
+    out.append(_symbolic("26 form", 3, "(26), tau_0 = M F vdot_d + g: the law (25) at rest", (),
+                         tau0_printed, d["tau"].subs(at_rest)))
+    out += _kkt_facts(d, M_printed, c, g, sp.Matrix([[1 / dy, bF]]), sp.Matrix([[0, bA * qd2]]),
+                      sp.Matrix([dy, 0]), sp.Matrix([-bF, 1 / dy]), sp.Matrix([[0, dy]]))
     # The printed timing: vdot_d = sddot_d; the derived vdot_d = D qddot_d (at t = 0).
     T, t = d.symbols.T, d.symbols.t
     delta = sp.sqrt(dx**2 + dy**2)
@@ -500,6 +510,70 @@ def _exercise3() -> list[Fact]:
     out.append(_numeric("26", 3, "tau_0; the solution stops before its value, here (26) with the "
                         "printed F(q0) and vdot_d(0)", ("E14",), [f"{x:.2f}" for x in printed_tau], tau0))
     return out
+
+
+def _kkt_facts(d: Any, M: sp.Matrix, c: sp.Matrix, g: sp.Matrix, A: sp.Matrix, Adot: sp.Matrix,
+               E: sp.Matrix, F: sp.Matrix, D: sp.Matrix, n_points: int = 200) -> list[Fact]:
+    """(23)-(25) in matrix form, built from the printed pieces, against the KKT system.
+
+    The KKT system of M qddot + c + g = tau + A^T lambda, A qddot + Adot qdot = 0, solved
+    for (qddot, lambda), is the constrained dynamics without (21)-(22): vdot = D qddot.
+    The comparison is at ``n_points`` random states on the constraint (qdot = F v), torques
+    and parameters; its exact simplification takes minutes.
+    """
+    from sim.analytic.pr_segment import PRSegment  # only to place random states on the line
+    from sim.params import PRSegmentParams
+
+    s = d.symbols
+    tau, qdot, vd = sp.Matrix(s.tau), sp.Matrix(s.qdot), s.vdot
+    v = (D * qdot)[0]
+    K = sp.Matrix(sp.BlockMatrix([[M, -A.T], [A, sp.zeros(1, 1)]]))
+    x = K.LUsolve(sp.Matrix.vstack(tau - c - g, -(Adot * qdot)))
+    vdot_kkt, lam_kkt = (D * x[:2, 0])[0], x[2]
+    FtMF, FtMEAdotF = (F.T * M * F)[0], (F.T * M * E * Adot * F)[0]
+    vdot_23 = ((F.T * (tau - c - g))[0] + FtMEAdotF * v) / FtMF
+    lam_24 = ((E.T * M * F)[0] * vd - (E.T * M * E * Adot * F)[0] * v + (E.T * (c + g - tau))[0])
+    tau_25 = M * F * vd + c + g - M * E * (Adot * qdot)[0]
+    # (25) in the KKT system must give vdot = vdot_d and lambda = 0.
+    x25 = K.LUsolve(sp.Matrix.vstack(tau_25 - c - g, -(Adot * qdot)))
+    args = [list(s.q), list(s.qdot), list(s.tau), vd, list(s.params)]
+    f = {k: sp.lambdify(args, e, modules=["numpy"], cse=True) for k, e in {
+        "23": vdot_23 - vdot_kkt, "23 ref": vdot_kkt, "24": lam_24.subs(vd, vdot_kkt) - lam_kkt,
+        "24 ref": sp.Matrix([lam_kkt, (E.T * (c + g - tau))[0]]),
+        "25 vdot": (D * x25[:2, 0])[0] - vd, "25 lambda": x25[2], "25 ref": tau_25}.items()}
+    rng = np.random.default_rng(24)
+    worst = {"23": 0.0, "24": 0.0, "25": 0.0}
+    for _ in range(n_points):
+        L = float(rng.uniform(0.6, 1.6))
+        xa, xb = (float(x) for x in rng.uniform(-0.8, 0.8, 2) * L)
+        p = PRSegmentParams(L=L, d2=float(rng.uniform(0.1, 1) * L), m1=float(rng.uniform(1, 20)),
+                            m2=float(rng.uniform(1, 10)), I2=float(rng.uniform(0.1, 2)),
+                            g0=float(rng.uniform(1, 12)), A=(xa, float(rng.uniform(-1, 2))),
+                            B=(xb, float(rng.uniform(-1, 2))))
+        an = PRSegment.from_params(p)
+        q = an.q_on_line(float(rng.uniform(0.2, 2.5)))
+        a = [list(q), list(an.F(q) * rng.normal(0, 1)), list(rng.normal(0, 30, 2)),
+             float(rng.normal(0, 2)), [d_ for d_ in _values("pr_segment", p)]]
+        scale = {k: max(1.0, float(np.max(np.abs(f[f"{k} ref"](*a))))) for k in worst}
+        worst["23"] = max(worst["23"], abs(float(f["23"](*a))) / scale["23"])
+        worst["24"] = max(worst["24"], abs(float(f["24"](*a))) / scale["24"])
+        worst["25"] = max(worst["25"], abs(float(f["25 vdot"](*a))) / scale["25"],
+                          abs(float(f["25 lambda"](*a))) / scale["25"])
+    titles = {"23": "(23) solved for vdot, against the KKT system",
+              "24": "(24), lambda, against the KKT system",
+              "25": "(25) in the KKT system: vdot = vdot_d and lambda = 0"}
+    printed_forms = {"23": vdot_23, "24": lam_24, "25": tau_25}
+    derived_forms = {"23": vdot_kkt, "24": lam_kkt, "25": x25}
+    return [Fact(k, 3, titles[k], (), printed_forms[k], derived_forms[k], sp.Float(worst[k]),
+                 worst[k] <= 1e-12, "", sampled=n_points) for k in worst]
+
+
+def _values(model: str, params: Any) -> list[float]:
+    from sim.symbolic.description import description
+
+    desc = description(model)
+    v = desc.values(params)
+    return [v[p.name] for p in desc.params]
 
 
 @cache
