@@ -56,6 +56,8 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
                                         "some law, or a law could not be loaded)"),
     ("grade", errors.EXIT_BAD_INPUT, "bad input: the scenario, too many infeasible draws, a law "
                                      "that cannot be loaded, --isolate without a usable bwrap"),
+    ("derive", errors.EXIT_OK, "derived forms printed"),
+    ("derive", errors.EXIT_BAD_INPUT, "unknown model"),
 )
 
 

@@ -8,7 +8,7 @@ import pytest
 from sim import cli, errors
 from tests.conftest import ROOT, SCENARIOS, run_subprocess
 
-COMMANDS = ("run", "check", "report", "play", "sweep", "bench", "grade")
+COMMANDS = ("run", "check", "report", "play", "sweep", "bench", "grade", "derive")
 
 # (arguments, text the one line must hold)
 BAD = [
@@ -25,6 +25,7 @@ BAD = [
     (["bench", "--rounds", "3"], "testbed: unrecognized arguments: --rounds 3 (see testbed --help)"),
     (["grade", "nowhere.py:Law", "--scenario", SCENARIOS / "ex3.yaml"],
      "testbed: nowhere.py: cannot read the law file"),
+    (["derive", "scara"], "testbed: model: unknown model 'scara'; expected one of rpr"),
     (["frob"], "testbed: argument command: invalid choice: 'frob'"),
 ]
 
