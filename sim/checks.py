@@ -10,8 +10,8 @@ shapes of check:
 
 Each check is of one kind (``KINDS``): a *requirement* of the task, which any correct law
 meets; a closed form of the exam's own *design* (dropped for a law of another design,
-``design: own``); or a *model* fact, the exam's closed form of the robot against MuJoCo,
-which no law changes.
+``design: own``); a *model* fact, the exam's closed form of the robot against MuJoCo,
+which no law changes; or the user's own *answer* (a scenario's ``answers:``).
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-Kind = Literal["requirement", "design", "model"]
+Kind = Literal["requirement", "design", "model", "answer"]
 KINDS: dict[str, str] = {
     "requirement": "what the task asks of any correct law",
     "design": "a closed form of the exam's own design (its plan, its choice of law)",
     "model": "the exam's closed form of the robot vs MuJoCo, whatever the law",
+    "answer": "the user's own answer (answers:), vs the derivation or, for design: own, the run",
 }
 Relation = Literal["=", "<=", ">=", "<"]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 from collections.abc import Mapping
@@ -198,6 +199,8 @@ def prepare(scenario: Scenario, *, law: LawChoice = None) -> Prepared:
     """
     src = scenario.source
     robot = build_robot(scenario)
+    if scenario.answers:
+        answer_checks(scenario)  # an unknown name or a bad expression: exit 2 before any step
     experiment = exercises.create(scenario, robot, law=law)
     simulation = Simulation(robot.model, steps_per_control=scenario.steps_per_control)
     try:
@@ -277,6 +280,9 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
     if scenario.design == "own":
         dropped = [c.name for c in checks if c.kind == "design"]
         checks = [c for c in checks if c.kind != "design"]
+    if scenario.answers:
+        own = exp.answer_values(traj) if scenario.design == "own" else None
+        checks += answer_checks(scenario, simulated=own)
     return Result(
         scenario=scenario,
         robot=p.robot,
@@ -298,6 +304,27 @@ def run_name(scenario: Scenario, law: LawChoice) -> str:
     stem = Path(target).stem if target.endswith(".py") else target
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{stem}-{cls}").strip("_")
     return f"{scenario.name}--{slug}"
+
+
+def answer_checks(scenario: Scenario, *, simulated: Mapping[str, Any] | None = None
+                  ) -> list[Check]:
+    """The checks of the scenario's ``answers:``, kind "answer" (sim.symbolic.answers).
+
+    Against the derivation at the scenario's data; with ``simulated`` (a law of its own
+    design, ``design: own``) the answers it names are compared with the run instead.
+
+    Raises:
+        ScenarioError: an unknown quantity, or an expression that does not parse or uses
+            unknown symbols, naming ``answers.<name>`` after the scenario file.
+    """
+    from sim.symbolic.answers import check_answers, data_from_scenario
+
+    try:
+        problem, data = data_from_scenario(scenario)
+        checks = check_answers(problem, scenario.answers or {}, data, simulated=simulated)
+    except ScenarioError as exc:
+        raise ScenarioError(str(exc), source=scenario.source) from None
+    return [dataclasses.replace(c, kind="answer") for c in checks]
 
 
 def law_label(scenario: Scenario, law: LawChoice) -> str:

@@ -148,6 +148,10 @@ class Scenario(_Schema):
     # "exam": the law follows the exam's design, and its closed forms are checked too;
     # "own": a law of another design, judged by the task's requirements only.
     design: Literal["exam", "own"] = "exam"
+    # The user's answers, quantity -> expression or number(s): {q_f: "q0 + T*qdot0/3"},
+    # {tau_0: [185.78, 28.65]}; checked against the derivation (sim.symbolic.answers), or
+    # for design: own against what the user's law did in the run.
+    answers: dict[str, Any] | None = None
     errata: tuple[str, ...] = ()  # ids of errata.md entries this scenario shows
     model: Literal["rpr", "pr_segment", "planar3r"]
     params: dict[str, Any] = Field(default_factory=dict)  # validated per model below

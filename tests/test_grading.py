@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 import textwrap
 from pathlib import Path
@@ -31,16 +32,23 @@ def _law(tmp_path: Path, name: str, body: str) -> str:
 
 
 def _workers() -> list[int]:
-    """Pids of law processes of this checkout still running."""
+    """Pids of law processes started by this test process and still running."""
     pids = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                if str(WORKER).encode() in (entry / "cmdline").read_bytes():
+                parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                if parent == os.getpid() and str(WORKER).encode() in (entry / "cmdline").read_bytes():
                     pids.append(int(entry.name))
-            except OSError:
+            except (OSError, ValueError, IndexError):
                 continue
     return pids
+
+
+@pytest.fixture(autouse=True)
+def _private_tmp(tmp_path_factory, monkeypatch):
+    """Law folders of this test in a temporary folder of its own (others may grade too)."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
 
 
 def _grade_dirs() -> set[str]:

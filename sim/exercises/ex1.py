@@ -370,6 +370,10 @@ class Experiment:
                                 "(q2 in [0, l2]); negative: outside"))
         return out
 
+    def answer_values(self, traj: Trajectory) -> dict[str, Any]:
+        """What the law did, for the user's answers of a law of its own design."""
+        return {"qdot_r": traj.command[0].copy()}
+
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""
         r = self.summarize(traj)

@@ -259,6 +259,13 @@ class Experiment:
                                note="i* = argmax |qdot0_i| / A_max_i (0-based)"))
         return out
 
+    def answer_values(self, traj: Trajectory) -> dict[str, Any]:
+        """What the law did, for the answers of a law of its own design.
+
+        q(T), and the acceleration of the first step.
+        """
+        return {"q_f": traj.q[self.i_T].copy(), "qddot_0": traj.qacc[0].copy()}
+
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""
         m: dict[str, Any] = {"T": self.T, "T_plan": self.T_plan,

@@ -412,6 +412,14 @@ class Experiment:
                     note="(26), E14: vs the first command" + (" of the printed law" if p else "")),
         ]
 
+    def answer_values(self, traj: Trajectory) -> dict[str, Any]:
+        """What the law did, for the answers of a law of its own design.
+
+        Its first command, and D qacc of the first step.
+        """
+        return {"tau_0": traj.command[0].copy(),
+                "vdot_d_0": float(self.model.dy * traj.qacc[0][self._v2])}
+
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""
         s = self.measured(traj)
