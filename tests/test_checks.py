@@ -46,7 +46,7 @@ def test_below_is_strict_and_non_finite_values_fail():
 
 def test_every_check_has_a_known_kind_and_reaches_json():
     c = not_above("x", 1.0, 2.0, kind="model")
-    assert set(KINDS) == {"requirement", "design", "model"}
+    assert set(KINDS) == {"requirement", "design", "model", "answer"}
     d = c.as_dict()
     assert (d["kind"], d["relation"], d["margin"]) == ("model", "<=", 1.0)
     assert np.isfinite(d["error"])
