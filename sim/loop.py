@@ -205,6 +205,7 @@ class Simulation:
         self.data = mujoco.MjData(model)
         self.steps_per_control = int(steps_per_control)
         self._warnings = self.data.warning.number  # live view of MuJoCo's counters
+        self._warned = self._warnings.data  # the same as a memoryview: any() skips numpy
         # MuJoCo's first warning text since the run (or the reset) began: the cause, not
         # a consequence, for the error message. Kept per Simulation, by its own handler.
         self.last_warning = ""
@@ -249,7 +250,7 @@ class Simulation:
             if after_step2 is not None:
                 after_step2(m, d)
         _step1(m, d)
-        if self._warnings.any():  # the step index is worked out only on failure
+        if any(self._warned):  # the step index is worked out only on failure
             self._check(step=int(round(d.time / m.opt.timestep)))
 
     @_catching_warnings

@@ -20,27 +20,67 @@ ENVS = {
 }
 
 
+@pytest.mark.parametrize("observation_scale", ["physical", "unit"])
+@pytest.mark.parametrize("action_space", ["normalized", "physical"])
 @pytest.mark.parametrize("env_id", ENVS)
-def test_env_passes_gymnasiums_checker(env_id):
-    env = gym.make(env_id)
+def test_env_passes_gymnasiums_checker_without_a_warning(env_id, action_space, observation_scale):
+    env = gym.make(env_id, action_space=action_space, observation_scale=observation_scale)
     with warnings.catch_warnings():
-        # The checker recommends [-1, 1] action boxes; ours are physical units on purpose.
-        warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")
+        warnings.simplefilter("error")
+        if action_space == "physical":  # physical units on purpose: only that advice is expected
+            warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")
         check_env(env.unwrapped)
     env.close()
 
 
 @pytest.mark.parametrize("env_id", ENVS)
-def test_spaces_are_float64_and_finite(env_id):
+def test_default_action_space_is_normalized_float32(env_id):
     env = gym.make(env_id)
-    for space in (env.observation_space, env.action_space):
-        assert space.dtype == np.float64
-        assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
+    space = env.action_space
+    assert space.dtype == np.float32
+    assert (space.low == -1).all() and (space.high == 1).all()
+    assert env.observation_space.dtype == np.float64
+    assert np.isfinite(env.observation_space.low).all() and np.isfinite(env.observation_space.high).all()
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float64 and env.observation_space.contains(obs)
-    obs, reward, terminated, truncated, info = env.step(env.action_space.sample() * 0.0)
-    assert isinstance(reward, float) and not truncated
+    obs, reward, terminated, truncated, info = env.step(space.sample() * 0.0)
+    assert isinstance(reward, float) and not truncated and env.observation_space.contains(obs)
     env.close()
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_normalized_action_maps_affinely_onto_the_physical_bounds(env_id):
+    raw = gym.make(env_id).unwrapped
+    lo, hi = raw.command_low, raw.command_high
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, lo.shape).astype(np.float32)
+    expected = (lo + hi) / 2 + (hi - lo) / 2 * a.astype(np.float64)
+    assert np.allclose(raw.to_command(a), expected, rtol=0, atol=1e-12 * np.abs(hi).max())
+    assert np.array_equal(raw.to_command(np.full(lo.shape, -1, np.float32)), lo)
+    assert np.array_equal(raw.to_command(np.full(lo.shape, 1, np.float32)), hi)
+    assert np.array_equal(raw.to_command(np.full(lo.shape, 7, np.float32)), hi)  # clipped
+    physical = gym.make(env_id, action_space="physical").unwrapped
+    assert physical.action_space.dtype == np.float64
+    assert np.array_equal(physical.action_space.low, lo) and np.array_equal(physical.action_space.high, hi)
+    assert physical.to_command(expected) == expected.tolist()
+    assert physical.to_command(3 * hi) == hi.tolist()
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_unit_observation_scale_divides_by_the_documented_units(env_id):
+    physical = gym.make(env_id)
+    unit = gym.make(env_id, observation_scale="unit")
+    raw = unit.unwrapped
+    rng = np.random.default_rng(1)
+    o_p, _ = physical.reset(seed=3)
+    o_u, _ = unit.reset(seed=3)
+    assert np.abs(o_u).max() <= 1.0  # the scenario's initial state is about [-1, 1]
+    actions = rng.uniform(-0.3, 0.3, (20, *unit.action_space.shape)).astype(np.float32)
+    for a in actions:
+        o_p, *_ = physical.step(a)
+        o_u, *_ = unit.step(a)
+        assert np.allclose(o_u, o_p / raw.obs_unit, rtol=1e-15, atol=0)
+    assert np.allclose(unit.observation_space.high, physical.observation_space.high / raw.obs_unit)
 
 
 @pytest.mark.parametrize("env_id", ["testbed/StopToRest-v0", "testbed/RPRVelocity-v0"])
@@ -57,7 +97,7 @@ def _same_as_testbed_run(env_id, policy_of):
     """Run the exam's law as the policy through the env; compare with testbed run."""
     scenario = SCENARIOS / ENVS[env_id]
     reference = runner.run(scenario).trajectory
-    env = gym.make(env_id, scenario=scenario)
+    env = gym.make(env_id, scenario=scenario, action_space="physical")
     raw = env.unwrapped
     obs, _ = env.reset()
     policy = policy_of(raw)
@@ -108,7 +148,7 @@ def test_rpr_velocity_env_reproduces_testbed_run():
 def test_pr_segment_lambda_is_the_normal_force_of_the_run():
     """The observation's lambda is the probe testbed run records (normal force at P)."""
     result = runner.run(SCENARIOS / "ex3.yaml")
-    env = gym.make("testbed/PRSegment-v0")
+    env = gym.make("testbed/PRSegment-v0", action_space="physical")
     raw = env.unwrapped
     env.reset()
     policy = _torque_policy(raw)
@@ -120,7 +160,8 @@ def test_pr_segment_lambda_is_the_normal_force_of_the_run():
 
 
 def test_collision_terminates_rpr_velocity():
-    env = gym.make("testbed/RPRVelocity-v0", scenario=SCENARIOS / "ex1_avoid_i.yaml")
+    env = gym.make("testbed/RPRVelocity-v0", scenario=SCENARIOS / "ex1_avoid_i.yaml",
+                   action_space="physical")
     raw = env.unwrapped
     env.reset()
     law = raw.experiment.law
@@ -157,7 +198,7 @@ def test_rpr_velocity_clearance_is_the_closed_form_of_eq_7():
     """The observation's H_obs (MuJoCo's capsule axes) equals sim.analytic.clearance."""
     from sim.analytic import clearance
 
-    env = gym.make("testbed/RPRVelocity-v0")
+    env = gym.make("testbed/RPRVelocity-v0", action_space="physical")
     raw = env.unwrapped
     env.reset(seed=0)
     o = raw.obstacle
@@ -165,3 +206,28 @@ def test_rpr_velocity_clearance_is_the_closed_form_of_eq_7():
         obs, *_ = env.step(action)
         h = clearance.rpr_clearance(raw.robot.params, raw.data.qpos, np.asarray(o.center), o.radius)
         assert abs(obs[-1] - h.value) <= 1e-12
+
+
+def test_observation_out_of_bounds_ends_the_episode_and_says_why():
+    env = gym.make("testbed/StopToRest-v0", qdot_max=3.0)
+    obs, _ = env.reset()
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = env.step(np.ones(3, np.float32))
+        if terminated:
+            break
+    assert terminated and not truncated and reward == 0.0
+    assert "qdot" in info["failure"] and "> 3 left its bound" in info["failure"]
+    raw_obs = info["observation"]
+    assert np.abs(raw_obs[3:6]).max() > 3.0  # the real observation, unclipped
+    assert env.observation_space.contains(obs)  # the returned one, clipped into the space
+    assert np.array_equal(obs, np.clip(raw_obs, env.observation_space.low, env.observation_space.high))
+
+
+def test_diverged_physics_raises_a_simulation_error():
+    from sim.errors import SimulationError
+
+    env = gym.make("testbed/StopToRest-v0", torque_limit=1e30, qdot_max=1e300)
+    env.reset()
+    with pytest.raises(SimulationError, match="BADQACC|non-finite|BADCTRL"):
+        for _ in range(10):
+            env.step(np.ones(3, np.float32))

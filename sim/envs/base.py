@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import abc
 import math
+from array import array
+from operator import le
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,6 @@ import mujoco
 import numpy as np
 
 from sim import runner
-from sim.errors import SimulationError
 from sim.scenario import Scenario, load, parse
 
 SCENARIOS = Path(__file__).resolve().parent.parent.parent / "scenarios"
@@ -53,30 +54,61 @@ def load_scenario(scenario: str | Path | Scenario | None, default: str,
 
 
 class Command:
-    """A controller that writes a given command into data.ctrl (the agent's action)."""
+    """A controller that writes the agent's last action into data.ctrl.
+
+    ``value`` holds the command (nu floats, physical units); the write goes through a
+    memoryview of data.ctrl bound at reset, with no numpy call in the step.
+    """
 
     def __init__(self, nu: int):
-        self.value = np.zeros(nu)
+        self.value: list[float] = [0.0] * nu
+        self._data: mujoco.MjData | None = None
+        self._ctrl = memoryview(bytearray(8 * nu)).cast("d")
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Nothing to capture: the agent supplies every command."""
+        """Bind data.ctrl; the agent supplies every command."""
+        self._data = data
+        self._ctrl = data.ctrl.data
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Apply the last action."""
-        data.ctrl[:] = self.value
+        if data is not self._data:
+            self.reset(model, data)
+        self._ctrl[:] = array("d", self.value)
+
+
+ACTION_SPACES = ("normalized", "physical")
+OBSERVATION_SCALES = ("physical", "unit")
 
 
 class TestbedEnv(gym.Env, abc.ABC):
-    """Base of the testbed's environments (float64 observations and actions).
+    """Base of the testbed's environments.
 
-    Episodes are truncated at the scenario's ``duration``.
+    Actions: by default ``Box(-1, 1, float32)``, mapped affinely onto the physical
+    bounds [lo, hi] of the command (u = (lo + hi) / 2 + (hi - lo) / 2 * a, a clipped to
+    [-1, 1] first); ``action_space="physical"`` takes the command itself, float64 in its
+    units, clipped to [lo, hi].
 
-    Subclasses set ``default_scenario`` and implement ``_observation``, ``_reward``,
-    ``_terminated`` and the spaces; they may replace ``self.command`` by a controller
-    that turns the action into joint torques (a low-level loop).
+    Observations: float64 in SI units within finite bounds; ``observation_scale="unit"``
+    divides each component by its typical magnitude (the subclass's ``obs_unit``, listed
+    in its docstring), so that the values are about [-1, 1] (the bounds are divided too).
+
+    Episodes are truncated at the scenario's ``duration``. An observation that leaves
+    its bounds (a speed or workspace limit) ends the episode: terminated, reward 0,
+    the observation clipped into the space, and ``info["failure"]`` naming the
+    component, its value and its bound (``info["observation"]`` is the unclipped one).
+    A MuJoCo warning or a non-finite state raises sim.errors.SimulationError: the
+    physics diverged and there is no observation to return.
+
+    Subclasses set ``default_scenario``, call ``_set_spaces`` in their ``__init__`` and
+    implement ``_observe``, ``_reward`` and ``_terminated``; they may replace
+    ``self.command`` by a controller that turns the action into joint torques (a
+    low-level loop), overriding ``_apply_action``.
 
     Args:
         scenario: a scenario file or Scenario (default: the subclass's).
+        action_space: "normalized" (default) or "physical".
+        observation_scale: "physical" (default) or "unit".
         render_mode: None or "rgb_array".
         width, height: image size of rgb_array renders [px].
         **overrides: scenario keys to override (see load_scenario).
@@ -89,10 +121,18 @@ class TestbedEnv(gym.Env, abc.ABC):
     action_space: gym.spaces.Box
 
     def __init__(self, scenario: str | Path | Scenario | None = None, *,
+                 action_space: str = "normalized", observation_scale: str = "physical",
                  render_mode: str | None = None, width: int = 480, height: int = 360,
                  **overrides: Any):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if action_space not in ACTION_SPACES:
+            raise ValueError(f"action_space must be one of {ACTION_SPACES}, got {action_space!r}")
+        if observation_scale not in OBSERVATION_SCALES:
+            raise ValueError(f"observation_scale must be one of {OBSERVATION_SCALES}, "
+                             f"got {observation_scale!r}")
+        self.action_mode = action_space
+        self.observation_scale = observation_scale
         self.scenario = load_scenario(scenario, self.default_scenario, overrides)
         prepared = runner.prepare(self.scenario)
         self.robot = prepared.robot
@@ -104,27 +144,65 @@ class TestbedEnv(gym.Env, abc.ABC):
         self._size = (height, width)
         self._renderer: Any = None
         self.command: Any = Command(self.model.nu)
-        self.failure = ""
-        self._action: np.ndarray | None = None
         self._t_end = self.scenario.duration - 0.5 * self.model.opt.timestep  # [s]
-        self._bounds: tuple[Any, ...] = ()
+        # Live views of the state, bound once (MjData's arrays are views of its buffer).
+        self._qpos, self._qvel = self.data.qpos.data, self.data.qvel.data
+
+    def _set_spaces(self, *, command_low: Any, command_high: Any, obs_low: Any, obs_high: Any,
+                    obs_unit: Any, obs_names: list[str]) -> None:
+        """Build both spaces and the per-step constants from the physical bounds.
+
+        Args:
+            command_low, command_high: (na,) bounds of the physical command.
+            obs_low, obs_high: (no,) finite bounds of the physical observation.
+            obs_unit: (no,) typical magnitude of each component (observation_scale="unit").
+            obs_names: (no,) component names, for the failure message.
+        """
+        c_lo = np.asarray(command_low, np.float64)
+        c_hi = np.asarray(command_high, np.float64)
+        o_lo = np.asarray(obs_low, np.float64)
+        o_hi = np.asarray(obs_high, np.float64)
+        unit = np.asarray(obs_unit, np.float64)
+        if not (np.isfinite(o_lo).all() and np.isfinite(o_hi).all() and (unit > 0).all()):
+            raise ValueError("observation bounds must be finite and units positive")
+        if not (c_lo < c_hi).all():
+            raise ValueError(f"expected command bounds lo < hi, got {c_lo}, {c_hi}")
+        self.command_low, self.command_high = c_lo, c_hi
+        self.obs_unit = unit
+        self.obs_names = list(obs_names)
+        self._mid = (0.5 * (c_lo + c_hi)).tolist()
+        self._half = (0.5 * (c_hi - c_lo)).tolist()
+        self._c_lo, self._c_hi = c_lo.tolist(), c_hi.tolist()
+        if self.action_mode == "normalized":
+            na = len(c_lo)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (na,), dtype=np.float32)
+        else:
+            self.action_space = box(c_lo, c_hi)
+        self._a_shape = self.action_space.shape
+        self._o_lo, self._o_hi = o_lo.tolist(), o_hi.tolist()
+        if self.observation_scale == "unit":
+            self.observation_space = box(o_lo / unit, o_hi / unit)
+            self._inv_unit: list[float] | None = (1.0 / unit).tolist()
+        else:
+            self.observation_space = box(o_lo, o_hi)
+            self._inv_unit = None
 
     # --- what each environment defines ------------------------------------------
 
     @abc.abstractmethod
-    def _observation(self) -> np.ndarray:
-        """The observation of the current state (float64)."""
+    def _observe(self) -> list[float]:
+        """The observation of the current state, physical units, as floats."""
 
     @abc.abstractmethod
-    def _reward(self, action: np.ndarray) -> float:
-        """The reward of the step just taken with ``action``."""
+    def _reward(self) -> float:
+        """The reward of the step just taken (after ``_observe``)."""
 
     @abc.abstractmethod
     def _terminated(self) -> bool:
-        """Whether the episode reached its goal (failures are handled by step)."""
+        """Whether the episode reached its goal (after ``_observe``)."""
 
     def _info(self) -> dict[str, Any]:
-        return {"time": float(self.data.time)}
+        return {"time": self.data.time}
 
     def joint_bounds(self) -> tuple[list[float], list[float]]:
         """Lower and upper bounds of the robot's joints (+/- pi where unlimited)."""
@@ -135,9 +213,34 @@ class TestbedEnv(gym.Env, abc.ABC):
         """One control period of the stepping loop."""
         self.sim.step(self.command)
 
-    def _apply_action(self, action: np.ndarray) -> None:
-        """Hand the (clipped) action to ``self.command`` before the control period."""
-        self.command.value[:] = action
+    def _apply_action(self, command: list[float]) -> None:
+        """Hand the physical command (clipped to its bounds) to ``self.command``."""
+        self.command.value = command
+
+    def to_command(self, action: Any) -> list[float]:
+        """The physical command of an action of the action space (clipped to it)."""
+        x = action.tolist() if type(action) is np.ndarray and action.shape == self._a_shape \
+            else self._as_action(action)
+        if not math.isfinite(sum(x)):
+            raise ValueError(f"action must be finite, got {action}")
+        if self.action_mode == "normalized":
+            return [c + r * (1.0 if a > 1.0 else -1.0 if a < -1.0 else a)
+                    for a, c, r in zip(x, self._mid, self._half, strict=True)]
+        return [h if a > h else lo if a < lo else a
+                for a, lo, h in zip(x, self._c_lo, self._c_hi, strict=True)]
+
+    def _as_action(self, action: Any) -> list[float]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self._a_shape:
+            raise ValueError(f"expected an action of shape {self._a_shape}, got {a.shape}")
+        return a.tolist()
+
+    def observation_of(self, values: list[float]) -> np.ndarray:
+        """The observation array of physical values (scaled if observation_scale="unit")."""
+        inv = self._inv_unit
+        if inv is None:
+            return np.array(values)
+        return np.array([v * s for v, s in zip(values, inv, strict=True)])
 
     # --- gymnasium API -----------------------------------------------------------
 
@@ -163,40 +266,37 @@ class TestbedEnv(gym.Env, abc.ABC):
         q, qdot = self.initial_state(options or {})
         self.sim.reset(q, qdot)
         self.command.reset(self.model, self.data)
-        self.failure = ""
-        return self._observation(), self._info()
+        values = self._observe()
+        return self.observation_of(values), self._info()
 
     def step(self, action: Any):
-        """Apply ``action`` (clipped to the action space) for one control period."""
-        a = self._action
-        if a is None:  # allocated once: the spaces are set by the subclass's __init__
-            a = self._action = np.zeros(self.action_space.shape)
-            self._bounds = (self.action_space.low, self.action_space.high,
-                            tuple(zip(self.observation_space.low.tolist(),
-                                      self.observation_space.high.tolist(), strict=True)))
-        a_lo, a_hi, o_bounds = self._bounds
-        a[...] = action
-        if not math.isfinite(a.dot(a)):
-            raise ValueError(f"action must be finite, got {a}")
-        np.minimum(np.maximum(a, a_lo, out=a), a_hi, out=a)
-        self._apply_action(a)
-        try:
-            self._advance()
-        except SimulationError as exc:
-            self.failure = str(exc)
-        obs = self._observation()
+        """Apply ``action`` (clipped to the action space) for one control period.
+
+        Raises:
+            ValueError: an action of the wrong shape or not finite.
+            SimulationError: the physics diverged (a MuJoCo warning or a non-finite state).
+        """
+        self._apply_action(self.to_command(action))
+        self._advance()
+        values = self._observe()
         # Plain floats: on a handful of numbers this beats numpy's comparisons and any().
-        if not self.failure and not all(lo <= x <= hi for x, (lo, hi)
-                                        in zip(obs.tolist(), o_bounds, strict=True)):
-            self.failure = "the observation left its bounds (speed or workspace limit)"
-        space = self.observation_space
+        if not (all(map(le, self._o_lo, values)) and all(map(le, values, self._o_hi))):
+            return self._left_bounds(values)
+        return (self.observation_of(values), self._reward(), self._terminated(),
+                self.data.time >= self._t_end, self._info())
+
+    def _left_bounds(self, values: list[float]):
+        """End the episode on an observation outside its bounds, saying which and why."""
+        raw = np.array(values)
+        lo, hi = np.array(self._o_lo), np.array(self._o_hi)
+        i = int(np.argmax((raw < lo) | (raw > hi)))
+        side = f"< {lo[i]:g}" if raw[i] < lo[i] else f"> {hi[i]:g}"
         info = self._info()
-        if self.failure:
-            obs = np.clip(np.nan_to_num(obs, nan=0.0), space.low, space.high)
-            info["failure"] = self.failure
-            return obs, 0.0, True, False, info
-        truncated = self.data.time >= self._t_end
-        return obs, float(self._reward(a)), bool(self._terminated()), bool(truncated), info
+        info["failure"] = (f"observation {self.obs_names[i]} = {raw[i]:.6g} {side} left its bound "
+                           f"at t = {self.data.time:.6g} s (speed or workspace limit)")
+        info["observation"] = self.observation_of(values)
+        clipped = np.clip(raw, lo, hi).tolist()
+        return self.observation_of(clipped), 0.0, True, False, info
 
     def render(self):
         """An RGB image (H, W, 3) of the current state, with MuJoCo's Renderer."""

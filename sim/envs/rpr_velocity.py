@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -9,31 +10,34 @@ import numpy as np
 
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from controllers.velocity_loop import VelocityLoop
-from sim.envs.base import TestbedEnv, box
+from sim.envs.base import TestbedEnv
 
 
 class _ActionVelocity:
     """The high-level command of the velocity loop: the agent's last action."""
 
     def __init__(self, n: int):
-        self.value = np.zeros(n)
+        self.value: list[float] = [0.0] * n
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Nothing to capture."""
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
         """The commanded joint velocity q'_r (3,)."""
-        return tuple(self.value.tolist())
+        return self.value
 
 
 class RPRVelocityEnv(TestbedEnv):
     """Follow the line p_d(t) = p(0) + pdot_d t with P, keeping the body off the obstacle.
 
     Action: the high-level joint velocity command q'_r (3,) [rad/s, m/s, rad/s], within
-    +/- ``qdot_max``; the scenario's computed-torque velocity loop (bandwidth
-    controller.kv, motor limits params.tau_max) realizes it, as in ``testbed run``.
+    +/- ``qdot_max`` (by default as Box(-1, 1, float32), see TestbedEnv); the scenario's
+    computed-torque velocity loop (bandwidth controller.kv, motor limits params.tau_max)
+    realizes it, as in ``testbed run``.
     Observation (11,): q (3,), qdot (3,), p (2,) [m], p_d - p (2,) [m], clearance H_obs
-    of the links as thin rods [m] (signed; the obstacle far away without one).
+    of the links as thin rods [m] (signed; the obstacle far away without one). Units
+    of observation_scale="unit": pi, l2, pi; ``qdot_max``; the reach l1 + l2 + l3 (p
+    and H_obs); ``error_unit`` (p_d - p).
     Reward: -(|p_d - p| + collision_penalty * [H_obs <= 0]) per control period.
     Terminated: the body touches the obstacle (info["collision"]), or a simulation
     failure (info["failure"]). Truncated at the scenario's duration.
@@ -43,12 +47,15 @@ class RPRVelocityEnv(TestbedEnv):
         qdot_max: (3,) bound of the action [rad/s, m/s, rad/s].
         qdot_obs_max: bound of |qdot| in the observation; beyond it the episode ends.
         collision_penalty: reward penalty while the body overlaps the obstacle.
+        error_unit: typical |p_d - p| [m], the unit of observation_scale="unit".
+        **kwargs: TestbedEnv's (action_space, observation_scale, render_mode, overrides).
     """
 
     default_scenario = "ex1_avoid_ii.yaml"
 
     def __init__(self, scenario: Any = None, *, qdot_max: Any = (5.0, 2.0, 5.0),
-                 qdot_obs_max: float = 50.0, collision_penalty: float = 10.0, **kwargs: Any):
+                 qdot_obs_max: float = 50.0, collision_penalty: float = 10.0,
+                 error_unit: float = 0.1, **kwargs: Any):
         super().__init__(scenario, **kwargs)
         if self.robot.name != "rpr" or self.scenario.task is None:
             raise ValueError("RPRVelocity needs an rpr scenario with a task (pdot_d)")
@@ -64,15 +71,22 @@ class RPRVelocityEnv(TestbedEnv):
         p = self.robot.params
         reach = p.l1 + p.l2 + p.l3
         vmax = np.asarray(qdot_max, dtype=np.float64)
-        self.action_space = box(-vmax, vmax)
         lo, hi = self.joint_bounds()
         big = 10.0 * reach + (np.abs(obstacle.center).max() if obstacle else 0.0)
-        self.observation_space = box(
-            [*lo, *[-qdot_obs_max] * 3, -reach, -reach, -big, -big, -big],
-            [*hi, *[qdot_obs_max] * 3, reach, reach, big, big, big])
+        self._set_spaces(
+            command_low=-vmax, command_high=vmax,
+            obs_low=[*lo, *[-qdot_obs_max] * 3, -reach, -reach, -big, -big, -big],
+            obs_high=[*hi, *[qdot_obs_max] * 3, reach, reach, big, big, big],
+            obs_unit=[np.pi, p.l2, np.pi, *vmax.tolist(), reach, reach, error_unit, error_unit,
+                      reach],
+            obs_names=["q1", "q2", "q3", "qdot1", "qdot2", "qdot3", "px", "py", "ex", "ey", "H_obs"])
+        self._h_far = float(big)  # H_obs without an obstacle [m]
         self._site = self.model.site("ee").id
-        self._p0 = np.zeros(2)
-        self._h = np.inf
+        self._ee = self.data.site_xpos[self._site].data  # live (3,) view of P
+        self._p0 = (0.0, 0.0)
+        self._pdot = (float(self.pdot_d[0]), float(self.pdot_d[1]))
+        self._e = (0.0, 0.0)  # p_d - p after the last step [m]
+        self._h = math.inf
         # The clearance of law [ii] (links as MuJoCo's capsule axes, eq. (7)), as a measure.
         self._rods = None if obstacle is None else ObstacleAvoidance(
             self.model, pdot_d=tuple(self.pdot_d), center=obstacle.center,
@@ -80,32 +94,33 @@ class RPRVelocityEnv(TestbedEnv):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at the scenario's state; the line starts at P(0)."""
-        obs, info = super().reset(seed=seed, options=options)
-        self._p0 = self.data.site_xpos[self._site, :2].copy()
-        return self._observation(), info
+        super().reset(seed=seed, options=options)  # binds the velocity loop, runs mj_forward
+        x, y, _ = self._ee.tolist()
+        self._p0 = (x, y)
+        return self.observation_of(self._observe()), self._info()
 
     def _clearance(self) -> float:
         if self._rods is None:
-            return float(self.observation_space.high[-1])
-        return float(self._rods.clearance_of(self.data)[0])
+            return self._h_far
+        return self._rods.clearance_of(self.data)[0]
 
-    def _observation(self) -> np.ndarray:
-        d = self.data
-        p = d.site_xpos[self._site, :2]
-        p_d = self._p0 + self.pdot_d * d.time
-        self._h = self._clearance()
-        return np.concatenate([d.qpos, d.qvel, p, p_d - p, [self._h]])
+    def _observe(self) -> list[float]:
+        t = self.data.time
+        x, y, _ = self._ee.tolist()
+        (x0, y0), (vx, vy) = self._p0, self._pdot
+        self._e = e = (x0 + vx * t - x, y0 + vy * t - y)
+        self._h = h = self._clearance()
+        return [*self._qpos.tolist(), *self._qvel.tolist(), x, y, e[0], e[1], h]
 
-    def _reward(self, action: np.ndarray) -> float:
-        d = self.data
-        e = self._p0 + self.pdot_d * d.time - d.site_xpos[self._site, :2]
-        return -(float(np.hypot(e[0], e[1])) + self.collision_penalty * (self._h <= 0.0))
+    def _reward(self) -> float:
+        e0, e1 = self._e
+        return -(math.hypot(e0, e1) + (self.collision_penalty if self._h <= 0.0 else 0.0))
 
     def _terminated(self) -> bool:
         return self._h <= 0.0
 
-    def _apply_action(self, action: np.ndarray) -> None:
-        self._command.value[:] = action
+    def _apply_action(self, command: list[float]) -> None:
+        self._command.value = command
 
     def _info(self) -> dict[str, Any]:
-        return {**super()._info(), "collision": bool(self._h <= 0.0), "clearance": self._h}
+        return {"time": self.data.time, "collision": self._h <= 0.0, "clearance": self._h}
