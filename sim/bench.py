@@ -7,6 +7,7 @@ whether or not a target is met, and prints each figure beside its target.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import statistics
@@ -126,44 +127,148 @@ def logging_overhead(scenario_file: Path, *, rounds: int, target: float = 0.5) -
                                       f"{t['logged'] * 1e3:.1f} ms ({scenario.n_steps} steps)")
 
 
-def gym_overhead(env_id: str, *, n_steps: int, rounds: int, target: float = 2.0) -> Figure:
-    """env.step minus the bare controlled step with the same command, in microseconds.
+PEER = "InvertedPendulum-v5"  # Gymnasium's MuJoCo environment the step overhead is set against
 
-    The bare step is the environment's own controller on the same action, then mj_step2
-    and mj_step1, as Simulation.step does, without the gymnasium API around it.
+
+def _exam_actions(env: Any, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The exam's law along the scenario, as actions of ``env``'s space and their ctrl.
+
+    The law (torques, or q'_r for RPRVelocity) runs through a physical-action copy of
+    the environment; its commands are then mapped into ``env``'s action space, and one
+    run of ``env`` on them records the ctrl MuJoCo applied in each step.
+
+    Returns:
+        actions (n, na) and ctrl (n, nu).
     """
     import gymnasium
 
-    import sim  # noqa: F401 (registers the environments)
-    from sim.envs.base import TestbedEnv
-
-    env = gymnasium.make(env_id)
     raw = env.unwrapped
-    assert isinstance(raw, TestbedEnv)
-    action = np.zeros(raw.action_space.shape)
-    m, d = raw.model, raw.data
-    raw.reset(seed=0)
-    raw._apply_action(action)
-    command = raw.command  # the env's own controller (e.g. the velocity loop) on that action
-    step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+    physical = gymnasium.make(raw.spec.id, action_space="physical").unwrapped
+    physical.reset(seed=0)
+    m, d = physical.model, physical.data
+    exp = physical.experiment
+    velocity = getattr(exp, "law", None) is not None and raw.spec.id.endswith("RPRVelocity-v0")
+    law = exp.law if velocity else exp.controller
+    law.reset(m, d)
+    commands = []
+    for _ in range(n_steps):
+        if velocity:
+            u = np.array(law(m, d), dtype=np.float64)
+        else:
+            law(m, d)
+            u = d.ctrl.copy()
+        commands.append(u)
+        physical.step(u)
+    u = np.array(commands)
+    mid = (raw.command_low + raw.command_high) / 2
+    half = (raw.command_high - raw.command_low) / 2
+    actions = ((u - mid) / half).astype(raw.action_space.dtype) if raw.action_mode == "normalized" else u
+    env.reset(seed=0)
+    ctrl = np.empty((n_steps, raw.model.nu))
+    for k in range(n_steps):
+        env.step(actions[k])
+        ctrl[k] = raw.data.ctrl
+    return actions, ctrl
 
-    def bare() -> None:
-        env.reset(seed=0)
+
+def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
+    """env.step minus the environment's own MuJoCo steps [us], peer and testbed side by side.
+
+    For each environment, in the same interleaved rounds: n steps of ``env.step`` (through
+    gymnasium.make's wrappers) and the same n steps of bare physics, each a copy of the
+    ctrl that env.step applied followed by the environment's mj_step calls (the peer's
+    ``mj_step(nstep=frame_skip)``; mj_step2 and mj_step1 for the testbed's loop). The
+    testbed's environments run the exam's law as normalized actions; the peer a zero
+    action. The peer's TimeLimit wrapper is removed, so that both have the same
+    wrappers (OrderEnforcing, PassiveEnvChecker). Targets: the peer's overhead for
+    StopToRest and PRSegment, twice it for RPRVelocity (its velocity loop is overhead).
+    """
+    import gymnasium
+    from gymnasium.wrappers import TimeLimit
+
+    import sim  # noqa: F401 (registers the environments)
+    from sim.envs import ENVIRONMENTS
+
+    fns: dict[str, Callable[[], object]] = {}
+    counts: dict[str, int] = {}
+
+    peer = gymnasium.make(PEER)
+    if isinstance(peer, TimeLimit):
+        peer = peer.env
+    p_raw = peer.unwrapped
+    p_m, p_d = p_raw.model, p_raw.data
+    p_action = np.zeros(p_raw.action_space.shape, dtype=p_raw.action_space.dtype)
+    p_zero = np.zeros(p_m.nu)
+    skip = p_raw.frame_skip
+
+    def peer_bare() -> None:
+        peer.reset(seed=0)
+        ctrl, zero = p_d.ctrl.data, p_zero.data
         for _ in range(n_steps):
-            command(m, d)
-            step2(m, d)
-            step1(m, d)
+            ctrl[:] = zero
+            mujoco.mj_step(p_m, p_d, nstep=skip)
 
-    def stepped() -> None:
-        env.reset(seed=0)
+    def peer_env() -> None:
+        peer.reset(seed=0)
         for _ in range(n_steps):
-            env.step(action)
+            peer.step(p_action)
 
-    t = interleaved({"bare": bare, "env": stepped}, rounds)
-    extra = (t["env"] - t["bare"]) / n_steps * 1e6
-    return Figure(f"gym_overhead_us_{env_id.split('/')[-1]}", extra, target, "us",
-                  detail=f"env.step {t['env'] / n_steps * 1e6:.2f} us, controlled step "
-                         f"{t['bare'] / n_steps * 1e6:.2f} us")
+    fns[f"{PEER} bare"], fns[f"{PEER} env"] = peer_bare, peer_env
+    counts[PEER] = n_steps
+
+    def timers(env_id: str) -> tuple[Callable[[], None], Callable[[], None], int]:
+        env = gymnasium.make(env_id)
+        raw = env.unwrapped
+        n = min(n_steps, raw.scenario.n_steps // raw.sim.steps_per_control)
+        actions, ctrl_rows = _exam_actions(env, n)
+        m, d = raw.model, raw.data
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        spc = raw.sim.steps_per_control
+        rows = [r.data for r in ctrl_rows]
+        acts = list(actions)
+
+        def bare() -> None:
+            env.reset(seed=0)
+            ctrl = d.ctrl.data
+            for row in rows:
+                ctrl[:] = row
+                for _ in range(spc):
+                    step2(m, d)
+                    step1(m, d)
+
+        def stepped() -> None:
+            env.reset(seed=0)
+            for a in acts:
+                env.step(a)
+
+        return bare, stepped, n
+
+    ids = list(ENVIRONMENTS)
+    for env_id in ids:
+        bare, stepped, n = timers(env_id)
+        name = env_id.split("/")[-1]
+        fns[f"{name} bare"], fns[f"{name} env"] = bare, stepped
+        counts[name] = n
+
+    t = interleaved(fns, rounds)
+
+    def per_step(name: str) -> tuple[float, float, float]:
+        n = counts[name]
+        env_us, bare_us = t[f"{name} env"] / n * 1e6, t[f"{name} bare"] / n * 1e6
+        return env_us - bare_us, env_us, bare_us
+
+    peer_over, peer_env_us, peer_bare_us = per_step(PEER)
+    figures = [Figure(f"gym_overhead_us_{PEER}", peer_over, math.inf, "us",
+                      detail=f"peer: env.step {peer_env_us:.2f} us, its {skip} mj_steps "
+                             f"{peer_bare_us:.2f} us")]
+    for env_id in ids:
+        name = env_id.split("/")[-1]
+        over, env_us, bare_us = per_step(name)
+        factor = 2.0 if name.startswith("RPRVelocity") else 1.0
+        figures.append(Figure(f"gym_overhead_us_{name}", over, factor * peer_over, "us",
+                              detail=f"env.step {env_us:.2f} us, its mj_steps {bare_us:.2f} us; "
+                                     f"target {factor:g} x the peer's {peer_over:.2f} us"))
+    return figures
 
 
 def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) -> list[Figure]:
@@ -237,9 +342,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
                           name="closed_loop_ratio_ex2"),
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
-        gym_overhead("testbed/StopToRest-v0", n_steps=steps, rounds=rounds),
-        gym_overhead("testbed/PRSegment-v0", n_steps=steps, rounds=rounds),
-        gym_overhead("testbed/RPRVelocity-v0", n_steps=steps, rounds=rounds),
+        *gym_overheads(n_steps=steps, rounds=rounds),
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import math
 from array import array
-from operator import le
+from operator import add, le, mul, sub
 from pathlib import Path
 from typing import Any
 
@@ -153,8 +153,10 @@ class TestbedEnv(gym.Env, abc.ABC):
         """Build both spaces and the per-step constants from the physical bounds.
 
         Args:
-            command_low, command_high: (na,) bounds of the physical command.
-            obs_low, obs_high: (no,) finite bounds of the physical observation.
+            command_low: (na,) lower bounds of the physical command.
+            command_high: (na,) upper bounds of the physical command.
+            obs_low: (no,) finite lower bounds of the physical observation.
+            obs_high: (no,) finite upper bounds of the physical observation.
             obs_unit: (no,) typical magnitude of each component (observation_scale="unit").
             obs_names: (no,) component names, for the failure message.
         """
@@ -223,11 +225,15 @@ class TestbedEnv(gym.Env, abc.ABC):
             else self._as_action(action)
         if not math.isfinite(sum(x)):
             raise ValueError(f"action must be finite, got {action}")
+        # map() and min/max on a handful of floats: no numpy call, no Python frame.
         if self.action_mode == "normalized":
-            return [c + r * (1.0 if a > 1.0 else -1.0 if a < -1.0 else a)
-                    for a, c, r in zip(x, self._mid, self._half, strict=True)]
-        return [h if a > h else lo if a < lo else a
-                for a, lo, h in zip(x, self._c_lo, self._c_hi, strict=True)]
+            if max(x) > 1.0 or min(x) < -1.0:
+                x = [1.0 if a > 1.0 else -1.0 if a < -1.0 else a for a in x]
+            return list(map(add, self._mid, map(mul, self._half, x)))
+        if max(map(sub, x, self._c_hi)) > 0.0 or min(map(sub, x, self._c_lo)) < 0.0:
+            x = [h if a > h else lo if a < lo else a
+                 for a, lo, h in zip(x, self._c_lo, self._c_hi)]  # noqa: B905 (same length)
+        return x
 
     def _as_action(self, action: Any) -> list[float]:
         a = np.asarray(action, dtype=np.float64)
@@ -238,9 +244,7 @@ class TestbedEnv(gym.Env, abc.ABC):
     def observation_of(self, values: list[float]) -> np.ndarray:
         """The observation array of physical values (scaled if observation_scale="unit")."""
         inv = self._inv_unit
-        if inv is None:
-            return np.array(values)
-        return np.array([v * s for v, s in zip(values, inv, strict=True)])
+        return np.array(values if inv is None else list(map(mul, values, inv)))
 
     # --- gymnasium API -----------------------------------------------------------
 
@@ -282,8 +286,9 @@ class TestbedEnv(gym.Env, abc.ABC):
         # Plain floats: on a handful of numbers this beats numpy's comparisons and any().
         if not (all(map(le, self._o_lo, values)) and all(map(le, values, self._o_hi))):
             return self._left_bounds(values)
-        return (self.observation_of(values), self._reward(), self._terminated(),
-                self.data.time >= self._t_end, self._info())
+        inv = self._inv_unit
+        obs = np.array(values if inv is None else list(map(mul, values, inv)))
+        return obs, self._reward(), self._terminated(), self.data.time >= self._t_end, self._info()
 
     def _left_bounds(self, values: list[float]):
         """End the episode on an observation outside its bounds, saying which and why."""

@@ -50,6 +50,9 @@ class PRSegmentEnv(TestbedEnv):
         self._normal = NormalForce(m, self.experiment.model)
         self._lam = np.zeros(1)  # (1,) lambda of the last physics step [N]
         self._lam_mv = self._lam.data  # read as a float without numpy's scalar
+        nx, ny = self.experiment.model.normal
+        self._n = (float(nx), float(ny))  # unit normal of AB (x, y)
+        self._rows_first = False  # set at reset: the equality's rows are efc rows 0-2
         self._site = m.site("ee").id
         q_adr = [int(m.joint(j).qposadr[0]) for j in self.robot.joints]
         v_adr = [int(m.joint(j).dofadr[0]) for j in self.robot.joints]
@@ -73,7 +76,13 @@ class PRSegmentEnv(TestbedEnv):
         self._v: list[float] = [0.0, 0.0]
 
     def _after_step2(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        self._normal(model, data, self._lam)
+        if self._rows_first:
+            # The model's one equality is active: its 3 rows lead efc (equalities come
+            # first), the world-frame force on P; lambda is its normal component.
+            f = data.efc_force
+            self._lam_mv[0] = self._n[0] * f.item(0) + self._n[1] * f.item(2)
+        else:
+            self._normal(model, data, self._lam)
 
     def _s(self) -> float:
         x, _, z = self._ee.tolist()
@@ -83,17 +92,23 @@ class PRSegmentEnv(TestbedEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at A at rest (the inverse kinematics of exercise 3)."""
         self._lam[0] = 0.0
-        return super().reset(seed=seed, options=options)
+        out = super().reset(seed=seed, options=options)
+        m, d = self.model, self.data
+        self._rows_first = bool(m.neq == 1 and d.eq_active[0] and d.nefc >= 3
+                                and d.efc_type[0] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        return out
 
     def _advance(self) -> None:
         self._s_prev = self._s_now
         self.sim.step(self.command, self._after_step2)
 
     def _observe(self) -> list[float]:
-        self._s_now = s = self._s()
-        q0, q1 = self._qpos.tolist()[0:2]
-        self._v = v = self._qvel.tolist()[0:2]
-        return [q0, q1, v[0], v[1], s, self._lam_mv[0]]
+        x, _, z = self._ee.tolist()
+        a, u = self._a, self._u
+        self._s_now = s = (x - a[0]) * u[0] + (z - a[1]) * u[1]  # as _s()
+        q = self._qpos.tolist()
+        self._v = v = self._qvel.tolist()
+        return [q[0], q[1], v[0], v[1], s, self._lam_mv[0]]
 
     def _reward(self) -> float:
         return (self._s_now - self._s_prev) - self.force_penalty * abs(self._lam_mv[0]) * self.dt
@@ -101,5 +116,5 @@ class PRSegmentEnv(TestbedEnv):
     def _terminated(self) -> bool:
         if abs(self._s_now - self.length) >= self.goal_tol:
             return False
-        v0, v1 = self._v
-        return max(abs(v0), abs(v1)) < self.goal_tol
+        v = self._v
+        return max(abs(v[0]), abs(v[1])) < self.goal_tol

@@ -17,12 +17,12 @@ class _ActionVelocity:
     """The high-level command of the velocity loop: the agent's last action."""
 
     def __init__(self, n: int):
-        self.value: list[float] = [0.0] * n
+        self.value: tuple[float, ...] = (0.0,) * n
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Nothing to capture."""
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """The commanded joint velocity q'_r (3,)."""
         return self.value
 
@@ -120,7 +120,7 @@ class RPRVelocityEnv(TestbedEnv):
         return self._h <= 0.0
 
     def _apply_action(self, command: list[float]) -> None:
-        self._command.value = command
+        self._command.value = tuple(command)
 
     def _info(self) -> dict[str, Any]:
         return {"time": self.data.time, "collision": self._h <= 0.0, "clearance": self._h}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from operator import mul
 from typing import Any
 
 import numpy as np
@@ -54,7 +55,8 @@ class StopToRestEnv(TestbedEnv):
         return [*self._qpos.tolist(), *v, self.data.time]
 
     def _reward(self) -> float:
-        return -sum([x * x for x in self._v]) * self.dt
+        v = self._v
+        return -sum(map(mul, v, v)) * self.dt
 
     def _terminated(self) -> bool:
         return False
