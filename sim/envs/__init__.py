@@ -16,13 +16,20 @@ ENVIRONMENTS = {
     "testbed/PRSegment-v0": "sim.envs.pr_segment:PRSegmentEnv",
     "testbed/StopToRest-v0": "sim.envs.stop_to_rest:StopToRestEnv",
 }
+# id -> the native vector env (mujoco.batch), for vectorization_mode="vector_entry_point".
+VECTOR_ENVIRONMENTS = {
+    "testbed/RPRVelocity-v0": "sim.envs.vector:RPRVelocityVectorEnv",
+    "testbed/PRSegment-v0": "sim.envs.vector:PRSegmentVectorEnv",
+    "testbed/StopToRest-v0": "sim.envs.vector:StopToRestVectorEnv",
+}
 
 
 def register() -> None:
     """Register every environment with gymnasium (idempotent)."""
     for env_id, entry_point in ENVIRONMENTS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point)
+            gymnasium.register(id=env_id, entry_point=entry_point,
+                               vector_entry_point=VECTOR_ENVIRONMENTS[env_id])
 
 
 register()  # importing sim.envs registers the environments (gymnasium's "module:id" too)

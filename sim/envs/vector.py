@@ -1,0 +1,339 @@
+"""Native vector environments: N episodes of one testbed environment on mujoco.batch.
+
+``gymnasium.make_vec("testbed/StopToRest-v0", num_envs=N,
+vectorization_mode="vector_entry_point")`` (and the other two) builds one of these. A
+single environment of the same kind (the prototype) gives the scenario, the model, the
+spaces and the per-step constants; the N episodes are the rows of a persistent
+``mujoco.batch.Batch`` (one MjData each, stepped on a thread pool), and the action
+mapping, observation, reward and bounds are (N, ...) numpy arrays. Each batched step is
+mj_step followed by the velocity stage at the new state, so what the vector env reads is
+what the single environment reads after its loop's mj_step1 (tests: to 1e-12).
+
+Autoreset follows gymnasium's AutoresetMode.NEXT_STEP: the step after an episode ended
+resets it (reward 0, not terminated, not truncated) and returns its first observation.
+Episode i of ``reset(seed=s)`` is seeded s + i, as SyncVectorEnv seeds its envs. Infos
+hold ``time`` (N,) and, for an episode whose observation left its bounds, ``failure``
+(with the ``_failure`` mask); a MuJoCo warning or a non-finite state raises
+SimulationError naming the episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from mujoco import batch as mjbatch
+
+from controllers.velocity_loop import _dense_addresses
+from sim.envs.base import TestbedEnv
+from sim.envs.pr_segment import PRSegmentEnv
+from sim.envs.rpr_velocity import RPRVelocityEnv
+from sim.envs.stop_to_rest import StopToRestEnv
+from sim.errors import SimulationError
+
+_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
+
+
+class TestbedVectorEnv(gym.vector.VectorEnv):
+    """N episodes of a testbed environment, stepped together by mujoco.batch.
+
+    Args:
+        num_envs: number of episodes N.
+        nthread: threads of the batch (0: all CPUs).
+        **kwargs: the single environment's (scenario, action_space, overrides...).
+    """
+
+    __test__ = False
+    env_class: type[TestbedEnv] = TestbedEnv
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int, *, nthread: int = 0, **kwargs: Any):
+        if num_envs < 1:
+            raise ValueError(f"expected num_envs >= 1, got {num_envs}")
+        self.proto = proto = self.env_class(**kwargs)
+        self.num_envs = n = int(num_envs)
+        self.single_action_space = proto.action_space
+        self.single_observation_space = proto.observation_space
+        self.action_space = batch_space(proto.action_space, n)
+        self.observation_space = batch_space(proto.observation_space, n)
+        self.model = m = proto.model
+        self.spc = proto.sim.steps_per_control
+        self.batch = b = mjbatch.Batch(m, nsim=n, nthread=nthread, persistent=True)
+        self.qpos, self.qvel, self.ctrl, self.time = (b.bind("qpos"), b.bind("qvel"),
+                                                      b.bind("ctrl"), b.bind("time"))
+        self._bind()
+        self._mid = (proto.command_low + proto.command_high) / 2
+        self._half = (proto.command_high - proto.command_low) / 2
+        self._o_lo = np.array(proto._o_lo)
+        self._o_hi = np.array(proto._o_hi)
+        self._inv = None if proto._inv_unit is None else np.array(proto._inv_unit)
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._options: dict[str, Any] = {}
+        self._t_end = proto._t_end
+
+    # --- what each kind defines ----------------------------------------------------
+
+    def _bind(self) -> None:
+        """Bind the batch's derived fields the kind reads."""
+
+    def _observe(self) -> np.ndarray:
+        """(N, no) physical observations of the current states."""
+        raise NotImplementedError
+
+    def _reward(self, obs: np.ndarray) -> np.ndarray:
+        """(N,) rewards of the step just taken."""
+        raise NotImplementedError
+
+    def _terminated(self, obs: np.ndarray) -> np.ndarray:
+        """(N,) goal reached."""
+        return np.zeros(self.num_envs, dtype=bool)
+
+    def _on_reset(self, ids: np.ndarray) -> None:
+        """Per-episode state of the kind at the start of episodes ``ids``."""
+
+    def _apply(self, command: np.ndarray) -> None:
+        """Write the (N, na) physical commands as controls."""
+        self.ctrl[:] = command
+
+    def _advance(self, ids: np.ndarray | None) -> None:
+        """One control period of the episodes ``ids`` (None: all)."""
+        self.batch.step(ids=ids, nstep=self.spc, stage=_VEL)
+
+    # --- gymnasium API ---------------------------------------------------------------
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        """Start every episode (seeded seed + i), as the single env's reset."""
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, list | tuple) else [seed + i for i in range(self.num_envs)]
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+        self._options = options or {}
+        self._reset_ids(np.arange(self.num_envs))
+        self._autoreset[:] = False
+        obs = self._observe()
+        return self._scaled(obs), {"time": self.time.copy()}
+
+    def _reset_ids(self, ids: np.ndarray) -> None:
+        proto = self.proto
+        b = self.batch
+        b.reset(ids=ids, stage=_NONE)
+        for i in ids.tolist():
+            proto.np_random = self._rngs[i]  # the draw of episode i, with its own generator
+            q, qdot = proto.initial_state(self._options)
+            self.qpos[i] = q
+            self.qvel[i] = qdot
+        b.forward(ids=ids)  # as Simulation.reset: mj_forward at t = 0
+        self._on_reset(ids)
+
+    def _scaled(self, obs: np.ndarray) -> np.ndarray:
+        return obs if self._inv is None else obs * self._inv
+
+    def to_command(self, actions: Any) -> np.ndarray:
+        """(N, na) physical commands of the actions (clipped), as the single env's."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"expected actions of shape {self.action_space.shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite")
+        if self.proto.action_mode == "normalized":
+            return self._mid + self._half * np.clip(a, -1.0, 1.0)
+        return np.clip(a, self.proto.command_low, self.proto.command_high)
+
+    def step(self, actions: Any):
+        """Step every episode; those that ended in the last step are reset instead."""
+        command = self.to_command(actions)
+        done = self._autoreset
+        stepping = None if not done.any() else np.flatnonzero(~done)
+        self._apply(command)
+        if stepping is None or len(stepping):
+            self._advance(stepping)
+        self._check()
+        if stepping is not None:
+            self._reset_ids(np.flatnonzero(done))
+        obs = self._observe()
+        reward = self._reward(obs)
+        terminated = self._terminated(obs)
+        truncated = self.time >= self._t_end
+        info: dict[str, Any] = {"time": self.time.copy()}
+        out = ((obs < self._o_lo) | (obs > self._o_hi)).any(axis=1)
+        if out.any():
+            out &= ~done
+            self._failures(obs, out, info)
+            reward[out] = 0.0
+            terminated |= out
+            truncated &= ~out
+            obs = np.clip(obs, self._o_lo, self._o_hi)
+        if stepping is not None:
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+        self._autoreset = terminated | truncated
+        return self._scaled(obs), reward, terminated, truncated, info
+
+    def _failures(self, obs: np.ndarray, out: np.ndarray, info: dict[str, Any]) -> None:
+        names = self.proto.obs_names
+        failure = np.full(self.num_envs, "", dtype=object)
+        for i in np.flatnonzero(out).tolist():
+            j = int(np.argmax((obs[i] < self._o_lo) | (obs[i] > self._o_hi)))
+            side = f"< {self._o_lo[j]:g}" if obs[i, j] < self._o_lo[j] else f"> {self._o_hi[j]:g}"
+            failure[i] = (f"observation {names[j]} = {obs[i, j]:.6g} {side} left its bound at "
+                          f"t = {self.time[i]:.6g} s (speed or workspace limit)")
+        info["failure"], info["_failure"] = failure, out.copy()
+        info["observation"], info["_observation"] = self._scaled(obs.copy()), out.copy()
+
+    def _check(self) -> None:
+        b = self.batch
+        warned = b.warning[:, :, 0].any(axis=1)
+        bad = warned | ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
+        if bad.any():
+            e = int(np.argmax(bad))
+            names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
+                     for i in range(b.warning.shape[1]) if b.warning[e, i, 0]]
+            h = self.model.opt.timestep
+            step = int(round(float(self.time[e]) / h))
+            raise SimulationError(f"episode {e}: {'warning' if names else 'non-finite state'}",
+                                  step=step, time=step * h, warning=", ".join(names) or None)
+
+    def close(self, **kwargs: Any) -> None:
+        """Release the prototype."""
+        self.proto.close()
+
+
+class StopToRestVectorEnv(TestbedVectorEnv):
+    """testbed/StopToRest-v0, N at a time (see StopToRestEnv)."""
+
+    env_class = StopToRestEnv
+
+    def _observe(self) -> np.ndarray:
+        return np.concatenate([self.qpos, self.qvel, self.time[:, None]], axis=1)
+
+    def _reward(self, obs: np.ndarray) -> np.ndarray:
+        v = self.qvel
+        return -(v * v).sum(axis=1) * self.proto.dt
+
+
+class PRSegmentVectorEnv(TestbedVectorEnv):
+    """testbed/PRSegment-v0, N at a time (see PRSegmentEnv).
+
+    lambda is read from efc_force after each physics step (rows 0-2: the model's one
+    equality), then the velocity stage is computed at the new state. efc_force lives in
+    the arena and cannot be bound, so each episode's MjData is read with get_data.
+    """
+
+    env_class = PRSegmentEnv
+    proto: PRSegmentEnv
+
+    def _bind(self) -> None:
+        if self.model.neq != 1:
+            raise ValueError("the PRSegment vector env expects the model's one equality")
+        self._datas = [mujoco.MjData(self.model) for _ in range(self.num_envs)]
+        self.site_xpos = self.batch.bind("site_xpos")
+        self._lam = np.zeros(self.num_envs)
+        self._s_now = np.zeros(self.num_envs)
+        self._s_prev = np.zeros(self.num_envs)
+
+    def _on_reset(self, ids: np.ndarray) -> None:
+        self._lam[ids] = 0.0
+        self._s_now[ids] = self._s()[ids]
+
+    def _advance(self, ids: np.ndarray | None) -> None:
+        b = self.batch
+        self._s_prev[:] = self._s_now
+        nx, ny = self.proto._n
+        which = range(self.num_envs) if ids is None else ids.tolist()
+        for _ in range(self.spc):
+            b.step(ids=ids, stage=_NONE)
+            for i in which:
+                f = b.get_data(i, self._datas[i]).efc_force
+                self._lam[i] = nx * f.item(0) + ny * f.item(2)
+        b.forward(ids=ids, stage=_VEL)
+
+    def _s(self) -> np.ndarray:
+        p = self.proto
+        x, z = self.site_xpos[:, p._site, 0], self.site_xpos[:, p._site, 2]
+        return (x - p._a[0]) * p._u[0] + (z - p._a[1]) * p._u[1]
+
+    def _observe(self) -> np.ndarray:
+        self._s_now = s = self._s()
+        return np.column_stack([self.qpos[:, 0:2], self.qvel[:, 0:2], s, self._lam])
+
+    def _reward(self, obs: np.ndarray) -> np.ndarray:
+        p = self.proto
+        return (self._s_now - self._s_prev) - p.force_penalty * np.abs(self._lam) * p.dt
+
+    def _terminated(self, obs: np.ndarray) -> np.ndarray:
+        p = self.proto
+        at_b = np.abs(self._s_now - p.length) < p.goal_tol
+        return at_b & (np.abs(self.qvel[:, 0:2]).max(axis=1) < p.goal_tol)
+
+
+class RPRVelocityVectorEnv(TestbedVectorEnv):
+    """testbed/RPRVelocity-v0, N at a time (see RPRVelocityEnv).
+
+    The velocity loop tau = M kv (q'_r - q') + c + g runs on the batch's M (the six
+    entries of the serial chain's lower triangle) and qfrc_bias, as VelocityLoop does;
+    the clearance H_obs of the rods is eq. (7) on the batch's geom frames.
+    """
+
+    env_class = RPRVelocityEnv
+    proto: RPRVelocityEnv
+
+    def _bind(self) -> None:
+        b, m = self.batch, self.model
+        adr = _dense_addresses(m) if m.nv == 3 else None
+        if adr is None:
+            raise ValueError("the RPRVelocity vector env expects 3 dofs of a serial chain")
+        self._madr = list(adr)
+        self.M, self.bias = b.bind("M"), b.bind("qfrc_bias")
+        self.site_xpos = b.bind("site_xpos")
+        self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
+        self._p0 = np.zeros((self.num_envs, 2))
+        self._h = np.zeros(self.num_envs)
+
+    def _on_reset(self, ids: np.ndarray) -> None:
+        self._p0[ids] = self.site_xpos[ids, self.proto._site, 0:2]
+
+    def _apply(self, command: np.ndarray) -> None:
+        kv = self.proto.command.kv
+        e = kv * (command - self.qvel)  # (N, 3)
+        M = self.M[:, self._madr]  # (N, 6): M00, M10, M11, M20, M21, M22
+        e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
+        c = self.bias
+        self.ctrl[:, 0] = M[:, 0] * e0 + M[:, 1] * e1 + M[:, 3] * e2 + c[:, 0]
+        self.ctrl[:, 1] = M[:, 1] * e0 + M[:, 2] * e1 + M[:, 4] * e2 + c[:, 1]
+        self.ctrl[:, 2] = M[:, 3] * e0 + M[:, 4] * e1 + M[:, 5] * e2 + c[:, 2]
+
+    def _clearance(self) -> np.ndarray:
+        rods = self.proto._rods
+        if rods is None:
+            return np.full(self.num_envs, self.proto._h_far)
+        lo, hi = rods._lo, rods._hi
+        half = np.array(rods._half_rows)
+        keep = half > 0.0
+        pos = self.geom_xpos[:, lo:hi][:, keep, 0:2]  # (N, k, 2)
+        axis = self.geom_xmat[:, lo:hi, 2:6:3][:, keep]  # (N, k, 2)
+        h = half[keep]
+        cx, cy = rods.center
+        s = np.clip((cx - pos[..., 0]) * axis[..., 0] + (cy - pos[..., 1]) * axis[..., 1], -h, h)
+        dx = pos[..., 0] + s * axis[..., 0] - cx
+        dy = pos[..., 1] + s * axis[..., 1] - cy
+        return np.sqrt((dx * dx + dy * dy).min(axis=1)) - rods.radius
+
+    def _observe(self) -> np.ndarray:
+        p = self.site_xpos[:, self.proto._site, 0:2]
+        e = self._p0 + np.array(self.proto._pdot) * self.time[:, None] - p
+        self._e = e
+        self._h = h = self._clearance()
+        return np.column_stack([self.qpos, self.qvel, p, e, h])
+
+    def _reward(self, obs: np.ndarray) -> np.ndarray:
+        hit = np.where(self._h <= 0.0, self.proto.collision_penalty, 0.0)
+        return -(np.hypot(self._e[:, 0], self._e[:, 1]) + hit)
+
+    def _terminated(self, obs: np.ndarray) -> np.ndarray:
+        return self._h <= 0.0

@@ -1,0 +1,78 @@
+"""The native vector env (mujoco.batch) against N single environments."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sim  # noqa: F401 (registers the environments)
+from sim.envs.vector import TestbedVectorEnv
+
+IDS = ["testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0"]
+N = 4
+
+
+def _actions(env_id, steps, n, space, seed=0):
+    rng = np.random.default_rng(seed)
+    scale = 0.02 if env_id.endswith("StopToRest-v0") else 0.3
+    return (scale * rng.uniform(-1, 1, (steps, n, *space.shape))).astype(space.dtype)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_vector_env_matches_single_envs(env_id):
+    # Short episodes (an autoreset within the test) at a 1 ms step.
+    kwargs = {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01}}
+    if env_id.endswith("RPRVelocity-v0"):
+        kwargs = {"duration": 0.02}
+    options = {"randomize": True, "qdot_max": 0.5} if not env_id.endswith("PRSegment-v0") else None
+    venv = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(venv, TestbedVectorEnv)
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    singles = [gym.make(env_id, **kwargs) for _ in range(N)]
+    obs_v, _ = venv.reset(seed=5, options=options)
+    obs_s = np.array([e.reset(seed=5 + i, options=options)[0] for i, e in enumerate(singles)])
+    assert np.abs(obs_v - obs_s).max() <= 1e-12
+    steps = int(round(kwargs["duration"] / singles[0].unwrapped.dt)) + 3  # past one autoreset
+    done = np.zeros(N, dtype=bool)
+    n_resets = 0
+    for a in _actions(env_id, steps, N, venv.single_action_space):
+        obs_v, r_v, term_v, trunc_v, info = venv.step(a)
+        for i, e in enumerate(singles):
+            if done[i]:  # NEXT_STEP: this step resets the episode
+                o, _ = e.reset(options=options)
+                r, term, trunc = 0.0, False, False
+                n_resets += 1
+            else:
+                o, r, term, trunc, _ = e.step(a[i])
+            assert np.abs(obs_v[i] - o).max() <= 1e-12 * max(1.0, np.abs(o).max())
+            assert abs(r_v[i] - r) <= 1e-12 and term_v[i] == term and trunc_v[i] == trunc
+            done[i] = term or trunc
+    assert n_resets >= N
+    venv.close()
+
+
+def test_vector_env_seeds_and_spaces_follow_gymnasium():
+    venv = gym.make_vec("testbed/StopToRest-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    assert venv.single_action_space == gym.make("testbed/StopToRest-v0").action_space
+    assert venv.action_space.shape == (3, 3) and venv.observation_space.shape == (3, 7)
+    a, _ = venv.reset(seed=1, options={"randomize": True})
+    b, _ = venv.reset(seed=1, options={"randomize": True})
+    assert np.array_equal(a, b) and not np.array_equal(a[0], a[1])
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((2, 3), np.float32))
+
+
+def test_vector_env_reports_an_observation_out_of_bounds():
+    venv = gym.make_vec("testbed/StopToRest-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        qdot_max=3.0)
+    venv.reset(seed=0)
+    a = np.ones((2, 3), np.float32)
+    a[1] = 0.0
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = venv.step(a)
+        if terminated[0]:
+            break
+    assert terminated[0] and info["_failure"][0] and not info["_failure"][1]
+    assert "left its bound" in info["failure"][0] and reward[0] == 0.0
+    assert venv.observation_space.contains(obs.astype(np.float64))
