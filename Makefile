@@ -11,7 +11,7 @@ LOCK := requirements.lock
 LOCK_EXTRAS := dev
 UV_VERSION := 0.13.15
 
-.PHONY: run test lint bench lock clean
+.PHONY: run test test-rl lint bench lock clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,13 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# The optional RL extra: torch's CPU build first (a plain `torch` would pull a CUDA one),
+# then stable-baselines3; runs the tests marked rl (deselected by `make test`).
+test-rl: $(STAMP)
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e ".[rl]"
+	$(PY) -m pytest -m rl
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -4,7 +4,7 @@
     .venv/bin/python examples/train_sb3.py --steps 200000
 
 The environment: scenarios/ex2_planar3r.yaml at a 1 ms timestep with a 2 ms control
-period (1250 steps per 2.5 s episode), torques within +/- 100 N m as normalized actions,
+period (1250 steps per 2.5 s episode), torques within +/- (80, 40, 10) N m as normalized actions,
 observation_scale="unit", and a random start per episode (|q0_i| <= 2 rad, |qdot0_i| <=
 2 rad/s). After training, the PPO policy (deterministic) and the exam's law (15), read
 from the same environment, run from the same 50 seeded starts; the script prints their
@@ -25,7 +25,10 @@ import numpy as np
 import sim  # noqa: F401 (registers the testbed/... environments)
 
 ENV_ID = "testbed/StopToRest-v0"
-ENV_KWARGS: dict[str, Any] = {"timestep": 1e-3, "control_period": 2e-3, "torque_limit": 100.0,
+# Motor limits about 1.5 x the law's peaks over such starts (56, 22, 4.9 N m): the light
+# third link would reach the 50 rad/s speed bound in a few ms at 100 N m.
+ENV_KWARGS: dict[str, Any] = {"timestep": 1e-3, "control_period": 2e-3,
+                              "params": {"tau_max": [80.0, 40.0, 10.0]},
                               "observation_scale": "unit"}
 Q_MAX = 2.0  # [rad] |q0_i| bound: the law's q_f = q0 + T qdot0 / 3 then stays inside +/- pi
 QDOT_MAX = 2.0  # [rad/s] |qdot0_i| bound, the sweep's
@@ -116,7 +119,7 @@ def figure(law: dict[str, Any], ppo: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    for i in range(5):
+    for i in range(min(5, len(law["runs"]))):
         for ev, color, name in ((law, "C0", "exam's law"), (ppo, "C1", "PPO")):
             r = ev["runs"][i]
             a.plot(r["t"], np.abs(r["qdot"]).max(axis=1), color=color, lw=1,
@@ -138,9 +141,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=200_000, help="training steps")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--figure", type=Path, default=Path("logs/train_sb3.png"))
+    parser.add_argument("--verbose", type=int, default=0, help="stable-baselines3's (1: progress)")
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    model = train(args.steps, seed=args.seed)
+    model = train(args.steps, seed=args.seed, verbose=args.verbose)
     minutes = (time.perf_counter() - start) / 60
     print(f"PPO: {args.steps} steps in {minutes:.1f} min")
     seeds = range(1000, 1000 + N_EVAL)

@@ -142,8 +142,8 @@ def _exam_actions(env: Any, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """
     import gymnasium
 
-    raw = env.unwrapped
-    physical = gymnasium.make(raw.spec.id, action_space="physical").unwrapped
+    raw: Any = env.unwrapped
+    physical: Any = gymnasium.make(raw.spec.id, action_space="physical").unwrapped
     physical.reset(seed=0)
     m, d = physical.model, physical.data
     exp = physical.experiment
@@ -195,7 +195,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     peer = gymnasium.make(PEER)
     if isinstance(peer, TimeLimit):
         peer = peer.env
-    p_raw = peer.unwrapped
+    p_raw: Any = peer.unwrapped
     p_m, p_d = p_raw.model, p_raw.data
     p_action = np.zeros(p_raw.action_space.shape, dtype=p_raw.action_space.dtype)
     p_zero = np.zeros(p_m.nu)
@@ -218,7 +218,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
 
     def timers(env_id: str) -> tuple[Callable[[], None], Callable[[], None], int]:
         env = gymnasium.make(env_id)
-        raw = env.unwrapped
+        raw: Any = env.unwrapped
         n = min(n_steps, raw.scenario.n_steps // raw.sim.steps_per_control)
         actions, ctrl_rows = _exam_actions(env, n)
         m, d = raw.model, raw.data
@@ -269,6 +269,39 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
                               detail=f"env.step {env_us:.2f} us, its mj_steps {bare_us:.2f} us; "
                                      f"target {factor:g} x the peer's {peer_over:.2f} us"))
     return figures
+
+
+def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
+                target: float = 5.0) -> Figure:
+    """Steps per second of the native vector env over SyncVectorEnv of the same N.
+
+    Both step N episodes of ``env_id`` with the same zero actions (normalized), from
+    the same seeded reset, interleaved over rounds, on one thread each (the batch's
+    ``nthread=1``; SyncVectorEnv steps its envs one after the other).
+    """
+    import gymnasium
+
+    import sim  # noqa: F401 (registers the environments)
+
+    native: Any = gymnasium.make_vec(env_id, num_envs=num_envs,
+                                     vectorization_mode="vector_entry_point", nthread=1)
+    sync = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync")
+    actions = np.zeros(native.action_space.shape, dtype=native.action_space.dtype)
+
+    def run(env: Any) -> Callable[[], None]:
+        def go() -> None:
+            env.reset(seed=0)
+            for _ in range(n_steps):
+                env.step(actions)
+        return go
+
+    t = interleaved({"native": run(native), "sync": run(sync)}, rounds)
+    rate = {k: num_envs * n_steps / v for k, v in t.items()}
+    name = env_id.split("/")[-1]
+    return Figure(f"vector_env_speedup_{name}", rate["native"] / rate["sync"], target, "x",
+                  better="higher",
+                  detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s, SyncVectorEnv "
+                         f"{rate['sync']:.0f} steps/s")
 
 
 def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) -> list[Figure]:
@@ -343,6 +376,8 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
         *gym_overheads(n_steps=steps, rounds=rounds),
+        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 200, rounds=3 if quick else 5)
+          for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]

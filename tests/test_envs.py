@@ -215,7 +215,7 @@ def test_observation_out_of_bounds_ends_the_episode_and_says_why():
         obs, reward, terminated, truncated, info = env.step(np.ones(3, np.float32))
         if terminated:
             break
-    assert terminated and not truncated and reward == 0.0
+    assert terminated and not truncated and reward == -env.unwrapped.failure_penalty
     assert "qdot" in info["failure"] and "> 3 left its bound" in info["failure"]
     raw_obs = info["observation"]
     assert np.abs(raw_obs[3:6]).max() > 3.0  # the real observation, unclipped

@@ -74,5 +74,5 @@ def test_vector_env_reports_an_observation_out_of_bounds():
         if terminated[0]:
             break
     assert terminated[0] and info["_failure"][0] and not info["_failure"][1]
-    assert "left its bound" in info["failure"][0] and reward[0] == 0.0
+    assert "left its bound" in info["failure"][0] and reward[0] == -venv.proto.failure_penalty
     assert venv.observation_space.contains(obs.astype(np.float64))

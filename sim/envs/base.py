@@ -94,9 +94,10 @@ class TestbedEnv(gym.Env, abc.ABC):
     in its docstring), so that the values are about [-1, 1] (the bounds are divided too).
 
     Episodes are truncated at the scenario's ``duration``. An observation that leaves
-    its bounds (a speed or workspace limit) ends the episode: terminated, reward 0,
-    the observation clipped into the space, and ``info["failure"]`` naming the
-    component, its value and its bound (``info["observation"]`` is the unclipped one).
+    its bounds (a speed or workspace limit) ends the episode: terminated, reward
+    ``-failure_penalty`` (so that ending an episode early never pays), the observation
+    clipped into the space, and ``info["failure"]`` naming the component, its value and
+    its bound (``info["observation"]`` is the unclipped one).
     A MuJoCo warning or a non-finite state raises sim.errors.SimulationError: the
     physics diverged and there is no observation to return.
 
@@ -109,6 +110,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         scenario: a scenario file or Scenario (default: the subclass's).
         action_space: "normalized" (default) or "physical".
         observation_scale: "physical" (default) or "unit".
+        failure_penalty: minus the reward of the step whose observation left its bounds.
         render_mode: None or "rgb_array".
         width, height: image size of rgb_array renders [px].
         **overrides: scenario keys to override (see load_scenario).
@@ -122,8 +124,8 @@ class TestbedEnv(gym.Env, abc.ABC):
 
     def __init__(self, scenario: str | Path | Scenario | None = None, *,
                  action_space: str = "normalized", observation_scale: str = "physical",
-                 render_mode: str | None = None, width: int = 480, height: int = 360,
-                 **overrides: Any):
+                 failure_penalty: float = 100.0, render_mode: str | None = None,
+                 width: int = 480, height: int = 360, **overrides: Any):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if action_space not in ACTION_SPACES:
@@ -132,6 +134,7 @@ class TestbedEnv(gym.Env, abc.ABC):
             raise ValueError(f"observation_scale must be one of {OBSERVATION_SCALES}, "
                              f"got {observation_scale!r}")
         self.action_mode = action_space
+        self.failure_penalty = float(failure_penalty)
         self.observation_scale = observation_scale
         self.scenario = load_scenario(scenario, self.default_scenario, overrides)
         prepared = runner.prepare(self.scenario)
@@ -207,9 +210,23 @@ class TestbedEnv(gym.Env, abc.ABC):
         return {"time": self.data.time}
 
     def joint_bounds(self) -> tuple[list[float], list[float]]:
-        """Lower and upper bounds of the robot's joints (+/- pi where unlimited)."""
-        ranges = [self.robot.joint_range(i) or (-np.pi, np.pi) for i in range(self.robot.n)]
-        return [r[0] for r in ranges], [r[1] for r in ranges]
+        """Observation bounds of the robot's joints.
+
+        A limited joint's range widened by 5 % of it on each side (MuJoCo's limits are
+        soft: a joint pressed on its limit goes slightly past it); +/- 2 pi where a joint
+        is unlimited.
+        """
+        lo, hi = [], []
+        for i in range(self.robot.n):
+            r = self.robot.joint_range(i)
+            if r is None:
+                lo.append(-2 * np.pi)
+                hi.append(2 * np.pi)
+            else:
+                margin = 0.05 * (r[1] - r[0])
+                lo.append(r[0] - margin)
+                hi.append(r[1] + margin)
+        return lo, hi
 
     def _advance(self) -> None:
         """One control period of the stepping loop."""
@@ -301,7 +318,7 @@ class TestbedEnv(gym.Env, abc.ABC):
                            f"at t = {self.data.time:.6g} s (speed or workspace limit)")
         info["observation"] = self.observation_of(values)
         clipped = np.clip(raw, lo, hi).tolist()
-        return self.observation_of(clipped), 0.0, True, False, info
+        return self.observation_of(clipped), -self.failure_penalty, True, False, info
 
     def render(self):
         """An RGB image (H, W, 3) of the current state, with MuJoCo's Renderer."""

@@ -36,6 +36,7 @@ from sim.envs.stop_to_rest import StopToRestEnv
 from sim.errors import SimulationError
 
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_POS = mujoco.mjtStage.mjSTAGE_POS.value
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 
 
@@ -49,7 +50,9 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     """
 
     __test__ = False
-    env_class: type[TestbedEnv] = TestbedEnv
+    env_class: Any = TestbedEnv  # the single environment's class, set by each kind
+    # The stages computed at the new state after each step: what the kind reads of it.
+    stage = _VEL
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int, *, nthread: int = 0, **kwargs: Any):
@@ -103,7 +106,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
 
     def _advance(self, ids: np.ndarray | None) -> None:
         """One control period of the episodes ``ids`` (None: all)."""
-        self.batch.step(ids=ids, nstep=self.spc, stage=_VEL)
+        self.batch.step(ids=ids, nstep=self.spc, stage=self.stage)
 
     # --- gymnasium API ---------------------------------------------------------------
 
@@ -164,7 +167,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         if out.any():
             out &= ~done
             self._failures(obs, out, info)
-            reward[out] = 0.0
+            reward[out] = -self.proto.failure_penalty
             terminated |= out
             truncated &= ~out
             obs = np.clip(obs, self._o_lo, self._o_hi)
@@ -208,6 +211,7 @@ class StopToRestVectorEnv(TestbedVectorEnv):
     """testbed/StopToRest-v0, N at a time (see StopToRestEnv)."""
 
     env_class = StopToRestEnv
+    stage = _NONE  # q, qdot and t are state: nothing derived is read
 
     def _observe(self) -> np.ndarray:
         return np.concatenate([self.qpos, self.qvel, self.time[:, None]], axis=1)
@@ -220,19 +224,45 @@ class StopToRestVectorEnv(TestbedVectorEnv):
 class PRSegmentVectorEnv(TestbedVectorEnv):
     """testbed/PRSegment-v0, N at a time (see PRSegmentEnv).
 
-    lambda is read from efc_force after each physics step (rows 0-2: the model's one
-    equality), then the velocity stage is computed at the new state. efc_force lives in
-    the arena and cannot be bound, so each episode's MjData is read with get_data.
+    lambda: efc_force lives in the arena and cannot be bound, so the connect force f
+    (world frame, in the plane of the robot) is read from qfrc_constraint of the last
+    physics step. Two of its columns are constant: the carriage's slider q1 moves P
+    along a fixed axis a and the guide's slider s moves the guide's point along AB
+    (u), so qfrc_constraint[q1] = a . f and qfrc_constraint[s] = -u . f; f follows,
+    and lambda = n . f.
     """
 
     env_class = PRSegmentEnv
     proto: PRSegmentEnv
+    stage = _POS  # P (site_xpos) at the new state
 
     def _bind(self) -> None:
-        if self.model.neq != 1:
-            raise ValueError("the PRSegment vector env expects the model's one equality")
-        self._datas = [mujoco.MjData(self.model) for _ in range(self.num_envs)]
-        self.site_xpos = self.batch.bind("site_xpos")
+        m, b = self.model, self.batch
+        proto = self.proto
+        if m.neq != 1 or m.nv != 3:
+            raise ValueError("the PRSegment vector env expects the model's one equality and 3 dofs")
+        # The constant columns, at the initial state (any state: they do not depend on q).
+        d = proto.data
+        jac_ee, jac_guide = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jac_ee, None, proto._site)
+        guide = int(m.eq_obj2id[0]) if m.eq_objtype[0] == mujoco.mjtObj.mjOBJ_SITE else -1
+        if guide < 0:
+            raise ValueError("the PRSegment vector env expects a site-to-site connect equality")
+        mujoco.mj_jacSite(m, d, jac_guide, None, guide)
+        j1 = int(m.joint(proto.robot.joints[0]).dofadr[0])
+        js = ({0, 1, 2} - {j1, int(m.joint(proto.robot.joints[1]).dofadr[0])}).pop()
+        a = jac_ee[[0, 2], j1]  # (x, z) of q1's axis
+        u = jac_guide[[0, 2], js]  # (x, z) of s's axis
+        if abs(jac_guide[:, j1]).max() > 0 or abs(jac_ee[:, js]).max() > 0:
+            raise ValueError("the PRSegment vector env expects q1 and s on separate chains")
+        A = np.array([a, -u])  # qfrc[[q1, s]] = A f
+        if abs(np.linalg.det(A)) < 1e-9:
+            raise ValueError("the PRSegment vector env needs AB not parallel to q1's axis")
+        n = np.array(proto._n)
+        self._w = np.linalg.solve(A.T, n)  # lambda = n . A^-1 qfrc = w . qfrc[[q1, s]]
+        self._cols = [j1, js]
+        self.qfrc_constraint = b.bind("qfrc_constraint")
+        self.site_xpos = b.bind("site_xpos")
         self._lam = np.zeros(self.num_envs)
         self._s_now = np.zeros(self.num_envs)
         self._s_prev = np.zeros(self.num_envs)
@@ -242,16 +272,13 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         self._s_now[ids] = self._s()[ids]
 
     def _advance(self, ids: np.ndarray | None) -> None:
-        b = self.batch
         self._s_prev[:] = self._s_now
-        nx, ny = self.proto._n
-        which = range(self.num_envs) if ids is None else ids.tolist()
-        for _ in range(self.spc):
-            b.step(ids=ids, stage=_NONE)
-            for i in which:
-                f = b.get_data(i, self._datas[i]).efc_force
-                self._lam[i] = nx * f.item(0) + ny * f.item(2)
-        b.forward(ids=ids, stage=_VEL)
+        self.batch.step(ids=ids, nstep=self.spc, stage=self.stage)
+        lam = self.qfrc_constraint[:, self._cols] @ self._w
+        if ids is None:
+            self._lam[:] = lam
+        else:
+            self._lam[ids] = lam[ids]
 
     def _s(self) -> np.ndarray:
         p = self.proto
