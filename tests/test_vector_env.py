@@ -76,3 +76,16 @@ def test_vector_env_reports_an_observation_out_of_bounds():
     assert terminated[0] and info["_failure"][0] and not info["_failure"][1]
     assert "left its bound" in info["failure"][0] and reward[0] == -venv.proto.failure_penalty
     assert venv.observation_space.contains(obs.astype(np.float64))
+
+
+def test_vector_env_raises_on_diverged_physics_naming_the_episode():
+    from sim.errors import SimulationError
+
+    venv = gym.make_vec("testbed/StopToRest-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        torque_limit=1e30, qdot_max=1e300)
+    venv.reset(seed=0)
+    a = np.zeros((3, 3), np.float32)
+    a[2] = 1.0
+    with pytest.raises(SimulationError, match="episode 2"):
+        for _ in range(10):
+            venv.step(a)

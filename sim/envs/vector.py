@@ -79,6 +79,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._options: dict[str, Any] = {}
         self._t_end = proto._t_end
+        self._u = np.zeros(self.action_space.shape)  # (N, na) physical commands
+        self.state = b.state  # (N, nstate) the integration state of each episode
 
     # --- what each kind defines ----------------------------------------------------
 
@@ -137,15 +139,23 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         return obs if self._inv is None else obs * self._inv
 
     def to_command(self, actions: Any) -> np.ndarray:
-        """(N, na) physical commands of the actions (clipped), as the single env's."""
+        """(N, na) physical commands of the actions (clipped), as the single env's.
+
+        The same operations as TestbedEnv.to_command, in float64: mid + half * clip(a).
+        """
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"expected actions of shape {self.action_space.shape}, got {a.shape}")
-        if not np.isfinite(a).all():
+        if not np.isfinite(a.sum()):  # one reduction: a NaN or an inf makes the sum one
             raise ValueError("actions must be finite")
+        u = self._u
         if self.proto.action_mode == "normalized":
-            return self._mid + self._half * np.clip(a, -1.0, 1.0)
-        return np.clip(a, self.proto.command_low, self.proto.command_high)
+            np.clip(a, -1.0, 1.0, out=u)
+            np.multiply(self._half, u, out=u)
+            np.add(self._mid, u, out=u)
+        else:
+            np.clip(a, self.proto.command_low, self.proto.command_high, out=u)
+        return u
 
     def step(self, actions: Any):
         """Step every episode; those that ended in the last step are reset instead."""
@@ -163,9 +173,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         terminated = self._terminated(obs)
         truncated = self.time >= self._t_end
         info: dict[str, Any] = {"time": self.time.copy()}
-        out = ((obs < self._o_lo) | (obs > self._o_hi)).any(axis=1)
-        if out.any():
-            out &= ~done
+        if not ((obs >= self._o_lo).all() and (obs <= self._o_hi).all()):
+            out = ((obs < self._o_lo) | (obs > self._o_hi)).any(axis=1) & ~done
             self._failures(obs, out, info)
             reward[out] = -self.proto.failure_penalty
             terminated |= out
@@ -191,12 +200,15 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
 
     def _check(self) -> None:
         b = self.batch
-        warned = b.warning[:, :, 0].any(axis=1)
+        if not b.warning.any() and np.isfinite(self.state.sum()):
+            return  # the common case in two reductions
+        # (N, nwarn, 2): mjWarningStat's lastinfo, number; a warning raises the number.
+        warned = b.warning[:, :, 1].any(axis=1)
         bad = warned | ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
         if bad.any():
             e = int(np.argmax(bad))
             names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
-                     for i in range(b.warning.shape[1]) if b.warning[e, i, 0]]
+                     for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
             h = self.model.opt.timestep
             step = int(round(float(self.time[e]) / h))
             raise SimulationError(f"episode {e}: {'warning' if names else 'non-finite state'}",
@@ -218,7 +230,7 @@ class StopToRestVectorEnv(TestbedVectorEnv):
 
     def _reward(self, obs: np.ndarray) -> np.ndarray:
         v = self.qvel
-        return -(v * v).sum(axis=1) * self.proto.dt
+        return -np.einsum("ij,ij->i", v, v) * self.proto.dt
 
 
 class PRSegmentVectorEnv(TestbedVectorEnv):
