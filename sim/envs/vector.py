@@ -36,7 +36,6 @@ from sim.envs.stop_to_rest import StopToRestEnv
 from sim.errors import SimulationError
 
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
-_POS = mujoco.mjtStage.mjSTAGE_POS.value
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 
 
@@ -246,7 +245,9 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
 
     env_class = PRSegmentEnv
     proto: PRSegmentEnv
-    stage = _POS  # P (site_xpos) at the new state
+    # P (site_xpos) at the new state: the velocity stage, which the persistent batch's
+    # next step continues from (mjSTAGE_POS alone would cost 80 % more: it does not).
+    stage = _VEL
 
     def _bind(self) -> None:
         m, b = self.model, self.batch
