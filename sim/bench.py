@@ -7,7 +7,6 @@ whether or not a target is met, and prints each figure beside its target.
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 import statistics
@@ -33,7 +32,7 @@ class Figure:
     Attributes:
         name: identifier (``closed_loop_ratio_ex1``...).
         value: the measurement.
-        target: the bound it should meet.
+        target: the bound it should meet; None for a reference (the peer's figure).
         unit: what value is in ("x" for ratios).
         better: "lower" or "higher".
         detail: how it was measured (the two timings).
@@ -41,14 +40,16 @@ class Figure:
 
     name: str
     value: float
-    target: float
+    target: float | None
     unit: str
     better: str = "lower"
     detail: str = ""
 
     @property
     def met(self) -> bool:
-        """Whether the target is met."""
+        """Whether the target is met (a reference has none: True)."""
+        if self.target is None:
+            return True
         return self.value <= self.target if self.better == "lower" else self.value >= self.target
 
     def as_dict(self) -> dict[str, Any]:
@@ -258,7 +259,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
         return env_us - bare_us, env_us, bare_us
 
     peer_over, peer_env_us, peer_bare_us = per_step(PEER)
-    figures = [Figure(f"gym_overhead_us_{PEER}", peer_over, math.inf, "us",
+    figures = [Figure(f"gym_overhead_us_{PEER}", peer_over, None, "us",
                       detail=f"peer: env.step {peer_env_us:.2f} us, its {skip} mj_steps "
                              f"{peer_bare_us:.2f} us")]
     for env_id in ids:
@@ -416,8 +417,9 @@ def format_figures(out: dict[str, Any]) -> str:
     rows = [("figure", "value", "target", "met", "how")]
     for f in out["figures"]:
         sign = "<=" if f["better"] == "lower" else ">="
-        rows.append((f["name"], f"{f['value']:.3g} {f['unit']}", f"{sign} {f['target']:g}",
-                     "yes" if f["met"] else "NO", f["detail"]))
+        target = "reference" if f["target"] is None else f"{sign} {f['target']:.3g}"
+        met = "" if f["target"] is None else "yes" if f["met"] else "NO"
+        rows.append((f["name"], f"{f['value']:.3g} {f['unit']}", target, met, f["detail"]))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines = ["  ".join([*(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)), r[4]])
              for r in rows]

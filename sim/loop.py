@@ -204,6 +204,7 @@ class Simulation:
         self.model = model
         self.data = mujoco.MjData(model)
         self.steps_per_control = int(steps_per_control)
+        self._substeps = range(self.steps_per_control - 1)  # made once: step() reuses it
         self._warnings = self.data.warning.number  # live view of MuJoCo's counters
         self._warned = self._warnings.data  # the same as a memoryview: any() skips numpy
         # MuJoCo's first warning text since the run (or the reset) began: the cause, not
@@ -244,7 +245,7 @@ class Simulation:
         _step2(m, d)
         if after_step2 is not None:
             after_step2(m, d)
-        for _ in range(self.steps_per_control - 1):
+        for _ in self._substeps:
             _step1(m, d)
             _step2(m, d)
             if after_step2 is not None:

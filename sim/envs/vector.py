@@ -78,7 +78,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._options: dict[str, Any] = {}
         self._t_end = proto._t_end
-        self._u = np.zeros(self.action_space.shape)  # (N, na) physical commands
+        self._u = np.zeros((n, *proto.action_space.shape))  # (N, na) physical commands
         self.state = b.state  # (N, nstate) the integration state of each episode
 
     # --- what each kind defines ----------------------------------------------------
