@@ -114,6 +114,7 @@ def report(name: str, ev: dict[str, Any]) -> str:
 def figure(law: dict[str, Any], ppo: dict[str, Any], path: Path) -> None:
     """|qdot|(t) of both on the first starts, and the final errors of all 50."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -130,6 +131,8 @@ def figure(law: dict[str, Any], ppo: dict[str, Any], path: Path) -> None:
     b.axhline(REST_TOL, color="k", lw=0.5)
     b.set(xlabel="exam's law: final max |qdot_i| [rad/s]", ylabel="PPO [rad/s]", xscale="log",
           yscale="log", title=f"{N_EVAL} seeded starts")
+    b.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # the log ticks overlap
+    b.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
