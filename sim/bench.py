@@ -278,7 +278,8 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
 
     Both step N episodes of ``env_id`` with the same zero actions (normalized), from
     the same seeded reset, interleaved over rounds, on one thread each (the batch's
-    ``nthread=1``; SyncVectorEnv steps its envs one after the other).
+    ``nthread=1``; SyncVectorEnv steps its envs one after the other). The detail also
+    gives the floor: the native env's own batch.step calls alone.
     """
     import gymnasium
 
@@ -288,6 +289,7 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
                                      vectorization_mode="vector_entry_point", nthread=1)
     sync = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync")
     actions = np.zeros(native.action_space.shape, dtype=native.action_space.dtype)
+    b, stage, spc = native.batch, native.stage, native.spc
 
     def run(env: Any) -> Callable[[], None]:
         def go() -> None:
@@ -296,13 +298,18 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
                 env.step(actions)
         return go
 
-    t = interleaved({"native": run(native), "sync": run(sync)}, rounds)
+    def floor() -> None:
+        native.reset(seed=0)
+        for _ in range(n_steps):
+            b.step(nstep=spc, stage=stage)
+
+    t = interleaved({"native": run(native), "sync": run(sync), "floor": floor}, rounds)
     rate = {k: num_envs * n_steps / v for k, v in t.items()}
     name = env_id.split("/")[-1]
     return Figure(f"vector_env_speedup_{name}", rate["native"] / rate["sync"], target, "x",
                   better="higher",
                   detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s, SyncVectorEnv "
-                         f"{rate['sync']:.0f} steps/s")
+                         f"{rate['sync']:.0f} steps/s; batch.step alone {rate['floor']:.0f} steps/s")
 
 
 def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) -> list[Figure]:

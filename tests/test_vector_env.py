@@ -56,7 +56,8 @@ def test_vector_env_seeds_and_spaces_follow_gymnasium():
     venv = gym.make_vec("testbed/StopToRest-v0", num_envs=3, vectorization_mode="vector_entry_point")
     assert venv.single_action_space == gym.make("testbed/StopToRest-v0").action_space
     assert venv.action_space.shape == (3, 3) and venv.observation_space.shape == (3, 7)
-    a, _ = venv.reset(seed=1, options={"randomize": True})
+    a, info = venv.reset(seed=1, options={"randomize": True})
+    assert info["time"].shape == (3,) and info["_time"].all()  # gymnasium's `_key` masks
     b, _ = venv.reset(seed=1, options={"randomize": True})
     assert np.array_equal(a, b) and not np.array_equal(a[0], a[1])
     with pytest.raises(ValueError, match="shape"):

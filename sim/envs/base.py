@@ -54,13 +54,19 @@ def load_scenario(scenario: str | Path | Scenario | None, default: str,
 
 
 class Command:
-    """A controller that writes the agent's last action into data.ctrl.
+    """The loop's controller for an agent's torques: it writes the last action into data.ctrl.
 
     ``value`` holds the command (nu floats, physical units); the write goes through a
     memoryview of data.ctrl bound at reset, with no numpy call in the step.
+
+    Attributes:
+        command_size: nu.
+        law: the command's author, here the agent (this object).
     """
 
     def __init__(self, nu: int):
+        self.command_size = nu
+        self.law = self
         self.value: list[float] = [0.0] * nu
         self._data: mujoco.MjData | None = None
         self._ctrl = memoryview(bytearray(8 * nu)).cast("d")
@@ -70,11 +76,12 @@ class Command:
         self._data = data
         self._ctrl = data.ctrl.data
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Apply the last action."""
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
+        """Apply the last action; return it."""
         if data is not self._data:
             self.reset(model, data)
         self._ctrl[:] = array("d", self.value)
+        return self.value
 
 
 ACTION_SPACES = ("normalized", "physical")

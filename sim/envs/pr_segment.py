@@ -22,8 +22,8 @@ class PRSegmentEnv(TestbedEnv):
     A, B) [m], pi, 1 m/s, 1 rad/s, |AB|, ``force_unit``.
     Reward per control period: the progress of s towards B minus
     ``force_penalty * |lambda| * dt``.
-    Terminated: P at B at rest (|s - |AB|| < goal_tol and |qdot| < goal_tol), or a
-    simulation failure (info["failure"]). Truncated at the scenario's duration.
+    Terminated: P at B at rest (|s - |AB|| < goal_tol and |qdot| < goal_tol), or an
+    observation out of its bounds (info["failure"]). Truncated at the scenario's duration.
 
     Args:
         scenario: default scenarios/ex3.yaml (any pr_segment scenario).
@@ -84,11 +84,6 @@ class PRSegmentEnv(TestbedEnv):
         else:
             self._normal(model, data, self._lam)
 
-    def _s(self) -> float:
-        x, _, z = self._ee.tolist()
-        a, u = self._a, self._u
-        return (x - a[0]) * u[0] + (z - a[1]) * u[1]
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at A at rest (the inverse kinematics of exercise 3)."""
         self._lam[0] = 0.0
@@ -105,7 +100,7 @@ class PRSegmentEnv(TestbedEnv):
     def _observe(self) -> list[float]:
         x, _, z = self._ee.tolist()
         a, u = self._a, self._u
-        self._s_now = s = (x - a[0]) * u[0] + (z - a[1]) * u[1]  # as _s()
+        self._s_now = s = (x - a[0]) * u[0] + (z - a[1]) * u[1]  # (P - A) . u [m]
         q = self._qpos.tolist()
         self._v = v = self._qvel.tolist()
         return [q[0], q[1], v[0], v[1], s, self._lam_mv[0]]

@@ -39,8 +39,8 @@ class RPRVelocityEnv(TestbedEnv):
     of observation_scale="unit": pi, l2, pi; ``qdot_max``; the reach l1 + l2 + l3 (p
     and H_obs); ``error_unit`` (p_d - p).
     Reward: -(|p_d - p| + collision_penalty * [H_obs <= 0]) per control period.
-    Terminated: the body touches the obstacle (info["collision"]), or a simulation
-    failure (info["failure"]). Truncated at the scenario's duration.
+    Terminated: the body touches the obstacle (info["collision"]), or an observation
+    out of its bounds (info["failure"]). Truncated at the scenario's duration.
 
     Args:
         scenario: default scenarios/ex1_avoid_ii.yaml (any rpr scenario with a task).

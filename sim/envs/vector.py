@@ -10,7 +10,9 @@ mj_step followed by the velocity stage at the new state, so what the vector env 
 what the single environment reads after its loop's mj_step1 (tests: to 1e-12).
 
 Autoreset follows gymnasium's AutoresetMode.NEXT_STEP: the step after an episode ended
-resets it (reward 0, not terminated, not truncated) and returns its first observation.
+resets it (reward 0, not terminated, not truncated) and returns its first observation;
+an autoreset uses the options of the last reset() (random starts stay random), where
+SyncVectorEnv passes none.
 Episode i of ``reset(seed=s)`` is seeded s + i, as SyncVectorEnv seeds its envs. Infos
 hold ``time`` (N,) and, for an episode whose observation left its bounds, ``failure``
 (with the ``_failure`` mask); a MuJoCo warning or a non-finite state raises
@@ -76,6 +78,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._inv = None if proto._inv_unit is None else np.array(proto._inv_unit)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self._autoreset = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+        self._all.flags.writeable = False  # the `_time` mask of every info
         self._options: dict[str, Any] = {}
         self._t_end = proto._t_end
         self._u = np.zeros((n, *proto.action_space.shape))  # (N, na) physical commands
@@ -120,7 +124,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._reset_ids(np.arange(self.num_envs))
         self._autoreset[:] = False
         obs = self._observe()
-        return self._scaled(obs), {"time": self.time.copy()}
+        return self._scaled(obs), {"time": self.time.copy(), "_time": self._all}
 
     def _reset_ids(self, ids: np.ndarray) -> None:
         proto = self.proto
@@ -171,7 +175,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         reward = self._reward(obs)
         terminated = self._terminated(obs)
         truncated = self.time >= self._t_end
-        info: dict[str, Any] = {"time": self.time.copy()}
+        info: dict[str, Any] = {"time": self.time.copy(), "_time": self._all}
         if not ((obs >= self._o_lo).all() and (obs <= self._o_hi).all()):
             out = ((obs < self._o_lo) | (obs > self._o_hi)).any(axis=1) & ~done
             self._failures(obs, out, info)
