@@ -32,6 +32,7 @@ from sim.errors import SimulationError
 from sim.law import LawError, non_finite
 
 _step1, _step2 = mujoco.mj_step1, mujoco.mj_step2
+_get_warning_handler, _set_warning_handler = mujoco.get_mju_user_warning, mujoco.set_mju_user_warning
 
 # Steps between two reads of the warning counters during run(); a failure is then
 # located at its exact step from the recorded arrays.
@@ -210,6 +211,7 @@ class Simulation:
         # MuJoCo's first warning text since the run (or the reset) began: the cause, not
         # a consequence, for the error message. Kept per Simulation, by its own handler.
         self.last_warning = ""
+        self._handler = self._on_warning  # one bound method: step() installs it per call
         self.interrupted = False  # set by run() when Ctrl-C cut it short
 
     def _on_warning(self, message: str) -> None:
@@ -232,27 +234,34 @@ class Simulation:
         mujoco.mj_forward(m, d)
         self._check(step=0, full=True)
 
-    @_catching_warnings
     def step(self, controller: Controller,
              after_step2: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> None:
         """Advance one control period: the controller is called once, at its start.
 
         ``after_step2`` (optional) is called after each mj_step2, when constraint forces
         (efc_force) of the step just taken are still in the data: mj_step1 rebuilds them.
+        MuJoCo's warning handler is the Simulation's during the step only, as with
+        _catching_warnings, swapped here inline: a gymnasium step is a few microseconds,
+        and the decorator's wrapper would add as much as the swap itself.
         """
-        m, d = self.model, self.data
-        controller(m, d)
-        _step2(m, d)
-        if after_step2 is not None:
-            after_step2(m, d)
-        for _ in self._substeps:
-            _step1(m, d)
+        previous = _get_warning_handler()
+        _set_warning_handler(self._handler)
+        try:
+            m, d = self.model, self.data
+            controller(m, d)
             _step2(m, d)
             if after_step2 is not None:
                 after_step2(m, d)
-        _step1(m, d)
-        if any(self._warned):  # the step index is worked out only on failure
-            self._check(step=int(round(d.time / m.opt.timestep)))
+            for _ in self._substeps:
+                _step1(m, d)
+                _step2(m, d)
+                if after_step2 is not None:
+                    after_step2(m, d)
+            _step1(m, d)
+            if any(self._warned):  # the step index is worked out only on failure
+                self._check(step=int(round(d.time / m.opt.timestep)))
+        finally:
+            _set_warning_handler(previous)
 
     @_catching_warnings
     def run(
