@@ -144,20 +144,25 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     def to_command(self, actions: Any) -> np.ndarray:
         """(N, na) physical commands of the actions (clipped), as the single env's.
 
-        The same operations as TestbedEnv.to_command, in float64: mid + half * clip(a).
+        The same operations as TestbedEnv.to_command, in float64: mid + half * clip(a),
+        as ufuncs into one buffer (a float32 action is cast exactly by the first).
         """
-        a = np.asarray(actions, dtype=np.float64)
+        a = actions if type(actions) is np.ndarray else np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"expected actions of shape {self.action_space.shape}, got {a.shape}")
-        if not np.isfinite(a.sum()):  # one reduction: a NaN or an inf makes the sum one
+        # One reduction; a NaN or an inf makes the sum one (so may a float32 overflow: then
+        # look element by element).
+        if not np.isfinite(a.sum()) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
         u = self._u
         if self.proto.action_mode == "normalized":
-            np.clip(a, -1.0, 1.0, out=u)
+            np.maximum(a, -1.0, out=u)
+            np.minimum(u, 1.0, out=u)
             np.multiply(self._half, u, out=u)
             np.add(self._mid, u, out=u)
         else:
-            np.clip(a, self.proto.command_low, self.proto.command_high, out=u)
+            np.maximum(a, self.proto.command_low, out=u)
+            np.minimum(u, self.proto.command_high, out=u)
         return u
 
     def step(self, actions: Any):
@@ -233,7 +238,8 @@ class StopToRestVectorEnv(TestbedVectorEnv):
 
     def _reward(self, obs: np.ndarray) -> np.ndarray:
         v = self.qvel
-        return -np.einsum("ij,ij->i", v, v) * self.proto.dt
+        r = np.einsum("ij,ij->i", v, v)
+        return np.multiply(r, -self.proto.dt, out=r)
 
 
 class PRSegmentVectorEnv(TestbedVectorEnv):
