@@ -318,12 +318,13 @@ def run_batched(
 
 def _check_batch(b: Any, qpos: np.ndarray, qvel: np.ndarray, *, step: int, h: float) -> None:
     """Raise SimulationError naming the first episode with a warning or a non-finite state."""
-    warned = b.warning[:, :, 0].any(axis=1)  # (nsim,) any warning counter set
+    # (nsim, nwarn, 2): mjWarningStat's lastinfo, then number (the counter).
+    warned = b.warning[:, :, 1].any(axis=1)  # (nsim,) any warning counter set
     bad = warned | ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
     if bad.any():
         e = int(np.argmax(bad))
         names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
-                 for i in range(b.warning.shape[1]) if b.warning[e, i, 0]]
+                 for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
         raise SimulationError(f"episode {e}: {'warning' if names else 'non-finite state'} "
                               f"within the last {_CHECK_EVERY} steps", step=step, time=step * h,
                               warning=", ".join(names) or None)

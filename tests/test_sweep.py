@@ -147,3 +147,23 @@ def test_cli_sweep_without_a_sweep_section_exits_2(cli):
     res = cli("sweep", SCENARIOS / "ex2_as_printed.yaml", "--n", "2")
     assert res.code == 2
     assert "sweep: expected a sweep section" in res.err
+
+
+def test_batch_check_reads_the_warning_counter_not_lastinfo():
+    # BADCTRL on actuator 0 has lastinfo 0: only the counter shows it.
+    import mujoco
+    from mujoco import batch as mjbatch
+
+    from sim.errors import SimulationError
+    from sim.model import build
+
+    m = build("planar3r").model
+    b = mjbatch.Batch(m, nsim=3, nthread=1, persistent=True)
+    ctrl, qpos, qvel = b.bind("ctrl"), b.bind("qpos"), b.bind("qvel")
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+    b.forward()
+    ctrl[1, 0] = np.nan
+    b.step(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+    with pytest.raises(SimulationError, match="episode 1: warning") as info:
+        sweep._check_batch(b, qpos, qvel, step=1, h=m.opt.timestep)
+    assert info.value.warning == "BADCTRL"
