@@ -11,7 +11,7 @@ LOCK := requirements.lock
 LOCK_EXTRAS := dev
 UV_VERSION := 0.13.15
 
-.PHONY: run test test-rl lint bench lock clean
+.PHONY: run test test-rl lint bench lock mutate clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -46,5 +46,15 @@ lock: | $(PY)
 	$(VENV)/bin/uv pip compile pyproject.toml $(addprefix --extra ,$(LOCK_EXTRAS)) \
 	  --universal --quiet --custom-compile-command "make lock" -o $(LOCK)
 
+# Mutation testing (not part of `test`): mutmut over the checks, the closed forms and
+# the laws ([tool.mutmut] in pyproject.toml), then the hand-written mutants of
+# tests/named_mutants.py. Prints the survivors and the kill rate.
+mutate: $(STAMP)
+	$(PY) -m pip install --quiet -e ".[dev,mutate]"
+	$(VENV)/bin/mutmut run --max-children 2
+	$(VENV)/bin/mutmut results
+	$(PY) -m tests.mutation_report
+	$(PY) -m tests.named_mutants
+
 clean:
-	rm -rf $(VENV) logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/figures
+	rm -rf $(VENV) mutants logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/figures

@@ -420,6 +420,19 @@ def test_avoid_ii_stays_clear_and_tracks(avoid_pair):
     assert c.passed and c.margin == c.simulated and 0.1 < c.simulated < 0.2
 
 
+def test_clear_needs_the_scenarios_margin_not_zero(avoid_pair):
+    # The rods keep ~3 cm: "clear" with a stated margin of 10 cm must fail, by 7 cm.
+    _, rii = avoid_pair
+    h = rii.metrics["min_clearance"]
+    data = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
+    data["obstacle"]["min_clearance"] = 0.1
+    r = run(data)
+    c = check(r, "min_clearance")
+    assert r.failed_checks == ["min_clearance"] and 0.0 < h < 0.1
+    assert (c.analytic, c.simulated) == (0.1, pytest.approx(h, abs=1e-12))
+    assert c.margin == pytest.approx(h - 0.1) and c.error == pytest.approx(0.1 - h)
+
+
 def test_avoidance_costs_kinetic_energy(avoid_pair):
     ri, rii = avoid_pair
     assert rii.metrics["kinetic_energy_integral"] > ri.metrics["kinetic_energy_integral"]
