@@ -385,13 +385,18 @@ def clearance_gradient_reference(model: mujoco.MjModel, data: mujoco.MjData, bod
         center: (2,) obstacle centre P_obs [m].
     """
     jac = np.zeros((3, model.nv))
-    mujoco.mj_jac(model, data, jac, None, np.array([a[0], a[1], 0.0]), body)
+    point = np.zeros(3)  # a, in the plane z = 0 of the links
+    point[:2] = a
+    mujoco.mj_jac(model, data, jac, None, point, body)
     n = np.asarray(a, float) - np.asarray(center, float)
     return jac[:2].T @ (n / np.linalg.norm(n))
 
 
+# No damping by default; either default mutated alone is equivalent (the other keeps it off).
 def obstacle_avoidance(M: np.ndarray, J: np.ndarray, v: np.ndarray, grad: np.ndarray, *,
-                       alpha: float, sigma_min: float = 0.0, damping: float = 0.0) -> np.ndarray:
+                       alpha: float,
+                       sigma_min: float = 0.0,  # pragma: no mutate
+                       damping: float = 0.0) -> np.ndarray:  # pragma: no mutate
     """Reference eq. (6) in plain numpy: J_M# v + alpha (I - J_M# J) grad (n,)."""
     JM, _ = weighted_pseudoinverse(M, J, sigma_min=sigma_min, damping=damping)
     n = len(M)

@@ -104,8 +104,10 @@ class WeightedPseudoinverse:
         return self.X.T @ np.array([[ia, ib], [ib, id_]])
 
 
-def weighted_pseudoinverse(M: np.ndarray, J: np.ndarray, *, sigma_min: float = 0.0,
-                           damping: float = 0.0) -> tuple[np.ndarray, bool]:
+# No damping by default; either default mutated alone is equivalent (the other keeps it off).
+def weighted_pseudoinverse(M: np.ndarray, J: np.ndarray, *,
+                           sigma_min: float = 0.0,  # pragma: no mutate
+                           damping: float = 0.0) -> tuple[np.ndarray, bool]:  # pragma: no mutate
     """Reference J_M# = M^-1 J^T (J M^-1 J^T)^-1, eq. (2), in plain numpy.
 
     Args:

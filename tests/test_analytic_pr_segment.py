@@ -209,6 +209,18 @@ def test_timing_law_derivatives_and_end_points(params, law):
         assert plan.vdot_d(t) == pytest.approx(an.dy * q2ddot, abs=1e-12)
 
 
+@pytest.mark.parametrize("law", [PathCubic, Q2Cubic])
+def test_timing_laws_hold_rest_before_0_and_after_T(law):
+    # Rest-to-rest: a law asked for t outside [0, T] (a run longer than T) keeps P at rest.
+    _, _, an = free_pr({})
+    T = 1.9
+    plan = law(an, T)
+    q2_a, q2_b = an.ik(np.array(an.A))[1], an.ik(np.array(an.B))[1]
+    for t, q2_end in ((-0.3, q2_a), (T + 0.01, q2_b), (T + 0.7, q2_b)):
+        assert plan.q2(t) == (pytest.approx(q2_end, abs=1e-12), 0.0, 0.0)
+        assert (plan.v_d(t), plan.vdot_d(t)) == (0.0, 0.0)
+
+
 @pytest.mark.parametrize("params", PARAMS)
 def test_path_cubic_traces_the_segment_at_arc_length_s(params):
     _, _, an = free_pr(params)

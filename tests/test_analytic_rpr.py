@@ -54,6 +54,16 @@ def test_fk_J_M_c_g_match_mujoco_at_random_states(p):
         np.testing.assert_allclose(rpr.coriolis(p, q, qdot), d.qfrc_bias - g, rtol=0, atol=1e-9)
 
 
+def test_kinetic_energy_matches_mujoco():
+    # T = 1/2 q'^T M q', the cost of eq. (2), against MuJoCo's own kinetic energy.
+    p = PARAM_SETS[1]
+    robot = build("rpr", p)
+    for q, qdot in random_states(2, p, 12):
+        m, d = forward(robot, q, qdot)
+        mujoco.mj_energyVel(m, d)
+        assert rpr.kinetic_energy(p, q, qdot) == pytest.approx(d.energy[1], rel=1e-12, abs=1e-12)
+
+
 def test_jacobian_matches_central_differences():
     p = RPRParams()
     h = 1e-6

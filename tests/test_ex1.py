@@ -254,12 +254,12 @@ def test_damped_solve_at_the_singularity_is_bounded_and_counted():
     w = WeightedPseudoinverse(m, sigma_min=1e-4, damping=1e-3)
     w.update(m, d)
     assert w.damped and w.n_damped == 1
-    out = np.array(w.apply(1.0, -1.0))
+    out = np.array(w.apply(0.3, -0.7))
     assert np.all(np.isfinite(out))
     M = full_mass_matrix(m, d)
     ref, damped = weighted_pseudoinverse(M, w.J.copy(), sigma_min=1e-4, damping=1e-3)
     assert damped
-    np.testing.assert_allclose(out, ref @ [1.0, -1.0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(out, ref @ [0.3, -0.7], rtol=0, atol=1e-9)
     d.qpos[:] = QBAR
     mujoco.mj_forward(m, d)
     w.update(m, d)

@@ -98,6 +98,20 @@ def test_printed_forms_agree_with_corrected_only_at_T_equal_1_E7():
     assert np.abs(s.printed_initial_acceleration(v, T) - s.initial_acceleration(v, T)).min() > 0.3
 
 
+def test_printed_15_is_the_second_derivative_of_printed_13_at_any_T():
+    # The printed u of (15) and qdot_d are consistent with the printed plan (13): they lose
+    # the same factor T (E5, E6, E8), so at T != 1 they are derivatives of printed (13).
+    q0, v, T, e = np.array([0.2, -0.4, 0.9]), np.array([1.2, -0.7, 2.0]), 1.7, 1e-4
+    for t in (0.1, 0.6, 1.3):
+        pos = [s.printed_plan_position(q0, v, T, t + k * e) for k in (-1, 0, 1)]
+        np.testing.assert_allclose(s.printed_plan_velocity(v, T, t), (pos[2] - pos[0]) / (2 * e),
+                                   rtol=0, atol=1e-7)
+        np.testing.assert_allclose(s.printed_command(v, T, t), (pos[0] - 2 * pos[1] + pos[2]) / e**2,
+                                   rtol=0, atol=1e-6)
+        np.testing.assert_allclose(T * s.printed_command(v, T, t), s.command(v, T, t), rtol=1e-15)
+    np.testing.assert_array_equal(s.printed_command(v, T, T), np.zeros(3))
+
+
 def test_printed_plan_starts_at_qdot0_over_T_E5():
     v = np.array([1.2, -0.7, 2.0])
     for T in (0.5, 2.0):

@@ -114,8 +114,8 @@ def clearance(segments: np.ndarray, center: np.ndarray, radius: float) -> Cleara
 def min_clearance(segments: np.ndarray, center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """H_obs over a batch of bodies: segments (N, k, 2, 2) -> values (N,), closest links (N,)."""
     _, dist = closest_on_segments(np.asarray(segments, dtype=float), np.asarray(center, float))
-    distances = dist - radius
-    return distances.min(axis=-1), distances.argmin(axis=-1)
+    distances = dist - radius  # (N, k): axis +1 is axis -1, an equivalent mutant
+    return distances.min(axis=-1), distances.argmin(axis=-1)  # pragma: no mutate
 
 
 def gradient(point_jac: np.ndarray, a: np.ndarray, center: np.ndarray) -> np.ndarray:

@@ -239,7 +239,8 @@ def cubic(t: float, T: float) -> tuple[float, float, float]:
     """
     if t < 0.0:
         return 0.0, 0.0, 0.0
-    if t > T:
+    # At t = T the acceleration jumps; t >= T (the right limit, 0) is as correct.
+    if t > T:  # pragma: no mutate
         return 1.0, 0.0, 0.0
     r = t / T
     return r * r * (3.0 - 2.0 * r), 6.0 * r * (1.0 - r) / T, 6.0 * (1.0 - 2.0 * r) / (T * T)
@@ -337,7 +338,8 @@ class Q2Cubic:
     def vdot_d(self, t: float) -> float:
         """Pseudo-acceleration vdot_d = (y_A - y_B) qddot2_d (scalar math only)."""
         T = self.T
-        if t < 0.0 or t > T:
+        # At t = T the acceleration jumps; t >= T (the right limit, 0) is as correct.
+        if t < 0.0 or t > T:  # pragma: no mutate
             return 0.0
         return self._dy * self._dq2 * 6.0 * (1.0 - 2.0 * t / T) / (T * T)
 

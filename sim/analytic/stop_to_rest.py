@@ -94,7 +94,7 @@ def initial_acceleration(qdot0: np.ndarray, T: float) -> np.ndarray:
 
 def command(qdot0: np.ndarray, T: float, t: float) -> np.ndarray:
     """u(t) = (2 qdot0 / T)(t/T - 1) for t < T, 0 for t >= T [rad/s^2], eq. (15) (E8)."""
-    if t >= T:
+    if t >= T:  # pragma: no mutate (t > T is equivalent: the cubic's u(T) is 0 too)
         return np.zeros_like(_vec(qdot0))
     return (2.0 * _vec(qdot0) / T) * (t / T - 1.0)
 
@@ -146,7 +146,7 @@ def printed_initial_acceleration(qdot0: np.ndarray, T: float) -> np.ndarray:
 
 def printed_command(qdot0: np.ndarray, T: float, t: float) -> np.ndarray:
     """Eq. (15) as printed: u(t) = (2 qdot0 / T^2)(t/T - 1) for t < T, 0 after (E8)."""
-    if t >= T:
+    if t >= T:  # pragma: no mutate (t > T is equivalent: the printed u(T) is 0 too)
         return np.zeros_like(_vec(qdot0))
     return (2.0 * _vec(qdot0) / T**2) * (t / T - 1.0)
 
