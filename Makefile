@@ -50,7 +50,7 @@ lock: | $(PY)
 # the laws ([tool.mutmut] in pyproject.toml), then the hand-written mutants of
 # tests/named_mutants.py. Prints the survivors and the kill rate.
 mutate: $(STAMP)
-	$(PY) -m pip install --quiet -e ".[dev,mutate]"
+	$(PY) -m pip install --quiet "mutmut==3.10.0"
 	$(VENV)/bin/mutmut run --max-children 2
 	$(VENV)/bin/mutmut results
 	$(PY) -m tests.mutation_report
