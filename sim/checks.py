@@ -154,7 +154,8 @@ def check_cells(c: Any) -> list[str]:
             (f"{relation} " if bound else "") + format_value(d.get("analytic")),
             format_value(d.get("simulated")), "inf" if err is None else f"{err:.3g}",
             "-" if bound else f"{d['tol']:.3g}",
-            "-" if margin is None and not bound else format_value(margin),
+            # format_value(None) is "-" as well: mutants of this condition are equivalent.
+            "-" if margin is None and not bound else format_value(margin),  # pragma: no mutate
             "yes" if d["passed"] else "NO"]
 
 

@@ -29,9 +29,9 @@ def tally(meta: Path) -> collections.Counter[str]:
     return out
 
 
-def rate(c: collections.Counter[str]) -> str:
-    """killed / (total - skipped), as a percentage."""
-    n = sum(c.values()) - c["skipped"]
+def rate(c: collections.Counter[str], *, checked: bool = False) -> str:
+    """killed / (total - skipped), or / the mutants checked (a run stopped early), in %."""
+    n = sum(c.values()) - c["skipped"] - (c["not checked"] if checked else 0)
     return f"{100 * c['killed'] / n:5.1f} %" if n else "    -"
 
 
@@ -43,7 +43,7 @@ def main() -> int:
         return 1
     total: collections.Counter[str] = collections.Counter()
     print(f"{'module':44s} {'total':>6s} " + " ".join(f"{c:>8s}" for c in COLUMNS[:4])
-          + f" {'rate':>8s}")
+          + f" {'rate':>8s} {'checked':>8s}")
     for meta in metas:
         c = tally(meta)
         if not c:
@@ -51,9 +51,11 @@ def main() -> int:
         total += c
         name = str(meta.relative_to(MUTANTS))[: -len(".meta")]
         print(f"{name:44s} {sum(c.values()):6d} "
-              + " ".join(f"{c[k]:8d}" for k in COLUMNS[:4]) + f" {rate(c):>8s}")
+              + " ".join(f"{c[k]:8d}" for k in COLUMNS[:4])
+              + f" {rate(c):>8s} {rate(c, checked=True):>8s}")
     print(f"{'all':44s} {sum(total.values()):6d} "
-          + " ".join(f"{total[k]:8d}" for k in COLUMNS[:4]) + f" {rate(total):>8s}")
+          + " ".join(f"{total[k]:8d}" for k in COLUMNS[:4])
+          + f" {rate(total):>8s} {rate(total, checked=True):>8s}")
     rest = {k: total[k] for k in COLUMNS[4:] if total[k]}
     if rest:
         print("also:", ", ".join(f"{k} {v}" for k, v in rest.items()))

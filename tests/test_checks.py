@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.checks import KINDS, at_least, below, compare, not_above
+from sim.checks import KINDS, at_least, below, check_cells, checks_markdown, compare, not_above
 
 
 def test_compare_is_the_max_entry_error_against_the_tolerance():
@@ -50,3 +50,18 @@ def test_every_check_has_a_known_kind_and_reaches_json():
     d = c.as_dict()
     assert (d["kind"], d["relation"], d["margin"]) == ("model", "<=", 1.0)
     assert np.isfinite(d["error"])
+
+
+def test_the_table_shows_a_bounds_relation_and_margin_and_a_comparisons_tolerance():
+    bound = not_above("lambda_max", 0.004, 0.01, note="N")
+    assert check_cells(bound) == ["lambda_max", "requirement", "<= 0.01", "0.004", "0", "-",
+                                  "0.006", "yes"]
+    comparison = compare("q_f", [1.0, 2.0], [1.0, 2.5], 1e-3, kind="design")
+    assert check_cells(comparison) == ["q_f", "design", "[1, 2]", "[1, 2.5]", "0.5", "0.001", "-",
+                                       "NO"]
+    broken = compare("x", 1.0, math.nan, 1.0)
+    assert check_cells(broken)[4] == "inf" and broken.as_dict()["error"] is None
+    for c in (bound, comparison, broken):  # the JSON object gives the same row
+        assert check_cells(c.as_dict()) == check_cells(c)
+    assert bound.as_dict()["note"] == "N"
+    assert checks_markdown([bound]).splitlines()[2] == "| " + " | ".join(check_cells(bound)) + " |"

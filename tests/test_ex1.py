@@ -459,6 +459,18 @@ def test_clearance_metric_agrees_with_the_closed_form_along_the_run(avoid_pair):
                                rtol=0, atol=1e-9)
 
 
+def test_tracking_error_is_the_distance_from_the_line_started_at_p0(avoid_pair):
+    # p_d(t) = p(0) + pdot_d t from the exam's fk on the recorded q: a line started one
+    # step late (0.3 mm off) would still pass max_tracking_error's 5 mm.
+    _, rii = avoid_pair
+    tr = rii.trajectory
+    s = runner.prepare(rii.scenario).experiment.summarize(tr)
+    p = np.array([rpr.fk(rii.robot.params, q) for q in tr.q])
+    p_d = p[0] + np.outer(tr.t, rii.scenario.task.pdot_d)
+    np.testing.assert_allclose(s.tracking_error, np.linalg.norm(p_d - p, axis=1), rtol=0, atol=1e-12)
+    assert s.tracking_error[0] == 0.0 and check(rii, "max_tracking_error").simulated == s.tracking_error.max()
+
+
 def test_closed_loop_run_is_deterministic():
     data = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
     data["duration"] = 0.3

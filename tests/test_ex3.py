@@ -19,8 +19,9 @@ from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics,
 from sim import runner
 from sim.analytic.pr_segment import PathCubic, PRSegment, Q2Cubic
 from sim.errors import ScenarioError, SimulationError
-from sim.exercises.ex3 import LineViolation, NormalForce
+from sim.exercises.ex3 import LineViolation, NormalForce, mujoco_ik
 from sim.model import build
+from sim.params import PRSegmentParams
 from sim.scenario import load
 from tests.conftest import SCENARIOS
 
@@ -289,3 +290,13 @@ def test_parameters_mujoco_cannot_resolve_are_bad_input():
     sc = load(SCENARIOS / "ex3.yaml").with_overrides({"params.d2": 1e300})
     with pytest.raises(ScenarioError, match="params: expected parameters MuJoCo can resolve"):
         runner.prepare(sc)
+
+
+@pytest.mark.parametrize("x_a", [-0.9, -0.6, 0.3, 0.9])
+def test_mujoco_ik_of_q_0_finds_the_root_on_all_of_q2_in_0_pi(x_a):
+    # q_0's independent side (Newton on MuJoCo's kinematics) for A left of the base too,
+    # where q2 = arccos(x_A / L) is past pi/2.
+    robot = build("pr_segment", PRSegmentParams(A=(x_a, 1.5), B=(0.2, 0.8)))
+    an = PRSegment.from_params(robot.params)
+    np.testing.assert_allclose(mujoco_ik(robot.model, np.array(an.A)), an.ik(np.array(an.A)),
+                               rtol=0, atol=1e-12)

@@ -297,7 +297,7 @@ class Experiment:
     def task_velocity(self, traj: Trajectory, rows: np.ndarray) -> np.ndarray:
         """(len(rows), 2) v = p'_d + kp (p_d(t) - p) the task asks for at those rows."""
         r = self.summarize(traj)
-        t = traj.t[rows] - traj.t[0]  # pragma: no mutate (runs start at t = 0: + is the same)
+        t = traj.t[rows] - traj.t[0]
         p_d = r.p[0] + np.outer(t, self.pdot_d)
         return self.pdot_d + self.scenario.controller.kp * (p_d - r.p[rows])
 

@@ -180,8 +180,12 @@ def check_segment(robot: PRSegment, *, source: str) -> None:
                 source=source, key=f"params.{name}")
 
 
-def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *, q1_dof: int = 0,
-              q2_dof: int = 1, site: str = "ee", iterations: int = 50) -> np.ndarray:
+# Every caller passes the dofs, and Newton converges long before 50 iterations: mutated
+# defaults are equivalent.
+def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *,
+              q1_dof: int = 0,  # pragma: no mutate
+              q2_dof: int = 1, site: str = "ee", iterations: int = 50,  # pragma: no mutate
+              ) -> np.ndarray:
     """Newton on MuJoCo's kinematics: (q1, q2) with site ee at ``target`` (exam x, y).
 
     Starts from q2 = pi/2, the middle of the branch q2 in (0, pi), and keeps q2 inside it.
@@ -189,7 +193,8 @@ def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *, q1_dof: int = 0,
     d = mujoco.MjData(model)
     sid = model.site(site).id
     jacp = np.zeros((3, model.nv))
-    q = np.array([target[1], math.pi / 2])
+    # Any start in (0, pi) finds the one root there (cos is one-to-one): pi / 3 is the same.
+    q = np.array([target[1], math.pi / 2])  # pragma: no mutate
     for _ in range(iterations):
         d.qpos[q1_dof], d.qpos[q2_dof] = q
         mujoco.mj_kinematics(model, d)
