@@ -291,7 +291,8 @@ class PathCubic:
         Called at every control step: scalar math only, no call to ``s`` or ``cubic``.
         """
         T = self.T
-        if t < 0.0 or t > T:
+        # At t = T the acceleration jumps; t >= T (the right limit, 0) is as correct.
+        if t < 0.0 or t > T:  # pragma: no mutate
             return 0.0
         r = t / T
         k = 6.0 * self._delta / T  # Delta 6 / T [m/s]
