@@ -14,7 +14,10 @@ def test_compare_is_the_max_entry_error_against_the_tolerance():
     c = compare("x", [1.0, 2.0], [1.0, 2.0 + 1e-3], 1e-3, kind="design")
     assert c.passed and c.error == pytest.approx(1e-3) and c.relation == "=" and c.margin is None
     assert not compare("x", [1.0, 2.0], [1.0, 2.0 + 2e-3], 1e-3).passed
-    assert not compare("x", 1.0, math.nan, 1.0).passed
+    c = compare("x", 1.0, math.nan, 1.0)
+    assert not c.passed and c.error == math.inf  # one side non-finite: an infinite error
+    empty = compare("x", [], [], 0.0)
+    assert empty.passed and empty.error == 0.0
     with pytest.raises(ValueError, match="shape"):
         compare("x", [1.0], [1.0, 2.0], 1.0)
 

@@ -90,6 +90,9 @@ def test_as_printed_fails_on_E5_E7_E8_and_the_rest_pass(results):
     assert c["q_f"].error > 0.5
     # The printed (14) q̈0 and (15) agree with each other, as do (15) and (16).
     assert c["qddot_0"].passed and c["peak_accel_ratio"].passed
+    # E5: the printed plan starts at qdot0 / T, the robot at qdot0.
+    np.testing.assert_allclose(c["plan_qdot_0"].analytic, v / T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c["plan_qdot_0"].simulated, v, rtol=0, atol=1e-12)
     # E5 is read on the robot's qdot(0), the scenario's qdot0 itself (not a later step).
     np.testing.assert_array_equal(c["plan_qdot_0"].simulated, v)
 

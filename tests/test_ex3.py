@@ -279,9 +279,11 @@ def test_normal_force_probe_refuses_a_disabled_constraint():
     d = mujoco.MjData(m)
     d.eq_active[m.equality("on_segment").id] = 0
     mujoco.mj_forward(m, d)
+    d.time = 10 * m.opt.timestep  # after the step that started from state 9
     probe = NormalForce(m, PRSegment.from_params(robot.params))
-    with pytest.raises(SimulationError, match="no constraint row"):
+    with pytest.raises(SimulationError, match="no constraint row") as info:
         probe(m, d, np.zeros(1))
+    assert info.value.step == 9 and info.value.time == pytest.approx(9 * m.opt.timestep)
 
 
 def test_parameters_mujoco_cannot_resolve_are_bad_input():

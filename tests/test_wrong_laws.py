@@ -207,6 +207,15 @@ def test_peak_joint_is_measured_not_assumed():
     assert r.check("peak_accel_ratio").simulated == pytest.approx(2 * 1.5 / (3 * 0.6), abs=1e-9)
 
 
+def test_peak_joint_off_by_one_is_not_i_star():
+    # Joint 1 stopped over T'/3 peaks at 3 * 0.3 / 0.6 = 1.5 A_max: the peak is on joint 1,
+    # next to i* = 0, and the check must tell the two apart.
+    r = run(base("ex2_rpr_scaled"), spec("ex2", "MiddleJointFaster"))
+    c = r.check("peak_joint")
+    assert (c.analytic, c.simulated, c.passed) == (0.0, 1.0, False)
+    assert r.check("peak_accel_ratio").simulated == pytest.approx(1.5, abs=1e-9)
+
+
 def test_a_small_push_on_the_line_fails_lambda_max_alone():
     # 0.5 N across the line: 50 times the bound of 10 mN. The motion along the line is
     # kept, so lambda_max is the one requirement it fails (tau(0) differs, of course).

@@ -93,6 +93,16 @@ class LastJointFaster(Cubic):
         return u
 
 
+class MiddleJointFaster(Cubic):
+    """Wrong: the middle joint stops over T/3: it peaks at 1.5 A_max, next to i* = 0."""
+
+    def u(self, t):
+        u = super().u(t)
+        T3 = self.T / 3
+        u[1] = 0.0 if t >= T3 else 2.0 * self.qdot0[1] / T3 * (t / T3 - 1.0)
+        return u
+
+
 class NoGravity(Cubic):
     """Wrong: tau = M u + c, the gravity term g(q) left out."""
 
