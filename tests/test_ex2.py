@@ -260,3 +260,15 @@ def test_the_old_expect_fail_is_refused_with_the_new_form(write_scenario):
         "expect: {fail: [q_f, qdot_T, rest_drift, plan_qdot_0]}", "expect: fail"))
     with pytest.raises(ScenarioError, match=r"expect: expected 'pass' or \{fail: \[check names\]\}"):
         load(path)
+
+
+def test_a_planned_motion_out_of_a_joint_range_names_the_joint(write_scenario):
+    # q2 of the RPR is limited to [0, l2]: a q2 velocity that carries it past l2 before
+    # the robot stops is refused before any step, naming the joint.
+    text = (SCENARIOS / "ex2_rpr.yaml").read_text().replace(
+        "qdot: [1.2, 0.3, -1.5]", "qdot: [1.2, 2.5, -1.5]")
+    with pytest.raises(ScenarioError) as info:
+        runner.prepare(load(write_scenario(text)))
+    msg = str(info.value)
+    assert "initial.qdot: the planned motion leaves a joint range: item 1 (q2): expected a " \
+           "value in [0, 0.7]" in msg

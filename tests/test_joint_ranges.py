@@ -51,7 +51,7 @@ def test_a_scenario_range_limits_the_hinge_and_refuses_the_motion():
     sc = _planar3r(initial={"q": [3.0, -0.5, 0.8], "qdot": [1.6, -1.2, 2.0]},
                    params={"joint_range": {"q1": [-math.pi, math.pi]}})
     with pytest.raises(ScenarioError, match=r"wrap\.yaml: initial\.qdot: the planned motion "
-                                            r"leaves a joint range: expected a value in "
+                                            r"leaves a joint range: item 0 \(q1\): expected a value in "
                                             r"\[-3\.14159, 3\.14159\], got 3\.8$"):
         runner.prepare(parse(sc, source="wrap.yaml"))
     robot = build("planar3r", {"joint_range": {"q2": [-1.0, 2.0]}})

@@ -30,7 +30,7 @@ def initial_state(scenario: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
     return q, qdot
 
 
-def check_in_range(q: np.ndarray, robot: Any, *, source: str, key: str) -> None:
+def check_in_range(q: np.ndarray, robot: Any, *, source: str | None, key: str | None) -> None:
     """Raise ScenarioError if some q[i] lies outside robot joint i's range."""
     for i, qi in enumerate(q):
         rng = robot.joint_range(i)

@@ -180,10 +180,10 @@ class Experiment:
         path = self.predicted_path(t)
         for q in (path.min(axis=0), path.max(axis=0)):
             try:
-                check_in_range(q, self.robot, source=self.scenario.source, key="initial.qdot")
+                check_in_range(q, self.robot, source=None, key=None)
             except ScenarioError as exc:
                 raise ScenarioError(
-                    f"the planned motion leaves a joint range: {str(exc).split(': ')[-1]}",
+                    f"the planned motion leaves a joint range: {exc}",
                     source=self.scenario.source, key="initial.qdot") from None
 
     # --- closed forms ---------------------------------------------------------------
