@@ -218,6 +218,11 @@ def load_class(spec: str, *, base: Path | None = None, source: str | None = None
     return cls
 
 
+def label_of(factory: Any) -> str:
+    """``module:Class`` of a law factory given as an object (a class, a proxy's factory)."""
+    return f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', '?')}"
+
+
 def resolve(choice: LawChoice, *, scenario_law: str | None, builtin: str, source: str,
             ) -> tuple[Callable[[mujoco.MjModel, dict[str, Any]], Any], str]:
     """The factory of the law under test and its label.
@@ -230,8 +235,7 @@ def resolve(choice: LawChoice, *, scenario_law: str | None, builtin: str, source
         ScenarioError: a spec that cannot be loaded (exit status 2).
     """
     if choice is not None and not isinstance(choice, str):
-        label = f"{getattr(choice, '__module__', '?')}:{getattr(choice, '__qualname__', '?')}"
-        return choice, label
+        return choice, label_of(choice)
     if isinstance(choice, str):
         return load_class(choice, base=Path.cwd(), source=source, key="--law"), choice
     if scenario_law is not None:

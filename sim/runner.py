@@ -15,7 +15,7 @@ import numpy as np
 from sim import exercises, memory
 from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
-from sim.law import LawChoice, LawError
+from sim.law import LawChoice, LawError, label_of
 from sim.loop import Simulation, Trajectory, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
@@ -332,5 +332,5 @@ def law_label(scenario: Scenario, law: LawChoice) -> str:
     if isinstance(law, str):
         return law
     if law is not None:
-        return f"{getattr(law, '__module__', '?')}:{getattr(law, '__qualname__', '?')}"
+        return label_of(law)
     return scenario.controller.law or exercises.builtin_law(scenario.controller.type)

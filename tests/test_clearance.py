@@ -155,18 +155,24 @@ def test_mujoco_capsules_are_the_analytic_segments():
             np.testing.assert_allclose(d.geom_xpos[g, :2] - half, seg[1], atol=1e-12)
 
 
+def _law_at(q, center, radius):
+    """Law [ii] reset and called once at q; returns (law, model, data)."""
+    robot = build("rpr", P, obstacle=Obstacle(center=tuple(center), radius=radius))
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=radius, alpha=1.0)
+    law.reset(m, d)
+    law(m, d)
+    return law, m, d
+
+
 def test_controller_clearance_and_gradient_match_analytic():
     # The fast path on MuJoCo's geometry vs the numpy closed forms, to 1e-9.
     checked = 0
     for q, center, radius in random_cases(14, 60):
-        robot = build("rpr", P, obstacle=Obstacle(center=tuple(center), radius=radius))
-        m = robot.model
-        d = mujoco.MjData(m)
-        d.qpos[:] = q
-        mujoco.mj_forward(m, d)
-        law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=radius, alpha=1.0)
-        law.reset(m, d)
-        law(m, d)
+        law, _, _ = _law_at(q, center, radius)
         grad, c, used_fd = cl.rpr_gradient(P, q, center, radius)
         assert abs(law.H - c.value) < 1e-9
         if c.gap > 1e-9:  # at a tie the two sides may name either link
@@ -184,14 +190,7 @@ def test_controller_switches_to_finite_differences_at_a_tie_and_after_a_jump():
     # is not the gradient there; the law must take central differences of H_obs.
     q = np.array([0.0, 0.6, math.pi])
     center, radius = (0.1, 0.3), R
-    robot = build("rpr", P, obstacle=Obstacle(center=center, radius=radius))
-    m = robot.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = q
-    mujoco.mj_forward(m, d)
-    law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=radius, alpha=1.0)
-    law.reset(m, d)
-    law(m, d)
+    law, m, d = _law_at(q, center, radius)
     fd, _, used = cl.rpr_gradient(P, q, np.array(center), radius)
     assert used and law.used_fd and law.n_fd == 1
     np.testing.assert_allclose(law.grad, fd, rtol=0, atol=1e-6)

@@ -97,12 +97,8 @@ class PlainPseudoinverse(_Task):
         return np.linalg.pinv(J) @ v
 
 
-class NoNullSpace(_Task):
-    """Wrong [ii]: law (6) without its null-space term (it is law [i])."""
-
-    def __call__(self, model, data):
-        v, J, M = self.task(model, data)
-        return weighted_pinv(M, J) @ v
+class NoNullSpace(MinEnergy):
+    """Wrong [ii]: law (6) without its null-space term, that is law [i] on [ii]'s task."""
 
 
 class HalfGradient(Avoid):
