@@ -188,7 +188,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     from gymnasium.wrappers import TimeLimit
 
     import sim  # noqa: F401 (registers the environments)
-    from sim.envs import ENVIRONMENTS
+    from sim.envs import environments
 
     fns: dict[str, Callable[[], object]] = {}
     counts: dict[str, int] = {}
@@ -244,7 +244,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
 
         return bare, stepped, n
 
-    ids = list(ENVIRONMENTS)
+    ids = list(environments())
     for env_id in ids:
         bare, stepped, n = timers(env_id)
         name = env_id.split("/")[-1]
@@ -321,7 +321,7 @@ def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) 
 
     scenario = load(scenario_file)
     result = sweep.sweep(scenario, n=n, seed=0)
-    robot = build(scenario.model, scenario.robot_params, timestep=scenario.timestep,
+    robot = build(scenario.robot, scenario.robot_params, timestep=scenario.timestep,
                   integrator=scenario.integrator)
     b = mjbatch.Batch(robot.model, nsim=n, nthread=0, persistent=True)
     b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)

@@ -33,6 +33,7 @@ class ScenarioError(TestbedError):
         parts = [p for p in (source, key) if p]
         # One line: MuJoCo's own messages span several.
         message = "; ".join(line.strip() for line in message.splitlines() if line.strip())
+        self.message = message  # without the file and key
         super().__init__(": ".join([*parts, message]))
 
 

@@ -27,7 +27,6 @@ import importlib
 import importlib.util
 import inspect
 import math
-import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -180,24 +179,14 @@ def load_class(spec: str, *, base: Path | None = None, source: str | None = None
     except ValueError as exc:
         raise ScenarioError(str(exc), source=source, key=key) from None
     if target.endswith(".py"):
+        from sim.plugins import import_file
+
         path = Path(target)
         if not path.is_absolute() and base is not None:
             path = base / path
         if not path.is_file():
             raise ScenarioError(f"no such law file {str(path)!r}", source=source, key=key)
-        module_name = f"testbed_law_{abs(hash(str(path.resolve()))):x}"
-        module_spec = importlib.util.spec_from_file_location(module_name, path)
-        if module_spec is None or module_spec.loader is None:
-            raise ScenarioError(f"cannot import {str(path)!r}", source=source, key=key)
-        module = importlib.util.module_from_spec(module_spec)
-        sys.modules[module_name] = module  # dataclasses and pickling look modules up
-        try:
-            module_spec.loader.exec_module(module)
-        except Exception as exc:
-            sys.modules.pop(module_name, None)
-            where = traceback.extract_tb(exc.__traceback__)[-1]
-            raise ScenarioError(f"cannot import {str(path)!r}: {type(exc).__name__}: {exc} "
-                                f"(line {where.lineno})", source=source, key=key) from None
+        module = import_file(path, source=source, key=key, prefix="testbed_law")
         label = str(path)
     else:
         try:

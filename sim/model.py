@@ -1,13 +1,13 @@
-"""Model build: one MJCF file per robot, its exam symbols applied through ``mujoco.MjSpec``.
+"""Model build: a robot of the registry (sim.robots) compiled with a scenario's numbers.
 
-Every variant of a robot is the same file with other numbers: this module is the one
-place that maps an exam symbol to the MJCF element it sets. Nothing else edits a model.
+The robot's record makes its ``mujoco.MjSpec`` with the exam's symbols applied (the one
+place that maps a symbol to the element it sets); this module adds what every run needs
+(joint ranges, timestep, integrator, autoreset off) and the scene's obstacle, and
+compiles it. Nothing else edits a model.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,14 +15,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim import robots
 from sim.errors import ScenarioError
-from sim.params import PARAMS, Planar3RParams, PRSegmentParams, RPRParams
+from sim.robots import RobotDefinition
 
 MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
-
-# Inertia about a thin rod's own axis, relative to the transverse one: it never enters
-# planar motion, and MuJoCo needs every principal inertia positive (and A + B >= C).
-_AXIAL = 1e-6
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -35,7 +32,7 @@ class Robot:
     """A compiled robot: the MuJoCo model and the parameters it was built from.
 
     Attributes:
-        name: "rpr", "pr_segment" or "planar3r".
+        name: the robot's name in the registry (sim.robots).
         params: the validated parameter set (sim.params).
         model: the compiled MjModel.
         joints: names of the robot's joints, in qpos order (the guide of pr_segment is
@@ -47,6 +44,7 @@ class Robot:
     params: Any
     model: mujoco.MjModel
     joints: tuple[str, ...]
+    definition: RobotDefinition | None = None
 
     @property
     def n(self) -> int:
@@ -61,93 +59,25 @@ class Robot:
         return float(j.range[0]), float(j.range[1])
 
 
-def _rod(body: Any, *, length: float, mass: float, axis: int) -> None:
-    """Explicit inertia of a uniform thin rod along local ``axis`` (0: x, 1: y)."""
-    i = mass * length**2 / 12.0
-    inertia = [i, i, i]
-    inertia[axis] = _AXIAL * i
+def _add_obstacle(spec: mujoco.MjSpec, obstacle: Any, plane_axes: tuple[int, int]) -> None:
+    """A circular obstacle in the robot's plane, pictured as a flat cylinder (no collider)."""
+    cx, cy = obstacle.center
     pos = [0.0, 0.0, 0.0]
-    pos[axis] = length / 2.0 if axis == 0 else -length / 2.0
-    body.ipos = pos
-    body.mass = mass
-    body.inertia = inertia
-    body.explicitinertial = True
-
-
-def _actuator_limits(spec: mujoco.MjSpec, names: list[str], tau_max: Any) -> None:
-    for name, limit in zip(names, tau_max or [None] * len(names), strict=True):
-        act = spec.actuator(name)
-        if limit is None:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        else:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-limit, limit]
-
-
-def _build_rpr(spec: mujoco.MjSpec, p: RPRParams, obstacle: Any) -> None:
-    link1, link2, link3 = spec.body("link1"), spec.body("link2"), spec.body("link3")
-    _rod(link1, length=p.l1, mass=p.m1, axis=0)
-    spec.geom("link1_geom").fromto = [0, 0, 0, p.l1, 0, 0]
-    link2.pos = [p.l1, 0, 0]
-    _rod(link2, length=p.l2, mass=p.m2, axis=1)
-    spec.geom("link2_geom").fromto = [0, -p.l2, 0, 0, 0, 0]
-    spec.joint("q2").range = [0.0, p.l2]  # the sleeve at link 1's end stays on link 2
-    _rod(link3, length=p.l3, mass=p.m3, axis=0)
-    spec.geom("link3_geom").fromto = [0, 0, 0, p.l3, 0, 0]
-    payload = spec.body("payload")
-    payload.pos = [p.l3, 0, 0]
-    # A massless payload is simply absent: MuJoCo accepts a zero-mass fixed body.
-    payload.mass = p.mp
-    payload.inertia = [p.Ip, p.Ip, p.Ip]
-    _actuator_limits(spec, ["tau1", "tau2", "tau3"], p.tau_max)
-    if obstacle is not None:
-        cx, cy = obstacle.center
-        spec.worldbody.add_geom(
-            name="obstacle",
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[obstacle.radius, 0.04, 0],
-            pos=[cx, cy, 0],
-            rgba=[0.85, 0.2, 0.2, 0.6],
-            # Not a collider: exercise 1 measures the clearance of the links as thin rods
-            # (eq. (7)) and reports a collision instead of letting contacts hide it.
-            contype=0,
-            conaffinity=0,
-        )
-
-
-def _build_pr_segment(spec: mujoco.MjSpec, p: PRSegmentParams, obstacle: Any) -> None:
-    spec.option.gravity = [0, 0, -p.g0]
-    spec.body("carriage").mass = p.m1
-    link2 = spec.body("link2")
-    link2.ipos = [p.d2, 0, 0]
-    link2.mass = p.m2
-    link2.inertia = [_AXIAL * p.I2, p.I2, p.I2]
-    spec.geom("link2_geom").fromto = [0, 0, 0, p.L, 0, 0]
-    spec.site("ee").pos = [p.L, 0, 0]
-    (xa, ya), (xb, yb) = p.A, p.B
-    delta = math.hypot(xb - xa, yb - ya)
-    if delta == 0:
-        raise ScenarioError("expected A and B to be distinct points, got A = B", key="params.B")
-    spec.body("guide").pos = [xa, 0, ya]
-    spec.joint("s").axis = [(xb - xa) / delta, 0, (yb - ya) / delta]
-    spec.site("A").pos = [xa, 0, ya]
-    spec.site("B").pos = [xb, 0, yb]
-    spec.geom("segment").fromto = [xa, 0, ya, xb, 0, yb]
-    _actuator_limits(spec, ["f1", "tau2"], p.tau_max)
-
-
-def _build_planar3r(spec: mujoco.MjSpec, p: Planar3RParams, obstacle: Any) -> None:
-    spec.option.gravity = [0, 0, -p.g0]
-    prev_length = 0.0
-    for i, (length, mass) in enumerate(zip(p.l, p.m, strict=True), start=1):
-        body = spec.body(f"link{i}")
-        if i > 1:
-            body.pos = [prev_length, 0, 0]
-        _rod(body, length=length, mass=mass, axis=0)
-        spec.geom(f"link{i}_geom").fromto = [0, 0, 0, length, 0, 0]
-        prev_length = length
-    spec.site("ee").pos = [p.l[-1], 0, 0]
-    _actuator_limits(spec, ["tau1", "tau2", "tau3"], p.tau_max)
+    pos[plane_axes[0]], pos[plane_axes[1]] = cx, cy
+    normal = [0.0, 0.0, 0.0]
+    normal[3 - plane_axes[0] - plane_axes[1]] = 1.0
+    spec.worldbody.add_geom(
+        name="obstacle",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[obstacle.radius, 0.04, 0],
+        pos=pos,
+        zaxis=normal,
+        rgba=[0.85, 0.2, 0.2, 0.6],
+        # Not a collider: exercise 1 measures the clearance of the links as thin rods
+        # (eq. (7)) and reports a collision instead of letting contacts hide it.
+        contype=0,
+        conaffinity=0,
+    )
 
 
 def _joint_ranges(spec: mujoco.MjSpec, joints: tuple[str, ...],
@@ -168,61 +98,54 @@ def _joint_ranges(spec: mujoco.MjSpec, joints: tuple[str, ...],
         joint.range = [lo, hi]
 
 
-_BUILDERS: dict[str, tuple[Callable[[mujoco.MjSpec, Any, Any], None], tuple[str, ...]]] = {
-    "rpr": (_build_rpr, ("q1", "q2", "q3")),
-    "pr_segment": (_build_pr_segment, ("q1", "q2")),
-    "planar3r": (_build_planar3r, ("q1", "q2", "q3")),
-}
-
-
 def build(
-    name: str,
+    name: str | RobotDefinition,
     params: Any = None,
     *,
     obstacle: Any = None,
     timestep: float = 1e-3,
     integrator: str = "euler",
-    mjcf_dir: Path | None = None,
 ) -> Robot:
-    """Compile robot ``name`` with ``params`` (defaults: the exam's data).
+    """Compile robot ``name`` of the registry (sim.robots) with ``params``.
 
     Args:
-        name: "rpr", "pr_segment" or "planar3r".
-        params: an instance of the robot's class in sim.params, a mapping of overrides,
-            or None for the exam's data.
-        obstacle: sim.scenario.Obstacle (rpr only) or None.
+        name: a registered robot's name, or its RobotDefinition.
+        params: an instance of the robot's parameter class (sim.params), a mapping of
+            overrides, or None for its defaults (the exam's data).
+        obstacle: a circle in the robot's plane (``center``, ``radius``), pictured as a
+            non-colliding cylinder; None for none.
         timestep: physics timestep [s].
         integrator: "euler" or "implicitfast".
-        mjcf_dir: folder of the MJCF files (default: the project's mjcf/).
 
     Raises:
         ScenarioError: unknown robot, a missing or malformed MJCF file (MuJoCo's message),
             or parameters MuJoCo rejects.
     """
-    if name not in _BUILDERS:
-        raise ScenarioError(f"unknown model {name!r}; expected one of {', '.join(_BUILDERS)}",
-                            key="model")
-    builder, joints = _BUILDERS[name]
-    cls = PARAMS[name]
-    if params is None:
-        params = cls()
-    elif not isinstance(params, cls):
-        params = cls.model_validate(params)
-    path = (mjcf_dir or MJCF_DIR) / f"{name}.xml"
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except (ValueError, OSError) as exc:  # MuJoCo reports XML and file errors as ValueError
-        raise ScenarioError(f"cannot load MJCF: {exc}", source=str(path)) from None
-    builder(spec, params, obstacle)
+    definition = robots.get(name) if isinstance(name, str) else name
+    params = definition.validate_params(params)
+    spec = definition.spec(params)
+    if obstacle is not None:
+        _add_obstacle(spec, obstacle, definition.plane_axes)
+    joints = definition.joints
     _joint_ranges(spec, joints, params.joint_range)
+    if definition.home is not None and not spec.keys:
+        spec.add_key(name="home", qpos=list(definition.home))
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    where = definition.source or None
     try:
         model = spec.compile()
     except ValueError as exc:
-        raise ScenarioError(f"MuJoCo rejected the model: {exc}", source=str(path)) from None
-    return Robot(name=name, params=params, model=model, joints=joints)
+        raise ScenarioError(f"MuJoCo rejected the model: {exc}", source=where) from None
+    for kind, names in ((mujoco.mjtObj.mjOBJ_JOINT, joints),
+                        (mujoco.mjtObj.mjOBJ_ACTUATOR, definition.actuators)):
+        missing = [n for n in names if mujoco.mj_name2id(model, kind, n) < 0]
+        if missing:
+            raise ScenarioError(f"robot {definition.name!r} names {', '.join(missing)}, which "
+                                "its model does not have", source=where, key="model")
+    return Robot(name=definition.name, params=params, model=model, joints=joints,
+                 definition=definition)
 
 
 def full_mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The exam's symbols for each robot, as validated, immutable parameter sets.
 
-Defaults are the exam's data; a scenario overrides any of them under ``params``.
+Each robot of the registry (sim.robots) names its class here. Defaults are the exam's
+data; a scenario overrides any of them under ``params``.
 Units: lengths [m], masses [kg], inertias [kg m^2], gravity [m/s^2], forces [N],
 torques [N m].
 """
@@ -50,7 +51,9 @@ PosVec3 = Annotated[tuple[float, ...], _numbers(3, positive=True)]
 PosVecN = Annotated[tuple[float, ...], _numbers(None, positive=True)]
 
 
-class _Params(BaseModel):
+class RobotParams(BaseModel):
+    """Keys every robot's parameter set has (a plug-in robot's schema subclasses it)."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     # Joint limits by joint name, (lower, upper) [rad | m]. A hinge without one is
@@ -67,7 +70,7 @@ class _Params(BaseModel):
         return ranges
 
 
-class RPRParams(_Params):
+class RPRParams(RobotParams):
     """Planar RPR of exercise 1, on a horizontal plane; links are uniform thin rods."""
 
     l1: Positive = 0.45  # [m] link 1 length
@@ -82,7 +85,7 @@ class RPRParams(_Params):
     tau_max: PosVec3 | None = None
 
 
-class PRSegmentParams(_Params):
+class PRSegmentParams(RobotParams):
     """Vertical PR of exercise 3 whose end effector is held on the line through A and B."""
 
     L: Positive = 1.0  # [m] link 2 length, joint 2 to P
@@ -96,7 +99,7 @@ class PRSegmentParams(_Params):
     tau_max: PosVec2 | None = None  # [N, N m]
 
 
-class Planar3RParams(_Params):
+class Planar3RParams(RobotParams):
     """Arm of n revolute joints in the vertical plane, uniform rods (exercise 2)."""
 
     l: PosVec3 = (0.5, 0.4, 0.3)  # [m] link lengths  # noqa: E741
@@ -105,8 +108,8 @@ class Planar3RParams(_Params):
     tau_max: PosVec3 | None = None  # [N m]
 
 
-PARAMS: dict[str, type[_Params]] = {
-    "rpr": RPRParams,
-    "pr_segment": PRSegmentParams,
-    "planar3r": Planar3RParams,
-}
+class MjcfParams(RobotParams):
+    """A robot from a plain MJCF file (``model: {mjcf: FILE, plane: ...}``).
+
+    Its numbers are the file's; only joint ranges are set from the scenario.
+    """

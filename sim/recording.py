@@ -50,9 +50,6 @@ SCENE_RATE = 100.0  # [Hz] pose rate of the scene; time series keep every step..
 SERIES_MAX_ROWS = 100_000  # ...up to this many rows (10 s at 10 kHz), then decimate
 PROPERTIES = "testbed"  # name of the recording property holding versions and the scenario
 
-# Exam coordinates (x, y) of each robot's plane in world coordinates: the RPR moves on a
-# horizontal plane (world x-y), the others in a vertical plane (world x-z).
-_PLANE_AXES = {"rpr": (0, 1), "pr_segment": (0, 2), "planar3r": (0, 2)}
 
 _OVERLAY_RGBA = {
     "ee_trace": (230, 150, 20, 255),
@@ -86,11 +83,14 @@ def series_rows(n_rows: int, max_rows: int = SERIES_MAX_ROWS) -> np.ndarray | sl
     return scene_rows(n_rows, -(-n_rows // max_rows))
 
 
-def plane_to_world(model_name: str, xy: np.ndarray) -> np.ndarray:
-    """Exam plane points (..., 2) of robot ``model_name`` as world points (..., 3)."""
+def plane_to_world(axes: tuple[int, int], xy: np.ndarray) -> np.ndarray:
+    """Exam plane points (..., 2) as world points (..., 3).
+
+    ``axes``: the world axes of the exam's x and y (sim.robots.RobotDefinition.plane_axes).
+    """
     xy = np.asarray(xy, dtype=float)
     out = np.zeros((*xy.shape[:-1], 3))
-    ax, ay = _PLANE_AXES.get(model_name, (0, 1))
+    ax, ay = axes
     out[..., ax] = xy[..., 0]
     out[..., ay] = xy[..., 1]
     return out
@@ -242,6 +242,7 @@ class _Writer:
         self.traj = result.trajectory
         self.model: mujoco.MjModel = result.robot.model
         self.robot_name: str = result.robot.name
+        self.plane_axes = result.robot.definition.plane_axes
         n = self.traj.n_steps
         self.t_states = np.asarray(self.traj.t[: n + 1], float)  # (N+1,)
         self.t_steps = self.t_states[:n]  # (N,) row k: the step from state k
@@ -348,13 +349,14 @@ class _Writer:
                               quaternion=rr.Quaternion(xyzw=_xyzw(quat)))
 
     def _overlays(self, ee: np.ndarray | None) -> None:
-        s, rec, name = self.result.scenario, self.rec, self.robot_name
-        if getattr(s, "obstacle", None) is not None:
-            center = np.asarray(s.obstacle.center, float)
+        s, rec, name = self.result.scenario, self.rec, self.plane_axes
+        obstacle = s.section("obstacle")
+        if obstacle is not None:
+            center = np.asarray(obstacle.center, float)
             rec.log("scene/obstacle", rr.LineStrips3D(
-                [plane_to_world(name, _circle(center, s.obstacle.radius))],
+                [plane_to_world(name, _circle(center, obstacle.radius))],
                 radii=[0.003], colors=[_OVERLAY_RGBA["obstacle"]],
-                labels=[f"obstacle r = {s.obstacle.radius:g} m"]), static=True)
+                labels=[f"obstacle r = {obstacle.radius:g} m"]), static=True)
         ab = _segment_ab(self.result.robot)
         if ab is not None:
             pts = plane_to_world(name, np.stack(ab))
@@ -363,10 +365,10 @@ class _Writer:
             rec.log("scene/segment_AB/ends", rr.Points3D(
                 pts, radii=[0.015], labels=["A", "B"],
                 colors=[_OVERLAY_RGBA["segment_AB"]]), static=True)
-        task = getattr(s, "task", None)
+        task = s.section("task")
         if task is not None and ee is not None:
             # p_d(t) = p(0) + pdot_d t over the run (exercise 1's task).
-            ax, ay = _PLANE_AXES.get(name, (0, 1))
+            ax, ay = name
             p0 = np.array([ee[0, ax], ee[0, ay]])
             span = self.t_states[-1] - self.t_states[0]
             end = p0 + np.asarray(task.pdot_d, float) * span
@@ -387,7 +389,7 @@ class _Writer:
                 continue
             pts = v[steps].reshape(len(steps), -1, v.shape[-1])  # (F, k, 2|3)
             if pts.shape[-1] == 2:
-                pts = plane_to_world(self.robot_name, pts)
+                pts = plane_to_world(self.plane_axes, pts)
             path = f"scene/{safe_name(sig)}"
             self.rec.log(path, rr.Points3D.from_fields(
                 radii=[0.008], colors=[_OVERLAY_RGBA["points"]]), static=True)
@@ -401,7 +403,7 @@ class _Writer:
             sdk_version=rr.__version__,
             mujoco_version=mujoco.__version__,
             scenario=s.name,
-            model=s.model,
+            model=s.robot_name,
             scenario_yaml=yaml_text,
         ))
 

@@ -49,13 +49,6 @@ def offscreen_gl() -> str:
     return str(getattr(gl_context, "_MUJOCO_GL", "") or "glfw")
 
 
-def camera_for(robot: str) -> dict[str, float]:
-    """Free-camera angles [deg] facing the robot's plane (x-y for the RPR, x-z otherwise)."""
-    if robot == "rpr":
-        return {"azimuth": 90.0, "elevation": -90.0}
-    return {"azimuth": 90.0, "elevation": 0.0}
-
-
 def still_qpos(scenario: Any, model: Any) -> np.ndarray:
     """The configuration to picture: the scenario's initial q, else the ``home`` keyframe."""
     import mujoco
@@ -86,7 +79,7 @@ def render_scenario(scenario_file: str | Path, out: str | Path) -> Path:
     from sim.scenario import load
 
     s = load(scenario_file)
-    robot = build(s.model, s.robot_params, obstacle=s.obstacle, timestep=s.timestep)
+    robot = build(s.robot, s.robot_params, obstacle=s.section("obstacle"), timestep=s.timestep)
     m = robot.model
     d = mujoco.MjData(m)
     d.qpos[:] = still_qpos(s, m)
@@ -106,7 +99,7 @@ def render_scenario(scenario_file: str | Path, out: str | Path) -> Path:
     cam.lookat[:] = (lo + hi) / 2
     cam.distance = 1.8 * max(float(np.max(hi - lo)), 0.2)
     m.vis.headlight.ambient[:] = 0.4  # flat planar robots read better evenly lit
-    angles = camera_for(s.model)
+    angles = s.robot.camera_angles
     cam.azimuth, cam.elevation = angles["azimuth"], angles["elevation"]
     with mujoco.Renderer(m, HEIGHT, WIDTH) as renderer:
         renderer.update_scene(d, camera=cam)

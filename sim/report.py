@@ -196,7 +196,7 @@ def _save(fig: Any, path: Path) -> Path:
 def _robot(scenario: Scenario) -> Any:
     from sim.model import build
 
-    return build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
+    return build(scenario.robot, scenario.robot_params, obstacle=scenario.section("obstacle"),
                  timestep=scenario.timestep)
 
 
@@ -260,9 +260,10 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
     params = s.robot_params
     has_ab = hasattr(params, "A") and hasattr(params, "B")
-    if site < 0 or not (s.obstacle is not None or has_ab or s.task is not None):
+    obstacle, task = s.section("obstacle"), s.section("task")
+    if site < 0 or not (obstacle is not None or has_ab or task is not None):
         return None
-    ax_i, ay_i = [i for i in range(3) if plane_to_world(s.model, np.eye(2))[:, i].any()]
+    ax_i, ay_i = [i for i in range(3) if plane_to_world(s.robot.plane_axes, np.eye(2))[:, i].any()]
     d = mujoco.MjData(m)
     rows = np.unique(np.linspace(0, len(tr.q) - 1, min(len(tr.q), 2000)).astype(int))
     path = np.empty((len(rows), 2))
@@ -288,9 +289,9 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
                     if (j, g) == (0, caps[0]) else None)
     ax.plot(path[:, 0], path[:, 1], color="tab:orange", label="end effector P")
     ax.plot(*path[0], "o", color="tab:orange", ms=4)
-    if s.obstacle is not None:
+    if obstacle is not None:
         a = np.linspace(0, 2 * math.pi, 100)
-        c, r = s.obstacle.center, s.obstacle.radius
+        c, r = obstacle.center, obstacle.radius
         ax.fill(c[0] + r * np.cos(a), c[1] + r * np.sin(a), color="tab:red", alpha=0.4,
                 label="obstacle")
     if has_ab:
@@ -298,9 +299,9 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
         ax.plot([xa, xb], [ya, yb], "-", color="tab:red", lw=1, label="segment AB")
         ax.annotate("A", (xa, ya))
         ax.annotate("B", (xb, yb))
-    if s.task is not None:
+    if task is not None:
         span = tr.t[-1] - tr.t[0]
-        end = path[0] + np.asarray(s.task.pdot_d) * span
+        end = path[0] + np.asarray(task.pdot_d) * span
         ax.plot([path[0, 0], end[0]], [path[0, 1], end[1]], "--", color="tab:green",
                 label="p_d(t)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -386,12 +387,12 @@ def clearance_comparison(runs: list[Run], fig_dir: Path) -> list[tuple[str, Path
     """
     groups: dict[tuple[str, str], list[tuple[Run, str, np.ndarray]]] = {}
     for run in runs:
-        if run.trajectory is None or run.scenario is None or run.scenario.obstacle is None:
+        obstacle = None if run.scenario is None else run.scenario.section("obstacle")
+        if run.trajectory is None or run.scenario is None or obstacle is None:
             continue
         if run.trajectory.n_steps < MIN_STEPS_FOR_FIGURES:
             continue
-        obstacle = run.scenario.obstacle
-        key = (run.scenario.model, repr((tuple(obstacle.center), obstacle.radius)))
+        key = (run.scenario.robot_name, repr((tuple(obstacle.center), obstacle.radius)))
         measured = link_clearance(_robot(run.scenario), run.trajectory)
         if measured is not None:
             groups.setdefault(key, []).append((run, "links (MuJoCo geometry)", np.stack(measured)))
@@ -537,7 +538,7 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         failure = r.summary.get("failure")
         if failure:
             rows.append([f"[{r.name}](#{_anchor(r.name)})",
-                         r.scenario.model if r.scenario else "-",
+                         r.scenario.robot_name if r.scenario else "-",
                          expectation(r.summary)[0], "-",
                          f"NO: simulation failed at step {failure['step']}"])
             continue
@@ -545,7 +546,7 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         n_pass = sum(c["passed"] for c in checks)
         expect, as_expected = expectation(r.summary)
         rows.append([f"[{r.name}](#{_anchor(r.name)})",
-                     r.scenario.model if r.scenario else "-",
+                     r.scenario.robot_name if r.scenario else "-",
                      expect, f"{n_pass}/{len(checks)}", "yes" if as_expected else "NO"])
     doc.table(["scenario", "robot", "expect", "checks passed", "as expected"], rows)
 
@@ -563,7 +564,7 @@ def build_report(runs: list[Run], fig_dir: Path, stills: dict[str, Path], stills
         if s is not None:
             if s.description:
                 doc.p(" ".join(s.description.split()))
-            facts = [f"robot `{s.model}`", f"controller `{s.controller.type}`",
+            facts = [f"robot `{s.robot_name}`", f"controller `{s.controller.type}`",
                      f"expect `{expectation(r.summary)[0] if r.summary else s.expect}`",
                      f"recording `{s.name}.rrd`"]
             if s.errata:
@@ -659,7 +660,7 @@ def write_report(scenario_dir: str | Path = "scenarios", logs_dir: str | Path = 
     per_robot: dict[str, Path] = {}
     for r in runs:
         if r.scenario is not None:
-            per_robot.setdefault(r.scenario.model, r.path)
+            per_robot.setdefault(r.scenario.robot_name, r.path)
     pngs, note = render_stills(per_robot, fig_dir) if stills and per_robot else ({}, "")
     doc = build_report(runs, fig_dir, pngs, note, logs)
     md, page = logs / "report.md", logs / "report.html"

@@ -168,7 +168,7 @@ def build_robot(scenario: Scenario) -> Robot:
         # actual initial state right after, with MuJoCo's own text if it is flagged.
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            return build(scenario.model, scenario.robot_params, obstacle=scenario.obstacle,
+            return build(scenario.robot, scenario.robot_params, obstacle=scenario.section("obstacle"),
                          timestep=scenario.timestep, integrator=scenario.integrator)
     except ScenarioError as exc:
         if exc.source == src:

@@ -13,17 +13,24 @@ import copy
 import difflib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, field_validator
 
 from sim.errors import ScenarioError
-from sim.params import PARAMS, NonNegative, Positive, PosVecN, Vec2, VecN
+from sim.params import Positive, PosVecN, VecN
 
 
 class _Schema(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Section(_Schema):
+    """Base of a scenario section (an exercise's own too).
+
+    Unknown keys are refused, and a validated section is immutable.
+    """
 
 
 class Initial(_Schema):
@@ -33,70 +40,16 @@ class Initial(_Schema):
     qdot: VecN | None = None  # [rad/s | m/s] None: at rest
 
 
-class Obstacle(_Schema):
-    """A circular obstacle in the plane of the RPR (exercise 1)."""
+class ControllerConfig(_Schema):
+    """Keys every controller section has.
 
-    center: Vec2  # [m]
-    radius: Positive  # [m]
-    # What the run must show about the body and the obstacle (checked): "clear"
-    # (min_clearance >= min_clearance below), "collision" (the law ignores the obstacle and the
-    # run reports that the rods crossed it); None: clearance reported as metrics only.
-    outcome: Literal["clear", "collision"] | None = None
-    # [m] the clearance "clear" must keep over the run: touching (0) is not clear
-    min_clearance: Positive = 1e-3
-
-
-class Task(_Schema):
-    """End-effector task of exercise 1: p_d(t) = p(0) + pdot_d t."""
-
-    pdot_d: Vec2  # [m/s]
-    # [m] bound on max_t |p_d(t) - p(t)| (checked); None: tracking reported as a metric only
-    max_tracking_error: Positive | None = None
-
-
-# --- Controllers: one schema per control law, selected by ``type``. -----------------
-
-
-class _ControllerConfig(_Schema):
-    """Keys every controller section has."""
+    An exercise's config subclasses it and adds ``type: Literal["<its type>"]``
+    (sim.exercises.ControllerType).
+    """
 
     # The law under test: "FILE.py:Class" (FILE relative to the scenario file) or
     # "package.module:Class" (sim.law); None: the exam's law of this type (controllers/).
     law: str | None = None
-
-
-class MinEnergyVelocityConfig(_ControllerConfig):
-    """Exercise 1 [i], eq. (2): qdot_r = J_M# (pdot_d + kp (p_d - p))."""
-
-    type: Literal["min_energy_velocity"]
-    kp: NonNegative = 0.0  # [1/s] task-space position gain; 0: the exam's open-loop value
-    kv: Positive = 200.0  # [1/s] bandwidth of the low-level joint velocity loop
-    sigma_min: Positive = 1e-4  # below this singular value of J M^-1 J^T: damped solve
-    damping: Positive = 1e-3  # damping of that solve
-
-
-class MinEnergyVelocityAvoidConfig(MinEnergyVelocityConfig):
-    """Exercise 1 [ii], eq. (6): adds alpha (I - J_M# J) grad H_obs."""
-
-    type: Literal["min_energy_velocity_avoid"]  # type: ignore[assignment]
-    alpha: NonNegative = 1.0  # step size of the null-space gradient term
-    # Footnote 2: where the closest link switches (or two links are within switch_tol of
-    # each other), grad H_obs is taken by central differences of step fd_step.
-    switch_tol: Positive = 1e-3  # [m]
-    fd_step: Positive = 1e-3  # [rad | m]
-
-
-class StopToRestConfig(_ControllerConfig):
-    """Exercise 2: tau = M u + c + g with the cubic state-to-rest plan, eq. (10)-(15)."""
-
-    type: Literal["stop_to_rest"]
-    T: Positive  # [s] motion time
-    A_max: PosVecN | None = None  # [rad/s^2] per-joint acceleration bounds
-    scale_time: bool = False  # apply the minimum uniform time scaling k before running
-    formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (13)-(16) as printed
-    # The k of scale_time: None follows ``formulas``; "printed" applies the printed k of
-    # (16) to the corrected law, which shows E9 on its own.
-    time_scaling: Literal["corrected", "printed"] | None = None
 
 
 class Sweep(_Schema):
@@ -105,30 +58,12 @@ class Sweep(_Schema):
     qdot_max: PosVecN  # [rad/s | m/s] per joint: qdot0_i uniform in [-qdot_max_i, qdot_max_i]
 
 
-class ConstrainedInverseDynamicsConfig(_ControllerConfig):
-    """Exercise 3: constrained inverse dynamics (25) with zero constraint force."""
+class MjcfModel(_Schema):
+    """A robot from a plain MJCF file: ``model: {mjcf: robot.xml, plane: xz}``."""
 
-    type: Literal["constrained_inverse_dynamics"]
-    T: Positive = 2.0  # [s] motion time from A to B
-    timing: Literal["path_cubic", "q2_cubic"] = "path_cubic"
-    formulas: Literal["corrected", "printed"] = "corrected"  # printed: F(q0), vdot_d as printed
-
-
-ControllerConfig = Annotated[
-    MinEnergyVelocityConfig
-    | MinEnergyVelocityAvoidConfig
-    | StopToRestConfig
-    | ConstrainedInverseDynamicsConfig,
-    Field(discriminator="type"),
-]
-# type -> schema, for messages and "did you mean"; the union above is what validates.
-_CONTROLLER_CLASSES: dict[str, type[_Schema]] = {
-    "min_energy_velocity": MinEnergyVelocityConfig,
-    "min_energy_velocity_avoid": MinEnergyVelocityAvoidConfig,
-    "stop_to_rest": StopToRestConfig,
-    "constrained_inverse_dynamics": ConstrainedInverseDynamicsConfig,
-}
-CONTROLLER_TYPES = tuple(_CONTROLLER_CLASSES)
+    mjcf: str  # the file, relative to the scenario file
+    plane: Literal["xy", "xz"]  # world plane of the exam's (x, y)
+    name: str | None = None  # default: the file's stem
 
 
 class ExpectFail(_Schema):
@@ -138,7 +73,13 @@ class ExpectFail(_Schema):
 
 
 class Scenario(_Schema):
-    """One validated scenario file."""
+    """One validated scenario file.
+
+    The keys below are common to every exercise; ``controller`` and the exercise's own
+    sections (exercise 1's ``task`` and ``obstacle``) come from its record in
+    sim.exercises: :func:`parse` validates a file with the schema assembled for its
+    exercise, a subclass of this one.
+    """
 
     name: str = ""  # defaults to the file's stem
     description: str = ""
@@ -153,18 +94,32 @@ class Scenario(_Schema):
     # for design: own against what the user's law did in the run.
     answers: dict[str, Any] | None = None
     errata: tuple[str, ...] = ()  # ids of errata.md entries this scenario shows
-    model: Literal["rpr", "pr_segment", "planar3r"]
+    # Plug-in files (relative to this file) that register robots or exercises (sim.plugins)
+    plugins: tuple[str, ...] = ()
+    # A robot of the registry (sim.robots) by name, or a plain MJCF file
+    model: str | MjcfModel
     params: dict[str, Any] = Field(default_factory=dict)  # validated per model below
     initial: Initial = Initial()
-    obstacle: Obstacle | None = None
-    controller: ControllerConfig
-    task: Task | None = None
+    controller: Any  # the exercise's config (sim.exercises), by controller.type
     sweep: Sweep | None = None  # bounds of the random initial states of ``testbed sweep``
     duration: Positive  # [s]
     timestep: Positive = 1e-3  # [s]
     control_period: Positive | None = None  # [s] None: every timestep
     integrator: Literal["euler", "implicitfast"] = "euler"
     source: str = ""  # the file it was read from (set by the loader)
+
+    if TYPE_CHECKING:  # an exercise's sections are attributes of its assembled schema
+        def __getattr__(self, name: str) -> Any: ...
+
+    @field_validator("model")
+    @classmethod
+    def _known_model(cls, value: Any) -> Any:
+        from sim import robots
+
+        if isinstance(value, str) and value not in robots.names():
+            raise ValueError(f"unknown model {value!r}; expected one of "
+                             f"{', '.join(robots.names())}, or {{mjcf: FILE.xml, plane: xy | xz}}")
+        return value
 
     @field_validator("expect", mode="before")
     @classmethod
@@ -203,9 +158,37 @@ class Scenario(_Schema):
         return self.expect.fail if isinstance(self.expect, ExpectFail) else ()
 
     @property
+    def robot(self) -> Any:
+        """The robot's record (sim.robots.RobotDefinition)."""
+        from sim import robots
+
+        return robots.resolve(self.model, source=self.source)
+
+    @property
+    def robot_name(self) -> str:
+        """The robot's name (a registered name, or an MJCF file's)."""
+        return self.model if isinstance(self.model, str) else self.robot.name
+
+    @property
     def robot_params(self) -> Any:
         """The validated parameter set of ``model`` (an instance from sim.params)."""
-        return PARAMS[self.model].model_validate(self.params)
+        return self.robot.validate_params(self.params)
+
+    @property
+    def exercise(self) -> Any:
+        """The exercise's record (sim.exercises.Exercise)."""
+        from sim import exercises
+
+        return exercises.of(self)
+
+    def section(self, name: str) -> Any:
+        """The exercise's section ``name`` (``task``...), or None when absent."""
+        return getattr(self, name, None)
+
+    def __reduce__(self) -> Any:
+        # The assembled schema is made at run time: a copy for another process (a sweep's
+        # pool, Ray) is the same data validated again there, plug-in files included.
+        return (_restore, (self.model_dump(mode="json", exclude={"source"}), self.source))
 
     @property
     def n_steps(self) -> int:
@@ -220,9 +203,46 @@ class Scenario(_Schema):
         return int(round(self.control_period / self.timestep))
 
 
+def _restore(data: dict[str, Any], source: str) -> Scenario:
+    return parse(data, source=source)
+
+
+_SCHEMAS: dict[tuple[str | None, int], type[Scenario]] = {}
+
+
+def schema(exercise: Any = None) -> type[Scenario]:
+    """The scenario schema of ``exercise`` (a sim.exercises.Exercise).
+
+    Assembled from its record: its controller configs and its sections. None: every
+    exercise's at once (the schema that names an unknown controller type).
+    """
+    from sim import exercises
+
+    key = (None if exercise is None else exercise.name, exercises.generation())
+    cls = _SCHEMAS.get(key)
+    if cls is not None:
+        return cls
+    chosen = exercises.all_exercises() if exercise is None else (exercise,)
+    configs = tuple(c.config for e in chosen for c in e.controllers.values())
+    controller: Any = (Annotated[Union[configs], Field(discriminator="type")]  # noqa: UP007
+                       if len(configs) > 1 else configs[0])
+    sections: dict[str, Any] = {}
+    for e in chosen:
+        for name, annotation in e.sections.items():
+            sections.setdefault(name, (annotation, None))
+    cls = create_model(f"Scenario_{key[0] or 'any'}", __base__=Scenario,
+                       controller=(controller, ...), **sections)
+    _SCHEMAS[key] = cls
+    return cls
+
+
 def _message(err: dict[str, Any]) -> tuple[str, str]:
     """(key path, plain message) of one pydantic error."""
-    loc = [str(x) for x in err["loc"] if str(x) not in CONTROLLER_TYPES]
+    from sim import exercises
+
+    types = exercises.controller_types()
+    loc = [str(x) for x in err["loc"] if str(x) not in types]
+    loc = [x for x in loc if x not in ("str", "MjcfModel")] if loc[:1] == ["model"] else loc
     key = ".".join(loc)
     kind = err["type"]
     msg = str(err["msg"]).removeprefix("Value error, ")
@@ -233,9 +253,9 @@ def _message(err: dict[str, Any]) -> tuple[str, str]:
         msg = "missing required key"
     elif kind == "union_tag_invalid":
         tag = (err.get("ctx") or {}).get("tag", got)
-        msg = f"unknown controller type {tag!r}; expected one of {', '.join(CONTROLLER_TYPES)}"
+        msg = f"unknown controller type {tag!r}; expected one of {', '.join(types)}"
     elif kind == "union_tag_not_found":
-        msg = f"missing 'type'; expected one of {', '.join(CONTROLLER_TYPES)}"
+        msg = f"missing 'type'; expected one of {', '.join(types)}"
     elif kind == "literal_error":
         msg = f"{msg}, got {got!r}"
     elif kind in {"greater_than", "greater_than_equal", "finite_number", "float_parsing",
@@ -251,12 +271,15 @@ def _suggest(key: str, allowed: list[str]) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _allowed_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
+def _allowed_keys(loc: tuple[Any, ...], data: Any, cls: type[Scenario]) -> list[str]:
     """Keys the schema accepts at the parent of ``loc``, for 'did you mean'."""
-    schema: Any = Scenario
+    from sim import exercises, robots
+
+    types = exercises.controller_types()
+    schema: Any = cls
     node = data
     for part in loc[:-1]:
-        if str(part) in CONTROLLER_TYPES:
+        if str(part) in types:
             continue
         field = getattr(schema, "model_fields", {}).get(str(part))
         if field is None:
@@ -267,7 +290,7 @@ def _allowed_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
             ann = _controller_class(node.get("type"))
         if str(part) == "params":
             model = data.get("model") if isinstance(data, dict) else None
-            ann = PARAMS.get(model) if isinstance(model, str) else None
+            ann = robots.get(model).params if model in robots.names() else None
         args = getattr(ann, "__args__", None)
         if args:
             ann = next((a for a in args if hasattr(a, "model_fields")), ann)
@@ -276,42 +299,82 @@ def _allowed_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
 
 
 def _controller_class(kind: Any) -> Any:
-    return _CONTROLLER_CLASSES.get(kind) if isinstance(kind, str) else None
+    from sim import exercises
+
+    exercise = exercises.find(kind)
+    return None if exercise is None else exercise.controllers[kind].config
 
 
-def _errors(exc: ValidationError, data: Any, prefix: tuple[Any, ...] = ()) -> list[str]:
+def _owner_message(key: str, exercise: Any) -> str | None:
+    """'a section of exercise X' when an unknown top-level key is another exercise's."""
+    from sim import exercises
+
+    for other in exercises.all_exercises():
+        if key in other.sections and other is not exercise:
+            here = f" of exercise {exercise.name}" if exercise is not None else ""
+            return (f"a section of exercise {other.name} (controller types "
+                    f"{', '.join(other.controllers)}), not{here}")
+    return None
+
+
+def _errors(exc: ValidationError, data: Any, cls: type[Scenario], exercise: Any = None,
+            prefix: tuple[Any, ...] = ()) -> list[str]:
     lines = []
     for details in exc.errors():
         err: dict[str, Any] = dict(details)
         err["loc"] = prefix + tuple(err["loc"])
         key, msg = _message(err)
         if err["type"] == "extra_forbidden":
-            msg += _suggest(key, [k for k in _allowed_keys(err["loc"], data) if k != "type"])
+            owner = _owner_message(key, exercise) if len(err["loc"]) == 1 else None
+            msg = owner or msg + _suggest(
+                key, [k for k in _allowed_keys(err["loc"], data, cls) if k != "type"])
         lines.append(f"{key}: {msg}" if key else msg)
     return lines
 
 
 def parse(data: Any, *, source: str = "<scenario>") -> Scenario:
-    """Validate a scenario mapping; raise ScenarioError listing every problem."""
+    """Validate a scenario mapping; raise ScenarioError listing every problem.
+
+    The scenario's plug-in files (``plugins``) are imported first; the schema is then the
+    one of the exercise owning ``controller.type`` (sim.exercises).
+    """
+    from sim import exercises, plugins, robots
+
     if not isinstance(data, dict):
         raise ScenarioError(f"expected a mapping of keys at the top level, got {type(data).__name__}",
                             source=source)
+    files = data.get("plugins", ())
+    if not isinstance(files, list | tuple) or not all(isinstance(f, str) for f in files):
+        raise ScenarioError(f"expected a list of Python files, got {files!r}", source=source,
+                            key="plugins")
+    plugins.load_files(files, source=source)
+    controller = data.get("controller")
+    exercise = exercises.find(controller.get("type") if isinstance(controller, dict) else None)
+    cls = schema(exercise)
     problems: list[str] = []
     scenario = None
     try:
-        scenario = Scenario.model_validate({**data, "source": source})
+        scenario = cls.model_validate({**data, "source": source})
     except ValidationError as exc:
-        problems += _errors(exc, data)
+        problems += _errors(exc, data, cls, exercise)
     model = data.get("model")
     params = data.get("params", {})
-    if isinstance(model, str) and model in PARAMS:
+    robot = None
+    if isinstance(model, str) and model in robots.names():
+        robot = robots.get(model)
+    elif isinstance(model, dict) and scenario is not None:
+        try:
+            robot = scenario.robot
+        except ScenarioError as exc:
+            problems.append(f"{exc.key or 'model'}: {exc.message}")
+    if robot is not None:
         if not isinstance(params, dict):
             problems.append(f"params: expected a mapping, got {type(params).__name__}")
         else:
             try:
-                PARAMS[model].model_validate(params)
+                robot.params.model_validate(params)
             except ValidationError as exc:
-                problems += _errors(exc, data, prefix=("params",))
+                problems += _errors(exc, data, cls, exercise, prefix=("params",))
     if problems:
         raise ScenarioError("; ".join(dict.fromkeys(problems)), source=source)
     assert scenario is not None

@@ -10,9 +10,9 @@ import numpy as np
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from sim.analytic import clearance as cl
 from sim.analytic import rpr
+from sim.exercises.ex1 import Obstacle
 from sim.model import build
 from sim.params import RPRParams
-from sim.scenario import Obstacle
 
 QBAR = np.array([math.pi / 4, 0.25, -math.pi / 4])
 P = RPRParams()

@@ -27,7 +27,7 @@ GOOD = """
         (GOOD.replace("[0.1, 0.2, 0.3]", "[0.1, 4.0, 0.3]").replace(
             "model: planar3r", "model: planar3r\n    params: {joint_range: {q2: [-3.14, 3.14]}}"),
          "initial.q: item 1 (q2): expected a value in [-3.14, 3.14], got 4"),
-        (GOOD.replace("planar3r", "scara"), "model: Input should be"),
+        (GOOD.replace("planar3r", "scara"), "model: unknown model 'scara'; expected one of rpr"),
         (GOOD.replace("stop_to_rest", "pid"), "controller: unknown controller type 'pid'"),
         ("model: [rpr\n", "not valid YAML"),
     ],

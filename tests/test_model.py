@@ -6,12 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from sim import robots
 from sim.errors import ScenarioError
+from sim.exercises.ex1 import Obstacle
 from sim.model import MJCF_DIR, build, full_mass_matrix
-from sim.params import PARAMS
-from sim.scenario import Obstacle
 
-ROBOTS = sorted(PARAMS)
+ROBOTS = sorted(robots.names())
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -127,15 +127,16 @@ def test_unknown_model_is_bad_input():
 
 
 def test_missing_mjcf_file_names_the_file(tmp_path):
-    with pytest.raises(ScenarioError, match=r"rpr\.xml: cannot load MJCF"):
-        build("rpr", mjcf_dir=tmp_path)
+    with pytest.raises(ScenarioError, match=r"no such MJCF file: .*rpr\.xml"):
+        robots.from_mjcf(tmp_path / "rpr.xml", plane="xy")
 
 
 def test_malformed_mjcf_reports_mujocos_message(tmp_path):
-    (tmp_path / "rpr.xml").write_text((MJCF_DIR / "rpr.xml").read_text().replace("</worldbody>", ""))
+    (tmp_path / "pr.xml").write_text((MJCF_DIR / "pr_segment.xml").read_text().replace("</worldbody>", ""))
     with pytest.raises(ScenarioError) as info:
-        build("rpr", mjcf_dir=tmp_path)
-    assert "rpr.xml: cannot load MJCF" in str(info.value) and "XML" in str(info.value)
+        robots.from_mjcf(tmp_path / "pr.xml", plane="xz")
+    assert "pr.xml: " in str(info.value) and "cannot load MJCF" in str(info.value)
+    assert "XML" in str(info.value)
 
 
 def test_same_params_same_model_bits():

@@ -223,22 +223,21 @@ def test_yaml_tag_that_would_construct_an_object_exits_2_and_runs_nothing(tmp_pa
 
 @pytest.mark.parametrize("kind", ["missing", "malformed"])
 def test_missing_or_malformed_mjcf_exits_2_with_mujocos_message_and_the_file(
-        tmp_path, monkeypatch, cli, no_stepping, kind):
-    mjcf = tmp_path / "mjcf"
-    mjcf.mkdir()
+        tmp_path, cli, no_stepping, kind):
+    arm = tmp_path / "arm.xml"
     if kind == "malformed":
-        (mjcf / "planar3r.xml").write_text(
-            (MJCF_DIR / "planar3r.xml").read_text().replace("</worldbody>", ""))
-    monkeypatch.setattr("sim.model.MJCF_DIR", mjcf)
+        arm.write_text((MJCF_DIR / "pr_segment.xml").read_text().replace("</worldbody>", ""))
     path = tmp_path / "arm.yaml"
-    path.write_text(yaml.safe_dump(EX2))
+    path.write_text(yaml.safe_dump({**EX2, "model": {"mjcf": "arm.xml", "plane": "xz"}}))
     res = cli("run", path, "--no-log")
     assert res.code == EXIT_BAD_INPUT and res.out == ""
     line = res.err.strip()
     assert "\n" not in line and "Traceback" not in line
-    assert line.startswith(f"testbed: {path}: {mjcf / 'planar3r.xml'}: cannot load MJCF: ")
-    # MuJoCo's own words: the file it could not open, or the XML parser's complaint.
-    assert ("Error opening file" if kind == "missing" else "XML") in line
+    if kind == "missing":
+        assert line == f"testbed: {path}: model.mjcf: no such MJCF file: {arm}"
+    else:  # MuJoCo's own words: the XML parser's complaint
+        assert line.startswith(f"testbed: {path}: model.mjcf: cannot load MJCF {arm}: ")
+        assert "XML" in line
 
 
 @pytest.mark.parametrize(("params", "words"), [

@@ -57,7 +57,8 @@ def test_params_override_only_the_given_symbols():
         (with_(model="pr_segment", params={"m1": -15}), "params.m1: Input should be greater than 0, got -15"),
         (with_(model="pr_segment", params={"B": [1, 2, 3]}), "params.B: expected 2 numbers, got 3"),
         (with_(model="pr_segment", params={"Ls": 1}), "params.Ls: unknown key (did you mean 'L'?)"),
-        (with_(model="scara"), "model: Input should be 'rpr', 'pr_segment' or 'planar3r', got 'scara'"),
+        (with_(model="scara"), "model: unknown model 'scara'; expected one of rpr, planar3r, "
+                               "pr_segment, or {mjcf: FILE.xml, plane: xy | xz}"),
         (with_(controller={"type": "pid"}), "controller: unknown controller type 'pid'"),
         (with_(controller={"T": 1}), "controller: missing 'type'"),
         (with_(controller__T=0), "controller.T: Input should be greater than 0, got 0"),
@@ -65,7 +66,8 @@ def test_params_override_only_the_given_symbols():
         (with_(timestep=-1e-3), "timestep: Input should be greater than 0"),
         (with_(initial={"q": [0, "a", 0]}), "initial.q: item 1: expected a number, got 'a'"),
         (with_(initial={"q": [0, float("inf"), 0]}), "initial.q: item 1: expected a finite number"),
-        (with_(obstacle={"center": [0, 0], "radius": 0}), "obstacle.radius: Input should be greater than 0"),
+        (with_(obstacle={"center": [0, 0], "radius": 0}), "obstacle: a section of exercise ex1 "
+             "(controller types min_energy_velocity, min_energy_velocity_avoid), not of exercise ex2"),
         (with_(duration=None), "duration: Input should be a valid number"),
     ],
 )

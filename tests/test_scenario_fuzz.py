@@ -8,12 +8,15 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from sim import exercises, robots
 from sim.errors import ScenarioError
-from sim.params import PARAMS
-from sim.scenario import CONTROLLER_TYPES, Scenario, parse
+from sim.scenario import Scenario, parse
 
-KEYS = sorted({*Scenario.model_fields, "q", "qdot", "center", "radius", "type", "T", "kp", "alpha",
-               "A_max", "timing", "pdot_d", *(k for c in PARAMS.values() for k in c.model_fields)})
+PARAMS = {name: robots.get(name).params for name in robots.names()}
+CONTROLLER_TYPES = exercises.controller_types()
+KEYS = sorted({*Scenario.model_fields, "task", "obstacle", "q", "qdot", "center", "radius",
+               "type", "T", "kp", "alpha", "A_max", "timing", "pdot_d",
+               *(k for c in PARAMS.values() for k in c.model_fields)})
 
 scalars = st.one_of(
     st.none(), st.booleans(), st.integers(-5, 5), st.text(max_size=4),

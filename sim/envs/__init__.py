@@ -8,28 +8,29 @@ Example::
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import gymnasium
 
-# id -> entry point; episodes are truncated at the scenario's duration by the env itself.
-ENVIRONMENTS = {
-    "testbed/RPRVelocity-v0": "sim.envs.rpr_velocity:RPRVelocityEnv",
-    "testbed/PRSegment-v0": "sim.envs.pr_segment:PRSegmentEnv",
-    "testbed/StopToRest-v0": "sim.envs.stop_to_rest:StopToRestEnv",
-}
-# id -> the native vector env (mujoco.batch), for vectorization_mode="vector_entry_point".
-VECTOR_ENVIRONMENTS = {
-    "testbed/RPRVelocity-v0": "sim.envs.vector:RPRVelocityVectorEnv",
-    "testbed/PRSegment-v0": "sim.envs.vector:PRSegmentVectorEnv",
-    "testbed/StopToRest-v0": "sim.envs.vector:StopToRestVectorEnv",
-}
+if TYPE_CHECKING:
+    from sim.exercises import Environment
+
+def environments() -> dict[str, Environment]:
+    """Gymnasium id -> sim.exercises.Environment, from every registered exercise."""
+    from sim import exercises
+
+    return {env_id: env for e in exercises.all_exercises() for env_id, env in e.environments.items()}
 
 
 def register() -> None:
-    """Register every environment with gymnasium (idempotent)."""
-    for env_id, entry_point in ENVIRONMENTS.items():
+    """Register every exercise's environments with gymnasium (idempotent).
+
+    Episodes are truncated at the scenario's duration by the env itself.
+    """
+    for env_id, env in environments().items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point,
-                               vector_entry_point=VECTOR_ENVIRONMENTS[env_id])
+            gymnasium.register(id=env_id, entry_point=env.entry_point,
+                               vector_entry_point=env.vector_entry_point)
 
 
 register()  # importing sim.envs registers the environments (gymnasium's "module:id" too)

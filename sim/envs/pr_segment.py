@@ -41,8 +41,8 @@ class PRSegmentEnv(TestbedEnv):
                  force_penalty: float = 1e-3, goal_tol: float = 1e-3, qdot_max: float = 50.0,
                  force_max: float = 1e5, force_unit: float = 1000.0, **kwargs: Any):
         super().__init__(scenario, **kwargs)
-        if self.robot.name != "pr_segment":
-            raise ValueError("PRSegment needs a pr_segment scenario")
+        if not (hasattr(self.robot.params, "A") and hasattr(self.robot.params, "B")):
+            raise ValueError("PRSegment needs a scenario whose robot has a segment AB (params A, B)")
         m = self.model
         p = self.robot.params
         self.length = float(np.hypot(p.B[0] - p.A[0], p.B[1] - p.A[1]))  # |AB| [m]

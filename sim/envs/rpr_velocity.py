@@ -57,15 +57,15 @@ class RPRVelocityEnv(TestbedEnv):
                  qdot_obs_max: float = 50.0, collision_penalty: float = 10.0,
                  error_unit: float = 0.1, **kwargs: Any):
         super().__init__(scenario, **kwargs)
-        if self.robot.name != "rpr" or self.scenario.task is None:
-            raise ValueError("RPRVelocity needs an rpr scenario with a task (pdot_d)")
+        if self.scenario.section("task") is None:
+            raise ValueError("RPRVelocity needs an exercise 1 scenario with a task (pdot_d)")
         kv = getattr(self.scenario.controller, "kv", None)
         if kv is None:
             raise ValueError("RPRVelocity needs an exercise 1 controller (its kv sets the loop)")
         self._command = _ActionVelocity(self.model.nv)
         self.command = VelocityLoop(self.model, self._command, kv=kv)
         self.pdot_d = np.array(self.scenario.task.pdot_d)
-        obstacle = self.scenario.obstacle
+        obstacle = self.scenario.section("obstacle")
         self.obstacle = obstacle
         self.collision_penalty = float(collision_penalty)
         p = self.robot.params

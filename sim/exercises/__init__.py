@@ -1,41 +1,236 @@
-"""Exercises: what each control law needs around the loop, and the checks of its outputs.
+"""The exercise registry: every exercise is one record, an Exercise.
 
-An exercise module defines ``Experiment(scenario, robot, law=None)`` with:
+An exercise brings a control problem to the loop. Its record names:
 
-- ``law``: the law under test (sim.law contract), the exam's or a user's, and
-  ``law_name``; ``controller``: it wrapped with its actuation (sim.loop.Controller);
-- ``q0``, ``qdot0``: the full initial qpos / qvel (validated before any stepping);
-- ``probes``: extra per-step signals to record (sim.loop.Probe), possibly empty;
-- ``duration``: how long to run [s] (usually the scenario's);
-- ``checks(traj)``: the list of sim.checks.Check of the run, each computed from what
-  MuJoCo recorded and closed forms the law's code did not compute;
-- ``metrics(traj)``: a dict of named numbers.
+- its controller types (the scenario's ``controller.type``), each with its config schema
+  and the exam's law for it (a sim.law spec);
+- its own scenario sections (exercise 1 owns ``task`` and ``obstacle``), validated only
+  in its scenarios: the scenario schema (sim.scenario) is assembled from these records;
+- its ``Experiment`` class (the Protocol below), which builds the law under test and
+  checks the run;
+- where it has them: the hidden variants of ``testbed grade`` (and the default draws of
+  a sweep), its problem in sim.symbolic.answers, its gymnasium environments.
 
-The module is chosen by the scenario's ``controller.type``; a new law adds a module
-and a line here, with no edit to the loop or the CLI.
+The built-in exercises are sim/exercises/ex1.py, ex2.py and ex3.py (each ends with its
+``EXERCISE`` record). A new one is registered with :func:`register`, from a plug-in
+(sim.plugins: a scenario's ``plugins: [file.py]`` or an entry point in the group
+``testbed.exercises``). Nothing outside an exercise's module branches on its name.
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
 
-# controller type -> (exercise module, the exam's law as a sim.law spec)
-_MODULES = {
-    "min_energy_velocity": ("sim.exercises.ex1",
-                            "controllers.min_energy_velocity:MinEnergyVelocity"),
-    "min_energy_velocity_avoid": ("sim.exercises.ex1",
-                                  "controllers.obstacle_avoidance:ObstacleAvoidance"),
-    "stop_to_rest": ("sim.exercises.ex2", "controllers.stop_to_rest:StopToRest"),
-    "constrained_inverse_dynamics": (
-        "sim.exercises.ex3",
-        "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics"),
-}
+import numpy as np
+
+from sim.errors import ScenarioError
+
+ENTRY_POINT_GROUP = "testbed.exercises"
+_BUILTIN = ("sim.exercises.ex1", "sim.exercises.ex2", "sim.exercises.ex3")
+
+
+@runtime_checkable
+class Experiment(Protocol):
+    """What the runner needs of an exercise around the loop, for one scenario.
+
+    Built as ``Experiment(scenario, robot, *, law=None)``: ``robot`` is the compiled
+    sim.model.Robot, ``law`` a sim.law.LawChoice overriding the scenario's. The
+    constructor validates the set-up (raising sim.errors.ScenarioError, exit 2) and
+    builds the law under test (sim.exercises.common.law_under_test).
+
+    Attributes:
+        law: the law under test (the sim.law contract).
+        law_name: its label, for tables and file names.
+        controller: the law with its actuation, as the loop calls it (sim.loop.Controller).
+        q0: full initial qpos (model.nq,).
+        qdot0: full initial qvel (model.nv,).
+        probes: extra per-step signals to record (sim.loop.Probe), possibly empty.
+        duration: how long to run [s] (usually the scenario's).
+    """
+
+    law: Any
+    law_name: str
+    controller: Any
+    q0: np.ndarray
+    qdot0: np.ndarray
+    probes: Any
+    duration: float
+
+    def checks(self, traj: Any) -> list[Any]:
+        """The run's sim.checks.Check list.
+
+        Each compares MuJoCo's record with a closed form the law's code did not compute,
+        and has a kind (requirement, design, model, answer).
+        """
+        ...
+
+    def metrics(self, traj: Any) -> dict[str, float]:
+        """Named numbers of the run, reported beside the checks."""
+        ...
+
+
+@dataclass(frozen=True)
+class ControllerType:
+    """One ``controller.type`` of an exercise.
+
+    Attributes:
+        config: the pydantic schema of the controller section; it must declare
+            ``type: Literal["<name>"]`` and subclass sim.scenario.ControllerConfig (which
+            gives every section its ``law`` key).
+        law: the exam's law for it, a sim.law spec ("package.module:Class").
+    """
+
+    config: type[Any]
+    law: str
+
+
+@dataclass(frozen=True)
+class Environment:
+    """A gymnasium environment an exercise offers (registered by sim.envs).
+
+    Attributes:
+        entry_point: "module:Class" of the environment.
+        vector_entry_point: "module:Class" of a native vector env, or None.
+    """
+
+    entry_point: str
+    vector_entry_point: str | None = None
+
+
+@dataclass(frozen=True)
+class Exercise:
+    """One exercise of the registry.
+
+    Attributes:
+        name: short name ("ex1"), for messages and the grading report.
+        title: one line saying what it is.
+        controllers: controller type -> ControllerType.
+        experiment: the Experiment class, or "module:Class" (imported when first run).
+        sections: top-level scenario key -> its annotation (a schema or ``Schema | None``;
+            absent keys are None).
+        variants: the hidden variants of ``testbed grade`` and the default draws of a
+            sweep: ``(data, scenario, rng) -> data`` (sim.grading.variants), or
+            "module:function"; None: the exercise has none.
+        answers: the name of its problem in sim.symbolic.answers, or None.
+        environments: gymnasium id -> Environment.
+        source: the file that registered it (for messages).
+    """
+
+    name: str
+    title: str
+    controllers: Mapping[str, ControllerType]
+    experiment: type[Any] | str
+    sections: Mapping[str, Any] = field(default_factory=dict)
+    variants: Callable[..., Any] | str | None = None
+    answers: str | None = None
+    environments: Mapping[str, Environment] = field(default_factory=dict)
+    source: str = ""
+
+    def experiment_class(self) -> type[Any]:
+        """The Experiment class (imported on first use when given as a string)."""
+        return _attribute(self.experiment)
+
+    def variants_function(self) -> Callable[..., Any] | None:
+        """The variants function, or None."""
+        return None if self.variants is None else _attribute(self.variants)
+
+
+def _attribute(target: Any) -> Any:
+    if not isinstance(target, str):
+        return target
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+_REGISTRY: dict[str, Exercise] = {}
+_loaded = False
+_generation = 0  # bumped on every change, so assembled schemas know they are stale
+
+
+def register(exercise: Exercise, *, replace: bool = False) -> Exercise:
+    """Add ``exercise`` to the registry and return it.
+
+    Raises:
+        ValueError: the name or one of its controller types is registered already by
+            another exercise (and ``replace`` is False), or a config lacks ``type``.
+    """
+    global _generation
+    _load()
+    for ctype, entry in exercise.controllers.items():
+        if "type" not in getattr(entry.config, "model_fields", {}):
+            raise ValueError(f"controller type {ctype!r}: its config must declare "
+                             f"type: Literal[{ctype!r}]")
+        owner = find(ctype)
+        if owner is not None and owner.name != exercise.name and not replace:
+            raise ValueError(f"controller type {ctype!r} belongs to exercise {owner.name!r} already")
+    old = _REGISTRY.get(exercise.name)
+    if old is not None and old != exercise and not replace:
+        raise ValueError(f"an exercise named {exercise.name!r} is registered already"
+                         f"{f' (by {old.source})' if old.source else ''}")
+    _REGISTRY[exercise.name] = exercise
+    _generation += 1
+    return exercise
+
+
+def unregister(name: str) -> None:
+    """Remove an exercise (for tests and notebooks that redefine one)."""
+    global _generation
+    if _REGISTRY.pop(name, None) is not None:
+        _generation += 1
+
+
+def generation() -> int:
+    """A number that changes whenever the registry does."""
+    _load()
+    return _generation
+
+
+def all_exercises() -> tuple[Exercise, ...]:
+    """Every registered exercise."""
+    _load()
+    return tuple(_REGISTRY.values())
+
+
+def get(name: str) -> Exercise:
+    """The exercise registered as ``name`` (KeyError if none)."""
+    _load()
+    return _REGISTRY[name]
+
+
+def find(controller_type: Any) -> Exercise | None:
+    """The exercise owning ``controller_type``, or None."""
+    _load()
+    if not isinstance(controller_type, str):
+        return None
+    for exercise in _REGISTRY.values():
+        if controller_type in exercise.controllers:
+            return exercise
+    return None
+
+
+def controller_types() -> tuple[str, ...]:
+    """Every registered controller type."""
+    return tuple(t for e in all_exercises() for t in e.controllers)
+
+
+def of(scenario: Any) -> Exercise:
+    """The exercise of a validated scenario."""
+    exercise = find(scenario.controller.type)
+    if exercise is None:  # a scenario validated before its exercise was unregistered
+        raise ScenarioError(f"unknown controller type {scenario.controller.type!r}",
+                            source=scenario.source, key="controller.type")
+    return exercise
 
 
 def builtin_law(controller_type: str) -> str:
     """The exam's law of a controller type, as a sim.law spec."""
-    return _MODULES[controller_type][1]
+    exercise = find(controller_type)
+    if exercise is None:
+        raise KeyError(controller_type)
+    return exercise.controllers[controller_type].law
 
 
 def create(scenario: Any, robot: Any, *, law: Any = None) -> Any:
@@ -43,5 +238,21 @@ def create(scenario: Any, robot: Any, *, law: Any = None) -> Any:
 
     ``law`` (a sim.law.LawChoice) is the law under test, overriding the scenario's.
     """
-    module = importlib.import_module(_MODULES[scenario.controller.type][0])
-    return module.Experiment(scenario, robot, law=law)
+    return of(scenario).experiment_class()(scenario, robot, law=law)
+
+
+def _load() -> None:
+    """Register the built-in exercises, then those of installed plug-ins (once)."""
+    global _loaded, _generation
+    if _loaded:
+        return
+    _loaded = True
+    for module in _BUILTIN:
+        exercise = importlib.import_module(module).EXERCISE
+        _REGISTRY.setdefault(exercise.name, exercise)
+    from sim import plugins
+
+    for exercise in plugins.entry_point_objects(ENTRY_POINT_GROUP, Exercise):
+        if all(find(t) is None for t in exercise.controllers):
+            _REGISTRY.setdefault(exercise.name, exercise)
+    _generation += 1

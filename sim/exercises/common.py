@@ -44,20 +44,20 @@ def make_setup(scenario: Any, robot: Any, q0: Any, qdot0: Any) -> dict[str, Any]
     """The ``setup`` a law is built with (sim.law): the scenario's data as plain values.
 
     Keys: ``model`` (the robot's name), ``params`` (every exam symbol, defaults filled),
-    ``controller`` (the scenario's section, defaults filled), ``task``, ``obstacle``
-    (None when absent), ``initial`` (``q``, ``qdot`` of the robot's joints: the state
-    the run starts from), ``timestep``, ``control_period`` [s] and ``duration`` [s].
+    ``controller`` (the scenario's section, defaults filled), each of the exercise's own
+    sections (exercise 1: ``task``, ``obstacle``; None when absent), ``initial``
+    (``q``, ``qdot`` of the robot's joints: the state the run starts from),
+    ``timestep``, ``control_period`` [s] and ``duration`` [s].
     """
 
     def plain(section: Any) -> Any:
         return None if section is None else section.model_dump(mode="json")
 
     return {
-        "model": scenario.model,
+        "model": robot.name,
         "params": robot.params.model_dump(mode="json"),
         "controller": plain(scenario.controller),
-        "task": plain(scenario.task),
-        "obstacle": plain(scenario.obstacle),
+        **{name: plain(scenario.section(name)) for name in scenario.exercise.sections},
         "initial": {"q": [float(x) for x in q0], "qdot": [float(x) for x in qdot0]},
         "timestep": float(scenario.timestep),
         "control_period": float(scenario.timestep) * scenario.steps_per_control,

@@ -35,7 +35,7 @@ Design (eq. (6), the exam's choice of law [ii]):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -45,8 +45,58 @@ from controllers.velocity_loop import VelocityLoop
 from sim.analytic import clearance, min_energy, rpr
 from sim.checks import Check, at_least, below, compare, not_above
 from sim.errors import ScenarioError
+from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
+from sim.params import NonNegative, Positive, Vec2
+from sim.scenario import ControllerConfig, Section
+
+# --- Scenario sections of this exercise ---------------------------------------
+
+
+class Obstacle(Section):
+    """A circular obstacle in the plane of the RPR (exercise 1)."""
+
+    center: Vec2  # [m]
+    radius: Positive  # [m]
+    # What the run must show about the body and the obstacle (checked): "clear"
+    # (min_clearance >= min_clearance below), "collision" (the law ignores the obstacle and the
+    # run reports that the rods crossed it); None: clearance reported as metrics only.
+    outcome: Literal["clear", "collision"] | None = None
+    # [m] the clearance "clear" must keep over the run: touching (0) is not clear
+    min_clearance: Positive = 1e-3
+
+
+class Task(Section):
+    """End-effector task of exercise 1: p_d(t) = p(0) + pdot_d t."""
+
+    pdot_d: Vec2  # [m/s]
+    # [m] bound on max_t |p_d(t) - p(t)| (checked); None: tracking reported as a metric only
+    max_tracking_error: Positive | None = None
+
+
+class MinEnergyVelocityConfig(ControllerConfig):
+    """Exercise 1 [i], eq. (2): qdot_r = J_M# (pdot_d + kp (p_d - p))."""
+
+    type: Literal["min_energy_velocity"]
+    kp: NonNegative = 0.0  # [1/s] task-space position gain; 0: the exam's open-loop value
+    kv: Positive = 200.0  # [1/s] bandwidth of the low-level joint velocity loop
+    sigma_min: Positive = 1e-4  # below this singular value of J M^-1 J^T: damped solve
+    damping: Positive = 1e-3  # damping of that solve
+
+
+class MinEnergyVelocityAvoidConfig(MinEnergyVelocityConfig):
+    """Exercise 1 [ii], eq. (6): adds alpha (I - J_M# J) grad H_obs."""
+
+    type: Literal["min_energy_velocity_avoid"]  # type: ignore[assignment]
+    alpha: NonNegative = 1.0  # step size of the null-space gradient term
+    # Footnote 2: where the closest link switches (or two links are within switch_tol of
+    # each other), grad H_obs is taken by central differences of step fd_step.
+    switch_tol: Positive = 1e-3  # [m]
+    fd_step: Positive = 1e-3  # [rad | m]
+
+
+# --- The experiment -----------------------------------------------------------
 
 # Analytic vs MuJoCo of the same quantity at the same state: rounding only.
 TOL_EXACT = 1e-9
@@ -443,3 +493,19 @@ def _integral(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
+EXERCISE = Exercise(
+    name="ex1",
+    title="kinetic-energy-minimizing velocity command, with a null-space obstacle term",
+    controllers={
+        "min_energy_velocity": ControllerType(
+            MinEnergyVelocityConfig, "controllers.min_energy_velocity:MinEnergyVelocity"),
+        "min_energy_velocity_avoid": ControllerType(
+            MinEnergyVelocityAvoidConfig, "controllers.obstacle_avoidance:ObstacleAvoidance"),
+    },
+    experiment=Experiment,
+    sections={"task": Task | None, "obstacle": Obstacle | None},
+    variants="sim.grading.variants:draw_ex1",
+    answers="ex1",
+    environments={"testbed/RPRVelocity-v0": Environment(
+        "sim.envs.rpr_velocity:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
+)

@@ -34,16 +34,37 @@ computes without storing trajectories, so both paths share these checks.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from sim.analytic import stop_to_rest as ex2
 from sim.checks import Check, compare, not_above
 from sim.errors import ScenarioError
+from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
 from sim.law import Torque
 from sim.loop import Trajectory
+from sim.params import Positive, PosVecN
+from sim.scenario import ControllerConfig
+
+# --- Scenario sections of this exercise ---------------------------------------
+
+
+class StopToRestConfig(ControllerConfig):
+    """Exercise 2: tau = M u + c + g with the cubic state-to-rest plan, eq. (10)-(15)."""
+
+    type: Literal["stop_to_rest"]
+    T: Positive  # [s] motion time
+    A_max: PosVecN | None = None  # [rad/s^2] per-joint acceleration bounds
+    scale_time: bool = False  # apply the minimum uniform time scaling k before running
+    formulas: Literal["corrected", "printed"] = "corrected"  # printed: eq. (13)-(16) as printed
+    # The k of scale_time: None follows ``formulas``; "printed" applies the printed k of
+    # (16) to the corrected law, which shows E9 on its own.
+    time_scaling: Literal["corrected", "printed"] | None = None
+
+
+# --- The experiment -----------------------------------------------------------
 
 # Tolerances. The integrator's: semi-implicit Euler with the command held over a step
 # misses q(T) and qdot(T) by O(h |qdot0|) (about 2e-4 at h = 1e-4 s, |qdot0| = 2 rad/s).
@@ -275,3 +296,16 @@ class Experiment:
             m["k"] = self.k
             m["i_star"] = self.i_star
         return m
+
+
+EXERCISE = Exercise(
+    name="ex2",
+    title="finite-time state-to-rest law with acceleration time scaling",
+    controllers={"stop_to_rest": ControllerType(StopToRestConfig,
+                                                "controllers.stop_to_rest:StopToRest")},
+    experiment=Experiment,
+    variants="sim.grading.variants:draw_ex2",
+    answers="ex2",
+    environments={"testbed/StopToRest-v0": Environment(
+        "sim.envs.stop_to_rest:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
+)

@@ -41,7 +41,7 @@ Design (the exam's cubic timing law and (26)):
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -49,9 +49,26 @@ import numpy as np
 from sim.analytic.pr_segment import PRSegment
 from sim.checks import Check, compare, not_above
 from sim.errors import ScenarioError, SimulationError
+from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import law_under_test, make_setup
 from sim.law import Torque
 from sim.loop import Trajectory
+from sim.params import Positive
+from sim.scenario import ControllerConfig
+
+# --- Scenario sections of this exercise ---------------------------------------
+
+
+class ConstrainedInverseDynamicsConfig(ControllerConfig):
+    """Exercise 3: constrained inverse dynamics (25) with zero constraint force."""
+
+    type: Literal["constrained_inverse_dynamics"]
+    T: Positive = 2.0  # [s] motion time from A to B
+    timing: Literal["path_cubic", "q2_cubic"] = "path_cubic"
+    formulas: Literal["corrected", "printed"] = "corrected"  # printed: F(q0), vdot_d as printed
+
+
+# --- The experiment -----------------------------------------------------------
 
 # Tolerances, from the measured error budget in mjcf/pr_segment.xml.
 TOL_EXACT = 1e-9  # closed form vs MuJoCo's own M, g, kinematics
@@ -437,3 +454,17 @@ class Experiment:
             "p_T_error": float(np.linalg.norm(s["p_T"] - np.asarray(self.model.B))),
             "max_abs_tau": float(np.abs(traj.ctrl).max()),
         }
+
+
+EXERCISE = Exercise(
+    name="ex3",
+    title="constrained inverse dynamics with zero constraint force on segment AB",
+    controllers={"constrained_inverse_dynamics": ControllerType(
+        ConstrainedInverseDynamicsConfig,
+        "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics")},
+    experiment=Experiment,
+    variants="sim.grading.variants:draw_ex3",
+    answers="ex3",
+    environments={"testbed/PRSegment-v0": Environment(
+        "sim.envs.pr_segment:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
+)

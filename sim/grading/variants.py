@@ -66,13 +66,12 @@ def _whole_steps(value: float, timestep: float) -> float:
     return max(1, round(value / timestep)) * timestep
 
 
-def _rpr_params(p: dict[str, Any], base: Any, rng: np.random.Generator) -> None:
-    for k in ("l1", "l2", "l3"):
-        p[k] = getattr(base, k) * _u(rng, 0.9, 1.1)
-    for k in ("m1", "m2", "m3"):
-        p[k] = getattr(base, k) * _u(rng, 0.8, 1.2)
-    p["mp"] = base.mp * _u(rng, 0.5, 1.5)
-    p["Ip"] = base.Ip * _u(rng, 0.5, 1.5)
+def _robot_params(p: dict[str, Any], scenario: Scenario, base: Any,
+                  rng: np.random.Generator) -> None:
+    """The robot's own variation of its parameters (sim.robots.RobotDefinition.vary)."""
+    vary = scenario.robot.vary
+    if vary is not None:
+        p.update(vary(base, rng))
 
 
 def draw_ex1(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
@@ -82,8 +81,9 @@ def draw_ex1(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     base = scenario.robot_params
     params = out.setdefault("params", {})
     lengths = {k: getattr(base, k) for k in ("l1", "l2", "l3")}
-    _rpr_params(params, base, rng)
-    if scenario.obstacle is not None and scenario.obstacle.outcome is not None:
+    _robot_params(params, scenario, base, rng)
+    obstacle, task = scenario.section("obstacle"), scenario.section("task")
+    if obstacle is not None and obstacle.outcome is not None:
         params.update(lengths)  # the scenario's geometry, designed for its outcome
         return out
     q = list(scenario.initial.q or ())
@@ -92,15 +92,15 @@ def draw_ex1(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
         q[1] *= _u(rng, 0.9, 1.1)
         q[2] += _u(rng, -0.1, 0.1)
         out.setdefault("initial", {})["q"] = q
-    if scenario.task is not None:
-        vx, vy = scenario.task.pdot_d
+    if task is not None:
+        vx, vy = task.pdot_d
         turn, scale = math.radians(_u(rng, -10.0, 10.0)), _u(rng, 0.8, 1.2)
         c, s = math.cos(turn), math.sin(turn)
         out["task"]["pdot_d"] = [scale * (c * vx - s * vy), scale * (s * vx + c * vy)]
-    if scenario.obstacle is not None:
-        cx, cy = scenario.obstacle.center
+    if obstacle is not None:
+        cx, cy = obstacle.center
         out["obstacle"]["center"] = [cx + _u(rng, -0.01, 0.01), cy + _u(rng, -0.01, 0.01)]
-        out["obstacle"]["radius"] = scenario.obstacle.radius * _u(rng, 0.8, 1.2)
+        out["obstacle"]["radius"] = obstacle.radius * _u(rng, 0.8, 1.2)
     return out
 
 
@@ -118,13 +118,8 @@ def draw_ex2(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     out = copy.deepcopy(data)
     base = scenario.robot_params
     params = out.setdefault("params", {})
-    prismatic: set[int] = set()
-    if scenario.model == "planar3r":
-        params["l"] = [x * _u(rng, 0.9, 1.1) for x in base.l]
-        params["m"] = [x * _u(rng, 0.8, 1.2) for x in base.m]
-    elif scenario.model == "rpr":
-        _rpr_params(params, base, rng)
-        prismatic = {1}
+    _robot_params(params, scenario, base, rng)
+    prismatic = set(scenario.robot.prismatic)
     q0 = list(scenario.initial.q or ())
     out.setdefault("initial", {})["q"] = [
         x * _u(rng, 0.9, 1.1) if i in prismatic else x + _u(rng, -0.2, 0.2)
@@ -154,13 +149,6 @@ def draw_ex3(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     return out
 
 
-# controller type -> the draw of its exercise
-DRAWS: dict[str, Draw] = {
-    "min_energy_velocity": draw_ex1,
-    "min_energy_velocity_avoid": draw_ex1,
-    "stop_to_rest": draw_ex2,
-    "constrained_inverse_dynamics": draw_ex3,
-}
 
 
 @dataclass
@@ -206,7 +194,8 @@ def draw(data: dict[str, Any], scenario: Scenario, *, n: int, seed: int,
     """
     src = scenario.source
     kind = scenario.controller.type
-    if kind not in DRAWS:
+    draw_one = scenario.exercise.variants_function()
+    if draw_one is None:
         raise ScenarioError(f"no hidden variants for controller type {kind!r}", source=src,
                             key="controller.type")
     base = copy.deepcopy(data)
@@ -219,7 +208,7 @@ def draw(data: dict[str, Any], scenario: Scenario, *, n: int, seed: int,
     limit = 20 * n + 20 if max_rejected is None else max_rejected
     while len(out.scenarios) <= n:
         k = len(out.scenarios)
-        candidate = _plain(DRAWS[kind](base, out.scenarios[0], rng))
+        candidate = _plain(draw_one(base, out.scenarios[0], rng))
         try:
             out.scenarios.append(_check(candidate, f"{src}#variant{k}", f"{stem}_variant{k}"))
         except ScenarioError:

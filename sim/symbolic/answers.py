@@ -338,15 +338,14 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
 def data_from_scenario(scenario: Any) -> tuple[str, dict[str, Any]]:
     """(problem, data) of a validated scenario (sim.scenario.Scenario), for check_answers."""
     ctrl = scenario.controller
-    kind = {"min_energy_velocity": "ex1", "min_energy_velocity_avoid": "ex1", "stop_to_rest": "ex2",
-            "constrained_inverse_dynamics": "ex3"}.get(ctrl.type)
+    kind = scenario.exercise.answers  # the exercise's problem here (sim.exercises)
     if kind is None:
         raise ScenarioError(f"no answers can be checked for controller {ctrl.type!r}", key="answers")
     q = scenario.initial.q
     qdot = scenario.initial.qdot
     if kind == "ex1":
         return kind, {"params": scenario.params, "q": q,
-                      "pdot_d": scenario.task.pdot_d if scenario.task else (0.0, 0.0)}
+                      "pdot_d": task.pdot_d if (task := scenario.section("task")) else (0.0, 0.0)}
     if kind == "ex2":
         n = len(q) if q is not None else 0
         return kind, {"q0": q, "qdot0": qdot if qdot is not None else [0.0] * n, "T": ctrl.T,

@@ -165,9 +165,9 @@ class RobotDescription:
         Raises:
             ScenarioError: a key that is neither a symbol nor a field (key ``params.<k>``).
         """
-        from sim.params import PARAMS
+        from sim import robots
 
-        if self.name not in PARAMS:  # a robot without a parameter set: symbols only
+        if self.name not in robots.names():  # a robot without a parameter set: symbols only
             given = dict(params or {})
             missing = [p.name for p in self.params if p.name not in given]
             unknown = sorted(set(given) - {p.name for p in self.params})
@@ -176,7 +176,7 @@ class RobotDescription:
                 raise ScenarioError(f"expected a value for each of {', '.join(p.name for p in self.params)}"
                                     f" and nothing else", key=f"params.{key}")
             return {p.name: float(given[p.name]) for p in self.params}
-        cls = PARAMS[self.name]
+        cls = robots.get(self.name).params
         if isinstance(params, cls):
             obj = params
         else:

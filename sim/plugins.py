@@ -1,0 +1,110 @@
+"""Plug-ins: robots, exercises and environments brought from outside the package.
+
+Two ways in, both with no edit to the package:
+
+- a package declares entry points in the groups ``testbed.robots`` and
+  ``testbed.exercises`` (pyproject.toml ``[project.entry-points."testbed.robots"]``).
+  Each names a RobotDefinition / Exercise record, a list of them, a callable returning
+  one or a list, or a module that registers its own on import. They load the first time
+  a registry is read.
+- a scenario names plug-in files: ``plugins: [my_exercise.py]`` (relative to the scenario
+  file). Each is imported once before the scenario is validated; it registers what it
+  brings with ``sim.robots.register`` and ``sim.exercises.register``.
+
+Example (examples/plugin_2r/ is a complete plug-in package)::
+
+    from sim import exercises, robots
+    robots.register(robots.RobotDefinition(name="my_arm", ...))
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+import traceback
+from collections.abc import Iterable
+from importlib.metadata import entry_points
+from pathlib import Path
+from types import ModuleType
+from typing import Any, TypeVar
+
+from sim.errors import ScenarioError
+
+T = TypeVar("T")
+
+_FILES: dict[Path, ModuleType] = {}
+
+
+def import_file(path: Path, *, source: str | None, key: str, prefix: str,
+                reuse: bool = False) -> ModuleType:
+    """Import a Python file as a module of its own (kept in sys.modules for pickling).
+
+    ``reuse``: return the module of an earlier import of the same file instead of
+    running it again (plug-ins register once; a law file is read afresh each time).
+
+    Raises:
+        ScenarioError: no such file, or it raised while importing (its line is named).
+    """
+    if not path.is_file():
+        raise ScenarioError(f"no such file {str(path)!r}", source=source, key=key)
+    resolved = path.resolve()
+    module_name = f"{prefix}_{abs(hash(str(resolved))):x}"
+    if reuse and module_name in sys.modules:
+        return sys.modules[module_name]
+    module_spec = importlib.util.spec_from_file_location(module_name, path)
+    if module_spec is None or module_spec.loader is None:
+        raise ScenarioError(f"cannot import {str(path)!r}", source=source, key=key)
+    module = importlib.util.module_from_spec(module_spec)
+    sys.modules[module_name] = module  # dataclasses and pickling look modules up
+    try:
+        module_spec.loader.exec_module(module)
+    except Exception as exc:
+        sys.modules.pop(module_name, None)
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        raise ScenarioError(f"cannot import {str(path)!r}: {type(exc).__name__}: {exc} "
+                            f"(line {where.lineno})", source=source, key=key) from None
+    return module
+
+
+def load_files(files: Iterable[str], *, source: str) -> None:
+    """Import the plug-in files a scenario names (relative to its folder), once each.
+
+    Raises:
+        ScenarioError: a file is missing or fails to import (key ``plugins.<i>``).
+    """
+    base = Path(source).parent if source and not source.startswith("<") else Path.cwd()
+    for i, name in enumerate(files):
+        path = Path(name)
+        if not path.is_absolute():
+            path = base / path
+        resolved = path.resolve()
+        if resolved not in _FILES:
+            _FILES[resolved] = import_file(path, source=source, key=f"plugins.{i}",
+                                           prefix="testbed_plugin", reuse=True)
+
+
+def entry_point_objects(group: str, kind: type[T]) -> list[T]:
+    """The records of type ``kind`` that installed packages declare in entry point ``group``.
+
+    An entry point that fails to load is reported as a warning and skipped: a broken
+    plug-in must not stop the built-in robots and exercises from working.
+    """
+    import warnings
+
+    out: list[T] = []
+    for ep in entry_points(group=group):
+        try:
+            obj: Any = ep.load()
+            if callable(obj) and not isinstance(obj, type) and not isinstance(obj, kind):
+                obj = obj()
+        except Exception as exc:  # a plug-in's own error: name it, keep the rest usable
+            warnings.warn(f"testbed plug-in {ep.name!r} ({ep.value}) of {group} failed to "
+                          f"load: {type(exc).__name__}: {exc}", stacklevel=2)
+            continue
+        if isinstance(obj, kind):
+            out.append(obj)
+        elif isinstance(obj, (list, tuple)):
+            out.extend(o for o in obj if isinstance(o, kind))
+        # a module registered its own records on import
+    return out
