@@ -56,8 +56,9 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
                                         "some law, or a law could not be loaded)"),
     ("grade", errors.EXIT_BAD_INPUT, "bad input: the scenario, too many infeasible draws, a law "
                                      "that cannot be loaded, --isolate without a usable bwrap"),
-    ("derive", errors.EXIT_OK, "derived forms printed"),
-    ("derive", errors.EXIT_BAD_INPUT, "unknown model"),
+    ("derive", errors.EXIT_OK, "derived forms printed (--check: every model check passed)"),
+    ("derive", errors.EXIT_CHECK_FAILED, "--check: a derived quantity differs from MuJoCo's"),
+    ("derive", errors.EXIT_BAD_INPUT, "unknown model, or one with no description"),
 )
 
 
@@ -301,6 +302,16 @@ def cmd_derive(args: argparse.Namespace) -> int:
     """Print the derived kinematics and dynamics of a robot (sympy forms)."""
     from sim.symbolic import report as derived
 
+    if args.check:
+        from sim.symbolic.model_check import model_checks
+        from sim.table import check_lines
+
+        checks = model_checks(args.model)
+        if args.json:
+            print(json.dumps({"model": args.model, "checks": [c.as_dict() for c in checks]}))
+        else:
+            print("\n".join([f"{args.model}: derived vs MuJoCo", *check_lines(checks)]))
+        return errors.EXIT_OK if all(c.passed for c in checks) else errors.EXIT_CHECK_FAILED
     print(derived.render(args.model, fmt="json" if args.json else "latex" if args.latex else "text"))
     return errors.EXIT_OK
 
@@ -371,7 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("derive", parents=[common],
                        help="print a robot's derived p, J, M, c, g (and constraint forms)")
-    p.add_argument("model", help="robot: rpr, planar3r or pr_segment")
+    p.add_argument("model", help="robot: rpr, planar3r, pr_segment, or a plug-in's with a description")
+    p.add_argument("--check", action="store_true",
+                   help="compare the derived p, J, M, c, g with MuJoCo's at 20 seeded states")
     fmt = p.add_mutually_exclusive_group()
     fmt.add_argument("--json", action="store_true", help="one JSON object, sympy-parsable strings")
     fmt.add_argument("--latex", action="store_true", help="LaTeX, one quantity a line")

@@ -18,17 +18,23 @@ def _fmt(x: Any) -> str:
     return "[" + ", ".join(_fmt(row) for row in a) + "]"
 
 
-def format_table(result: Any) -> str:
-    """The checks of one result as an aligned text table (sim.checks.CHECK_COLUMNS).
+def check_lines(checks: Any) -> list[str]:
+    """Checks (sim.checks.Check or their JSON objects) as aligned table lines, header first.
 
     A comparison shows its tolerance; a bound shows the bound as the analytic side (``<=
     0.01``) and the margin left inside it (negative: how far past it).
     """
-    rows = [tuple(CHECK_COLUMNS), *(tuple(check_cells(c)) for c in result.checks)]
+    rows = [tuple(CHECK_COLUMNS), *(tuple(check_cells(c)) for c in checks)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
              for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    return lines
+
+
+def format_table(result: Any) -> str:
+    """The checks of one result as an aligned text table (sim.checks.CHECK_COLUMNS)."""
+    lines = check_lines(result.checks)
     s = result.scenario
     verdict = "passed" if result.passed else "FAILED"
     expected = s.expected_failures

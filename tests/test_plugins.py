@@ -51,6 +51,8 @@ def test_plugin_package_runs_through_testbed_run_and_check(installed, tmp_path):
     assert res.returncode == 0, res.stderr
     assert "tracking: passed" in res.stdout
     assert "error_dynamics" in res.stdout and "qddot_0" in res.stdout
+    res = _run([*testbed, "derive", "two_r", "--check"], installed)
+    assert res.returncode == 0 and "M_derived" in res.stdout, res.stdout + res.stderr
     res = _run([*testbed, "check", "testbed_2r/scenarios", "--no-log"], installed)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "2 scenarios: 2 as expected, 0 not" in res.stdout
@@ -192,3 +194,24 @@ def test_schema_is_assembled_from_the_registry(plugin_in_process):
     s = load(PLUGIN / "testbed_2r" / "scenarios" / "tracking.yaml")
     assert s.exercise.name == "tracking" and s.section("reference").frequency == (0.5, 0.8)
     assert s.section("task") is None
+
+
+def test_a_registered_robot_gets_model_checks_from_its_description(plugin_in_process,
+                                                                   symbolic_cache, monkeypatch):
+    import dataclasses
+
+    from testbed_2r.description import TWO_R
+
+    from sim.symbolic.model_check import model_checks
+
+    checks = model_checks("two_r", {"l1": 0.7, "m2": 2.5}, n=10)
+    assert [c.name for c in checks] == ["p_derived", "J_derived", "M_derived", "c_derived",
+                                        "g_derived"]
+    assert all(c.passed and c.kind == "model" for c in checks)
+    # A description that gets link 2's inertia wrong (about the joint, not the centre):
+    # M fails; p, J, g have no inertia in them and c none of a constant one.
+    body = dataclasses.replace(TWO_R.bodies[1], inertia="m2*l2**2/3")
+    wrong = dataclasses.replace(TWO_R, bodies=(TWO_R.bodies[0], body))
+    monkeypatch.setattr("testbed_2r.description.TWO_R", wrong)
+    failed = [c.name for c in model_checks("two_r", n=5) if not c.passed]
+    assert failed == ["M_derived"]

@@ -54,7 +54,9 @@ class RobotDefinition:
         plane: which world plane holds the exam's (x, y): "xy" (horizontal) or "xz".
         camera: free-camera angles [deg] for stills; default faces the plane.
         closed_forms: module of the robot's closed forms (sim.analytic.rpr...), or None.
-        description: its sim.symbolic.description.Description, for derived M, J, g.
+        description: its sim.symbolic.description.RobotDescription (or "module:NAME" of
+            one, imported when first needed), for the derived p, J, M, c, g and their
+            checks against MuJoCo (``testbed derive NAME --check``).
         home: the configuration pictured when a scenario gives none.
         prismatic: indices of its prismatic joints (a variant scales them, not shifts).
         vary: ``(params, rng) -> {field: value}``, the robot's parameters of a hidden

@@ -269,13 +269,25 @@ DESCRIPTIONS: Mapping[str, RobotDescription] = {
 
 
 def description(name: str) -> RobotDescription:
-    """The description of robot ``name``.
+    """The description of robot ``name``: its registry record's (sim.robots), else the exam's.
 
     Raises:
-        ScenarioError: unknown robot (key ``model``).
+        ScenarioError: unknown robot, or a robot with no description (key ``model``).
     """
+    from sim import robots
+
+    if name in robots.names():
+        desc = robots.get(name).description
+        if isinstance(desc, str):  # "module:NAME", imported on first use
+            import importlib
+
+            module, _, attr = desc.partition(":")
+            desc = getattr(importlib.import_module(module), attr)
+        if isinstance(desc, RobotDescription):
+            return desc
     try:
         return DESCRIPTIONS[name]
     except KeyError:
-        raise ScenarioError(f"unknown model {name!r}; expected one of {', '.join(DESCRIPTIONS)}",
-                            key="model") from None
+        known = sorted({*DESCRIPTIONS, *(r for r in robots.names() if robots.get(r).description)})
+        raise ScenarioError(f"no description of robot {name!r}; expected one of "
+                            f"{', '.join(known)}", key="model") from None

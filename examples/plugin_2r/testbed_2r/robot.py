@@ -54,6 +54,7 @@ ROBOT = RobotDefinition(
     actuators=("tau1", "tau2"),
     plane="xz",
     home=(0.0, 0.0),
+    description="testbed_2r.description:TWO_R",
     source=str(MJCF),
     doc="planar 2R arm in the vertical plane (plug-in example)",
 )
