@@ -1,5 +1,18 @@
 """MuJoCo testbed for closed-loop robot controllers: models, loop, scenarios, checks.
 
+The house reads robots → exercises → loop → outputs:
+
+- ``sim.robots``: the robot registry (one RobotDefinition per robot; the planar R/P
+  chain builder), compiled by ``sim.model`` with a scenario's ``sim.params``;
+- ``sim.exercises``: the exercise registry (one Exercise per exercise: its controller
+  types, sections, Experiment and checks); ``sim.scenario`` assembles the schema from it;
+  ``sim.plugins`` brings robots and exercises from outside the package;
+- ``sim.law`` (the contract of a law under test), ``sim.loop`` (the one stepping loop)
+  and ``sim.runner`` (a scenario prepared and run, its Result);
+- outputs: ``sim.table``, ``sim.recording`` (rerun), ``sim.report``, ``sim.sweep``,
+  ``sim.grading``, ``sim.envs`` (gymnasium), ``sim.bench``; closed forms in
+  ``sim.analytic``, derivations in ``sim.symbolic``.
+
 For notebooks and scripts::
 
     from sim import run, load, Result
