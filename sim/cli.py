@@ -207,7 +207,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             if expected:
                 failed = result.failed_checks
                 if result.as_expected:
-                    detail = f"{n_fail}/{n} checks fail, as the errata predict ({', '.join(failed)})"
+                    why = "as the errata predict" if result.scenario.errata else "as the scenario expects"
+                    detail = f"{n_fail}/{n} checks fail, {why} ({', '.join(failed)})"
                 else:
                     detail = (f"expected to fail {', '.join(expected)}; failed "
                               f"{', '.join(failed) or 'none'}")

@@ -39,9 +39,9 @@ def format_table(result: Any) -> str:
     verdict = "passed" if result.passed else "FAILED"
     expected = s.expected_failures
     if expected and result.failure is None:
+        why = "it runs a printed formula the errata show wrong; " if s.errata else ""
         verdict += (" as expected" if result.as_expected else ", NOT as expected") + \
-            f" (it runs a printed formula the errata show wrong; expected to fail: " \
-            f"{', '.join(expected)})"
+            f" ({why}expected to fail: {', '.join(expected)})"
     head = f"{s.name}: {verdict}"
     if s.description:
         head += f"\n  {s.description.strip()}"
