@@ -35,6 +35,7 @@ ROBOT = RobotDefinition(
     actuators=CHAIN.actuators,
     plane=CHAIN.plane,
     closed_forms="sim.analytic.planar3r",
+    description="sim.symbolic.description:PLANAR3R",
     home=(0.0, 0.0, 0.0),
     vary=vary,
     doc="arm of 3 revolute joints in the vertical plane (exercise 2)",

@@ -62,6 +62,7 @@ ROBOT = RobotDefinition(
     actuators=("f1", "tau2"),
     plane="xz",
     closed_forms="sim.analytic.pr_segment",
+    description="sim.symbolic.description:PR_SEGMENT",
     source=str(MJCF),
     doc="vertical PR whose end effector is held on segment AB (exercise 3)",
 )

@@ -43,6 +43,7 @@ ROBOT = RobotDefinition(
     actuators=CHAIN.actuators,
     plane=CHAIN.plane,
     closed_forms="sim.analytic.rpr",
+    description="sim.symbolic.description:RPR",
     home=(0.78539816, 0.25, -0.78539816),
     prismatic=CHAIN.prismatic,
     vary=vary,
