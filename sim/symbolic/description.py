@@ -289,5 +289,6 @@ def description(name: str) -> RobotDescription:
         return DESCRIPTIONS[name]
     except KeyError:
         known = sorted({*DESCRIPTIONS, *(r for r in robots.names() if robots.get(r).description)})
-        raise ScenarioError(f"no description of robot {name!r}; expected one of "
-                            f"{', '.join(known)}", key="model") from None
+        what = "no description of robot" if name in robots.names() else "unknown model"
+        raise ScenarioError(f"{what} {name!r}; expected one of {', '.join(known)}",
+                            key="model") from None
