@@ -288,7 +288,8 @@ def description(name: str) -> RobotDescription:
     try:
         return DESCRIPTIONS[name]
     except KeyError:
-        known = sorted({*DESCRIPTIONS, *(r for r in robots.names() if robots.get(r).description)})
+        known = list(dict.fromkeys([*DESCRIPTIONS,
+                                    *(r for r in robots.names() if robots.get(r).description)]))
         what = "no description of robot" if name in robots.names() else "unknown model"
         raise ScenarioError(f"{what} {name!r}; expected one of {', '.join(known)}",
                             key="model") from None
