@@ -48,8 +48,9 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
     ("play", errors.EXIT_BAD_INPUT, "no such file"),
     ("sweep", errors.EXIT_OK, "every check passed in every episode"),
     ("sweep", errors.EXIT_CHECK_FAILED, "a check failed in some episode"),
-    ("sweep", errors.EXIT_BAD_INPUT, "bad input: the scenario, no sweep section, N < 1"),
-    ("sweep", errors.EXIT_SIMULATION_FAILED, "an episode's simulation failed"),
+    ("sweep", errors.EXIT_BAD_INPUT, "bad input: the scenario, its sweep section, N < 1, a law "
+                                     "that cannot be loaded, --backend ray without Ray"),
+    ("sweep", errors.EXIT_SIMULATION_FAILED, "an episode's simulation or law failed"),
     ("bench", errors.EXIT_OK, "measured (whether or not the targets are met)"),
     ("grade", errors.EXIT_OK, "every variant passed (a folder: for every law)"),
     ("grade", errors.EXIT_CHECK_FAILED, "some variant failed a check or a limit (a folder: for "
@@ -270,26 +271,6 @@ def cmd_play(args: argparse.Namespace) -> int:
     return errors.EXIT_OK
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
-    """Run a scenario from N random initial states; print the worst error of each check."""
-    from sim import sweep
-
-    progress = None if args.json else sweep.terminal_progress()
-    try:
-        result = sweep.sweep(args.file, n=args.n, seed=args.seed, nthread=args.threads,
-                             progress=progress)
-    except KeyboardInterrupt:
-        # The episodes are stepped in lockstep: none has finished, and a sweep writes no
-        # file, so there is nothing to keep. End the progress line first.
-        if progress is not None:
-            print(file=sys.stderr)
-        print("testbed: sweep interrupted; its episodes run in lockstep, none had "
-              "finished, no file was written", file=sys.stderr)
-        return errors.EXIT_INTERRUPTED
-    print(json.dumps(result.as_dict()) if args.json else sweep.format_table(result))
-    return errors.EXIT_OK if result.passed else errors.EXIT_CHECK_FAILED
-
-
 def cmd_bench(args: argparse.Namespace) -> int:
     """Measure the benchmark's figures; exit 0 whether or not targets are met."""
     from sim import bench
@@ -363,13 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="recording file (.rrd)")
     p.set_defaults(func=cmd_play)
 
-    p = sub.add_parser("sweep", parents=[common], help="run a scenario from N random initial states")
-    p.add_argument("file", help="scenario YAML file (with a sweep section)")
-    p.add_argument("--n", type=int, default=1000, help="episodes (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
-    p.add_argument("--threads", type=int, default=0, help="batch threads (default 0: all CPUs)")
-    p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
-    p.set_defaults(func=cmd_sweep)
+    from sim.sweep import cli as sweep_cli
+
+    sweep_cli.add_parser(sub, [common])
 
     p = sub.add_parser("bench", parents=[common],
                        help="measure speed against a bare mj_step (not a test)")

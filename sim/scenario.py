@@ -16,7 +16,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from sim.errors import ScenarioError
 from sim.params import Positive, PosVecN, VecN
@@ -53,9 +61,26 @@ class ControllerConfig(_Schema):
 
 
 class Sweep(_Schema):
-    """Random initial states of ``testbed sweep``: q uniform in the joint ranges."""
+    """The draws of ``testbed sweep``: a distribution per dotted key (sim.sweep.distributions).
 
-    qdot_max: PosVecN  # [rad/s | m/s] per joint: qdot0_i uniform in [-qdot_max_i, qdot_max_i]
+    ``params.B.1: {uniform: [0.8, 1.2]}`` and the like; the forms are checked here, the
+    keys against the scenario when a sweep starts.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    # [rad/s | m/s] per joint: q0 uniform in the joint ranges, qdot0_i uniform in
+    # [-qdot_max_i, qdot_max_i] (exercise 2)
+    qdot_max: PosVecN | None = None
+    defaults: bool = False  # draw the exercise's defaults (testbed grade's variants) first
+
+    @model_validator(mode="after")
+    def _forms(self) -> Sweep:
+        from sim.sweep.distributions import check_form
+
+        for key, spec in (self.model_extra or {}).items():
+            check_form(key, spec)
+        return self
 
 
 class MjcfModel(_Schema):

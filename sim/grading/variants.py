@@ -151,6 +151,23 @@ def draw_ex3(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
 
 
 
+def sweep_defaults(controller_type: str) -> Draw:
+    """The default distributions of an exercise: the draw of ``testbed grade``'s variants.
+
+    ``testbed sweep`` uses it for a scenario without a ``sweep:`` section (or with
+    ``defaults: true``), so that a sweep and a grade vary the same data by the same
+    ranges (the module's docstring lists them). The draw maps (scenario mapping, the
+    validated scenario, a generator) to a new mapping.
+
+    Raises:
+        ScenarioError: no draw for this controller type.
+    """
+    if controller_type not in DRAWS:
+        raise ScenarioError(f"no default distributions for controller type {controller_type!r}",
+                            key="controller.type")
+    return DRAWS[controller_type]
+
+
 @dataclass
 class Variants:
     """The scenario and its hidden variants.

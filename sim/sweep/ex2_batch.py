@@ -1,9 +1,4 @@
-"""``testbed sweep``: one scenario from many random initial states, worst error per check.
-
-The initial states are drawn with a seeded generator: q uniform in the joint ranges
-([-pi, pi] where a joint has none), qdot0_i uniform in [-qdot_max_i, qdot_max_i]
-(``sweep.qdot_max`` of the scenario). A draw whose planned motion would leave a joint
-range (joint limits would add constraint forces) is drawn again.
+"""Exercise 2's batched path: every episode at once on ``mujoco.batch``, the law vectorized.
 
 The fast path steps every episode at once with ``mujoco.batch.Batch`` (a persistent
 batch: one MjData per episode, stepped on a thread pool) and evaluates the control law
@@ -13,6 +8,10 @@ sees what the one-at-a-time loop's controller sees after mj_step1. That loop
 (sim.runner / sim.loop) stays the reference: tests check the same trajectories to 1e-9.
 The checks are the exercise's own (sim.exercises.ex2.Experiment.checks_from), fed with
 per-episode summaries accumulated during the run, so no trajectory is stored.
+
+It applies when every episode shares the model, the duration and A_max: the drawn keys
+are the initial state and T only (``applies``), with the exam's law, at a control
+period of one timestep.
 """
 
 from __future__ import annotations
@@ -36,78 +35,10 @@ from sim.model import Robot
 from sim.runner import build_robot
 from sim.scenario import Initial, Scenario, load
 
-Progress = Callable[[int, int], None]
+Progress = Callable[[int, int], None]  # (steps done, steps in all)
 
 # Batched steps between two reads of the warning counters and the state's finiteness.
 _CHECK_EVERY = 200
-# Draws per episode before giving up on finding an initial state inside the ranges.
-_MAX_DRAWS = 100
-
-
-@dataclass(frozen=True)
-class Worst:
-    """The worst episode of one check over the sweep.
-
-    Attributes:
-        name: the check's name.
-        error: its largest error over the episodes.
-        tol: its tolerance.
-        episode: the episode with that error.
-        n_failed: episodes where the check failed.
-        passed: no episode failed it.
-    """
-
-    name: str
-    error: float
-    tol: float
-    episode: int
-    n_failed: int
-    passed: bool
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return {"name": self.name, "error": self.error if math.isfinite(self.error) else None,
-                "tol": self.tol, "episode": self.episode, "n_failed": self.n_failed,
-                "passed": self.passed}
-
-
-@dataclass
-class SweepResult:
-    """What a sweep produced.
-
-    Attributes:
-        scenario: the swept scenario.
-        seed: seed of the initial-state generator.
-        q0: (N, n) initial configurations.
-        qdot0: (N, n) initial velocities.
-        worst: one Worst per check, in the exercise's order.
-        wall_time: seconds spent stepping and checking (not drawing) [s].
-        redraws: draws rejected because the motion would leave a joint range.
-    """
-
-    scenario: Scenario
-    seed: int
-    q0: np.ndarray
-    qdot0: np.ndarray
-    worst: list[Worst]
-    wall_time: float
-    redraws: int = 0
-
-    @property
-    def n(self) -> int:
-        """Number of episodes."""
-        return len(self.q0)
-
-    @property
-    def passed(self) -> bool:
-        """Every check passed in every episode."""
-        return all(w.passed for w in self.worst)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The JSON object of ``testbed sweep --json``."""
-        return {"scenario": self.scenario.name, "episodes": self.n, "seed": self.seed,
-                "passed": self.passed, "wall_time": self.wall_time, "redraws": self.redraws,
-                "checks": [w.as_dict() for w in self.worst]}
 
 
 @dataclass
@@ -135,63 +66,65 @@ def episode_scenario(scenario: Scenario, q0: np.ndarray, qdot0: np.ndarray) -> S
     return scenario.model_copy(update={"initial": initial})
 
 
-def _check_sweepable(scenario: Scenario) -> None:
-    src = scenario.source
-    if scenario.controller.type != "stop_to_rest":
-        raise ScenarioError(f"expected controller type stop_to_rest for a sweep, got "
-                            f"{scenario.controller.type!r}", source=src, key="controller.type")
-    if scenario.steps_per_control != 1:
-        raise ScenarioError("expected the control period to be the timestep for a sweep, got "
-                            f"{scenario.control_period:g} s", source=src, key="control_period")
-    if scenario.sweep is None:
-        raise ScenarioError("expected a sweep section with qdot_max (the |qdot0_i| bounds), "
-                            "got none", source=src, key="sweep")
+def applies(scenario: Scenario, keys: tuple[str, ...], *, defaults: bool, law: Any) -> bool:
+    """The batched path can run this sweep (see the module's docstring)."""
+    return (scenario.controller.type == "stop_to_rest" and law is None
+            and scenario.controller.law is None and scenario.steps_per_control == 1
+            and not defaults and not scenario.answers
+            and all(k.startswith("initial.") or k == "controller.T" for k in keys))
 
 
 def draw_episodes(
     scenario: Scenario, robot: Robot, n: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray, list[Experiment], int]:
-    """N random initial states and their validated experiments.
+    """N random initial states of the sweep section, and their validated experiments.
+
+    Episode i is drawn as every backend draws it (sim.sweep.episodes, seed (seed, i)).
 
     Returns:
         (q0 (N, n), qdot0 (N, n), experiments, number of rejected draws).
 
     Raises:
-        ScenarioError: no sweep section, a qdot_max of the wrong length, or no valid draw.
+        ScenarioError: a bad section, or an episode with no feasible draw.
     """
-    _check_sweepable(scenario)
-    assert scenario.sweep is not None
-    nj = robot.n
-    vmax = np.array(scenario.sweep.qdot_max, dtype=float)
-    if vmax.shape != (nj,):
-        raise ScenarioError(f"expected {nj} numbers, got {len(vmax)}", source=scenario.source,
-                            key="sweep.qdot_max")
-    lo = np.empty(nj)
-    hi = np.empty(nj)
-    for i in range(nj):
-        rng_i = robot.joint_range(i)
-        lo[i], hi[i] = rng_i if rng_i is not None else (-math.pi, math.pi)
-    rng = np.random.default_rng(seed)
-    q0 = np.empty((n, nj))
-    qdot0 = np.empty((n, nj))
-    experiments: list[Experiment] = []
+    from sim.sweep import distributions, episodes
+
+    plan = distributions.plan(scenario, legacy_entries(scenario, robot))
+    spec = episodes.make_spec(scenario, plan, seed=seed, law=None)
+    exps: list[Experiment] = []
     rejected = 0
-    for e in range(n):
-        for _ in range(_MAX_DRAWS):
-            q = rng.uniform(lo, hi)
-            v = rng.uniform(-vmax, vmax)
-            try:
-                exp = Experiment(episode_scenario(scenario, q, v), robot)
-            except ScenarioError:
-                rejected += 1
-                continue
-            break
-        else:
-            raise ScenarioError(f"found no initial state whose motion stays in the joint ranges "
-                                f"in {_MAX_DRAWS} draws", source=scenario.source, key="sweep")
-        q0[e], qdot0[e] = q, v
-        experiments.append(exp)
-    return q0, qdot0, experiments, rejected
+    for i in range(n):
+        got = episodes.draw_feasible(spec, i, lambda sc: Experiment(sc, robot))
+        if isinstance(got, episodes.Row):
+            raise ScenarioError(got.reason or "no feasible draw", source=scenario.source,
+                                key="sweep")
+        exps.append(got[1])
+        rejected += got[2]
+    return (np.array([e.q0 for e in exps]), np.array([e.qdot0 for e in exps]), exps, rejected)
+
+
+def legacy_entries(scenario: Scenario, robot: Robot) -> dict[str, Any]:
+    """``sweep.qdot_max`` as distributions: q0_i uniform in joint i's range ([-pi, pi]
+    for an unlimited hinge), qdot0_i uniform in [-qdot_max_i, qdot_max_i].
+
+    Raises:
+        ScenarioError: a qdot_max of the wrong length.
+    """
+    from sim.sweep.distributions import Uniform
+
+    if scenario.sweep is None or scenario.sweep.qdot_max is None:
+        return {}
+    vmax = scenario.sweep.qdot_max
+    if len(vmax) != robot.n:
+        raise ScenarioError(f"expected {robot.n} numbers, got {len(vmax)}",
+                            source=scenario.source, key="sweep.qdot_max")
+    out: dict[str, Any] = {}
+    for i in range(robot.n):
+        lo, hi = robot.joint_range(i) or (-math.pi, math.pi)
+        out[f"initial.q.{i}"] = Uniform(float(lo), float(hi))
+    for i, v in enumerate(vmax):
+        out[f"initial.qdot.{i}"] = Uniform(-float(v), float(v))
+    return out
 
 
 def run_batched(
@@ -328,81 +261,3 @@ def _check_batch(b: Any, qpos: np.ndarray, qvel: np.ndarray, *, step: int, h: fl
         raise SimulationError(f"episode {e}: {'warning' if names else 'non-finite state'} "
                               f"within the last {_CHECK_EVERY} steps", step=step, time=step * h,
                               warning=", ".join(names) or None)
-
-
-def worst_of(checks: list[list[Check]]) -> list[Worst]:
-    """The worst error of each check over the episodes (checks[episode][i])."""
-    out = []
-    for i, first in enumerate(checks[0]):
-        errors = np.array([ep[i].error for ep in checks])
-        failed = [not ep[i].passed for ep in checks]
-        e = int(np.argmax(np.nan_to_num(errors, nan=np.inf)))
-        out.append(Worst(name=first.name, error=float(errors[e]), tol=first.tol, episode=e,
-                         n_failed=int(sum(failed)), passed=not any(failed)))
-    return out
-
-
-def sweep(
-    scenario: Scenario | str,
-    *,
-    n: int,
-    seed: int = 0,
-    nthread: int = 0,
-    progress: Progress | None = None,
-) -> SweepResult:
-    """Run ``scenario`` from ``n`` random initial states; the worst error of each check.
-
-    Raises:
-        ScenarioError: bad input (checked before any stepping).
-        SimulationError: the physics failed in some episode.
-    """
-    if not isinstance(scenario, Scenario):
-        scenario = load(scenario)
-    if n < 1:
-        raise ScenarioError(f"expected at least 1 episode, got {n}", source=scenario.source)
-    _check_sweepable(scenario)
-    robot = build_robot(scenario)  # the one-run path's build, with its error naming
-    q0, qdot0, experiments, rejected = draw_episodes(scenario, robot, n, seed)
-    start = time.perf_counter()
-    run = run_batched(robot, experiments, nthread=nthread, progress=progress)
-    checks = [exp.checks_from(s) for exp, s in zip(experiments, run.summaries, strict=True)]
-    wall = time.perf_counter() - start
-    return SweepResult(scenario=scenario, seed=seed, q0=q0, qdot0=qdot0, worst=worst_of(checks),
-                       wall_time=wall, redraws=rejected)
-
-
-def terminal_progress(stream: IO[str] | None = None) -> Progress | None:
-    """A progress bar on ``stream`` (default stderr) if it is a terminal, else None."""
-    out = stream if stream is not None else sys.stderr
-    if not out.isatty():
-        return None
-    start = time.perf_counter()
-
-    def show(done: int, total: int) -> None:
-        frac = done / total
-        width = 30
-        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
-        elapsed = time.perf_counter() - start
-        eta = elapsed / frac - elapsed if frac > 0 else float("nan")
-        out.write(f"\r[{bar}] {100 * frac:5.1f}%  {elapsed:6.1f} s, ~{eta:5.1f} s left")
-        if done >= total:
-            out.write("\n")
-        out.flush()
-
-    return show
-
-
-def format_table(result: SweepResult) -> str:
-    """The worst error of each check as an aligned text table."""
-    rows = [("check", "worst error", "tol", "episode", "failed", "pass")]
-    for w in result.worst:
-        rows.append((w.name, f"{w.error:.3g}", f"{w.tol:.3g}", str(w.episode),
-                     f"{w.n_failed}/{result.n}", "yes" if w.passed else "NO"))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)).rstrip()
-             for r in rows]
-    lines.insert(1, "  ".join("-" * wd for wd in widths))
-    verdict = "passed" if result.passed else "FAILED"
-    head = (f"{result.scenario.name}: sweep of {result.n} episodes (seed {result.seed}) "
-            f"{verdict} in {result.wall_time:.1f} s")
-    return "\n".join([head, *lines])

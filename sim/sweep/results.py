@@ -1,0 +1,269 @@
+"""What a sweep produced: the rows, the worst error and pass rate per check, the table file.
+
+The results table has one row per episode (sim.sweep.episodes.Row) and the columns:
+
+- ``index``, ``status`` (passed, failed, infeasible, error), ``redraws``, ``reason``;
+- each drawn key under its own name (``params.B.0``), and what the exercise's default
+  draws changed (``params.l1``, ...);
+- ``check.<name>.error``, ``check.<name>.tol`` and ``check.<name>.passed`` per check;
+- ``metric.<name>`` per metric of the exercise.
+
+It is written as Parquet (pyarrow) when pyarrow is installed, else as CSV, under a
+temporary name and renamed, so a file of that name is always a whole table.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
+
+
+@dataclass(frozen=True)
+class Worst:
+    """The worst episode of one check over the sweep.
+
+    Attributes:
+        name: the check's name.
+        error: its largest error over the episodes.
+        tol: its tolerance.
+        episode: the episode with that error.
+        n_failed: episodes where the check failed.
+        n: episodes that ran the check.
+        passed: no episode failed it.
+    """
+
+    name: str
+    error: float
+    tol: float
+    episode: int
+    n_failed: int
+    n: int
+    passed: bool
+
+    @property
+    def pass_rate(self) -> float:
+        """Share of the episodes that passed this check."""
+        return (self.n - self.n_failed) / self.n if self.n else float("nan")
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {"name": self.name, "error": _finite(self.error), "tol": self.tol,
+                "episode": self.episode, "n_failed": self.n_failed,
+                "pass_rate": _finite(self.pass_rate), "passed": self.passed}
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def worst_of(rows: list[Row]) -> list[Worst]:
+    """The worst error and pass count of each check over the rows that ran the checks."""
+    ran = [r for r in rows if r.checks]
+    if not ran:
+        return []
+    out = []
+    for i, (name, _, tol, _) in enumerate(ran[0].checks):
+        errors = np.array([r.checks[i][1] for r in ran])
+        failed = sum(not r.checks[i][3] for r in ran)
+        e = int(np.argmax(np.nan_to_num(errors, nan=np.inf)))
+        out.append(Worst(name=name, error=float(errors[e]), tol=tol, episode=ran[e].index,
+                         n_failed=failed, n=len(ran), passed=failed == 0))
+    return out
+
+
+@dataclass
+class SweepResult:
+    """A sweep's rows and what they add up to.
+
+    Attributes:
+        scenario: the swept scenario.
+        seed: the sweep's seed.
+        n: episodes asked for.
+        rows: the finished episodes' rows, by index (fewer than n when interrupted).
+        keys: the drawn keys of the sweep section (the map's candidates).
+        nominal: key -> the scenario's own value.
+        law: the law under test.
+        backend: how the episodes ran (``batched``, ``serial``, ``pool``, ``ray``).
+        workers: processes (or Ray CPUs) that ran them.
+        wall_time: seconds spent drawing and running [s].
+        interrupted: Ctrl-C stopped the sweep.
+        table: the results table's file, once written.
+    """
+
+    scenario: Any
+    seed: int
+    n: int
+    rows: list[Row]
+    keys: tuple[str, ...] = ()
+    nominal: dict[str, Any] = field(default_factory=dict)
+    law: str = ""
+    backend: str = ""
+    workers: int = 1
+    wall_time: float = 0.0
+    interrupted: bool = False
+    table: Path | None = None
+
+    @property
+    def worst(self) -> list[Worst]:
+        """One Worst per check, in the exercise's order."""
+        return worst_of(self.rows)
+
+    def count(self, status: str) -> int:
+        """Rows of a status."""
+        return sum(r.status == status for r in self.rows)
+
+    @property
+    def redraws(self) -> int:
+        """Infeasible draws refused and drawn again, over all episodes."""
+        return sum(r.redraws for r in self.rows if r.status != INFEASIBLE)
+
+    @property
+    def pass_rate(self) -> float:
+        """Share of the episodes that ran where every check passed."""
+        ran = self.count(PASSED) + self.count(FAILED) + self.count(ERROR)
+        return self.count(PASSED) / ran if ran else float("nan")
+
+    @property
+    def passed(self) -> bool:
+        """Every episode that ran passed every check (infeasible ones are counted apart)."""
+        return all(r.status in (PASSED, INFEASIBLE) for r in self.rows) and any(
+            r.status == PASSED for r in self.rows)
+
+    @property
+    def failed_runs(self) -> bool:
+        """Some episode's simulation or law failed."""
+        return self.count(ERROR) > 0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``testbed sweep --json``."""
+        return {"scenario": self.scenario.name, "law": self.law, "episodes": len(self.rows),
+                "requested": self.n, "seed": self.seed, "passed": self.passed,
+                "pass_rate": _finite(self.pass_rate), "wall_time": self.wall_time,
+                "backend": self.backend, "workers": self.workers,
+                "redraws": self.redraws, "infeasible": self.count(INFEASIBLE),
+                "failed_runs": self.count(ERROR), "interrupted": self.interrupted,
+                "keys": list(self.keys), "nominal": self.nominal,
+                "checks": [w.as_dict() for w in self.worst],
+                "table": None if self.table is None else str(self.table)}
+
+
+def format_table(result: SweepResult) -> str:
+    """The worst error and pass rate of each check as an aligned text table."""
+    n = len(result.rows)
+    rows = [("check", "worst error", "tol", "episode", "failed", "pass rate", "pass")]
+    for w in result.worst:
+        rows.append((w.name, f"{w.error:.3g}", f"{w.tol:.3g}", str(w.episode),
+                     f"{w.n_failed}/{w.n}", f"{100 * w.pass_rate:.1f} %",
+                     "yes" if w.passed else "NO"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)).rstrip()
+             for r in rows]
+    lines.insert(1, "  ".join("-" * wd for wd in widths))
+    verdict = "passed" if result.passed else "FAILED"
+    head = (f"{result.scenario.name}: sweep of {n} episodes (seed {result.seed}) "
+            f"{verdict} in {result.wall_time:.1f} s ({result.backend}, {result.workers} "
+            f"worker{'s' if result.workers != 1 else ''})")
+    rate = result.pass_rate
+    tail = [f"every check passed in {result.count(PASSED)} of "
+            f"{n - result.count(INFEASIBLE)} episodes"
+            + (f" ({100 * rate:.1f} %)" if math.isfinite(rate) else "")
+            + f"; {result.redraws} infeasible draws drawn again"
+            + (f"; {result.count(INFEASIBLE)} episodes infeasible" if result.count(INFEASIBLE)
+               else "")
+            + (f"; {result.count(ERROR)} runs failed" if result.count(ERROR) else "")]
+    return "\n".join([head, *lines, *tail])
+
+
+# --- the table file --------------------------------------------------------------------
+
+
+def columns(rows: list[Row]) -> dict[str, list[Any]]:
+    """The results table as columns (a missing cell is None)."""
+    keys: dict[str, None] = {}
+    checks: dict[str, None] = {}
+    metrics: dict[str, None] = {}
+    for r in rows:
+        keys.update(dict.fromkeys(r.values))
+        checks.update(dict.fromkeys(c[0] for c in r.checks))
+        metrics.update(dict.fromkeys(r.metrics))
+    cols: dict[str, list[Any]] = {"index": [r.index for r in rows],
+                                  "status": [r.status for r in rows],
+                                  "redraws": [r.redraws for r in rows],
+                                  "reason": [r.reason for r in rows]}
+    for k in keys:
+        cols[k] = [r.values.get(k) for r in rows]
+    for name in checks:
+        cells = [{c[0]: c for c in r.checks}.get(name) for r in rows]
+        cols[f"check.{name}.error"] = [None if c is None else c[1] for c in cells]
+        cols[f"check.{name}.tol"] = [None if c is None else c[2] for c in cells]
+        cols[f"check.{name}.passed"] = [None if c is None else c[3] for c in cells]
+    for name in metrics:
+        cols[f"metric.{name}"] = [r.metrics.get(name) for r in rows]
+    return cols
+
+
+def _typed(values: list[Any]) -> list[Any]:
+    """One type per column: numbers as floats, booleans, else strings (None stays)."""
+    present = [v for v in values if v is not None]
+    if all(isinstance(v, bool) for v in present):
+        return values
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+        return [None if v is None else float(v) for v in values]
+    return [None if v is None else str(v) for v in values]
+
+
+def have_pyarrow() -> bool:
+    """pyarrow can be imported (Parquet); else the table is CSV."""
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def table_path(logs: Path, name: str) -> Path:
+    """``logs/<name>.sweep.parquet``, or ``.csv`` without pyarrow."""
+    return logs / f"{name}.sweep.{'parquet' if have_pyarrow() else 'csv'}"
+
+
+def write_table(rows: list[Row], path: Path) -> Path:
+    """Write the rows at ``path`` (Parquet or CSV by its suffix), atomically."""
+    cols = {k: _typed(v) for k, v in columns(rows).items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            pq.write_table(pa.table(cols), tmp)
+        else:
+            with tmp.open("w", newline="", encoding="utf-8") as f:
+                out = csv.writer(f)
+                out.writerow(cols)
+                out.writerows(zip(*cols.values(), strict=True))
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+    return path
+
+
+def read_table(path: Path) -> dict[str, list[Any]]:
+    """The columns of a table written by ``write_table`` (CSV cells come back as text)."""
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).to_pydict()
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    return {name: [r[i] for r in rows[1:]] for i, name in enumerate(rows[0])}

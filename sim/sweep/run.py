@@ -1,0 +1,186 @@
+"""``sweep()``: draw the episodes, run them on a backend, collect the rows.
+
+The steps: validate the scenario and build its robot once (bad input exits 2 before any
+episode), check that the law loads and that the scenario itself sets up, make the plan
+of the draws (sim.sweep.distributions), pick the backend (sim.sweep.backends), and
+collect the rows as they finish. Ctrl-C ends the sweep with the rows finished so far
+(``interrupted``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+from sim import runner
+from sim.errors import ScenarioError
+from sim.scenario import Scenario, load
+from sim.sweep import backends, distributions, episodes
+from sim.sweep.episodes import Row
+from sim.sweep.results import SweepResult
+
+# Called with the number of episodes just finished (a fraction on the batched path).
+Progress = Callable[[float], None]
+BACKENDS = ("local", "ray")
+# Episodes of a sweep without --n and without grids.
+DEFAULT_N = 1000
+
+
+def episodes_of(scenario: Scenario, robot: Any | None = None) -> distributions.Plan:
+    """The plan of the scenario's sweep (section, legacy qdot_max, or the exercise's defaults)."""
+    from sim.sweep.ex2_batch import legacy_entries
+
+    robot = robot if robot is not None else runner.build_robot(scenario)
+    return distributions.plan(scenario, legacy_entries(scenario, robot))
+
+
+def sweep(
+    scenario: Scenario | str,
+    *,
+    n: int | None = None,
+    seed: int = 0,
+    law: str | None = None,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    batch: bool = True,
+    nthread: int = 0,
+    progress: Progress | None = None,
+) -> SweepResult:
+    """Run ``scenario`` over ``n`` episodes drawn from its sweep section.
+
+    Args:
+        scenario: a Scenario or a scenario file.
+        n: episodes (default: the grids' product, else DEFAULT_N).
+        seed: episode i draws with the seed (seed, i).
+        law: the law under test (``FILE.py:Class``), else the scenario's.
+        backend: ``local`` (batched where a batched law applies, else a process pool,
+            or this process with one worker) or ``ray``.
+        workers: processes of the pool, CPUs of a local Ray (default: the CPUs here).
+        address: the Ray cluster to join (``ray``; default: start a local one).
+        batch: use a batched law where one applies (False: one episode at a time).
+        nthread: threads of the batched path (0: all CPUs).
+        progress: told of finished episodes.
+
+    Raises:
+        ScenarioError: bad input (checked before any episode), a law that cannot be
+            loaded, ray not installed for the ray backend.
+        SimulationError: the batched path's physics failed (its episodes run in
+            lockstep; one at a time, a failed episode is a row with its reason).
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load(scenario)
+    src = scenario.source
+    if backend not in BACKENDS:
+        raise ScenarioError(f"expected a backend of {', '.join(BACKENDS)}, got {backend!r}",
+                            key="--backend")
+    if backend == "ray":
+        backends.ray_module()  # not installed: exit 2 before anything runs
+    robot = runner.build_robot(scenario)
+    plan = episodes_of(scenario, robot)
+    if n is None:
+        n = plan.grid_size if plan.grids else DEFAULT_N
+    if n < 1:
+        raise ScenarioError(f"expected at least 1 episode, got {n}", source=src, key="--n")
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise ScenarioError(f"expected at least 1 worker, got {workers}", key="--workers")
+    runner.prepare(scenario, law=law)  # the law loads, the scenario itself sets up
+    spec = episodes.make_spec(scenario, plan, seed=seed, law=law)
+    out = SweepResult(scenario=scenario, seed=seed, n=n, rows=[], keys=plan.keys,
+                      nominal=dict(plan.nominal), law=runner.law_label(scenario, law),
+                      workers=workers)
+    rows: list[Row] = []
+
+    def take(new: list[Row]) -> None:
+        rows.extend(new)
+        if progress is not None:
+            progress(len(new))
+
+    indices = list(range(n))
+    start = time.perf_counter()
+    try:
+        if backend == "ray":
+            out.backend = "ray"
+            backends.run_ray(spec, indices, take, workers=workers, address=address)
+        elif batch and _run_batched(scenario, robot, plan, spec, indices, law, take,
+                                    nthread=nthread, progress=progress,
+                                    take_uncounted=rows.extend):
+            out.backend, out.workers = "batched", 1
+        elif workers == 1 or n == 1:
+            out.backend, out.workers = "serial", 1
+            backends.run_serial(spec, indices, take)
+        else:
+            out.backend = "pool"
+            backends.run_pool(spec, indices, take, workers=workers)
+    except KeyboardInterrupt:
+        out.interrupted = True
+    out.wall_time = time.perf_counter() - start
+    out.rows = sorted(rows, key=lambda r: r.index)
+    return out
+
+
+def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
+                 spec: episodes.Spec, indices: list[int], law: str | None,
+                 take: Callable[[list[Row]], None], *, nthread: int,
+                 progress: Progress | None,
+                 take_uncounted: Callable[[list[Row]], None]) -> bool:
+    """Run the sweep batched if a batched law applies; whether it did."""
+    from sim.sweep import ex2_batch
+
+    if ex2_batch.applies(scenario, plan.keys, defaults=plan.defaults, law=law):
+        # Progress follows the batch's steps: its rows come at the end, all at once.
+        def keep(new: list[Row]) -> None:
+            rows.extend(new)
+
+        rows: list[Row] = []
+        _ex2_batched(robot, spec, indices, keep, nthread=nthread, progress=progress)
+        take_uncounted(rows)
+        return True
+    batched = backends.batched_module()
+    if batched is None or not batched.supports(scenario, law):
+        return False
+    drawn = [episodes.draw_feasible(spec, i, lambda sc: runner.prepare(sc, law=law))
+             for i in indices]
+    take([d for d in drawn if isinstance(d, Row)])
+    ok = [d for d in drawn if not isinstance(d, Row)]
+    trajectories = batched.trajectories([d[0] for d in ok], law)
+    for (sc, prepared, redraws, values), i, traj in zip(
+            ok, [i for i, d in zip(indices, drawn, strict=True) if not isinstance(d, Row)],
+            trajectories, strict=True):
+        exp = prepared.experiment
+        checks = list(exp.checks(traj))
+        if sc.design == "own":
+            checks = [c for c in checks if c.kind != "design"]
+        take([episodes.row_of(i, redraws, values, checks, dict(exp.metrics(traj)))])
+    return True
+
+
+def _ex2_batched(robot: Any, spec: episodes.Spec, indices: list[int],
+                 take: Callable[[list[Row]], None], *, nthread: int,
+                 progress: Progress | None) -> None:
+    """Exercise 2's batched path (sim.sweep.ex2_batch): draws here, one batch, the rows."""
+    from sim.exercises.ex2 import Experiment
+    from sim.sweep import ex2_batch
+
+    drawn = [episodes.draw_feasible(spec, i, lambda sc: Experiment(sc, robot)) for i in indices]
+    infeasible = [d for d in drawn if isinstance(d, Row)]
+    ok = [(i, d) for i, d in zip(indices, drawn, strict=True) if not isinstance(d, Row)]
+    n_ok = len(ok)
+    seen = [0.0]
+
+    def steps(done: int, total: int) -> None:
+        if progress is not None:
+            now = n_ok * done / total
+            progress(now - seen[0])
+            seen[0] = now
+
+    rows = list(infeasible)
+    if ok:
+        run = ex2_batch.run_batched(robot, [d[1] for _, d in ok], nthread=nthread,
+                                    progress=steps)
+        for (i, (_, exp, redraws, values)), summary in zip(ok, run.summaries, strict=True):
+            rows.append(episodes.row_of(i, redraws, values, exp.checks_from(summary), {}))
+    take(rows)
