@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
-LOCK_EXTRAS := dev
+LOCK_EXTRAS := dev cluster
 UV_VERSION := 0.13.15
 
 .PHONY: run test test-rl lint bench lock mutate clean
@@ -57,4 +57,4 @@ mutate: $(STAMP)
 	$(PY) -m tests.named_mutants
 
 clean:
-	rm -rf $(VENV) mutants logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/figures
+	rm -rf $(VENV) mutants logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/*.parquet logs/*.csv logs/figures

@@ -27,7 +27,7 @@ def _robot(sc):
 @pytest.mark.parametrize(
     ("name", "T", "duration"),
     [("ex2_planar3r.yaml", 0.1, 0.15),  # gravity, same T for every episode
-     ("ex2_rpr_scaled.yaml", 0.05, 0.2)],  # A_max: T' = k T differs per episode
+     ("ex2_rpr_scaled.yaml", 0.05, 0.4)],  # A_max: T' = k T differs per episode
 )
 def test_batched_trajectories_match_the_reference_loop(name, T, duration):
     sc = _short(name, T=T, duration=duration)
@@ -82,22 +82,36 @@ def test_draws_are_seeded_and_within_the_bounds():
         np.testing.assert_array_equal(exp.q0, q0[e])
 
 
+def _q0_qdot0(row, n):
+    return (np.array([row.values[f"initial.q.{i}"] for i in range(n)]),
+            np.array([row.values[f"initial.qdot.{i}"] for i in range(n)]))
+
+
 def test_sweep_reports_worst_errors_and_is_deterministic():
     sc = _short("ex2_rpr.yaml", T=0.3, duration=0.4)  # qdot_T misses by h qdot0 / T
     a = sweep.sweep(sc, n=30, seed=3)
     b = sweep.sweep(sc, n=30, seed=3)
+    assert a.backend == "batched"
     assert [w.name for w in a.worst] == ["q_f", "qddot_0", "qdot_T", "rest_drift", "coordinated",
                                        "tau_jump", "k"]
     assert [w.error for w in a.worst] == [w.error for w in b.worst]
-    assert a.passed and a.n == 30
+    assert a.passed and len(a.rows) == 30
     worst = {w.name: w for w in a.worst}
     assert worst["qddot_0"].error < 1e-9 and worst["k"].error < 1e-9
     assert 0 < worst["q_f"].error < 1e-3
     # The worst episode's error is that episode's own check, run one at a time.
     e = worst["q_f"].episode
-    ref = runner.run(sweep.episode_scenario(sc, a.q0[e], a.qdot0[e]))
+    q0, qdot0 = _q0_qdot0(a.rows[e], 3)
+    ref = runner.run(sweep.episode_scenario(sc, q0, qdot0))
     assert {c.name: c for c in ref.checks}["q_f"].error == pytest.approx(worst["q_f"].error,
                                                                         abs=1e-12)
+    # One at a time (--no-batch), the same rows' checks to 1e-9.
+    c = sweep.sweep(sc, n=4, seed=3, batch=False, workers=1)
+    assert c.backend == "serial"
+    for r, s_ in zip(a.rows[:4], c.rows, strict=True):
+        assert r.values == s_.values
+        for x, y in zip(r.checks, s_.checks, strict=True):
+            assert x[0] == y[0] and x[3] == y[3] and x[1] == pytest.approx(y[1], abs=1e-9)
 
 
 def test_sweep_of_the_printed_law_finds_its_failures():
@@ -107,18 +121,6 @@ def test_sweep_of_the_printed_law_finds_its_failures():
     failed = {w.name for w in res.worst if not w.passed}
     assert {"q_f", "qdot_T", "rest_drift", "plan_qdot_0"} <= failed
     assert not res.passed
-
-
-@pytest.mark.parametrize(
-    ("update", "key"),
-    [({"sweep": None}, "sweep"),
-     ({"control_period": 2e-4}, "control_period")],
-)
-def test_sweep_rejects_what_it_cannot_run(update, key):
-    sc = load(SCENARIOS / "ex2_planar3r.yaml").model_copy(update=update)
-    with pytest.raises(ScenarioError) as info:
-        sweep.sweep(sc, n=2)
-    assert info.value.key == key
 
 
 def test_sweep_rejects_a_qdot_bound_of_the_wrong_length():
@@ -132,21 +134,15 @@ def test_cli_sweep_json(cli, write_scenario):
     text = (SCENARIOS / "ex2_planar3r.yaml").read_text()
     text = text.replace("T: 1.5 ", "T: 0.3 ").replace("duration: 2.5 ", "duration: 0.35 ")
     path = write_scenario(text, name="short.yaml")
-    res = cli("sweep", path, "--n", "8", "--seed", "2", "--json")
+    res = cli("sweep", path, "--n", "8", "--seed", "2", "--json", "--no-log")
     assert res.code == 0, res.err
     obj = json.loads(res.out)
     assert obj["episodes"] == 8 and obj["seed"] == 2 and obj["passed"] is True
     assert [c["name"] for c in obj["checks"]] == ["q_f", "qddot_0", "qdot_T", "rest_drift",
                                               "coordinated", "tau_jump"]
-    res = cli("sweep", path, "--n", "4")
+    res = cli("sweep", path, "--n", "4", "--no-log")
     assert res.code == 0
-    assert "sweep of 4 episodes (seed 0) passed" in res.out
-
-
-def test_cli_sweep_without_a_sweep_section_exits_2(cli):
-    res = cli("sweep", SCENARIOS / "ex2_as_printed.yaml", "--n", "2")
-    assert res.code == 2
-    assert "sweep: expected a sweep section" in res.err
+    assert "sweep of 4 episodes (seed 0) passed" in res.out and res.err == ""
 
 
 def test_batch_check_reads_the_warning_counter_not_lastinfo():

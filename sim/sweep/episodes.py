@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -82,6 +83,9 @@ def make_spec(scenario: Any, plan: Plan, *, seed: int, law: str | None) -> Spec:
     """The Spec of a sweep of ``scenario``."""
     data = scenario.model_dump(mode="json", exclude={"source", "sweep"}, exclude_defaults=True)
     data["name"] = scenario.name
+    target, sep, cls = (law or "").rpartition(":")
+    if sep and target.endswith(".py"):  # relative to this folder: so in any worker's too
+        law = f"{Path(target).resolve()}:{cls}"
     return Spec(data=data, full=full_mapping(scenario), source=scenario.source, plan=plan,
                 seed=seed, law=law)
 

@@ -123,8 +123,8 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
         pos = e[np.isfinite(e) & (e > 0)]
         norm = LogNorm(vmin=pos.min(), vmax=pos.max()) if pos.size and pos.max() > pos.min() else None
         shown = np.where(np.isfinite(e) & (e > 0), e, np.nan if norm is not None else e)
-        cmap = plt.get_cmap("viridis").copy()
-        cmap.set_bad("0.8")  # an error of 0 (inside a bound) on a log scale
+        # An error of 0 (inside a bound) has no place on a log scale: grey.
+        cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
         sc = ax.scatter(x[sel], y[sel], c=shown, cmap=cmap, norm=norm, s=28,
                         plotnonfinite=True)
         bar = fig.colorbar(sc, ax=ax)

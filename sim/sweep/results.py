@@ -211,9 +211,10 @@ def columns(rows: list[Row]) -> dict[str, list[Any]]:
 
 
 def _typed(values: list[Any]) -> list[Any]:
-    """One type per column: numbers as floats, booleans, else strings (None stays)."""
+    """One type per column: whole numbers, booleans, numbers as floats, else strings."""
     present = [v for v in values if v is not None]
-    if all(isinstance(v, bool) for v in present):
+    if all(isinstance(v, bool) for v in present) or all(
+            isinstance(v, int) and not isinstance(v, bool) for v in present):
         return values
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
         return [None if v is None else float(v) for v in values]

@@ -87,7 +87,12 @@ def sweep(
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ScenarioError(f"expected at least 1 worker, got {workers}", key="--workers")
-    runner.prepare(scenario, law=law)  # the law loads, the scenario itself sets up
+    from sim import exercises
+    from sim import law as laws
+
+    # The law loads (exit 2 before any episode, not a row per episode).
+    laws.resolve(law, scenario_law=scenario.controller.law,
+                 builtin=exercises.builtin_law(scenario.controller.type), source=src)
     spec = episodes.make_spec(scenario, plan, seed=seed, law=law)
     out = SweepResult(scenario=scenario, seed=seed, n=n, rows=[], keys=plan.keys,
                       nominal=dict(plan.nominal), law=runner.law_label(scenario, law),
