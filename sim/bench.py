@@ -339,6 +339,52 @@ def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) 
     ]
 
 
+def sweep_pool_speedup(scenario_file: Path, *, n: int, workers: int = 2,
+                       target: float = 1.8) -> Figure:
+    """The local process pool's speed-up over one worker, on the same episodes.
+
+    The pool's time includes starting its processes, as a sweep's does.
+    """
+    from sim.sweep.run import sweep
+
+    scenario = load(scenario_file)
+    serial = sweep(scenario, n=n, seed=0, workers=1, batch=False)
+    pool = sweep(scenario, n=n, seed=0, workers=workers, batch=False)
+    return Figure("sweep_pool_speedup", serial.wall_time / pool.wall_time, target, "x",
+                  better="higher",
+                  detail=f"{n} episodes of {scenario.name}: 1 worker {serial.wall_time:.1f} s, "
+                         f"a pool of {workers} {pool.wall_time:.1f} s; load average "
+                         f"{os.getloadavg()[0]:.1f}")
+
+
+def ray_task_overhead(*, n_tasks: int, target_ms: float = 5.0) -> list[Figure]:
+    """Ray's cost per task (an empty one, after a warm-up), and a local Ray's start."""
+    try:
+        import ray
+    except ImportError:
+        return []
+    from sim.sweep import backends
+
+    t0 = time.perf_counter()
+    started = backends.start_ray(address=None, workers=2)
+    start = time.perf_counter() - t0
+    try:
+        @ray.remote(num_cpus=1)
+        def nothing(i: int) -> int:
+            return i
+
+        ray.get([nothing.remote(i) for i in range(20)])  # the workers are up
+        t0 = time.perf_counter()
+        ray.get([nothing.remote(i) for i in range(n_tasks)])
+        per_task = (time.perf_counter() - t0) / n_tasks
+    finally:
+        if started:
+            ray.shutdown()
+    return [Figure("ray_task_overhead_ms", per_task * 1e3, target_ms, "ms",
+                   detail=f"{n_tasks} empty tasks on a local Ray of 2 CPUs; its start "
+                          f"{start:.1f} s")]
+
+
 def symbolic_derivation(target_s: float = 5.0) -> list[Figure]:
     """Cold derivation of each exam robot (sympy, no cache) and its warm load from the cache."""
     import tempfile
@@ -390,6 +436,9 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]
     figures += grading_figures(quick=quick)
+    figures.append(sweep_pool_speedup(SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
+                                      n=8 if quick else 24))
+    figures += ray_task_overhead(n_tasks=200 if quick else 1000)
     figures += symbolic_derivation()
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
 

@@ -35,6 +35,10 @@ OnRows = Callable[[list[Row]], None]
 # Chunks per worker: small enough to balance uneven episodes, large enough to keep the
 # per-task cost (pickling the spec, Ray's scheduling) small against an episode.
 CHUNKS_PER_WORKER = 4
+# Modules the pool's server imports before forking its workers (MuJoCo, the runner, the
+# exercises, sympy through the symbolic checks).
+PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.exercises.ex1",
+           "sim.exercises.ex2", "sim.exercises.ex3", "sim.grading.variants"]
 
 
 def chunks(indices: list[int], workers: int) -> list[list[int]]:
@@ -60,6 +64,8 @@ def run_pool(spec: Spec, indices: list[int], on_rows: OnRows, *, workers: int) -
     were handed over) and KeyboardInterrupt raised again.
     """
     ctx = multiprocessing.get_context("forkserver")
+    # The server imports these once; each worker forked from it starts with them loaded.
+    ctx.set_forkserver_preload(PRELOAD)
     pool = ctx.Pool(workers, initializer=_ignore_sigint)
     try:
         for rows in pool.imap_unordered(partial(run_chunk, spec), chunks(indices, workers)):
@@ -132,7 +138,7 @@ def run_ray(spec: Spec, indices: list[int], on_rows: OnRows, *, workers: int,
 def batched_module() -> Any:
     """sim.batched (vectorized laws across episodes) where it exists, else None."""
     try:
-        from sim import batched  # type: ignore[attr-defined]
+        from sim import batched
     except ImportError:
         return None
     return batched

@@ -171,9 +171,9 @@ def set_key(data: dict[str, Any], key: str, value: Any, full: Mapping[str, Any])
     parts = _parts(key)
     node: Any = data
     full_node: Any = full
-    for i, part in enumerate(parts[:-1]):
+    for part in parts[:-1]:
         full_node = full_node[part]
-        child = node[part] if isinstance(node, list) else node.get(part)
+        child = node[part] if isinstance(node, list) else node.get(part)  # type: ignore[index]
         if child is None:
             child = copy.deepcopy(full_node)
             node[part] = child
@@ -199,7 +199,7 @@ class Plan:
     """
 
     keys: tuple[str, ...]
-    random: tuple[tuple[str, Distribution], ...]
+    random: tuple[tuple[str, Uniform | Normal | Choice], ...]
     grids: tuple[tuple[str, Grid], ...]
     defaults: bool
     nominal: tuple[tuple[str, Any], ...]
@@ -248,7 +248,7 @@ def plan(scenario: Any, extra: Mapping[str, Any] | None = None) -> Plan:
         defaults = bool(section.defaults) or (not entries and section.qdot_max is None)
     entries.update(extra or {})
     full = full_mapping(scenario)
-    random: list[tuple[str, Distribution]] = []
+    random: list[tuple[str, Uniform | Normal | Choice]] = []
     grids: list[tuple[str, Grid]] = []
     nominal = []
     for key, spec in entries.items():

@@ -17,23 +17,19 @@ period of one timestep.
 from __future__ import annotations
 
 import math
-import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import Any
 
 import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
 from controllers.stop_to_rest import BatchedStopToRest
-from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises.ex2 import Experiment, Summary
 from sim.model import Robot
-from sim.runner import build_robot
-from sim.scenario import Initial, Scenario, load
+from sim.scenario import Initial, Scenario
 
 Progress = Callable[[int, int], None]  # (steps done, steps in all)
 
@@ -104,8 +100,10 @@ def draw_episodes(
 
 
 def legacy_entries(scenario: Scenario, robot: Robot) -> dict[str, Any]:
-    """``sweep.qdot_max`` as distributions: q0_i uniform in joint i's range ([-pi, pi]
-    for an unlimited hinge), qdot0_i uniform in [-qdot_max_i, qdot_max_i].
+    """``sweep.qdot_max`` as distributions of the initial state.
+
+    q0_i uniform in joint i's range ([-pi, pi] for an unlimited hinge), qdot0_i uniform
+    in [-qdot_max_i, qdot_max_i].
 
     Raises:
         ScenarioError: a qdot_max of the wrong length.

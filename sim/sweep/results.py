@@ -222,7 +222,7 @@ def _typed(values: list[Any]) -> list[Any]:
 
 
 def have_pyarrow() -> bool:
-    """pyarrow can be imported (Parquet); else the table is CSV."""
+    """Whether pyarrow can be imported (Parquet); else the table is CSV."""
     try:
         import pyarrow  # noqa: F401
         import pyarrow.parquet  # noqa: F401
