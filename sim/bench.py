@@ -437,7 +437,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     figures += [realtime_factor(path, rounds=3) for path in timed]
     figures += grading_figures(quick=quick)
     figures.append(sweep_pool_speedup(SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
-                                      n=8 if quick else 24))
+                                      n=12 if quick else 48))
     figures += ray_task_overhead(n_tasks=200 if quick else 1000)
     figures += symbolic_derivation()
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}

@@ -18,8 +18,10 @@ BAD = [
     (["check", "no_such_folder"], "testbed: no_such_folder: expected a folder of scenario files"),
     (["report", "no_such_folder"], "testbed: no_such_folder: expected a folder of scenario files"),
     (["play", "missing.rrd"], "testbed: missing.rrd: no such file"),
-    (["sweep", SCENARIOS / "ex3.yaml", "--n", "2"], "controller.type: expected controller type "
-                                                     "stop_to_rest for a sweep"),
+    (["sweep", SCENARIOS / "ex3.yaml", "--n", "0"], "ex3.yaml: --n: expected at least 1 episode, "
+                                                     "got 0"),
+    (["sweep", SCENARIOS / "ex3.yaml", "--workers", "0"], "--workers: expected at least 1 worker, "
+                                                           "got 0"),
     (["sweep", SCENARIOS / "ex2_rpr.yaml", "--n", "abc"], "testbed sweep: argument --n: invalid int "
                                                           "value: 'abc' (see testbed sweep --help)"),
     (["bench", "--rounds", "3"], "testbed: unrecognized arguments: --rounds 3 (see testbed --help)"),

@@ -286,3 +286,22 @@ def test_legacy_qdot_max_still_sweeps_exercise_2():
     assert plan.keys == tuple([f"initial.q.{i}" for i in range(3)]
                               + [f"initial.qdot.{i}" for i in range(3)])
     assert plan.random[3][1] == distributions.Uniform(-2.0, 2.0)
+
+
+def test_the_progress_bar_counts_episodes_and_is_off_without_a_terminal(capsys):
+    import io
+
+    from sim.sweep import progress
+
+    out = io.StringIO()
+    bar = progress.Bar(4, enabled=True, stream=out)
+    bar(1)
+    bar(3)
+    bar.close()
+    text = out.getvalue()
+    assert "4/4" in text and "episode/s" in text
+    silent = progress.Bar(4, enabled=False)
+    silent(4)
+    silent.close()
+    assert capsys.readouterr() == ("", "")
+    assert progress.wanted(json_output=False) is False  # pytest's streams are not terminals

@@ -6,6 +6,7 @@ or output to a pipe or file, nothing is written to stderr.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from typing import IO, Any
 
@@ -18,8 +19,10 @@ class Bar:
         if enabled:
             from tqdm import tqdm
 
+            # A terminal that reports no width (0 columns) gets 80.
+            width = shutil.get_terminal_size((80, 20)).columns
             self._bar = tqdm(total=total, unit="episode", file=stream or sys.stderr,
-                             dynamic_ncols=True, smoothing=0.1,
+                             ncols=width, smoothing=0.1,
                              bar_format="{l_bar}{bar}| {n:.0f}/{total} [{elapsed}<{remaining}, "
                                         "{rate_fmt}]")
 

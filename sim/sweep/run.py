@@ -84,7 +84,7 @@ def sweep(
         n = plan.grid_size if plan.grids else DEFAULT_N
     if n < 1:
         raise ScenarioError(f"expected at least 1 episode, got {n}", source=src, key="--n")
-    workers = workers or os.cpu_count() or 1
+    workers = workers if workers is not None else os.cpu_count() or 1
     if workers < 1:
         raise ScenarioError(f"expected at least 1 worker, got {workers}", key="--workers")
     from sim import exercises
