@@ -348,13 +348,18 @@ def sweep_pool_speedup(scenario_file: Path, *, n: int, workers: int = 2,
     from sim.sweep.run import sweep
 
     scenario = load(scenario_file)
+    c0 = os.times()
     serial = sweep(scenario, n=n, seed=0, workers=1, batch=False)
+    c1 = os.times()
+    # The cores one worker kept busy: below 1, other jobs hold the cores, and a pool can
+    # get no more than is free.
+    busy = (c1.user + c1.system - c0.user - c0.system) / serial.wall_time
     pool = sweep(scenario, n=n, seed=0, workers=workers, batch=False)
     return Figure("sweep_pool_speedup", serial.wall_time / pool.wall_time, target, "x",
                   better="higher",
-                  detail=f"{n} episodes of {scenario.name}: 1 worker {serial.wall_time:.1f} s, "
-                         f"a pool of {workers} {pool.wall_time:.1f} s; load average "
-                         f"{os.getloadavg()[0]:.1f}")
+                  detail=f"{n} episodes of {scenario.name}: 1 worker {serial.wall_time:.1f} s "
+                         f"({busy:.2f} of a core), a pool of {workers} {pool.wall_time:.1f} s; "
+                         f"load average {os.getloadavg()[0]:.1f}")
 
 
 def ray_task_overhead(*, n_tasks: int, target_ms: float = 5.0) -> list[Figure]:
