@@ -22,6 +22,8 @@ BAD = [
                                                      "got 0"),
     (["sweep", SCENARIOS / "ex3.yaml", "--workers", "0"], "--workers: expected at least 1 worker, "
                                                            "got 0"),
+    (["sweep", SCENARIOS / "ex3.yaml", "--address", "auto"], "--address: expected --backend ray "
+                                                              "with an address, got --backend local"),
     (["sweep", SCENARIOS / "ex2_rpr.yaml", "--n", "abc"], "testbed sweep: argument --n: invalid int "
                                                           "value: 'abc' (see testbed sweep --help)"),
     (["bench", "--rounds", "3"], "testbed: unrecognized arguments: --rounds 3 (see testbed --help)"),

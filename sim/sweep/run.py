@@ -76,6 +76,9 @@ def sweep(
     if backend not in BACKENDS:
         raise ScenarioError(f"expected a backend of {', '.join(BACKENDS)}, got {backend!r}",
                             key="--backend")
+    if address is not None and backend != "ray":
+        raise ScenarioError(f"expected --backend ray with an address, got --backend {backend}",
+                            key="--address")
     if backend == "ray":
         backends.ray_module()  # not installed: exit 2 before anything runs
     robot = runner.build_robot(scenario)
