@@ -143,15 +143,13 @@ def test_without_a_section_the_exercise_defaults_are_grades_variants():
     row = res.rows[1]
     # The default draw is testbed grade's: the same function, fed the episode's generator.
     data = episodes.make_spec(sc, distributions.plan(sc), seed=7, law=None).data
-    want = variants.sweep_defaults("constrained_inverse_dynamics")(
-        data, sc, np.random.default_rng([7, 1]))
+    want = variants.sweep_defaults(sc)(data, sc, np.random.default_rng([7, 1]))
     assert row.redraws == 0
     assert row.values["params.L"] == want["params"]["L"]
     assert row.values["params.B.1"] == want["params"]["B"][1]
     assert row.values["controller.T"] == want["controller"]["T"]
-    assert variants.sweep_defaults("stop_to_rest") is variants.draw_ex2
-    with pytest.raises(ScenarioError, match="no default distributions"):
-        variants.sweep_defaults("nope")
+    assert variants.sweep_defaults(load(SCENARIOS / "ex2_rpr.yaml")) is variants.draw_ex2
+    assert variants.sweep_defaults(sc) is variants.draw_ex3
 
 
 def test_choice_and_normal_draw_their_values():

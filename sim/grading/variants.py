@@ -149,23 +149,23 @@ def draw_ex3(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     return out
 
 
-
-
-def sweep_defaults(controller_type: str) -> Draw:
-    """The default distributions of an exercise: the draw of ``testbed grade``'s variants.
+def sweep_defaults(scenario: Scenario) -> Draw:
+    """The default distributions of the scenario's exercise: its hidden variants' draw.
 
     ``testbed sweep`` uses it for a scenario without a ``sweep:`` section (or with
     ``defaults: true``), so that a sweep and a grade vary the same data by the same
-    ranges (the module's docstring lists them). The draw maps (scenario mapping, the
-    validated scenario, a generator) to a new mapping.
+    ranges (the module's docstring lists them): the exercise record's ``variants``. The
+    draw maps (scenario mapping, the validated scenario, a generator) to a new mapping.
 
     Raises:
-        ScenarioError: no draw for this controller type.
+        ScenarioError: the exercise has no draw.
     """
-    if controller_type not in DRAWS:
-        raise ScenarioError(f"no default distributions for controller type {controller_type!r}",
+    draw_one = scenario.exercise.variants_function()
+    if draw_one is None:
+        raise ScenarioError(f"no default distributions for controller type "
+                            f"{scenario.controller.type!r}", source=scenario.source,
                             key="controller.type")
-    return DRAWS[controller_type]
+    return draw_one
 
 
 @dataclass

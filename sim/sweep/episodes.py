@@ -121,7 +121,7 @@ def draw(spec: Spec, index: int, rng: np.random.Generator, base: Any) -> tuple[d
     data = copy.deepcopy(spec.data)
     values: dict[str, Any] = {}
     if spec.plan.defaults:
-        drawn = variants.sweep_defaults(base.controller.type)(data, base, rng)
+        drawn = variants.sweep_defaults(base)(data, base, rng)
         values.update(_changed(data, drawn))
         data = drawn
     fixed = spec.plan.grid_point(index)
