@@ -102,7 +102,7 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
     x = np.array([r.values[kx] for r in rows], dtype=float)
     y = np.array([r.values[ky] for r in rows], dtype=float)
     status = np.array([r.status for r in rows])
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharex=True, sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6), sharex=True, sharey=True)
     ax = axes[0]
     styles = ((PASSED, "o", "tab:green", "every check passed"),
               (FAILED, "X", "tab:red", "a check failed"),
@@ -142,8 +142,9 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
         ax.set_xlabel(kx)
         ax.set_ylabel(ky)
         ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8, loc="best")
+        if ax.get_legend_handles_labels()[0]:  # below the plane, off the points
+            ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
+                      frameon=False)
     fig.suptitle(f"{result.scenario.name}: robustness over ({kx}, {ky}), seed {result.seed}")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
