@@ -303,3 +303,16 @@ def test_the_progress_bar_counts_episodes_and_is_off_without_a_terminal(capsys):
     silent.close()
     assert capsys.readouterr() == ("", "")
     assert progress.wanted(json_output=False) is False  # pytest's streams are not terminals
+
+
+@pytest.mark.parametrize("path", sorted((SCENARIOS / "sweeps").glob("*.yaml")), ids=lambda p: p.stem)
+def test_the_example_sweeps_load_and_their_keys_exist(path):
+    from sim.sweep.run import episodes_of
+
+    sc = load(path)
+    plan = episodes_of(sc)
+    assert len(plan.keys) == 2 and not plan.defaults
+    runner.prepare(sc)  # the scenario's own point sets up (testbed run runs it)
+    spec = episodes.make_spec(sc, plan, seed=0, law=None)
+    data, values = episodes.draw(spec, 0, np.random.default_rng([0, 0]), sc)
+    assert set(values) == set(plan.keys)
