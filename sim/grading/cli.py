@@ -42,6 +42,11 @@ def add_parser(sub: Any, parents: list[argparse.ArgumentParser]) -> None:
                    "(default Law)")
     p.add_argument("--jobs", type=int, default=0, help="laws of a folder graded at once "
                    "(default 0: one per core)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="a folder: grade its laws in a local process pool (default) or as Ray "
+                   "tasks")
+    p.add_argument("--address", metavar="ADDR",
+                   help="the Ray cluster to join (default: start a local Ray of --jobs CPUs)")
     p.set_defaults(func=cmd_grade)
 
 
@@ -89,7 +94,8 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
         raise ScenarioError("expected a folder of *.py laws, got none", source=str(folder))
     jobs = args.jobs or g.default_jobs()
     results = g.grade_many(laws, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                           isolate=args.isolate, jobs=jobs)
+                           isolate=args.isolate, jobs=jobs, backend=args.backend,
+                           address=args.address)
     rows = [("law", "score", "variants", "failing checks")]
     worst = errors.EXIT_OK
     for item in results:

@@ -295,18 +295,46 @@ def _grade_one(args: tuple[str, str, int, int, Limits, bool]) -> dict[str, Any]:
 
 
 def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limits: Limits,
-               isolate: bool, jobs: int) -> list[dict[str, Any]]:
-    """Grade each law, ``jobs`` at once.
+               isolate: bool, jobs: int, backend: str = "local",
+               address: str | None = None) -> list[dict[str, Any]]:
+    """Grade each law, ``jobs`` at once: here in a process pool, or as Ray tasks.
+
+    ``backend="ray"`` runs one task per law on the Ray cluster at ``address``, or on a
+    local Ray of ``jobs`` CPUs (sim.sweep.backends); each task grades as a pool's
+    process does (the judge there, the law in a process of its own).
 
     Returns per law ``{"law", "grade"}``, or ``{"law", "error"}`` for a law that cannot be
     loaded.
+
+    Raises:
+        ScenarioError: a bad scenario, or ray not installed for the ray backend.
     """
     load(scenario)  # a bad scenario is bad input, before any law runs
     work = [(law, str(scenario), n, seed, limits, isolate) for law in laws]
+    if backend == "ray":
+        from sim.sweep import backends
+
+        ray = backends.ray_module()
+        # A Ray worker may run in another folder: the files by absolute path.
+        work = [(_absolute_law(law), str(Path(scenario).resolve()), n, seed, limits, isolate)
+                for law in laws]
+        started = backends.start_ray(address=address, workers=max(1, jobs))
+        try:
+            task = ray.remote(num_cpus=1)(_grade_one)
+            done = ray.get([task.remote(w) for w in work])
+        finally:
+            if started:
+                ray.shutdown()
+        return [{**d, "law": law} for d, law in zip(done, laws, strict=True)]
     if jobs <= 1 or len(work) <= 1:
         return [_grade_one(w) for w in work]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         return list(pool.map(_grade_one, work))
+
+
+def _absolute_law(law: str) -> str:
+    target, sep, cls = law.rpartition(":")
+    return f"{Path(target).resolve()}:{cls}" if sep and target.endswith(".py") else law
 
 
 def default_jobs() -> int:

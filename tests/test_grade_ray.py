@@ -1,0 +1,28 @@
+"""``testbed grade`` of a folder as Ray tasks: the same grades as the local pool's."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim.grading import grade as g
+from sim.grading.remote import Limits
+from tests.conftest import ROOT, SCENARIOS
+
+
+def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
+    pytest.importorskip("ray")
+    scenario = SCENARIOS / "ex3.yaml"
+    monkeypatch.chdir(ROOT)  # the folder's laws by relative path, as the CLI names them
+    laws = g.submissions(ROOT / "examples" / "submissions", "Law")
+    kw = {"n": 0, "seed": 3, "limits": Limits(), "isolate": False, "jobs": 2}
+    local = g.grade_many(laws, scenario, **kw)
+    remote = g.grade_many(laws, scenario, backend="ray", **kw)
+    assert [r["law"] for r in remote] == laws
+    for a, b in zip(local, remote, strict=True):
+        ga, gb = a["grade"], b["grade"]
+        assert [v.passed for v in ga.variants] == [v.passed for v in gb.variants]
+        assert [v.failed_checks for v in ga.variants] == [v.failed_checks for v in gb.variants]
+        assert [v.data for v in ga.variants] == [v.data for v in gb.variants]
+    # The wrong law fails the scenario where the right one passes it, on either backend.
+    scores = {r["law"].split("/")[-1]: r["grade"].score for r in remote}
+    assert scores["forgot_velocity_term.py:Law"] < scores["correct.py:Law"]
