@@ -13,20 +13,21 @@ on q2 and qdot2. Using MuJoCo's M and bias rather than the analytic ones makes t
 the exact inverse dynamics of the simulated plant, whatever detail its MJCF carries
 (the tests show the two agree to 1e-9 anyway); reading three entries is cheaper than a
 ``mj_mulM`` call through the bindings. ``tau_reference`` is the plain numpy form on the
-analytic model; the tests hold the two to 1e-9.
+analytic model; the tests hold the two to 1e-9. ``BatchedConstrainedInverseDynamics``
+is the same law for many episodes at once (mujoco.batch, (nsim,) arrays).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from types import SimpleNamespace
 from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
-from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
+from sim.analytic.pr_segment import TIMING_LAWS, PathCubic, PRSegment, Q2Cubic
 
 Formulas = Literal["corrected", "printed"]
 
@@ -129,6 +130,101 @@ class ConstrainedInverseDynamics:
         tau1 = m11 * qdd1 + m21 * qdd2 + bias[self._d1]  # M qddot_d + c + g
         tau2 = m21 * qdd1 + m22 * qdd2 + bias[self._d2]
         return (tau1, tau2) if self._u1 == 0 else (tau2, tau1)
+
+
+class BatchedConstrainedInverseDynamics:
+    """Law (25) with lambda_d = 0 for the nsim episodes of a mujoco.batch.Batch at once.
+
+    Built from one ``ConstrainedInverseDynamics`` per episode (its robot, timing law and
+    formulas; the timing law and the formulas the same in every episode), it evaluates
+    the same formula as (nsim,) arrays on the batch's ``qpos``, ``qvel``, sparse ``M``
+    and ``qfrc_bias`` after the velocity stage. vdot_d(t) of each episode's timing law
+    is evaluated as arrays too (``vdot_d``), from the constants the one-episode plan
+    is built with (the tests hold the two forms to rounding).
+
+    Args:
+        model: the compiled model (the structure every episode shares).
+        batch: the persistent mujoco.batch.Batch.
+        laws: one law per episode, in the batch's order.
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any,
+                 laws: Sequence[ConstrainedInverseDynamics]):
+        nsim = int(batch.nsim)
+        if len(laws) != nsim:
+            raise ValueError(f"expected one law per episode ({nsim}), got {len(laws)}")
+        first = laws[0]
+        kinds = {(type(law.plan), law.formulas, law.joints, law.actuators) for law in laws}
+        if len(kinds) != 1 or type(first.plan) not in (PathCubic, Q2Cubic):
+            raise ValueError("expected the same timing law (path_cubic or q2_cubic), formulas, "
+                             f"joints and actuators in every episode, got {sorted(map(str, kinds))}")
+        first.reset(model, mujoco.MjData(model))  # its name look-ups and actuator checks
+        self._iq2, self._d1, self._d2 = first._iq2, first._d1, first._d2
+        self._u1, self._u2 = first._u1, first._u2
+        self._m11, self._m21, self._m22 = first._m11, first._m21, first._m22
+        self.printed = first.formulas == "printed"
+        self.timing = "path_cubic" if isinstance(first.plan, PathCubic) else "q2_cubic"
+        robots = [law.robot for law in laws]
+        self.L = np.array([r.L for r in robots])  # (nsim,) [m]
+        self.dx = np.array([r.dx for r in robots])  # x_A - x_B [m]
+        self.dy = np.array([r.dy for r in robots])  # y_A - y_B [m]
+        self.T = np.array([law.plan.T for law in laws])  # (nsim,) [s]
+        self.delta = np.array([r.delta for r in robots])  # |AB| [m]
+        # PathCubic's constants: d(x/L)/ds and x_A / L.
+        self._up = np.array([-r.dx / (r.delta * r.L) for r in robots])
+        self._u0 = np.array([r.A[0] / r.L for r in robots])
+        if self.timing == "q2_cubic":
+            q2a = np.array([r.ik(np.asarray(r.A))[1] for r in robots])
+            self._dq2 = np.array([r.ik(np.asarray(r.B))[1] for r in robots]) - q2a
+        self._qpos, self._qvel = batch.bind("qpos"), batch.bind("qvel")
+        self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
+        self._time = batch.bind("time")
+        self.tau = np.zeros((nsim, 2))
+
+    def vdot_d(self, t: np.ndarray) -> np.ndarray:
+        """(nsim,) the pseudo-acceleration each episode's law follows at times t (nsim,).
+
+        vdot_d of the timing law (E13), or with ``formulas: printed`` the path
+        acceleration sddot_d; 0 outside [0, T].
+        """
+        T = self.T
+        inside = (t >= 0.0) & (t <= T)
+        r = np.clip(t / T, 0.0, 1.0)
+        if self.printed:
+            out = self.delta * (6.0 * (1.0 - 2.0 * r) / (T * T))
+        elif self.timing == "q2_cubic":
+            out = self.dy * self._dq2 * 6.0 * (1.0 - 2.0 * r) / (T * T)
+        else:
+            k = 6.0 * self.delta / T
+            sd = k * r * (1.0 - r)
+            sdd = k * (1.0 - 2.0 * r) / T
+            up = self._up
+            u = self._u0 + up * self.delta * r * r * (3.0 - 2.0 * r)
+            w2 = 1.0 - u * u
+            w = np.sqrt(w2)
+            out = self.dy * (-up * up * u / (w2 * w) * sd * sd - up / w * sdd)
+        return np.where(inside, out, 0.0)
+
+    def __call__(self) -> np.ndarray:
+        """Tau of (25) (nsim, 2) in actuator order for the current states (a buffer)."""
+        L, dx, dy = self.L, self.dx, self.dy
+        q2 = self._qpos[:, self._iq2]
+        w2 = self._qvel[:, self._d2]
+        s2, c2 = np.sin(q2), np.cos(q2)
+        vdot = self.vdot_d(self._time)
+        a2 = L * c2 / dy + L * s2 / dx  # A(q) = (1/dy, a2), eq. (20)
+        f1 = a2 if self.printed else -a2  # F(q) = (-a2, 1/dy) (E11)
+        adot_qdot = (L * c2 / dx - L * s2 / dy) * w2 * w2  # Adot(q) qdot
+        qdd1 = f1 * vdot - dy * adot_qdot  # qddot_d = F vdot - E Adot qdot, E = (dy, 0)
+        qdd2 = vdot / dy
+        M = self._M
+        m11, m22 = M[:, self._m11], M[:, self._m22]
+        m21 = M[:, self._m21] if self._m21 is not None else 0.0
+        bias = self._bias
+        tau = self.tau
+        tau[:, self._u1] = m11 * qdd1 + m21 * qdd2 + bias[:, self._d1]  # M qddot_d + c + g
+        tau[:, self._u2] = m21 * qdd1 + m22 * qdd2 + bias[:, self._d2]
+        return tau
 
 
 def _sparse_address(model: mujoco.MjModel, i: int, j: int) -> int | None:

@@ -10,7 +10,8 @@ The law is a velocity *command*: it returns q'_r (also kept in ``qdot_r``) and l
 the torques to a low-level loop (controllers.velocity_loop). Its per-step values are
 plain floats and tuples, so that nothing on the step path goes through numpy for 2- or
 3-vectors. ``min_energy_velocity`` is the plain numpy
-reference of the same formula.
+reference of the same formula, and ``BatchedMinEnergyVelocity`` the law for many
+episodes at once (a mujoco.batch.Batch, (nsim, ...) arrays).
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
+from controllers.weighted_pseudoinverse import (
+    BatchedWeightedPseudoinverse,
+    WeightedPseudoinverse,
+    weighted_pseudoinverse,
+)
 
 
 class MinEnergyVelocity:
@@ -119,3 +124,80 @@ def min_energy_velocity(M: np.ndarray, J: np.ndarray, v: np.ndarray, *,
     """Reference eq. (2): J_M# v (n,) for M (n, n), J (m, n), v (m,), in plain numpy."""
     JM, _ = weighted_pseudoinverse(M, J, sigma_min=sigma_min, damping=damping)
     return JM @ np.asarray(v, dtype=float)
+
+
+class BatchedMinEnergyVelocity:
+    """q'_r^[i] of eq. (2) for the nsim episodes of a mujoco.batch.Batch at once.
+
+    Built from one ``MinEnergyVelocity`` per episode (its p'_d, kp, sigma_min, damping),
+    it evaluates the same formula as (nsim, ...) arrays on the batch's fields after the
+    velocity stage (BatchedWeightedPseudoinverse); no Python loop over episodes.
+
+    Args:
+        model: the compiled model (the structure every episode shares).
+        batch: the persistent mujoco.batch.Batch.
+        laws: one law per episode, in the batch's order.
+
+    Attributes:
+        qdot_r: (nsim, nv) the last commands.
+        qdot_task: (nsim, nv) their task part J_M# v (the commands themselves here).
+        error: (nsim, 2) the last task errors p_d - p [m].
+        pinv: the batched weighted pseudoinverse.
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[MinEnergyVelocity]):
+        nsim = int(batch.nsim)
+        if len(laws) != nsim:
+            raise ValueError(f"expected one law per episode ({nsim}), got {len(laws)}")
+        sites = {law.site_id for law in laws}
+        if len(sites) != 1:
+            raise ValueError(f"expected the same end-effector site in every episode, got {sites}")
+        self.site_id = sites.pop()
+        self.pinv = BatchedWeightedPseudoinverse(
+            model, batch, self.site_id, sigma_min=np.array([law.pinv.sigma_min for law in laws]),
+            damping=np.array([law.pinv.damping for law in laws]))
+        self.pdot_d = np.array([law.pdot_d for law in laws], dtype=float)  # (nsim, 2) [m/s]
+        self.kp = np.array([law.kp for law in laws], dtype=float)[:, None]  # (nsim, 1) [1/s]
+        self._site = batch.bind("site_xpos")
+        self._time = batch.bind("time")
+        self.p0 = np.zeros((nsim, 2))  # [m]
+        self.t0 = np.zeros(nsim)  # [s]
+        self.error = np.zeros((nsim, 2))  # [m]
+        self.v = np.zeros((nsim, 2))  # task velocities [m/s]
+        self.y = np.zeros((nsim, 2))  # (J M^-1 J^T)^-1 v
+        self.qdot_r = np.zeros((nsim, model.nv))
+        self.qdot_task = self.qdot_r
+        self._tmp = np.zeros((nsim, model.nv))
+
+    def reset(self) -> None:
+        """Start each line at its episode's end-effector position and time."""
+        self.p0[:] = self._site[:, self.site_id, 0:2]
+        self.t0[:] = self._time
+
+    def _task(self) -> None:
+        """Task velocities v = p'_d + kp (p_d(t) - p) and y = (J M^-1 J^T)^-1 v (nsim, 2)."""
+        e, v, y = self.error, self.v, self.y
+        t = (self._time - self.t0)[:, None]
+        np.multiply(self.pdot_d, t, out=e)
+        e += self.p0
+        e -= self._site[:, self.site_id, 0:2]
+        np.multiply(self.kp, e, out=v)
+        v += self.pdot_d
+        inv = self.pinv.inv
+        v0, v1 = v[:, 0], v[:, 1]
+        y[:, 0] = inv[:, 0] * v0 + inv[:, 1] * v1
+        y[:, 1] = inv[:, 1] * v0 + inv[:, 2] * v1
+
+    def _apply(self, y: np.ndarray, out: np.ndarray) -> None:
+        """Write M^-1 J^T y (nsim, nv) into ``out`` for y (nsim, 2)."""
+        X = self.pinv.X
+        np.multiply(X[:, :, 0], y[:, 0:1], out=out)
+        np.multiply(X[:, :, 1], y[:, 1:2], out=self._tmp)
+        out += self._tmp
+
+    def __call__(self) -> np.ndarray:
+        """q'_r^[i] (nsim, nv) at the episodes' current states (a buffer)."""
+        self.pinv.update()
+        self._task()
+        self._apply(self.y, self.qdot_r)
+        return self.qdot_r

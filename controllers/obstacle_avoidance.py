@@ -20,6 +20,7 @@ without the call. Where the closest link switches (footnote 2) the gradient is c
 differences of H_obs instead, evaluated with mj_kinematics on a scratch MjData, and
 counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
 ``clearance_gradient_reference`` the one of (8) through ``mj_jac``.
+``BatchedObstacleAvoidance`` is the law for many episodes at once (mujoco.batch).
 
 The step path (``__call__``) costs two MuJoCo calls (mj_jacSite, mj_solveM, inside
 WeightedPseudoinverse.update) and a few 1-D reads through memoryviews bound once per
@@ -37,7 +38,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.min_energy_velocity import MinEnergyVelocity, option_source
+from controllers.min_energy_velocity import (
+    BatchedMinEnergyVelocity,
+    MinEnergyVelocity,
+    option_source,
+)
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 
 LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
@@ -205,12 +210,20 @@ class ObstacleAvoidance(MinEnergyVelocity):
 
     def _gradient_fd(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """Central differences of H_obs in q (footnote 2)."""
+        return self.gradient_fd_at(model, data.qpos)
+
+    def gradient_fd_at(self, model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, ...]:
+        """Central differences of H_obs at the configuration ``qpos`` (nq,), footnote 2.
+
+        On the law's scratch MjData (mj_kinematics), so ``qpos`` may come from anywhere:
+        the batched form calls it for the episodes whose closest link switched.
+        """
         fd = self._fd_data
         out = self._fd_grad
-        fd.qpos[:] = data.qpos
+        fd.qpos[:] = qpos
         step = self.fd_step
         for i in range(model.nv):
-            q0 = float(data.qpos[i])
+            q0 = float(qpos[i])
             fd.qpos[i] = q0 + step
             mujoco.mj_kinematics(model, fd)
             hp = self.clearance_of(fd)[0]
@@ -323,6 +336,145 @@ class ObstacleAvoidance(MinEnergyVelocity):
         z1 = y1 - ib * s0 - id_ * s1
         self.qdot_r = r = (al * g0 + u0 * z0 + w0 * z1, al * g1 + u1 * z0 + w1 * z1,
                            al * g2 + u2 * z0 + w2 * z1)
+        return r
+
+
+class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
+    """q'_r^[ii] of eq. (6) for the nsim episodes of a mujoco.batch.Batch at once.
+
+    Built from one ``ObstacleAvoidance`` per episode (obstacle, alpha, switch_tol, the
+    rods' half-lengths), it runs the same steps as (nsim, ...) arrays: the clearance (7)
+    of the rods from the batch's geom frames, the closest and the second-closest link
+    (the same tie-breaking as the one-episode form: the first link wins a tie), the
+    switch test of footnote 2, eq. (8) on the batch's Jacobian, and (6). Where an
+    episode's closest link switched, its gradient is the central differences of its
+    own one-episode law (``gradient_fd_at``, on that episode's model): a Python call
+    for those episodes only, at those steps only.
+
+    Args:
+        model: the compiled model (the structure every episode shares).
+        batch: the persistent mujoco.batch.Batch.
+        laws: one law per episode, in the batch's order.
+        models: each episode's model (for the central differences).
+
+    Attributes:
+        H: (nsim,) clearance H_obs at the last state [m] (signed).
+        grad: (nsim, nv) grad H_obs at the last state.
+        closest: (nsim, 2) the closest points a [m] (nan before a first step).
+        link: (nsim,) index of the closest link.
+        used_fd: (nsim,) whether the last gradient came from finite differences.
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[ObstacleAvoidance],
+                 models: Sequence[mujoco.MjModel]):
+        super().__init__(model, batch, laws)
+        first = laws[0]
+        for law in laws:
+            if (law._lo, law._hi, law._link_of, law._coef) != (first._lo, first._hi,
+                                                              first._link_of, first._coef):
+                raise ValueError("expected the same link geoms and joint structure in every "
+                                 "episode")
+        nsim, nv = int(batch.nsim), int(model.nv)
+        self._laws = list(laws)
+        self._models = list(models)
+        self._qpos = batch.bind("qpos")
+        self._gpos = batch.bind("geom_xpos")  # (nsim, ngeom, 3)
+        self._gmat = batch.bind("geom_xmat")  # (nsim, ngeom, 9)
+        rows = [r for r, k in enumerate(first._link_of) if k >= 0]
+        self._rows = np.array(rows) + first._lo  # geom ids of the rods, in slice order
+        self._link_of = np.array([first._link_of[r] for r in rows])
+        self._half = np.array([[law._half_rows[r] for r in rows] for law in laws])  # (nsim, k)
+        self.center = np.array([law.center for law in laws])  # (nsim, 2) [m]
+        self.radius = np.array([law.radius for law in laws])  # (nsim,) [m]
+        self.alpha = np.array([law.alpha for law in laws])  # (nsim,)
+        self.switch_tol = np.array([law.switch_tol for law in laws])  # (nsim,) [m]
+        self._coef = np.array(first._coef)  # (links, 2 nv): m_i, r_i of each link
+        self.H = np.full(nsim, np.inf)
+        self.grad = np.zeros((nsim, nv))
+        self.closest = np.full((nsim, 2), np.nan)
+        self.link = np.full(nsim, -1)
+        self.used_fd = np.zeros(nsim, dtype=bool)
+        self.qdot_task = np.zeros((nsim, nv))  # apart from qdot_r here
+        self._ar = np.arange(nsim)
+        self._s = np.zeros((nsim, 2))
+        self._z = np.zeros((nsim, 2))
+
+    def reset(self) -> None:
+        """Start the lines here; forget the previous closest points."""
+        super().reset()
+        self.closest[:] = np.nan
+
+    def _clearance(self) -> tuple[np.ndarray, ...]:
+        """Closest point a, its distance, the gap to the next link and its point b."""
+        ar = self._ar
+        pos = self._gpos[:, self._rows]  # (nsim, k, 3)
+        mat = self._gmat[:, self._rows]  # (nsim, k, 9)
+        x, y = pos[:, :, 0], pos[:, :, 1]
+        zx, zy = mat[:, :, 2], mat[:, :, 5]  # x, y of each capsule's z axis
+        cx, cy = self.center[:, 0:1], self.center[:, 1:2]
+        s = (cx - x) * zx + (cy - y) * zy
+        np.minimum(s, self._half, out=s)
+        np.maximum(s, -self._half, out=s)
+        px = x + s * zx
+        py = y + s * zy
+        dx = px - cx
+        dy = py - cy
+        dist = dx * dx + dy * dy  # (nsim, k) squared distances [m^2]
+        k = np.argmin(dist, axis=1)
+        best = dist[ar, k]
+        ax, ay = px[ar, k], py[ar, k]
+        dist[ar, k] = np.inf
+        j = np.argmin(dist, axis=1)
+        norm = np.sqrt(best)
+        gap = np.sqrt(dist[ar, j]) - norm
+        self.link = self._link_of[k]
+        return ax, ay, norm, gap, px[ar, j], py[ar, j]
+
+    def __call__(self) -> np.ndarray:
+        """q'_r^[ii] (nsim, nv) at the episodes' current states (a buffer)."""
+        pinv = self.pinv
+        pinv.update()
+        self._task()
+        ax, ay, norm, gap, bx, by = self._clearance()
+        self.H = norm - self.radius
+        prev = self.closest
+        tol = self.switch_tol
+        # Footnote 2: the closest point jumped, or two links tie at distinct points
+        # (a first step has no previous point: nan compares false).
+        fd = (np.hypot(ax - prev[:, 0], ay - prev[:, 1]) > tol) \
+            | ((gap < tol) & (np.hypot(bx - ax, by - ay) > tol)) | (norm <= 1e-12)
+        prev[:, 0] = ax
+        prev[:, 1] = ay
+        # Eq. (8), erratum E3: (da/dq)^T n, da/dq_i = m_i J_P,i + r_i z x (a - P).
+        nx = (ax - self.center[:, 0]) / norm
+        ny = (ay - self.center[:, 1]) / norm
+        p = self._site[:, self.site_id]
+        w = (ax - p[:, 0]) * ny - (ay - p[:, 1]) * nx  # (z x (a - P)) . n [m]
+        coef = self._coef[self.link]  # (nsim, 2 nv)
+        nv = self.grad.shape[1]
+        J = pinv.J
+        g = self.grad
+        np.multiply(J[:, 0], nx[:, None], out=g)
+        g += J[:, 1] * ny[:, None]
+        g *= coef[:, :nv]
+        g += coef[:, nv:] * w[:, None]
+        if fd.any():
+            for e in np.flatnonzero(fd).tolist():
+                g[e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
+        self.used_fd = fd
+        # Eq. (6), both applications of J_M# fused: q'_r = alpha grad + M^-1 J^T z,
+        # z = y - alpha (J M^-1 J^T)^-1 J grad, and J_M# v = M^-1 J^T y.
+        self._apply(self.y, self.qdot_task)
+        s, z, inv = self._s, self._z, pinv.inv
+        np.einsum("ij,ij->i", J[:, 0], g, out=s[:, 0])
+        np.einsum("ij,ij->i", J[:, 1], g, out=s[:, 1])
+        s *= self.alpha[:, None]
+        s0, s1 = s[:, 0], s[:, 1]
+        z[:, 0] = self.y[:, 0] - inv[:, 0] * s0 - inv[:, 1] * s1
+        z[:, 1] = self.y[:, 1] - inv[:, 1] * s0 - inv[:, 2] * s1
+        r = self.qdot_r
+        self._apply(z, r)
+        r += self.alpha[:, None] * g
         return r
 
 

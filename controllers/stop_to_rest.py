@@ -192,8 +192,12 @@ class BatchedStopToRest:
         self._s = np.zeros(nsim)
         self._tmp = np.zeros(nsim)
 
-    def __call__(self, t: float, M: np.ndarray, bias: np.ndarray, out: np.ndarray) -> None:
-        """Write tau (nsim, nv) into ``out`` from sparse M (nsim, nM), bias (nsim, nv)."""
+    def __call__(self, t: float | np.ndarray, M: np.ndarray, bias: np.ndarray,
+                 out: np.ndarray) -> None:
+        """Write tau (nsim, nv) into ``out`` from sparse M (nsim, nM), bias (nsim, nv).
+
+        ``t`` [s] is the time since the start, one for all or (nsim,) per episode.
+        """
         s, u, tmp = self._s, self._u, self._tmp
         # s = min(t/T - 1, 0): u = slope * s vanishes from t = T on.
         np.multiply(self._inv_T, t, out=s)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -60,12 +60,7 @@ class VelocityLoop:
     def __init__(self, model: mujoco.MjModel, command: VelocityCommand, *, kv: float):
         if kv <= 0:
             raise ValueError(f"expected kv > 0, got {kv}")
-        if model.nu != model.nv:
-            raise ValueError(f"expected one motor per dof, got nu = {model.nu}, nv = {model.nv}")
-        for i in range(model.nu):
-            jnt = int(model.actuator_trnid[i, 0])
-            if int(model.jnt_dofadr[jnt]) != i or model.actuator_gear[i, 0] != 1.0:
-                raise ValueError(f"expected actuator {i} to drive dof {i} with gear 1")
+        _check_actuation(model)
         self.command = self.law = command
         self.command_size = int(model.nv)
         self.kv = float(kv)  # [rad/s]
@@ -131,6 +126,16 @@ class VelocityLoop:
         return r
 
 
+def _check_actuation(model: mujoco.MjModel) -> None:
+    """Raise ValueError unless motor i drives dof i with gear 1, one per dof."""
+    if model.nu != model.nv:
+        raise ValueError(f"expected one motor per dof, got nu = {model.nu}, nv = {model.nv}")
+    for i in range(model.nu):
+        jnt = int(model.actuator_trnid[i, 0])
+        if int(model.jnt_dofadr[jnt]) != i or model.actuator_gear[i, 0] != 1.0:
+            raise ValueError(f"expected actuator {i} to drive dof {i} with gear 1")
+
+
 def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...] | None:
     """Indices in data.M of M[i, j], i >= j, row by row; None if one is outside its sparsity."""
     out = []
@@ -148,3 +153,41 @@ def velocity_loop_torque(M: np.ndarray, bias: np.ndarray, qdot_r: np.ndarray, qd
                          kv: float) -> np.ndarray:
     """Reference torque M kv (q'_r - q') + c + g (n,) in plain numpy."""
     return M @ (kv * (np.asarray(qdot_r) - np.asarray(qdot))) + np.asarray(bias)
+
+
+class BatchedVelocityLoop:
+    """The velocity loop for the nsim episodes of a mujoco.batch.Batch at once.
+
+    tau = M kv (q'_r - q') + c + g per episode, from the batch's sparse ``M`` (the six
+    entries of a serial chain's lower triangle) and ``qfrc_bias`` after the velocity
+    stage, written into the batch's ``ctrl``: VelocityLoop's product, as (nsim,) arrays.
+
+    Args:
+        model: the compiled model (3 dofs of a serial chain, motor i on dof i, gear 1).
+        batch: the persistent mujoco.batch.Batch.
+        kv: (nsim,) bandwidth of each episode's loop [rad/s].
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, kv: np.ndarray):
+        _check_actuation(model)
+        adr = _dense_addresses(model) if model.nv == 3 else None
+        if adr is None:
+            raise ValueError("the batched velocity loop expects 3 dofs of a serial chain")
+        self._madr = list(adr)  # M00, M10, M11, M20, M21, M22
+        self.kv = np.asarray(kv, dtype=float)[:, None]  # (nsim, 1) [rad/s]
+        self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
+        self._qvel, self._ctrl = batch.bind("qvel"), batch.bind("ctrl")
+        self._e = np.zeros((int(batch.nsim), 3))
+
+    def __call__(self, qdot_r: np.ndarray) -> None:
+        """Write every episode's torque for the commands q'_r (nsim, 3) into ctrl."""
+        e = self._e
+        np.subtract(qdot_r, self._qvel, out=e)
+        e *= self.kv
+        M = self._M[:, self._madr]  # (nsim, 6)
+        e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
+        c, ctrl = self._bias, self._ctrl
+        ctrl[:, 0] = M[:, 0] * e0 + M[:, 1] * e1 + M[:, 3] * e2 + c[:, 0]
+        ctrl[:, 1] = M[:, 1] * e0 + M[:, 2] * e1 + M[:, 4] * e2 + c[:, 1]
+        ctrl[:, 2] = M[:, 3] * e0 + M[:, 4] * e1 + M[:, 5] * e2 + c[:, 2]
+

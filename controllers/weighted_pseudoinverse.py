@@ -12,6 +12,8 @@ counts it: the command stays bounded near a singularity, never dividing by ~0.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 
@@ -130,3 +132,134 @@ def weighted_pseudoinverse(M: np.ndarray, J: np.ndarray, *,
 def pseudoinverse(J: np.ndarray) -> np.ndarray:
     """Plain (unweighted) pseudoinverse J# = J^T (J J^T)^-1 (n, m): minimum-norm q'."""
     return J.T @ np.linalg.inv(J @ J.T)
+
+
+class BatchedWeightedPseudoinverse:
+    """J_M# of a site's planar Jacobian for nsim episodes at once, (nsim, ...) arrays.
+
+    The batched form of ``WeightedPseudoinverse`` on a ``mujoco.batch.Batch`` stepped to
+    the velocity stage, from fields MuJoCo computed for every episode:
+
+    - J: what mj_jacSite returns, from ``cdof`` and ``subtree_com`` (mj_jac's own
+      formula, cdof_lin + cdof_ang x (p - subtree_com[root]), over the site's dof chain);
+    - M^-1 J^T: what mj_solveM returns, the sparse back-substitution on MuJoCo's own
+      factor ``qLD`` / ``qLDiagInv`` (M = L^T D L), column by column of the nv dofs;
+    - (J M^-1 J^T)^-1, with the damped solve where its smallest singular value is below
+      ``sigma_min`` (the same test as the one-episode form).
+
+    Args:
+        model: the compiled model (nv = 3; the batch's, or any of its episodes' models:
+            they share the structure).
+        batch: the persistent mujoco.batch.Batch the episodes run in.
+        site_id: id of the end-effector site P.
+        sigma_min: (nsim,) thresholds of the damped solve.
+        damping: (nsim,) damping of that solve.
+
+    Attributes:
+        J: (nsim, 2, nv) the task Jacobian (x, y rows).
+        X: (nsim, nv, 2) M^-1 J^T.
+        inv: (nsim, 3) entries (0, 0), (0, 1), (1, 1) of (J M^-1 J^T)^-1.
+        damped: (nsim,) whether the last update damped the solve.
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, site_id: int, *,
+                 sigma_min: np.ndarray, damping: np.ndarray):
+        if model.nv != 3:
+            raise ValueError(f"expected a model with 3 dofs, got nv = {model.nv}")
+        nsim, nv = int(batch.nsim), int(model.nv)
+        self.site_id = int(site_id)
+        body = int(model.site_bodyid[site_id])
+        self._root = int(model.body_rootid[body])
+        # The dofs that move the site's body: mj_jac's backward walk over dof_parentid.
+        chain = []
+        i = int(model.body_dofadr[body] + model.body_dofnum[body] - 1) \
+            if model.body_dofnum[body] else -1
+        b = body
+        while i < 0 and b > 0:  # a body without dofs: its parent's
+            b = int(model.body_parentid[b])
+            if model.body_dofnum[b]:
+                i = int(model.body_dofadr[b] + model.body_dofnum[b] - 1)
+        while i >= 0:
+            chain.append(i)
+            i = int(model.dof_parentid[i])
+        self._mask = None if len(chain) == nv else np.isin(np.arange(nv), chain).astype(float)
+        # The factor's off-diagonal entries per row: (address in qLD, column), row i's
+        # diagonal being its last entry (MuJoCo's CSR layout of M).
+        self._rows = []
+        for r in range(nv):
+            start, count = int(model.M_rowadr[r]), int(model.M_rownnz[r])
+            cols = model.M_colind[start:start + count].tolist()
+            if cols[-1] != r:
+                raise ValueError("expected the diagonal last in each row of MuJoCo's factor")
+            self._rows.append([(start + k, int(c)) for k, c in enumerate(cols[:-1])])
+        self.sigma_min = np.asarray(sigma_min, dtype=float)  # (nsim,)
+        self.damping = np.asarray(damping, dtype=float)  # (nsim,)
+        self._cdof = batch.bind("cdof")  # (nsim, nv, 6): rotation, translation
+        self._com = batch.bind("subtree_com")  # (nsim, nbody, 3)
+        self._site = batch.bind("site_xpos")  # (nsim, nsite, 3)
+        self._qLD = batch.bind("qLD")  # (nsim, nM)
+        self._dinv = batch.bind("qLDiagInv")  # (nsim, nv)
+        self.J = np.zeros((nsim, 2, nv))
+        self.X = np.zeros((nsim, nv, 2))
+        self.inv = np.zeros((nsim, 3))
+        self.damped = np.zeros(nsim, dtype=bool)
+        self._off = np.zeros((nsim, 3))
+        self._tmp = np.zeros((nsim, nv))
+        self._tmp2 = np.zeros((nsim, 2))
+        self._a = np.zeros(nsim)
+        self._b = np.zeros(nsim)
+        self._d = np.zeros(nsim)
+        self._det = np.zeros(nsim)
+
+    def update(self) -> None:
+        """J, M^-1 J^T and (J M^-1 J^T)^-1 of every episode at its current state."""
+        cdof, J, X, tmp, t2 = self._cdof, self.J, self.X, self._tmp, self._tmp2
+        off = self._off
+        np.subtract(self._site[:, self.site_id], self._com[:, self._root], out=off)
+        ox, oy, oz = off[:, 0:1], off[:, 1:2], off[:, 2:3]
+        # mj_jac: jacp_i = cdof_lin_i + cdof_ang_i x offset (mju_cross), rows x and y.
+        Jx, Jy = J[:, 0], J[:, 1]
+        np.multiply(cdof[:, :, 1], oz, out=Jx)
+        np.multiply(cdof[:, :, 2], oy, out=tmp)
+        Jx -= tmp
+        Jx += cdof[:, :, 3]
+        np.multiply(cdof[:, :, 2], ox, out=Jy)
+        np.multiply(cdof[:, :, 0], oz, out=tmp)
+        Jy -= tmp
+        Jy += cdof[:, :, 4]
+        if self._mask is not None:
+            J *= self._mask
+        # mj_solveM on the factor: x <- L^-T x, x <- D^-1 x, x <- L^-1 x.
+        np.copyto(X, J.transpose(0, 2, 1))
+        qLD = self._qLD
+        for r in range(len(self._rows) - 1, 0, -1):
+            for adr, c in self._rows[r]:
+                np.multiply(qLD[:, adr, None], X[:, r], out=t2)
+                X[:, c] -= t2
+        X *= self._dinv[:, :, None]
+        for r in range(1, len(self._rows)):
+            for adr, c in self._rows[r]:
+                np.multiply(qLD[:, adr, None], X[:, c], out=t2)
+                X[:, r] -= t2
+        # A = J M^-1 J^T (2x2, symmetric): a = Jx . u, b = Jx . w, d = Jy . w.
+        a, b, d, det = self._a, self._b, self._d, self._det
+        np.einsum("ij,ij->i", Jx, X[:, :, 0], out=a)
+        np.einsum("ij,ij->i", Jx, X[:, :, 1], out=b)
+        np.einsum("ij,ij->i", Jy, X[:, :, 1], out=d)
+        s = self.sigma_min
+        trace = a + d
+        det[:] = a * d - b * b
+        # The smallest eigenvalue below s (the one-episode form's test, without the sqrt).
+        damped = (trace < 2.0 * s) | (det < s * (trace - s))
+        self.damped = damped
+        if damped.any():
+            add = np.where(damped, self.damping, 0.0)
+            a += add
+            d += add
+            det[:] = a * d - b * b
+        np.divide(1.0, det, out=det)
+        inv = self.inv
+        np.multiply(d, det, out=inv[:, 0])
+        np.multiply(b, det, out=inv[:, 1])
+        np.negative(inv[:, 1], out=inv[:, 1])
+        np.multiply(a, det, out=inv[:, 2])

@@ -1,0 +1,291 @@
+"""Many episodes of an exercise at once: mujoco.batch stepping, the law across episodes.
+
+The one-at-a-time loop (sim.loop, sim.runner) steps one MjData and calls the law on it.
+Here every episode is a row of one persistent ``mujoco.batch.Batch`` (one MjData per
+episode, stepped on a thread pool), and the exam's law runs as (nsim, ...) numpy arrays
+over the episodes, on the fields the batch computed for every episode; the per-step path
+has no Python loop over episodes. What comes out is the loop's own record, one
+``sim.loop.Trajectory`` per episode (the same fields, rows and signals), so the
+exercise's ``Experiment.checks(traj)`` run on it unchanged; the tests hold the two
+paths to 1e-9.
+
+    from sim import batched
+    if all(batched.supports(s) for s in scenarios):
+        trajectories = batched.trajectories(scenarios)
+
+- ``supports(scenario, law=None)``: a batched form exists for the scenario's exercise
+  (``sim/batched/ex1.py``, ``ex2.py``, ``ex3.py``) and the law is the exam's (None, the
+  scenario's own ``controller.law`` naming it, or its spec or class); a user's law has
+  none.
+- ``trajectories(scenarios, law=None, *, nthread=0)``: every episode stepped together.
+  Episodes may differ in anything a scenario sets (parameters, initial state, obstacle,
+  task, gains): each runs on its own compiled model (``Batch.set_models``). Episodes
+  that cannot share a batch (another exercise or law, another model layout, timestep,
+  integrator, control period or step count) run in batches of their own; the order of
+  the result is the order of ``scenarios``.
+- ``run_experiments(experiments, *, nthread=0)``: the same from built
+  ``Experiment`` objects (sim.exercises), for a caller that keeps them for the checks.
+
+Each batched step is mj_step followed by the velocity stage at the new state, so that
+the law sees what the loop's law sees after mj_step1. MuJoCo's autoreset is disabled
+in every model (sim.model.build, checked here as in sim.loop.Simulation); the warning
+counters and the finiteness of the state and of the commands are read every
+``_CHECK_EVERY`` steps, and a failure raises SimulationError naming the episode.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from sim import exercises, memory
+from sim.errors import ScenarioError, SimulationError
+from sim.law import LawChoice, label_of
+from sim.loop import Trajectory, row_widths
+from sim.scenario import Scenario, load
+
+# controller type -> the module of its batched form (an ``Episodes`` class, ``supports``)
+_MODULES = {
+    "min_energy_velocity": "sim.batched.ex1",
+    "min_energy_velocity_avoid": "sim.batched.ex1",
+    "stop_to_rest": "sim.batched.ex2",
+    "constrained_inverse_dynamics": "sim.batched.ex3",
+}
+
+# Batched steps between two reads of the warning counters and the finiteness checks.
+_CHECK_EVERY = 100
+# MuJoCo's bound on a sane qacc (mjMAXVAL), to place a failure at its step.
+_MAXVAL = 1e10
+_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
+_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A per-step signal of the batched run, recorded as the loop's probe of that name.
+
+    Attributes:
+        name: key in Trajectory.signals (the exercise's probe's name).
+        shape: shape of one sample.
+        after: read after the step (a force of the step just taken) rather than before
+            it (the state the step starts from, or the law's last diagnostics).
+        read: () -> (nsim, *shape) values (or (nsim,) for shape (1,)).
+    """
+
+    name: str
+    shape: tuple[int, ...]
+    after: bool
+    read: Callable[[], np.ndarray]
+
+
+def _module(controller_type: str) -> Any:
+    return importlib.import_module(_MODULES[controller_type])
+
+
+def supports(scenario: Scenario, law: LawChoice = None) -> bool:
+    """Whether ``trajectories`` can run the scenario: a batched form of its law exists.
+
+    True when the scenario's exercise has a batched form, the law under test is the
+    exam's (``law`` None and the scenario names no other, or ``law`` is the exam's spec
+    or class) and the exercise's batched form takes the scenario (exercise 3: no joint
+    ranges, whose limit forces the batched normal force cannot tell from the line's).
+    """
+    kind = scenario.controller.type
+    if kind not in _MODULES:
+        return False
+    builtin = exercises.builtin_law(kind)
+    choice = law if law is not None else scenario.controller.law
+    if choice is not None:
+        label = choice if isinstance(choice, str) else label_of(choice)
+        if label != builtin:
+            return False
+    return bool(_module(kind).supports(scenario))
+
+
+def trajectories(scenarios: Sequence[Scenario | str], law: LawChoice = None, *,
+                 nthread: int = 0) -> list[Trajectory]:
+    """Run every scenario with the exam's law, many at once; one Trajectory each.
+
+    Args:
+        scenarios: the episodes (Scenario objects or scenario files).
+        law: the law under test; only the exam's has a batched form (``supports``).
+        nthread: threads of each batch (0: all CPUs).
+
+    Raises:
+        ValueError: a scenario ``supports`` refuses.
+        ScenarioError: bad input in some scenario, named as ``testbed run`` names it.
+        SimulationError: a MuJoCo warning or a non-finite state in some episode (its
+            index in ``scenarios`` is in the message).
+    """
+    scs = [s if isinstance(s, Scenario) else load(s) for s in scenarios]
+    for i, sc in enumerate(scs):
+        if not supports(sc, law):
+            raise ValueError(f"episode {i} ({sc.name}): no batched form of its law "
+                             f"(controller type {sc.controller.type}, law "
+                             f"{law or sc.controller.law or 'built-in'})")
+    robots: dict[str, Any] = {}
+    experiments = []
+    for sc in scs:
+        key = _model_key(sc)
+        if key not in robots:
+            from sim.runner import build_robot
+
+            robots[key] = build_robot(sc)
+        experiments.append(exercises.create(sc, robots[key], law=law))
+    return run_experiments(experiments, nthread=nthread)
+
+
+def _model_key(sc: Scenario) -> str:
+    """What sim.model.build reads of a scenario: equal keys give the same model."""
+    obstacle = None if sc.obstacle is None else sc.obstacle.model_dump(mode="json")
+    return json.dumps([sc.model, sc.robot_params.model_dump(mode="json"), obstacle,
+                       sc.timestep, sc.integrator], sort_keys=True)
+
+
+def _layout(m: mujoco.MjModel) -> tuple[int, ...]:
+    """The sizes an MjData of ``m`` has: models with equal layouts can share a batch."""
+    return tuple(int(getattr(m, f)) for f in (
+        "nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "neq", "nmocap",
+        "nsensordata", "nuserdata", "narena", "nM", "nD", "nB"))
+
+
+def run_experiments(experiments: Sequence[Any], *, nthread: int = 0) -> list[Trajectory]:
+    """One Trajectory per built Experiment (sim.exercises), the episodes stepped together.
+
+    The experiments' laws must be the exam's (the batched forms are built from them).
+    Experiments that cannot share a batch run in batches of their own.
+    """
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for i, exp in enumerate(experiments):
+        sc = exp.scenario
+        mod = _module(sc.controller.type)
+        key = (mod.__name__, mod.group_key(exp), _layout(exp.robot.model), sc.timestep,
+               sc.integrator, sc.steps_per_control, int(round(exp.duration / sc.timestep)))
+        groups.setdefault(key, []).append(i)
+    out: list[Trajectory | None] = [None] * len(experiments)
+    for members in groups.values():
+        try:
+            trajs = _run_group([experiments[i] for i in members], nthread=nthread)
+        except SimulationError as exc:
+            # Name the episode by its index among the caller's experiments.
+            local = getattr(exc, "episode", 0)
+            exc.episode = members[local]  # type: ignore[attr-defined]
+            exc.args = (str(exc).replace(f"episode {local}:", f"episode {members[local]}:", 1),)
+            raise
+        for i, tr in zip(members, trajs, strict=True):
+            out[i] = tr
+    return [tr for tr in out if tr is not None]
+
+
+def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
+    """Step one batch of compatible experiments; the loop's Trajectory of each."""
+    first = experiments[0]
+    sc = first.scenario
+    models = [e.robot.model for e in experiments]
+    m = models[0]
+    if not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET:
+        raise ValueError("the model must disable autoreset, or divergence is hidden")
+    nsim = len(experiments)
+    h = float(m.opt.timestep)
+    n_steps = int(round(first.duration / sc.timestep))
+    spc = sc.steps_per_control
+    widths = row_widths(m, first.probes, first.controller)
+    memory.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
+
+    b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
+    if any(model is not m for model in models):
+        b.set_models(models)
+    qpos, qvel, ctrl, qacc = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("qacc")
+    b.reset(stage=_NONE)
+    qpos[:] = np.array([e.q0 for e in experiments])
+    qvel[:] = np.array([e.qdot0 for e in experiments])
+    b.forward()  # as Simulation.reset: mj_forward at t = 0
+    _check_initial(b, experiments)
+    episodes = _module(sc.controller.type).Episodes(experiments, b, m)
+    names = [p.name for p in first.probes]
+    if [s.name for s in episodes.signals] != names:
+        raise AssertionError(f"batched signals {[s.name for s in episodes.signals]} are not the "
+                             f"loop's probes {names}")
+    episodes.reset()
+
+    nq, nv, nu, nc = m.nq, m.nv, m.nu, episodes.command_size
+    Q = np.empty((nsim, n_steps + 1, nq))
+    V = np.empty((nsim, n_steps + 1, nv))
+    U = np.empty((nsim, n_steps, nu))
+    A = np.empty((nsim, n_steps, nv))
+    C = np.empty((nsim, n_steps, nc))
+    S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
+    before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
+    after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
+    step = b.step
+    command = np.zeros((nsim, nc))
+    start = 0
+    for j in range(n_steps):
+        Q[:, j] = qpos
+        V[:, j] = qvel
+        if j % spc == 0:
+            command = episodes.control()  # writes ctrl
+        C[:, j] = command
+        for read, out, shape in before:
+            out[:, j] = read().reshape(shape)
+        step(stage=_VEL)
+        U[:, j] = ctrl
+        A[:, j] = qacc
+        for read, out, shape in after:
+            out[:, j] = read().reshape(shape)
+        if j + 1 - start == _CHECK_EVERY or j + 1 == n_steps:
+            _check_chunk(b, qpos, qvel, C, A, start, j + 1, h)
+            start = j + 1
+    Q[:, n_steps] = qpos
+    V[:, n_steps] = qvel
+    t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
+    return [Trajectory(timestep=h, t=t.copy(), q=Q[e], qdot=V[e], ctrl=U[e], qacc=A[e],
+                       signals={k: v[e] for k, v in S.items()}, command=C[e])
+            for e in range(nsim)]
+
+
+def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
+    """The initial states MuJoCo flags are bad input, as sim.runner.prepare reports them."""
+    warned = b.warning[:, :, 1].any(axis=1)
+    if not warned.any():
+        return
+    e = int(np.argmax(warned))
+    names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
+             for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
+    raise ScenarioError(f"expected an initial state MuJoCo accepts, got MuJoCo warning "
+                        f"{', '.join(names)} (episode {e})", source=experiments[e].scenario.source,
+                        key="initial")
+
+
+def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
+                 start: int, end: int, h: float) -> None:
+    """Raise SimulationError for the first episode with a warning or a non-finite value.
+
+    Steps [start, end) were taken since the last check; the failing step is the first
+    recorded row with a non-finite command or an insane acceleration, else ``end``.
+    """
+    if not b.warning[:, :, 1].any() and np.isfinite(qpos.sum() + qvel.sum()) \
+            and np.isfinite(C[:, start:end].sum()):
+        return
+    warned = b.warning[:, :, 1].any(axis=1)
+    bad = (warned | ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
+           | ~np.isfinite(C[:, start:end]).all(axis=(1, 2)))
+    e = int(np.argmax(bad))
+    rows = ~np.isfinite(C[e, start:end]).all(axis=1) \
+        | (np.abs(np.nan_to_num(A[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1)
+    step = start + int(np.argmax(rows)) if rows.any() else end
+    names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
+             for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
+    what = "a non-finite command" if not np.isfinite(C[e, start:end]).all() else \
+        "warning" if names else "non-finite state"
+    exc = SimulationError(f"episode {e}: {what} within steps {start}..{end}", step=step,
+                          time=step * h, warning=", ".join(names) or None)
+    exc.episode = e  # type: ignore[attr-defined]
+    raise exc

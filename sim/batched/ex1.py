@@ -1,0 +1,79 @@
+"""Exercise 1 batched: law [i] or [ii] and the velocity loop across episodes.
+
+The laws are controllers.min_energy_velocity.BatchedMinEnergyVelocity and
+controllers.obstacle_avoidance.BatchedObstacleAvoidance, built from each episode's own
+law (its p'_d, gains, obstacle); the torques come from
+controllers.velocity_loop.BatchedVelocityLoop. The recorded signals are the loop's
+diagnostic probes (sim.exercises.ex1.DIAGNOSTICS), read from the batched law's
+attributes of the same names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controllers.min_energy_velocity import BatchedMinEnergyVelocity
+from controllers.obstacle_avoidance import BatchedObstacleAvoidance
+from controllers.velocity_loop import BatchedVelocityLoop
+from sim.batched import Signal
+from sim.exercises.ex1 import DIAGNOSTICS
+
+
+def supports(scenario: Any) -> bool:
+    """Every scenario of exercise 1 has a batched form."""
+    return True
+
+
+def group_key(experiment: Any) -> tuple[Any, ...]:
+    """Episodes of one batch run the same law ([i] or [ii])."""
+    return (experiment.avoid,)
+
+
+class Episodes:
+    """The episodes of one batch: the law, its velocity loop, and the signals.
+
+    Args:
+        experiments: one sim.exercises.ex1.Experiment per episode.
+        batch: the persistent mujoco.batch.Batch they run in.
+        model: the batch's model.
+    """
+
+    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
+        laws = [e.law for e in experiments]
+        self.law: BatchedMinEnergyVelocity
+        if experiments[0].avoid:
+            self.law = BatchedObstacleAvoidance(model, batch, laws,
+                                                [e.robot.model for e in experiments])
+        else:
+            self.law = BatchedMinEnergyVelocity(model, batch, laws)
+        self.loop = BatchedVelocityLoop(model, batch, np.array([e.controller.kv
+                                                                for e in experiments]))
+        self.command_size = int(model.nv)
+        paths = {name: path for name, path, _ in DIAGNOSTICS}
+        self.signals = [Signal(p.name, p.shape, False, self._reader(paths[p.name]))
+                        for p in experiments[0].probes]
+
+    def _reader(self, path: str) -> Any:
+        *owners, attr = path.split(".")
+
+        def read() -> np.ndarray:
+            obj: Any = self.law
+            for o in owners:
+                obj = getattr(obj, o)
+            return np.asarray(getattr(obj, attr), dtype=float)
+
+        return read
+
+    def reset(self) -> None:
+        """At t = 0, after mj_forward: each law starts its line here."""
+        self.law.reset()
+
+    def control(self) -> np.ndarray:
+        """q'_r of every episode (nsim, nv); writes the velocity loop's torques into ctrl."""
+        r = self.law()
+        self.loop(r)
+        return r
