@@ -241,7 +241,7 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
         for read, out, shape in after:
             out[:, j] = read().reshape(shape)
         if j + 1 - start == _CHECK_EVERY or j + 1 == n_steps:
-            _check_chunk(b, qpos, qvel, C, A, start, j + 1, h)
+            _check_chunk(b, qpos, qvel, C, A, U, start, j + 1, h)
             start = j + 1
     Q[:, n_steps] = qpos
     V[:, n_steps] = qvel
@@ -265,11 +265,12 @@ def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
 
 
 def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
-                 start: int, end: int, h: float) -> None:
+                 U: np.ndarray, start: int, end: int, h: float) -> None:
     """Raise SimulationError for the first episode with a warning or a non-finite value.
 
     Steps [start, end) were taken since the last check; the failing step is the first
-    recorded row with a non-finite command or an insane acceleration, else ``end``.
+    recorded row with a non-finite command or an insane acceleration or control (as
+    sim.loop places it), else ``end``.
     """
     if not b.warning[:, :, 1].any() and np.isfinite(qpos.sum() + qvel.sum()) \
             and np.isfinite(C[:, start:end].sum()):
@@ -279,7 +280,8 @@ def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: n
            | ~np.isfinite(C[:, start:end]).all(axis=(1, 2)))
     e = int(np.argmax(bad))
     rows = ~np.isfinite(C[e, start:end]).all(axis=1) \
-        | (np.abs(np.nan_to_num(A[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1)
+        | (np.abs(np.nan_to_num(A[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1) \
+        | (np.abs(np.nan_to_num(U[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1)
     step = start + int(np.argmax(rows)) if rows.any() else end
     names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
              for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
