@@ -51,7 +51,9 @@ def _perturbed(sc: Scenario, seed: int, n: int = 3) -> list[Scenario]:
             ov["params.A"] = (np.array(sc.params["A"]) + rng.uniform(-0.05, 0.05, 2)).tolist()
             ov["params.m2"] = float(rng.uniform(7.0, 9.0))
             ov["params.L"] = float(rng.uniform(0.98, 1.05))
-            ov["controller.T"] = round(float(sc.controller.T * rng.uniform(0.8, 1.0)), 2)
+            ov["controller.T"] = T = round(float(sc.controller.T * rng.uniform(0.8, 1.0)), 2)
+            # Another duration: the batch steps each episode to its own end.
+            ov["duration"] = round(T + float(rng.uniform(0.0, 0.3)), 2)
         else:  # planar3r
             ov["initial.qdot"] = (np.array(sc.initial.qdot) * rng.uniform(0.7, 1.0)).tolist()
             ov["params.m"] = (np.array(sc.params.get("m", [3.0, 2.0, 1.0]))

@@ -21,8 +21,9 @@ paths to 1e-9.
   Episodes may differ in anything a scenario sets (parameters, initial state, obstacle,
   task, gains): each runs on its own compiled model (``Batch.set_models``). Episodes
   that cannot share a batch (another exercise or law, another model layout, timestep,
-  integrator, control period or step count) run in batches of their own; the order of
-  the result is the order of ``scenarios``.
+  integrator or control period) run in batches of their own; the order of the result
+  is the order of ``scenarios``. Durations may differ: an episode stops stepping at its
+  own end (``Batch.step(ids=...)`` steps the others).
 - ``run_experiments(experiments, *, nthread=0)``: the same from built
   ``Experiment`` objects (sim.exercises), for a caller that keeps them for the checks.
 
@@ -167,7 +168,7 @@ def run_experiments(experiments: Sequence[Any], *, nthread: int = 0) -> list[Tra
         sc = exp.scenario
         mod = _module(sc.controller.type)
         key = (mod.__name__, mod.group_key(exp), _layout(exp.robot.model), sc.timestep,
-               sc.integrator, sc.steps_per_control, int(round(exp.duration / sc.timestep)))
+               sc.integrator, sc.steps_per_control)
         groups.setdefault(key, []).append(i)
     out: list[Trajectory | None] = [None] * len(experiments)
     for members in groups.values():
@@ -194,7 +195,8 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
         raise ValueError("the model must disable autoreset, or divergence is hidden")
     nsim = len(experiments)
     h = float(m.opt.timestep)
-    n_steps = int(round(first.duration / sc.timestep))
+    ends = np.array([int(round(e.duration / e.scenario.timestep)) for e in experiments])
+    n_steps = int(ends.max())
     spc = sc.steps_per_control
     widths = row_widths(m, first.probes, first.controller)
     memory.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
@@ -227,7 +229,13 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     step = b.step
     command = np.zeros((nsim, nc))
     start = 0
+    # The episodes still stepping (None: all); each stops at its own end.
+    changes = set(ends.tolist())
+    ids: np.ndarray | None = None
     for j in range(n_steps):
+        if j in changes:
+            active = np.flatnonzero(ends > j)
+            ids = None if len(active) == nsim else active
         Q[:, j] = qpos
         V[:, j] = qvel
         if j % spc == 0:
@@ -235,20 +243,26 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
         C[:, j] = command
         for read, out, shape in before:
             out[:, j] = read().reshape(shape)
-        step(stage=_VEL)
+        step(ids=ids, stage=_VEL)
         U[:, j] = ctrl
         A[:, j] = qacc
         for read, out, shape in after:
             out[:, j] = read().reshape(shape)
         if j + 1 - start == _CHECK_EVERY or j + 1 == n_steps:
-            _check_chunk(b, qpos, qvel, C, A, U, start, j + 1, h)
+            _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h)
             start = j + 1
-    Q[:, n_steps] = qpos
-    V[:, n_steps] = qvel
+        if j + 1 in changes:  # the final state of the episodes ending here
+            done = ends == j + 1
+            Q[done, j + 1] = qpos[done]
+            V[done, j + 1] = qvel[done]
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
-    return [Trajectory(timestep=h, t=t.copy(), q=Q[e], qdot=V[e], ctrl=U[e], qacc=A[e],
-                       signals={k: v[e] for k, v in S.items()}, command=C[e])
-            for e in range(nsim)]
+    out = []
+    for e in range(nsim):
+        n = int(ends[e])
+        out.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[e, :n + 1], qdot=V[e, :n + 1],
+                              ctrl=U[e, :n], qacc=A[e, :n], command=C[e, :n],
+                              signals={k: v[e, :n] for k, v in S.items()}))
+    return out
 
 
 def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
@@ -265,7 +279,7 @@ def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
 
 
 def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
-                 U: np.ndarray, start: int, end: int, h: float) -> None:
+                 U: np.ndarray, ends: np.ndarray, start: int, end: int, h: float) -> None:
     """Raise SimulationError for the first episode with a warning or a non-finite value.
 
     Steps [start, end) were taken since the last check; the failing step is the first
@@ -275,17 +289,22 @@ def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: n
     if not b.warning[:, :, 1].any() and np.isfinite(qpos.sum() + qvel.sum()) \
             and np.isfinite(C[:, start:end].sum()):
         return
+    # The commands of an episode past its end (computed, never applied) do not count.
+    ran = (start + np.arange(end - start))[None, :] < ends[:, None]  # (nsim, end - start)
+    commands = np.where(ran[:, :, None], C[:, start:end], 0.0)
     warned = b.warning[:, :, 1].any(axis=1)
     bad = (warned | ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
-           | ~np.isfinite(C[:, start:end]).all(axis=(1, 2)))
+           | ~np.isfinite(commands).all(axis=(1, 2)))
+    if not bad.any():
+        return
     e = int(np.argmax(bad))
-    rows = ~np.isfinite(C[e, start:end]).all(axis=1) \
+    rows = ~np.isfinite(commands[e]).all(axis=1) \
         | (np.abs(np.nan_to_num(A[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1) \
         | (np.abs(np.nan_to_num(U[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1)
     step = start + int(np.argmax(rows)) if rows.any() else end
     names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
              for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
-    what = "a non-finite command" if not np.isfinite(C[e, start:end]).all() else \
+    what = "a non-finite command" if not np.isfinite(commands[e]).all() else \
         "warning" if names else "non-finite state"
     exc = SimulationError(f"episode {e}: {what} within steps {start}..{end}", step=step,
                           time=step * h, warning=", ".join(names) or None)
