@@ -256,13 +256,13 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
             Q[done, j + 1] = qpos[done]
             V[done, j + 1] = qvel[done]
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
-    out = []
+    trajs = []
     for e in range(nsim):
         n = int(ends[e])
-        out.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[e, :n + 1], qdot=V[e, :n + 1],
-                              ctrl=U[e, :n], qacc=A[e, :n], command=C[e, :n],
-                              signals={k: v[e, :n] for k, v in S.items()}))
-    return out
+        trajs.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[e, :n + 1],
+                                qdot=V[e, :n + 1], ctrl=U[e, :n], qacc=A[e, :n],
+                                command=C[e, :n], signals={k: v[e, :n] for k, v in S.items()}))
+    return trajs
 
 
 def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
