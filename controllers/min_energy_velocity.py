@@ -130,8 +130,10 @@ class BatchedMinEnergyVelocity:
     """q'_r^[i] of eq. (2) for the nsim episodes of a mujoco.batch.Batch at once.
 
     Built from one ``MinEnergyVelocity`` per episode (its p'_d, kp, sigma_min, damping),
-    it evaluates the same formula as (nsim, ...) arrays on the batch's fields after the
-    velocity stage (BatchedWeightedPseudoinverse); no Python loop over episodes.
+    it evaluates the same formula as arrays over the episodes, on the batch's fields
+    after the velocity stage (BatchedWeightedPseudoinverse); no Python loop over
+    episodes. The buffers are component-major, one contiguous (nsim,) row per component
+    (``qdot_rT`` is (nv, nsim)); the (nsim, ...) attributes are views of them.
 
     Args:
         model: the compiled model (the structure every episode shares).
@@ -146,7 +148,7 @@ class BatchedMinEnergyVelocity:
     """
 
     def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[MinEnergyVelocity]):
-        nsim = int(batch.nsim)
+        nsim, nv = int(batch.nsim), int(model.nv)
         if len(laws) != nsim:
             raise ValueError(f"expected one law per episode ({nsim}), got {len(laws)}")
         sites = {law.site_id for law in laws}
@@ -156,48 +158,59 @@ class BatchedMinEnergyVelocity:
         self.pinv = BatchedWeightedPseudoinverse(
             model, batch, self.site_id, sigma_min=np.array([law.pinv.sigma_min for law in laws]),
             damping=np.array([law.pinv.damping for law in laws]))
-        self.pdot_d = np.array([law.pdot_d for law in laws], dtype=float)  # (nsim, 2) [m/s]
-        self.kp = np.array([law.kp for law in laws], dtype=float)[:, None]  # (nsim, 1) [1/s]
+        self.pdot_d = np.array([law.pdot_d for law in laws], dtype=float).T  # (2, nsim) [m/s]
+        self.kp = np.array([law.kp for law in laws], dtype=float)  # (nsim,) [1/s]
         self._site = batch.bind("site_xpos")
         self._time = batch.bind("time")
-        self.p0 = np.zeros((nsim, 2))  # [m]
+        self.p0 = np.zeros((2, nsim))  # [m]
         self.t0 = np.zeros(nsim)  # [s]
-        self.error = np.zeros((nsim, 2))  # [m]
-        self.v = np.zeros((nsim, 2))  # task velocities [m/s]
-        self.y = np.zeros((nsim, 2))  # (J M^-1 J^T)^-1 v
-        self.qdot_r = np.zeros((nsim, model.nv))
-        self.qdot_task = self.qdot_r
-        self._tmp = np.zeros((nsim, model.nv))
+        self._pT = np.zeros((2, nsim))  # P [m]
+        self._eT = np.zeros((2, nsim))  # p_d - P [m]
+        self.error = self._eT.T
+        self._v = np.zeros((2, nsim))  # task velocities [m/s]
+        self._y = np.zeros((2, nsim))  # (J M^-1 J^T)^-1 v
+        self._t = np.zeros(nsim)
+        self.qdot_rT = np.zeros((nv, nsim))
+        self.qdot_r = self.qdot_rT.T
+        self._taskT = self.qdot_rT
+        self.qdot_task = self._taskT.T
+        self._tmp = np.zeros((nv, nsim))
+        self._row = np.zeros(nsim)
 
     def reset(self) -> None:
         """Start each line at its episode's end-effector position and time."""
-        self.p0[:] = self._site[:, self.site_id, 0:2]
+        self.p0[:] = self._site[:, self.site_id, 0:2].T
         self.t0[:] = self._time
 
     def _task(self) -> None:
-        """Task velocities v = p'_d + kp (p_d(t) - p) and y = (J M^-1 J^T)^-1 v (nsim, 2)."""
-        e, v, y = self.error, self.v, self.y
-        t = (self._time - self.t0)[:, None]
+        """Task velocities v = p'_d + kp (p_d(t) - p) and y = (J M^-1 J^T)^-1 v."""
+        e, v, y, t, row = self._eT, self._v, self._y, self._t, self._row
+        np.copyto(self._pT, self._site[:, self.site_id, 0:2].T)
+        np.subtract(self._time, self.t0, out=t)
         np.multiply(self.pdot_d, t, out=e)
         e += self.p0
-        e -= self._site[:, self.site_id, 0:2]
+        e -= self._pT
         np.multiply(self.kp, e, out=v)
         v += self.pdot_d
-        inv = self.pinv.inv
-        v0, v1 = v[:, 0], v[:, 1]
-        y[:, 0] = inv[:, 0] * v0 + inv[:, 1] * v1
-        y[:, 1] = inv[:, 1] * v0 + inv[:, 2] * v1
+        ia, ib, id_ = self.pinv._invT
+        v0, v1 = v
+        np.multiply(ia, v0, out=y[0])
+        np.multiply(ib, v1, out=row)
+        y[0] += row
+        np.multiply(ib, v0, out=y[1])
+        np.multiply(id_, v1, out=row)
+        y[1] += row
 
     def _apply(self, y: np.ndarray, out: np.ndarray) -> None:
-        """Write M^-1 J^T y (nsim, nv) into ``out`` for y (nsim, 2)."""
-        X = self.pinv.X
-        np.multiply(X[:, :, 0], y[:, 0:1], out=out)
-        np.multiply(X[:, :, 1], y[:, 1:2], out=self._tmp)
+        """Write M^-1 J^T y into ``out`` (nv, nsim) for y (2, nsim)."""
+        XT = self.pinv._XT
+        np.multiply(XT[:, 0], y[0], out=out)
+        np.multiply(XT[:, 1], y[1], out=self._tmp)
         out += self._tmp
 
     def __call__(self) -> np.ndarray:
-        """q'_r^[i] (nsim, nv) at the episodes' current states (a buffer)."""
+        """q'_r^[i] (nv, nsim) at the episodes' current states (a buffer, component-major)."""
         self.pinv.update()
         self._task()
-        self._apply(self.y, self.qdot_r)
-        return self.qdot_r
+        self._apply(self._y, self.qdot_rT)
+        return self.qdot_rT

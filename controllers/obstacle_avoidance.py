@@ -343,13 +343,14 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
     """q'_r^[ii] of eq. (6) for the nsim episodes of a mujoco.batch.Batch at once.
 
     Built from one ``ObstacleAvoidance`` per episode (obstacle, alpha, switch_tol, the
-    rods' half-lengths), it runs the same steps as (nsim, ...) arrays: the clearance (7)
-    of the rods from the batch's geom frames, the closest and the second-closest link
-    (the same tie-breaking as the one-episode form: the first link wins a tie), the
-    switch test of footnote 2, eq. (8) on the batch's Jacobian, and (6). Where an
-    episode's closest link switched, its gradient is the central differences of its
-    own one-episode law (``gradient_fd_at``, on that episode's model): a Python call
-    for those episodes only, at those steps only.
+    rods' half-lengths), it runs the same steps as arrays over the episodes
+    (component-major, as BatchedMinEnergyVelocity): the clearance (7) of the rods from
+    the batch's geom frames, the closest and the second-closest link (the same
+    tie-breaking as the one-episode form: the first link wins a tie), the switch test
+    of footnote 2, eq. (8) on the batch's Jacobian, and (6). Where an episode's closest
+    link switched, its gradient is the central differences of its own one-episode law
+    (``gradient_fd_at``, on that episode's model): a Python call for those episodes
+    only, at those steps only.
 
     Args:
         model: the compiled model (the structure every episode shares).
@@ -381,100 +382,117 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         self._gpos = batch.bind("geom_xpos")  # (nsim, ngeom, 3)
         self._gmat = batch.bind("geom_xmat")  # (nsim, ngeom, 9)
         rows = [r for r, k in enumerate(first._link_of) if k >= 0]
-        self._rows = np.array(rows) + first._lo  # geom ids of the rods, in slice order
+        ids = [r + first._lo for r in rows]  # geom ids of the rods, in slice order
+        # A slice where the rods are consecutive geoms (a view, no gather).
+        self._rows: slice | list[int] = (slice(ids[0], ids[-1] + 1)
+                                         if ids == list(range(ids[0], ids[-1] + 1)) else ids)
         self._link_of = np.array([first._link_of[r] for r in rows])
-        self._half = np.array([[law._half_rows[r] for r in rows] for law in laws])  # (nsim, k)
-        self.center = np.array([law.center for law in laws])  # (nsim, 2) [m]
+        k = len(rows)
+        self._half = np.array([[law._half_rows[r] for r in rows] for law in laws]).T  # (k, nsim)
+        self.center = np.array([law.center for law in laws]).T  # (2, nsim) [m]
         self.radius = np.array([law.radius for law in laws])  # (nsim,) [m]
         self.alpha = np.array([law.alpha for law in laws])  # (nsim,)
         self.switch_tol = np.array([law.switch_tol for law in laws])  # (nsim,) [m]
-        self._coef = np.array(first._coef)  # (links, 2 nv): m_i, r_i of each link
+        self._coefT = np.array(first._coef).T  # (2 nv, links): m_i, r_i of each link
         self.H = np.full(nsim, np.inf)
-        self.grad = np.zeros((nsim, nv))
-        self.closest = np.full((nsim, 2), np.nan)
+        self._gradT = np.zeros((nv, nsim))
+        self.grad = self._gradT.T
+        self._closestT = np.full((2, nsim), np.nan)
+        self.closest = self._closestT.T
         self.link = np.full(nsim, -1)
         self.used_fd = np.zeros(nsim, dtype=bool)
-        self.qdot_task = np.zeros((nsim, nv))  # apart from qdot_r here
+        self._taskT = np.zeros((nv, nsim))  # apart from qdot_r here
+        self.qdot_task = self._taskT.T
         self._ar = np.arange(nsim)
-        self._s = np.zeros((nsim, 2))
-        self._z = np.zeros((nsim, 2))
+        self._rod = np.zeros((4, k, nsim))  # x, y of each rod's centre and z axis
+        self._z = np.zeros((2, nsim))
+        self._s = np.zeros((2, nsim))
 
     def reset(self) -> None:
         """Start the lines here; forget the previous closest points."""
         super().reset()
-        self.closest[:] = np.nan
+        self._closestT[:] = np.nan
 
     def _clearance(self) -> tuple[np.ndarray, ...]:
         """Closest point a, its distance, the gap to the next link and its point b."""
-        ar = self._ar
-        pos = self._gpos[:, self._rows]  # (nsim, k, 3)
-        mat = self._gmat[:, self._rows]  # (nsim, k, 9)
-        x, y = pos[:, :, 0], pos[:, :, 1]
-        zx, zy = mat[:, :, 2], mat[:, :, 5]  # x, y of each capsule's z axis
-        cx, cy = self.center[:, 0:1], self.center[:, 1:2]
-        s = (cx - x) * zx + (cy - y) * zy
+        ar, rod = self._ar, self._rod
+        rows = self._rows
+        np.copyto(rod[0:2], self._gpos[:, rows, 0:2].transpose(2, 1, 0))
+        np.copyto(rod[2:4], self._gmat[:, rows][:, :, (2, 5)].transpose(2, 1, 0))
+        x, y, zx, zy = rod  # (k, nsim) each
+        cx, cy = self.center
+        s = (cx - x) * zx
+        s += (cy - y) * zy
         np.minimum(s, self._half, out=s)
         np.maximum(s, -self._half, out=s)
-        px = x + s * zx
-        py = y + s * zy
+        px = s * zx
+        px += x
+        py = s * zy
+        py += y
         dx = px - cx
         dy = py - cy
-        dist = dx * dx + dy * dy  # (nsim, k) squared distances [m^2]
-        k = np.argmin(dist, axis=1)
-        best = dist[ar, k]
-        ax, ay = px[ar, k], py[ar, k]
-        dist[ar, k] = np.inf
-        j = np.argmin(dist, axis=1)
+        dist = dx * dx
+        dist += dy * dy  # (k, nsim) squared distances [m^2]
+        k = np.argmin(dist, axis=0)
+        best = dist[k, ar]
+        dist[k, ar] = np.inf
+        j = np.argmin(dist, axis=0)
         norm = np.sqrt(best)
-        gap = np.sqrt(dist[ar, j]) - norm
         self.link = self._link_of[k]
-        return ax, ay, norm, gap, px[ar, j], py[ar, j]
+        return px[k, ar], py[k, ar], norm, np.sqrt(dist[j, ar]) - norm, px[j, ar], py[j, ar]
 
     def __call__(self) -> np.ndarray:
-        """q'_r^[ii] (nsim, nv) at the episodes' current states (a buffer)."""
+        """q'_r^[ii] (nv, nsim) at the episodes' current states (a buffer, component-major)."""
         pinv = self.pinv
         pinv.update()
         self._task()
         ax, ay, norm, gap, bx, by = self._clearance()
         self.H = norm - self.radius
-        prev = self.closest
+        prev = self._closestT
         tol = self.switch_tol
         # Footnote 2: the closest point jumped, or two links tie at distinct points
         # (a first step has no previous point: nan compares false).
-        fd = (np.hypot(ax - prev[:, 0], ay - prev[:, 1]) > tol) \
+        fd = (np.hypot(ax - prev[0], ay - prev[1]) > tol) \
             | ((gap < tol) & (np.hypot(bx - ax, by - ay) > tol)) | (norm <= 1e-12)
-        prev[:, 0] = ax
-        prev[:, 1] = ay
+        prev[0] = ax
+        prev[1] = ay
         # Eq. (8), erratum E3: (da/dq)^T n, da/dq_i = m_i J_P,i + r_i z x (a - P).
-        nx = (ax - self.center[:, 0]) / norm
-        ny = (ay - self.center[:, 1]) / norm
-        p = self._site[:, self.site_id]
-        w = (ax - p[:, 0]) * ny - (ay - p[:, 1]) * nx  # (z x (a - P)) . n [m]
-        coef = self._coef[self.link]  # (nsim, 2 nv)
-        nv = self.grad.shape[1]
-        J = pinv.J
-        g = self.grad
-        np.multiply(J[:, 0], nx[:, None], out=g)
-        g += J[:, 1] * ny[:, None]
-        g *= coef[:, :nv]
-        g += coef[:, nv:] * w[:, None]
+        cx, cy = self.center
+        nx = ax - cx
+        nx /= norm
+        ny = ay - cy
+        ny /= norm
+        px, py = self._pT
+        w = (ax - px) * ny
+        w -= (ay - py) * nx  # (z x (a - P)) . n [m]
+        coef = self._coefT[:, self.link]  # (2 nv, nsim)
+        nv = self._gradT.shape[0]
+        JT = pinv._JT
+        g = self._gradT
+        np.multiply(JT[0], nx, out=g)
+        g += JT[1] * ny
+        g *= coef[:nv]
+        g += coef[nv:] * w
         if fd.any():
             for e in np.flatnonzero(fd).tolist():
-                g[e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
+                g[:, e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
         self.used_fd = fd
         # Eq. (6), both applications of J_M# fused: q'_r = alpha grad + M^-1 J^T z,
         # z = y - alpha (J M^-1 J^T)^-1 J grad, and J_M# v = M^-1 J^T y.
-        self._apply(self.y, self.qdot_task)
-        s, z, inv = self._s, self._z, pinv.inv
-        np.einsum("ij,ij->i", J[:, 0], g, out=s[:, 0])
-        np.einsum("ij,ij->i", J[:, 1], g, out=s[:, 1])
-        s *= self.alpha[:, None]
-        s0, s1 = s[:, 0], s[:, 1]
-        z[:, 0] = self.y[:, 0] - inv[:, 0] * s0 - inv[:, 1] * s1
-        z[:, 1] = self.y[:, 1] - inv[:, 1] * s0 - inv[:, 2] * s1
-        r = self.qdot_r
+        self._apply(self._y, self._taskT)
+        s, z = self._s, self._z
+        s[0] = pinv._dots(JT[0], g)
+        s[1] = pinv._dots(JT[1], g)
+        s *= self.alpha
+        ia, ib, id_ = pinv._invT
+        s0, s1 = s
+        np.subtract(self._y[0], ia * s0, out=z[0])
+        z[0] -= ib * s1
+        np.subtract(self._y[1], ib * s0, out=z[1])
+        z[1] -= id_ * s1
+        r = self.qdot_rT
         self._apply(z, r)
-        r += self.alpha[:, None] * g
+        r += self.alpha * g
         return r
 
 

@@ -174,20 +174,30 @@ class BatchedVelocityLoop:
         if adr is None:
             raise ValueError("the batched velocity loop expects 3 dofs of a serial chain")
         self._madr = list(adr)  # M00, M10, M11, M20, M21, M22
-        self.kv = np.asarray(kv, dtype=float)[:, None]  # (nsim, 1) [rad/s]
+        nsim = int(batch.nsim)
+        self.kv = np.asarray(kv, dtype=float)  # (nsim,) [rad/s]
         self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
         self._qvel, self._ctrl = batch.bind("qvel"), batch.bind("ctrl")
-        self._e = np.zeros((int(batch.nsim), 3))
+        # Component-major buffers (one contiguous row per component).
+        self._eT = np.zeros((3, nsim))
+        self._MT = np.zeros((6, nsim))
+        self._tauT = np.zeros((3, nsim))
+        self._row = np.zeros(nsim)
 
     def __call__(self, qdot_r: np.ndarray) -> None:
-        """Write every episode's torque for the commands q'_r (nsim, 3) into ctrl."""
-        e = self._e
-        np.subtract(qdot_r, self._qvel, out=e)
+        """Write every episode's torque for the commands q'_r (3, nsim) into ctrl."""
+        e, MT, tau, row = self._eT, self._MT, self._tauT, self._row
+        np.subtract(qdot_r, self._qvel.T, out=e)
         e *= self.kv
-        M = self._M[:, self._madr]  # (nsim, 6)
-        e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
-        c, ctrl = self._bias, self._ctrl
-        ctrl[:, 0] = M[:, 0] * e0 + M[:, 1] * e1 + M[:, 3] * e2 + c[:, 0]
-        ctrl[:, 1] = M[:, 1] * e0 + M[:, 2] * e1 + M[:, 4] * e2 + c[:, 1]
-        ctrl[:, 2] = M[:, 3] * e0 + M[:, 4] * e1 + M[:, 5] * e2 + c[:, 2]
-
+        np.copyto(MT, self._M[:, self._madr].T)  # M00, M10, M11, M20, M21, M22
+        np.copyto(tau, self._bias.T)
+        m00, m10, m11, m20, m21, m22 = MT
+        for i, (a, b, c) in enumerate(((m00, m10, m20), (m10, m11, m21), (m20, m21, m22))):
+            t = tau[i]
+            np.multiply(a, e[0], out=row)
+            t += row
+            np.multiply(b, e[1], out=row)
+            t += row
+            np.multiply(c, e[2], out=row)
+            t += row
+        self._ctrl[:] = tau.T

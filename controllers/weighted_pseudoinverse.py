@@ -199,56 +199,66 @@ class BatchedWeightedPseudoinverse:
         self._site = batch.bind("site_xpos")  # (nsim, nsite, 3)
         self._qLD = batch.bind("qLD")  # (nsim, nM)
         self._dinv = batch.bind("qLDiagInv")  # (nsim, nv)
-        self.J = np.zeros((nsim, 2, nv))
-        self.X = np.zeros((nsim, nv, 2))
-        self.inv = np.zeros((nsim, 3))
+        # Component-major buffers: each row one component over the episodes, contiguous,
+        # so that every operation below runs on (nsim,)-long rows (a strided (nsim, 3)
+        # view costs about twice as much per operation). J, X are (nsim, ...) views.
+        self._JT = np.zeros((2, nv, nsim))  # J_k,i of episode e at [k, i, e]
+        self._XT = np.zeros((nv, 2, nsim))  # (M^-1 J^T)_i,k at [i, k, e]
+        self.J = self._JT.transpose(2, 0, 1)  # (nsim, 2, nv)
+        self.X = self._XT.transpose(2, 0, 1)  # (nsim, nv, 2)
+        self._invT = np.zeros((3, nsim))
+        self.inv = self._invT.T  # (nsim, 3)
         self.damped = np.zeros(nsim, dtype=bool)
-        self._off = np.zeros((nsim, 3))
-        self._tmp = np.zeros((nsim, nv))
-        self._tmp2 = np.zeros((nsim, 2))
-        self._a = np.zeros(nsim)
-        self._b = np.zeros(nsim)
-        self._d = np.zeros(nsim)
+        self._cdT = np.zeros((nv, 6, nsim))
+        self._offT = np.zeros((3, nsim))
+        self._LT = np.zeros((int(model.nM), nsim))
+        self._DT = np.zeros((nv, nsim))
+        self._tmp = np.zeros((nv, nsim))
+        self._tmp2 = np.zeros((2, nsim))
+        self._P = np.zeros((nv, nsim))
         self._det = np.zeros(nsim)
 
     def update(self) -> None:
         """J, M^-1 J^T and (J M^-1 J^T)^-1 of every episode at its current state."""
-        cdof, J, X, tmp, t2 = self._cdof, self.J, self.X, self._tmp, self._tmp2
-        off = self._off
-        np.subtract(self._site[:, self.site_id], self._com[:, self._root], out=off)
-        ox, oy, oz = off[:, 0:1], off[:, 1:2], off[:, 2:3]
+        cd, off, JT, XT, tmp, t2 = self._cdT, self._offT, self._JT, self._XT, self._tmp, self._tmp2
+        np.copyto(cd, self._cdof.transpose(1, 2, 0))
+        np.subtract(self._site[:, self.site_id].T, self._com[:, self._root].T, out=off)
+        ox, oy, oz = off
         # mj_jac: jacp_i = cdof_lin_i + cdof_ang_i x offset (mju_cross), rows x and y.
-        Jx, Jy = J[:, 0], J[:, 1]
-        np.multiply(cdof[:, :, 1], oz, out=Jx)
-        np.multiply(cdof[:, :, 2], oy, out=tmp)
+        Jx, Jy = JT[0], JT[1]
+        np.multiply(cd[:, 1], oz, out=Jx)
+        np.multiply(cd[:, 2], oy, out=tmp)
         Jx -= tmp
-        Jx += cdof[:, :, 3]
-        np.multiply(cdof[:, :, 2], ox, out=Jy)
-        np.multiply(cdof[:, :, 0], oz, out=tmp)
+        Jx += cd[:, 3]
+        np.multiply(cd[:, 2], ox, out=Jy)
+        np.multiply(cd[:, 0], oz, out=tmp)
         Jy -= tmp
-        Jy += cdof[:, :, 4]
+        Jy += cd[:, 4]
         if self._mask is not None:
-            J *= self._mask
+            JT *= self._mask[:, None]
         # mj_solveM on the factor: x <- L^-T x, x <- D^-1 x, x <- L^-1 x.
-        np.copyto(X, J.transpose(0, 2, 1))
-        qLD = self._qLD
+        XT[:, 0] = Jx
+        XT[:, 1] = Jy
+        L = self._LT
+        np.copyto(L, self._qLD.T)
+        np.copyto(self._DT, self._dinv.T)
         for r in range(len(self._rows) - 1, 0, -1):
             for adr, c in self._rows[r]:
-                np.multiply(qLD[:, adr, None], X[:, r], out=t2)
-                X[:, c] -= t2
-        X *= self._dinv[:, :, None]
+                np.multiply(L[adr], XT[r], out=t2)
+                XT[c] -= t2
+        XT *= self._DT[:, None, :]
         for r in range(1, len(self._rows)):
             for adr, c in self._rows[r]:
-                np.multiply(qLD[:, adr, None], X[:, c], out=t2)
-                X[:, r] -= t2
-        # A = J M^-1 J^T (2x2, symmetric): a = Jx . u, b = Jx . w, d = Jy . w.
-        a, b, d, det = self._a, self._b, self._d, self._det
-        np.einsum("ij,ij->i", Jx, X[:, :, 0], out=a)
-        np.einsum("ij,ij->i", Jx, X[:, :, 1], out=b)
-        np.einsum("ij,ij->i", Jy, X[:, :, 1], out=d)
+                np.multiply(L[adr], XT[c], out=t2)
+                XT[r] -= t2
+        # A = J M^-1 J^T (2x2, symmetric): a = Jx . u, b = Jx . w, d = Jy . w, as sums of
+        # rows (a numpy reduction over so short an axis costs more than these).
+        a, b, d = self._dots(Jx, XT[:, 0]), self._dots(Jx, XT[:, 1]), self._dots(Jy, XT[:, 1])
+        det = self._det
         s = self.sigma_min
         trace = a + d
-        det[:] = a * d - b * b
+        np.multiply(a, d, out=det)
+        det -= b * b
         # The smallest eigenvalue below s (the one-episode form's test, without the sqrt).
         damped = (trace < 2.0 * s) | (det < s * (trace - s))
         self.damped = damped
@@ -256,10 +266,20 @@ class BatchedWeightedPseudoinverse:
             add = np.where(damped, self.damping, 0.0)
             a += add
             d += add
-            det[:] = a * d - b * b
+            np.multiply(a, d, out=det)
+            det -= b * b
         np.divide(1.0, det, out=det)
-        inv = self.inv
-        np.multiply(d, det, out=inv[:, 0])
-        np.multiply(b, det, out=inv[:, 1])
-        np.negative(inv[:, 1], out=inv[:, 1])
-        np.multiply(a, det, out=inv[:, 2])
+        inv = self._invT
+        np.multiply(d, det, out=inv[0])
+        np.multiply(b, det, out=inv[1])
+        np.negative(inv[1], out=inv[1])
+        np.multiply(a, det, out=inv[2])
+
+    def _dots(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Sum over rows of x * y, (nv, nsim) each: the per-episode dot products (nsim,)."""
+        P = self._P
+        np.multiply(x, y, out=P)
+        out = P[0].copy()
+        for row in P[1:]:
+            out += row
+        return out

@@ -239,7 +239,8 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
         Q[:, j] = qpos
         V[:, j] = qvel
         if j % spc == 0:
-            command = episodes.control()  # writes ctrl
+            with np.errstate(all="ignore"):  # a diverging episode: _check_chunk names it
+                command = episodes.control()  # writes ctrl
         C[:, j] = command
         for read, out, shape in before:
             out[:, j] = read().reshape(shape)

@@ -74,6 +74,6 @@ class Episodes:
 
     def control(self) -> np.ndarray:
         """q'_r of every episode (nsim, nv); writes the velocity loop's torques into ctrl."""
-        r = self.law()
+        r = self.law()  # (nv, nsim)
         self.loop(r)
-        return r
+        return r.T
