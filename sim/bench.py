@@ -387,6 +387,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 200, rounds=3 if quick else 5)
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
+        *batched_sweeps(n=200, rounds=1 if quick else 3),
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]
     figures += grading_figures(quick=quick)
@@ -440,3 +441,74 @@ def machine() -> dict[str, Any]:
     """What the figures were measured on."""
     return {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__}
+
+
+def batched_sweeps(*, n: int = 200, rounds: int = 3, target: float = 1.5) -> list[Figure]:
+    """Exercises 1 and 3 through sim.batched, each against its open-loop batched floor."""
+    return [*batched_sweep(SCENARIOS / "ex1_avoid_ii.yaml", n=n, rounds=rounds, target=target),
+            *batched_sweep(SCENARIOS / "ex3.yaml", n=n, rounds=rounds, target=target)]
+
+
+def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1.5
+                  ) -> list[Figure]:
+    """The closed loop of n episodes in one batch (sim.batched) over the open-loop floor.
+
+    The episodes are the scenario and n - 1 of ``testbed grade``'s hidden variants
+    (seed 0), their Experiments built once beforehand (a sweep keeps them for the
+    checks). The closed loop is ``sim.batched.run_experiments``: the law across
+    episodes, the recording of every field, the Trajectory objects. The floor steps the
+    same episodes (same models, initial states and step counts) in the same kind of
+    persistent Batch, with the controls the closed loop applied replayed open loop: the
+    same physics, no law, no recording. Interleaved over ``rounds``; medians.
+    """
+    import yaml
+    from mujoco import batch as mjbatch
+
+    from sim import batched, exercises
+    from sim.grading import variants
+
+    scenario = load(scenario_file)
+    drawn = variants.draw(yaml.safe_load(scenario_file.read_text()), scenario, n=n - 1, seed=0)
+    experiments = [exercises.create(sc, runner.build_robot(sc)) for sc in drawn.scenarios]
+    trajs = batched.run_experiments(experiments)  # warm-up, and the controls to replay
+    models = [e.robot.model for e in experiments]
+    ends = np.array([tr.n_steps for tr in trajs])
+    n_steps = int(ends.max())
+    U = np.zeros((n_steps, n, models[0].nu))
+    for e, tr in enumerate(trajs):
+        U[: ends[e], e] = tr.ctrl
+    del trajs
+    b = mjbatch.Batch(models[0], nsim=n, nthread=0, persistent=True)
+    b.set_models(models)
+    qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+    q0 = np.array([e.q0 for e in experiments])
+    v0 = np.array([e.qdot0 for e in experiments])
+    changes = set(ends.tolist())
+
+    def floor() -> None:
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        qpos[:] = q0
+        qvel[:] = v0
+        b.forward()
+        ids = None
+        for j in range(n_steps):
+            if j in changes:
+                active = np.flatnonzero(ends > j)
+                ids = None if len(active) == n else active
+            ctrl[:] = U[j]
+            b.step(ids=ids)
+
+    t = interleaved({"closed": lambda: batched.run_experiments(experiments), "floor": floor},
+                    rounds)
+    ms = {k: v / n * 1e3 for k, v in t.items()}
+    name = scenario.name
+    steps = f"{int(ends.min())}-{n_steps}" if ends.min() != n_steps else f"{n_steps}"
+    return [
+        Figure(f"batched_sweep_ms_per_episode_{name}", ms["closed"], None, "ms",
+               detail=f"{n} episodes x {steps} steps in {t['closed']:.2f} s, closed loop "
+                      f"in one batch (law across episodes, every field recorded)"),
+        Figure(f"batched_sweep_over_open_loop_floor_{name}", t["closed"] / t["floor"], target,
+               "x", detail=f"closed loop {ms['closed']:.2f} ms/episode, open-loop batched "
+                           f"floor {ms['floor']:.2f} ms/episode (the same episodes, the "
+                           f"applied ctrl replayed)"),
+    ]
