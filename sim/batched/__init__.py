@@ -14,9 +14,9 @@ paths to 1e-9.
         trajectories = batched.trajectories(scenarios)
 
 - ``supports(scenario, law=None)``: a batched form exists for the scenario's exercise
-  (``sim/batched/ex1.py``, ``ex2.py``, ``ex3.py``) and the law is the exam's (None, the
-  scenario's own ``controller.law`` naming it, or its spec or class); a user's law has
-  none.
+  (its record's ``batched`` module: ``sim/batched/ex1.py``, ``ex2.py``, ``ex3.py``) and
+  the law is the exam's (None, the scenario's own ``controller.law`` naming it, or its
+  spec or class); a user's law has none.
 - ``trajectories(scenarios, law=None, *, nthread=0)``: every episode stepped together.
   Episodes may differ in anything a scenario sets (parameters, initial state, obstacle,
   task, gains): each runs on its own compiled model (``Batch.set_models``). Episodes
@@ -52,14 +52,6 @@ from sim.law import LawChoice, label_of
 from sim.loop import Trajectory, row_widths
 from sim.scenario import Scenario, load
 
-# controller type -> the module of its batched form (an ``Episodes`` class, ``supports``)
-_MODULES = {
-    "min_energy_velocity": "sim.batched.ex1",
-    "min_energy_velocity_avoid": "sim.batched.ex1",
-    "stop_to_rest": "sim.batched.ex2",
-    "constrained_inverse_dynamics": "sim.batched.ex3",
-}
-
 # Batched steps between two reads of the warning counters and the finiteness checks.
 _CHECK_EVERY = 100
 # MuJoCo's bound on a sane qacc (mjMAXVAL), to place a failure at its step.
@@ -87,7 +79,16 @@ class Signal:
 
 
 def _module(controller_type: str) -> Any:
-    return importlib.import_module(_MODULES[controller_type])
+    """The batched form of the exercise owning ``controller_type``, or None.
+
+    An exercise's record names it (sim.exercises.Exercise.batched): a module with
+    ``supports(scenario)``, ``group_key(experiment)`` and ``Episodes(experiments,
+    batch, model)``, as sim/batched/ex1.py.
+    """
+    exercise = exercises.find(controller_type)
+    if exercise is None or exercise.batched is None:
+        return None
+    return importlib.import_module(exercise.batched)
 
 
 def supports(scenario: Scenario, law: LawChoice = None) -> bool:
@@ -99,7 +100,8 @@ def supports(scenario: Scenario, law: LawChoice = None) -> bool:
     ranges, whose limit forces the batched normal force cannot tell from the line's).
     """
     kind = scenario.controller.type
-    if kind not in _MODULES:
+    module = _module(kind)
+    if module is None:
         return False
     builtin = exercises.builtin_law(kind)
     choice = law if law is not None else scenario.controller.law
@@ -107,7 +109,7 @@ def supports(scenario: Scenario, law: LawChoice = None) -> bool:
         label = choice if isinstance(choice, str) else label_of(choice)
         if label != builtin:
             return False
-    return bool(_module(kind).supports(scenario))
+    return bool(module.supports(scenario))
 
 
 def trajectories(scenarios: Sequence[Scenario | str], law: LawChoice = None, *,
@@ -145,8 +147,10 @@ def trajectories(scenarios: Sequence[Scenario | str], law: LawChoice = None, *,
 
 def _model_key(sc: Scenario) -> str:
     """What sim.model.build reads of a scenario: equal keys give the same model."""
-    obstacle = None if sc.obstacle is None else sc.obstacle.model_dump(mode="json")
-    return json.dumps([sc.model, sc.robot_params.model_dump(mode="json"), obstacle,
+    section = sc.section("obstacle")
+    obstacle = None if section is None else section.model_dump(mode="json")
+    model = sc.model if isinstance(sc.model, str) else sc.model.model_dump(mode="json")
+    return json.dumps([model, sc.robot_params.model_dump(mode="json"), obstacle,
                        sc.timestep, sc.integrator], sort_keys=True)
 
 
@@ -167,6 +171,9 @@ def run_experiments(experiments: Sequence[Any], *, nthread: int = 0) -> list[Tra
     for i, exp in enumerate(experiments):
         sc = exp.scenario
         mod = _module(sc.controller.type)
+        if mod is None:
+            raise ValueError(f"episode {i} ({sc.name}): exercise of controller type "
+                             f"{sc.controller.type} has no batched form")
         key = (mod.__name__, mod.group_key(exp), _layout(exp.robot.model), sc.timestep,
                sc.integrator, sc.steps_per_control)
         groups.setdefault(key, []).append(i)

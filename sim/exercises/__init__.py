@@ -9,7 +9,8 @@ An exercise brings a control problem to the loop. Its record names:
 - its ``Experiment`` class (the Protocol below), which builds the law under test and
   checks the run;
 - where it has them: the hidden variants of ``testbed grade`` (and the default draws of
-  a sweep), its problem in sim.symbolic.answers, its gymnasium environments.
+  a sweep), its problem in sim.symbolic.answers, its gymnasium environments, its
+  batched form (sim.batched).
 
 The built-in exercises are sim/exercises/ex1.py, ex2.py and ex3.py (each ends with its
 ``EXERCISE`` record). A new one is registered with :func:`register`, from a plug-in
@@ -116,6 +117,8 @@ class Exercise:
             "module:function"; None: the exercise has none.
         answers: the name of its problem in sim.symbolic.answers, or None.
         environments: gymnasium id -> Environment.
+        batched: the module of its batched form (many episodes in one mujoco.batch,
+            the exam's laws across episodes: sim.batched), or None: it has none.
         source: the file that registered it (for messages).
     """
 
@@ -127,6 +130,7 @@ class Exercise:
     variants: Callable[..., Any] | str | None = None
     answers: str | None = None
     environments: Mapping[str, Environment] = field(default_factory=dict)
+    batched: str | None = None
     source: str = ""
 
     def experiment_class(self) -> type[Any]:

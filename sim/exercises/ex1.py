@@ -508,4 +508,5 @@ EXERCISE = Exercise(
     answers="ex1",
     environments={"testbed/RPRVelocity-v0": Environment(
         "sim.envs.rpr_velocity:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
+    batched="sim.batched.ex1",
 )

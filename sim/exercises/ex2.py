@@ -308,4 +308,5 @@ EXERCISE = Exercise(
     answers="ex2",
     environments={"testbed/StopToRest-v0": Environment(
         "sim.envs.stop_to_rest:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
+    batched="sim.batched.ex2",
 )

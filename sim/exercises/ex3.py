@@ -467,4 +467,5 @@ EXERCISE = Exercise(
     answers="ex3",
     environments={"testbed/PRSegment-v0": Environment(
         "sim.envs.pr_segment:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
+    batched="sim.batched.ex3",
 )
