@@ -449,8 +449,8 @@ def batched_sweeps(*, n: int = 200, rounds: int = 3, target: float = 1.5) -> lis
             *batched_sweep(SCENARIOS / "ex3.yaml", n=n, rounds=rounds, target=target)]
 
 
-def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1.5
-                  ) -> list[Figure]:
+def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1.5,
+                  n_loop: int = 10, nthread: int = 0) -> list[Figure]:
     """The closed loop of n episodes in one batch (sim.batched) over the open-loop floor.
 
     The episodes are the scenario and n - 1 of ``testbed grade``'s hidden variants
@@ -459,7 +459,9 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     episodes, the recording of every field, the Trajectory objects. The floor steps the
     same episodes (same models, initial states and step counts) in the same kind of
     persistent Batch, with the controls the closed loop applied replayed open loop: the
-    same physics, no law, no recording. Interleaved over ``rounds``; medians.
+    same physics, no law, no recording. For reference, the one-at-a-time loop
+    (sim.loop, with its recording) runs the first ``n_loop`` episodes. Interleaved over
+    ``rounds``; medians.
     """
     import yaml
     from mujoco import batch as mjbatch
@@ -470,7 +472,7 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     scenario = load(scenario_file)
     drawn = variants.draw(yaml.safe_load(scenario_file.read_text()), scenario, n=n - 1, seed=0)
     experiments = [exercises.create(sc, runner.build_robot(sc)) for sc in drawn.scenarios]
-    trajs = batched.run_experiments(experiments)  # warm-up, and the controls to replay
+    trajs = batched.run_experiments(experiments, nthread=nthread)  # warm-up; ctrl to replay
     models = [e.robot.model for e in experiments]
     ends = np.array([tr.n_steps for tr in trajs])
     n_steps = int(ends.max())
@@ -478,7 +480,7 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     for e, tr in enumerate(trajs):
         U[: ends[e], e] = tr.ctrl
     del trajs
-    b = mjbatch.Batch(models[0], nsim=n, nthread=0, persistent=True)
+    b = mjbatch.Batch(models[0], nsim=n, nthread=nthread, persistent=True)
     b.set_models(models)
     qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
     q0 = np.array([e.q0 for e in experiments])
@@ -498,15 +500,28 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
             ctrl[:] = U[j]
             b.step(ids=ids)
 
-    t = interleaved({"closed": lambda: batched.run_experiments(experiments), "floor": floor},
-                    rounds)
+    # The one-at-a-time loop (sim.loop.Simulation.run, as testbed run) on a few episodes.
+    few = [runner.prepare(sc) for sc in drawn.scenarios[:n_loop]]
+
+    def loop() -> None:
+        for p in few:
+            exp = p.experiment
+            p.simulation.reset(exp.q0, exp.qdot0)
+            p.simulation.run(exp.controller, int(round(exp.duration / p.scenario.timestep)),
+                             probes=exp.probes)
+
+    t = interleaved({"closed": lambda: batched.run_experiments(experiments, nthread=nthread),
+                     "floor": floor,
+                     "loop": loop}, rounds)
     ms = {k: v / n * 1e3 for k, v in t.items()}
+    ms["loop"] = t["loop"] / len(few) * 1e3
     name = scenario.name
     steps = f"{int(ends.min())}-{n_steps}" if ends.min() != n_steps else f"{n_steps}"
     return [
         Figure(f"batched_sweep_ms_per_episode_{name}", ms["closed"], None, "ms",
                detail=f"{n} episodes x {steps} steps in {t['closed']:.2f} s, closed loop "
-                      f"in one batch (law across episodes, every field recorded)"),
+                      f"in one batch (law across episodes, every field recorded); the "
+                      f"one-at-a-time loop {ms['loop']:.2f} ms/episode ({len(few)} of them)"),
         Figure(f"batched_sweep_over_open_loop_floor_{name}", t["closed"] / t["floor"], target,
                "x", detail=f"closed loop {ms['closed']:.2f} ms/episode, open-loop batched "
                            f"floor {ms['floor']:.2f} ms/episode (the same episodes, the "
