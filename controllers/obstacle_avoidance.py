@@ -20,6 +20,7 @@ without the call. Where the closest link switches (footnote 2) the gradient is c
 differences of H_obs instead, evaluated with mj_kinematics on a scratch MjData, and
 counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
 ``clearance_gradient_reference`` the one of (8) through ``mj_jac``.
+``BatchedObstacleAvoidance`` is the law for many episodes at once (mujoco.batch).
 
 The step path (``__call__``) costs two MuJoCo calls (mj_jacSite, mj_solveM, inside
 WeightedPseudoinverse.update) and a few 1-D reads through memoryviews bound once per
@@ -37,7 +38,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.min_energy_velocity import MinEnergyVelocity, option_source
+from controllers.min_energy_velocity import (
+    BatchedMinEnergyVelocity,
+    MinEnergyVelocity,
+    option_source,
+)
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 
 LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
@@ -205,12 +210,20 @@ class ObstacleAvoidance(MinEnergyVelocity):
 
     def _gradient_fd(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """Central differences of H_obs in q (footnote 2)."""
+        return self.gradient_fd_at(model, data.qpos)
+
+    def gradient_fd_at(self, model: mujoco.MjModel, qpos: np.ndarray) -> tuple[float, ...]:
+        """Central differences of H_obs at the configuration ``qpos`` (nq,), footnote 2.
+
+        On the law's scratch MjData (mj_kinematics), so ``qpos`` may come from anywhere:
+        the batched form calls it for the episodes whose closest link switched.
+        """
         fd = self._fd_data
         out = self._fd_grad
-        fd.qpos[:] = data.qpos
+        fd.qpos[:] = qpos
         step = self.fd_step
         for i in range(model.nv):
-            q0 = float(data.qpos[i])
+            q0 = float(qpos[i])
             fd.qpos[i] = q0 + step
             mujoco.mj_kinematics(model, fd)
             hp = self.clearance_of(fd)[0]
@@ -323,6 +336,163 @@ class ObstacleAvoidance(MinEnergyVelocity):
         z1 = y1 - ib * s0 - id_ * s1
         self.qdot_r = r = (al * g0 + u0 * z0 + w0 * z1, al * g1 + u1 * z0 + w1 * z1,
                            al * g2 + u2 * z0 + w2 * z1)
+        return r
+
+
+class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
+    """q'_r^[ii] of eq. (6) for the nsim episodes of a mujoco.batch.Batch at once.
+
+    Built from one ``ObstacleAvoidance`` per episode (obstacle, alpha, switch_tol, the
+    rods' half-lengths), it runs the same steps as arrays over the episodes
+    (component-major, as BatchedMinEnergyVelocity): the clearance (7) of the rods from
+    the batch's geom frames, the closest and the second-closest link (the same
+    tie-breaking as the one-episode form: the first link wins a tie), the switch test
+    of footnote 2, eq. (8) on the batch's Jacobian, and (6). Where an episode's closest
+    link switched, its gradient is the central differences of its own one-episode law
+    (``gradient_fd_at``, on that episode's model): a Python call for those episodes
+    only, at those steps only.
+
+    Args:
+        model: the compiled model (the structure every episode shares).
+        batch: the persistent mujoco.batch.Batch.
+        laws: one law per episode, in the batch's order.
+        models: each episode's model (for the central differences).
+
+    Attributes:
+        H: (nsim,) clearance H_obs at the last state [m] (signed).
+        grad: (nsim, nv) grad H_obs at the last state.
+        closest: (nsim, 2) the closest points a [m] (nan before a first step).
+        link: (nsim,) index of the closest link.
+        used_fd: (nsim,) whether the last gradient came from finite differences.
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[ObstacleAvoidance],
+                 models: Sequence[mujoco.MjModel]):
+        super().__init__(model, batch, laws)
+        first = laws[0]
+        for law in laws:
+            if (law._lo, law._hi, law._link_of, law._coef) != (first._lo, first._hi,
+                                                              first._link_of, first._coef):
+                raise ValueError("expected the same link geoms and joint structure in every "
+                                 "episode")
+        nsim, nv = int(batch.nsim), int(model.nv)
+        self._laws = list(laws)
+        self._models = list(models)
+        self._qpos = batch.bind("qpos")
+        self._gpos = batch.bind("geom_xpos")  # (nsim, ngeom, 3)
+        self._gmat = batch.bind("geom_xmat")  # (nsim, ngeom, 9)
+        rows = [r for r, k in enumerate(first._link_of) if k >= 0]
+        ids = [r + first._lo for r in rows]  # geom ids of the rods, in slice order
+        # A slice where the rods are consecutive geoms (a view, no gather).
+        self._rows: slice | list[int] = (slice(ids[0], ids[-1] + 1)
+                                         if ids == list(range(ids[0], ids[-1] + 1)) else ids)
+        self._link_of = np.array([first._link_of[r] for r in rows])
+        k = len(rows)
+        self._half = np.array([[law._half_rows[r] for r in rows] for law in laws]).T  # (k, nsim)
+        self.center = np.array([law.center for law in laws]).T  # (2, nsim) [m]
+        self.radius = np.array([law.radius for law in laws])  # (nsim,) [m]
+        self.alpha = np.array([law.alpha for law in laws])  # (nsim,)
+        self.switch_tol = np.array([law.switch_tol for law in laws])  # (nsim,) [m]
+        self._coefT = np.array(first._coef).T  # (2 nv, links): m_i, r_i of each link
+        self.H = np.full(nsim, np.inf)
+        self._gradT = np.zeros((nv, nsim))
+        self.grad = self._gradT.T
+        self._closestT = np.full((2, nsim), np.nan)
+        self.closest = self._closestT.T
+        self.link = np.full(nsim, -1)
+        self.used_fd = np.zeros(nsim, dtype=bool)
+        self._taskT = np.zeros((nv, nsim))  # apart from qdot_r here
+        self.qdot_task = self._taskT.T
+        self._ar = np.arange(nsim)
+        self._rod = np.zeros((4, k, nsim))  # x, y of each rod's centre and z axis
+        self._z = np.zeros((2, nsim))
+        self._s = np.zeros((2, nsim))
+
+    def reset(self) -> None:
+        """Start the lines here; forget the previous closest points."""
+        super().reset()
+        self._closestT[:] = np.nan
+
+    def _clearance(self) -> tuple[np.ndarray, ...]:
+        """Closest point a, its distance, the gap to the next link and its point b."""
+        ar, rod = self._ar, self._rod
+        rows = self._rows
+        np.copyto(rod[0:2], self._gpos[:, rows, 0:2].transpose(2, 1, 0))
+        np.copyto(rod[2:4], self._gmat[:, rows][:, :, (2, 5)].transpose(2, 1, 0))
+        x, y, zx, zy = rod  # (k, nsim) each
+        cx, cy = self.center
+        s = (cx - x) * zx
+        s += (cy - y) * zy
+        np.minimum(s, self._half, out=s)
+        np.maximum(s, -self._half, out=s)
+        px = s * zx
+        px += x
+        py = s * zy
+        py += y
+        dx = px - cx
+        dy = py - cy
+        dist = dx * dx
+        dist += dy * dy  # (k, nsim) squared distances [m^2]
+        k = np.argmin(dist, axis=0)
+        best = dist[k, ar]
+        dist[k, ar] = np.inf
+        j = np.argmin(dist, axis=0)
+        norm = np.sqrt(best)
+        self.link = self._link_of[k]
+        return px[k, ar], py[k, ar], norm, np.sqrt(dist[j, ar]) - norm, px[j, ar], py[j, ar]
+
+    def __call__(self) -> np.ndarray:
+        """q'_r^[ii] (nv, nsim) at the episodes' current states (a buffer, component-major)."""
+        pinv = self.pinv
+        pinv.update()
+        self._task()
+        ax, ay, norm, gap, bx, by = self._clearance()
+        self.H = norm - self.radius
+        prev = self._closestT
+        tol = self.switch_tol
+        # Footnote 2: the closest point jumped, or two links tie at distinct points
+        # (a first step has no previous point: nan compares false).
+        fd = (np.hypot(ax - prev[0], ay - prev[1]) > tol) \
+            | ((gap < tol) & (np.hypot(bx - ax, by - ay) > tol)) | (norm <= 1e-12)
+        prev[0] = ax
+        prev[1] = ay
+        # Eq. (8), erratum E3: (da/dq)^T n, da/dq_i = m_i J_P,i + r_i z x (a - P).
+        cx, cy = self.center
+        nx = ax - cx
+        nx /= norm
+        ny = ay - cy
+        ny /= norm
+        px, py = self._pT
+        w = (ax - px) * ny
+        w -= (ay - py) * nx  # (z x (a - P)) . n [m]
+        coef = self._coefT[:, self.link]  # (2 nv, nsim)
+        nv = self._gradT.shape[0]
+        JT = pinv._JT
+        g = self._gradT
+        np.multiply(JT[0], nx, out=g)
+        g += JT[1] * ny
+        g *= coef[:nv]
+        g += coef[nv:] * w
+        if fd.any():
+            for e in np.flatnonzero(fd).tolist():
+                g[:, e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
+        self.used_fd = fd
+        # Eq. (6), both applications of J_M# fused: q'_r = alpha grad + M^-1 J^T z,
+        # z = y - alpha (J M^-1 J^T)^-1 J grad, and J_M# v = M^-1 J^T y.
+        self._apply(self._y, self._taskT)
+        s, z = self._s, self._z
+        s[0] = pinv._dots(JT[0], g)
+        s[1] = pinv._dots(JT[1], g)
+        s *= self.alpha
+        ia, ib, id_ = pinv._invT
+        s0, s1 = s
+        np.subtract(self._y[0], ia * s0, out=z[0])
+        z[0] -= ib * s1
+        np.subtract(self._y[1], ib * s0, out=z[1])
+        z[1] -= id_ * s1
+        r = self.qdot_rT
+        self._apply(z, r)
+        r += self.alpha * g
         return r
 
 

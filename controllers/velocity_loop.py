@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -60,12 +60,7 @@ class VelocityLoop:
     def __init__(self, model: mujoco.MjModel, command: VelocityCommand, *, kv: float):
         if kv <= 0:
             raise ValueError(f"expected kv > 0, got {kv}")
-        if model.nu != model.nv:
-            raise ValueError(f"expected one motor per dof, got nu = {model.nu}, nv = {model.nv}")
-        for i in range(model.nu):
-            jnt = int(model.actuator_trnid[i, 0])
-            if int(model.jnt_dofadr[jnt]) != i or model.actuator_gear[i, 0] != 1.0:
-                raise ValueError(f"expected actuator {i} to drive dof {i} with gear 1")
+        _check_actuation(model)
         self.command = self.law = command
         self.command_size = int(model.nv)
         self.kv = float(kv)  # [rad/s]
@@ -131,6 +126,16 @@ class VelocityLoop:
         return r
 
 
+def _check_actuation(model: mujoco.MjModel) -> None:
+    """Raise ValueError unless motor i drives dof i with gear 1, one per dof."""
+    if model.nu != model.nv:
+        raise ValueError(f"expected one motor per dof, got nu = {model.nu}, nv = {model.nv}")
+    for i in range(model.nu):
+        jnt = int(model.actuator_trnid[i, 0])
+        if int(model.jnt_dofadr[jnt]) != i or model.actuator_gear[i, 0] != 1.0:
+            raise ValueError(f"expected actuator {i} to drive dof {i} with gear 1")
+
+
 def _dense_addresses(model: mujoco.MjModel) -> tuple[int, ...] | None:
     """Indices in data.M of M[i, j], i >= j, row by row; None if one is outside its sparsity."""
     out = []
@@ -148,3 +153,51 @@ def velocity_loop_torque(M: np.ndarray, bias: np.ndarray, qdot_r: np.ndarray, qd
                          kv: float) -> np.ndarray:
     """Reference torque M kv (q'_r - q') + c + g (n,) in plain numpy."""
     return M @ (kv * (np.asarray(qdot_r) - np.asarray(qdot))) + np.asarray(bias)
+
+
+class BatchedVelocityLoop:
+    """The velocity loop for the nsim episodes of a mujoco.batch.Batch at once.
+
+    tau = M kv (q'_r - q') + c + g per episode, from the batch's sparse ``M`` (the six
+    entries of a serial chain's lower triangle) and ``qfrc_bias`` after the velocity
+    stage, written into the batch's ``ctrl``: VelocityLoop's product, as (nsim,) arrays.
+
+    Args:
+        model: the compiled model (3 dofs of a serial chain, motor i on dof i, gear 1).
+        batch: the persistent mujoco.batch.Batch.
+        kv: (nsim,) bandwidth of each episode's loop [rad/s].
+    """
+
+    def __init__(self, model: mujoco.MjModel, batch: Any, kv: np.ndarray):
+        _check_actuation(model)
+        adr = _dense_addresses(model) if model.nv == 3 else None
+        if adr is None:
+            raise ValueError("the batched velocity loop expects 3 dofs of a serial chain")
+        self._madr = list(adr)  # M00, M10, M11, M20, M21, M22
+        nsim = int(batch.nsim)
+        self.kv = np.asarray(kv, dtype=float)  # (nsim,) [rad/s]
+        self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
+        self._qvel, self._ctrl = batch.bind("qvel"), batch.bind("ctrl")
+        # Component-major buffers (one contiguous row per component).
+        self._eT = np.zeros((3, nsim))
+        self._MT = np.zeros((6, nsim))
+        self._tauT = np.zeros((3, nsim))
+        self._row = np.zeros(nsim)
+
+    def __call__(self, qdot_r: np.ndarray) -> None:
+        """Write every episode's torque for the commands q'_r (3, nsim) into ctrl."""
+        e, MT, tau, row = self._eT, self._MT, self._tauT, self._row
+        np.subtract(qdot_r, self._qvel.T, out=e)
+        e *= self.kv
+        np.copyto(MT, self._M[:, self._madr].T)  # M00, M10, M11, M20, M21, M22
+        np.copyto(tau, self._bias.T)
+        m00, m10, m11, m20, m21, m22 = MT
+        for i, (a, b, c) in enumerate(((m00, m10, m20), (m10, m11, m21), (m20, m21, m22))):
+            t = tau[i]
+            np.multiply(a, e[0], out=row)
+            t += row
+            np.multiply(b, e[1], out=row)
+            t += row
+            np.multiply(c, e[2], out=row)
+            t += row
+        self._ctrl[:] = tau.T
