@@ -48,24 +48,24 @@ def _rows(result):
 
 def test_one_and_two_workers_give_the_same_rows_bit_for_bit():
     sc = _ex1()
-    one = sweep(sc, n=8, seed=4, workers=1)
-    two = sweep(sc, n=8, seed=4, workers=2)
+    one = sweep(sc, n=8, seed=4, workers=1, batch=False)
+    two = sweep(sc, n=8, seed=4, workers=2, batch=False)
     assert (one.backend, two.backend) == ("serial", "pool")
     assert _rows(one) == _rows(two)
     # The values are the section's, drawn per episode from (seed, index).
     x = np.array(_rows(one)["obstacle.center.0"])
     assert ((x >= 0.5) & (x <= 0.66)).all() and len(set(x)) == 8
-    again = sweep(sc, n=3, seed=4, workers=1)  # episode i does not depend on n
+    again = sweep(sc, n=3, seed=4, workers=1, batch=False)  # episode i does not depend on n
     assert _rows(again)["obstacle.center.0"] == list(x[:3])
-    other = sweep(sc, n=3, seed=5, workers=1)
+    other = sweep(sc, n=3, seed=5, workers=1, batch=False)
     assert _rows(other)["obstacle.center.0"] != list(x[:3])
 
 
 def test_the_ray_backend_gives_the_local_rows():
     pytest.importorskip("ray")
     sc = _ex1()
-    local = sweep(sc, n=6, seed=1, workers=1)
-    remote = sweep(sc, n=6, seed=1, backend="ray", workers=2)
+    local = sweep(sc, n=6, seed=1, workers=1, batch=False)
+    remote = sweep(sc, n=6, seed=1, backend="ray", workers=2, batch=False)
     assert remote.backend == "ray"
     assert _rows(remote) == _rows(local)
 
@@ -118,7 +118,7 @@ def test_grids_make_a_product_and_infeasible_points_are_rows():
                "params.B.1": {"grid": {"from": 0.8, "to": 1.2, "n": 2}}}, duration=2.0)
     plan = distributions.plan(sc)
     assert plan.grid_size == 6 and plan.deterministic
-    res = sweep(sc, seed=0, workers=2)  # n: the grid's 6 points
+    res = sweep(sc, seed=0, workers=2, batch=False)  # n: the grid's 6 points
     cols = _rows(res)
     assert list(zip(cols["params.B.0"], cols["params.B.1"], strict=True)) == [
         (0.5, 0.8), (0.8, 0.8), (1.1, 0.8), (0.5, 1.2), (0.8, 1.2), (1.1, 1.2)]
@@ -130,7 +130,7 @@ def test_grids_make_a_product_and_infeasible_points_are_rows():
 
 def test_infeasible_random_draws_are_drawn_again_and_counted():
     sc = _ex3({"params.B.0": {"uniform": [0.5, 1.4]}})  # |x_B| >= L = 1: out of reach
-    res = sweep(sc, n=6, seed=2, workers=1)
+    res = sweep(sc, n=6, seed=2, workers=1, batch=False)
     x = np.array(_rows(res)["params.B.0"])
     assert (x < 1.0).all() and res.count("infeasible") == 0 and len(res.rows) == 6
     assert res.redraws > 0
@@ -139,7 +139,7 @@ def test_infeasible_random_draws_are_drawn_again_and_counted():
 
 def test_without_a_section_the_exercise_defaults_are_grades_variants():
     sc = _ex3()
-    res = sweep(sc, n=2, seed=7, workers=1)
+    res = sweep(sc, n=2, seed=7, workers=1, batch=False)
     row = res.rows[1]
     # The default draw is testbed grade's: the same function, fed the episode's generator.
     data = episodes.make_spec(sc, distributions.plan(sc), seed=7, law=None).data
@@ -155,7 +155,7 @@ def test_without_a_section_the_exercise_defaults_are_grades_variants():
 def test_choice_and_normal_draw_their_values():
     sc = _ex3({"controller.timing": {"choice": ["path_cubic", "q2_cubic"]},
                "params.m2": {"normal": {"mean": 8.0, "sd": 0.5}}})
-    res = sweep(sc, n=12, seed=0, workers=1)
+    res = sweep(sc, n=12, seed=0, workers=1, batch=False)
     cols = _rows(res)
     assert set(cols["controller.timing"]) == {"path_cubic", "q2_cubic"}
     m2 = np.array(cols["params.m2"])
@@ -170,8 +170,8 @@ def test_a_wrong_law_fails_in_the_rows(tmp_path):
                    "    def reset(self, model, data):\n        pass\n"
                    "    def __call__(self, model, data):\n        return [0.0] * self.n\n")
     sc = _ex3({"params.B.0": {"uniform": [0.4, 0.6]}}, duration=2.0)
-    good = sweep(sc, n=2, seed=0, workers=2)
-    bad = sweep(sc, n=2, seed=0, workers=2, law=f"{law}:Law")
+    good = sweep(sc, n=2, seed=0, workers=2, batch=False)
+    bad = sweep(sc, n=2, seed=0, workers=2, batch=False, law=f"{law}:Law")
     assert good.passed and not bad.passed
     assert bad.count("failed") == 2 and bad.law.endswith("zero.py:Law")
     assert _rows(good)["params.B.0"] == _rows(bad)["params.B.0"]
@@ -181,7 +181,7 @@ def test_a_batched_law_plugs_in_through_sim_batched(monkeypatch):
     sc = _ex1()
     calls = []
 
-    def trajectories(scenarios, law):
+    def trajectories(scenarios, law, nthread=0):
         calls.append(len(scenarios))
         return [runner.run(s, law=law).trajectory for s in scenarios]
 
@@ -197,7 +197,7 @@ def test_a_batched_law_plugs_in_through_sim_batched(monkeypatch):
     serial = sweep(sc, n=5, seed=3, batch=False, workers=1)
     assert _rows(batched) == _rows(serial)
     # The checks are run on what trajectories() returned: swapped runs, other rows.
-    fake.trajectories = lambda scenarios, law: trajectories(scenarios, law)[::-1]
+    fake.trajectories = lambda scenarios, law, nthread=0: trajectories(scenarios, law)[::-1]
     swapped = sweep(sc, n=5, seed=3)
     a, b = _rows(swapped), _rows(serial)
     assert a["obstacle.center.0"] == b["obstacle.center.0"]
@@ -208,7 +208,7 @@ def test_a_batched_law_plugs_in_through_sim_batched(monkeypatch):
 def test_cli_writes_the_table_and_the_map_and_json(cli, tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(EX1))
-    res = cli("sweep", path, "--n", "6", "--workers", "1", "--json")
+    res = cli("sweep", path, "--n", "6", "--workers", "1", "--no-batch", "--json")
     assert res.err == ""  # no progress bar: not a terminal
     obj = json.loads(res.out)
     assert obj["episodes"] == 6 and obj["backend"] == "serial"
@@ -228,7 +228,7 @@ def test_cli_writes_the_table_and_the_map_and_json(cli, tmp_path):
 
 def test_csv_without_pyarrow(tmp_path, monkeypatch):
     monkeypatch.setattr(results, "have_pyarrow", lambda: False)
-    res = sweep(_ex1(), n=2, seed=0, workers=1)
+    res = sweep(_ex1(), n=2, seed=0, workers=1, batch=False)
     path = results.write_table(res.rows, results.table_path(tmp_path, "x"))
     assert path.name == "x.sweep.csv"
     cols = results.read_table(path)
@@ -251,7 +251,7 @@ def test_ctrl_c_keeps_the_finished_rows(cli, tmp_path, monkeypatch):
     monkeypatch.setattr(backends, "run_chunk", interrupt_at_third)
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(EX1))
-    res = cli("sweep", path, "--n", "5", "--workers", "1")
+    res = cli("sweep", path, "--n", "5", "--workers", "1", "--no-batch")
     assert res.code == 130 and res.out == ""
     assert res.err.strip() == ("testbed: sweep interrupted after 2 of 5 episodes; their rows "
                                "are in logs/s.sweep.parquet")
@@ -262,7 +262,7 @@ def test_ctrl_c_keeps_the_finished_rows(cli, tmp_path, monkeypatch):
 
 
 def test_map_marks_the_scenarios_point_and_the_chosen_check(tmp_path):
-    res = sweep(_ex1(), n=4, seed=0, workers=1)
+    res = sweep(_ex1(), n=4, seed=0, workers=1, batch=False)
     keys = maps.map_keys(res, None)
     assert keys == ("obstacle.center.0", "obstacle.center.1")
     assert maps.nominal_value(res, "obstacle.center.1") == -0.21
@@ -316,3 +316,20 @@ def test_the_example_sweeps_load_and_their_keys_exist(path):
     spec = episodes.make_spec(sc, plan, seed=0, law=None)
     data, values = episodes.draw(spec, 0, np.random.default_rng([0, 0]), sc)
     assert set(values) == set(plan.keys)
+
+
+@pytest.mark.parametrize("make", [_ex1, _ex3], ids=["ex1", "ex3"])
+def test_the_batched_laws_give_the_rows_of_the_one_at_a_time_loop(make):
+    # sim.batched steps the episodes many at once with the exam's laws vectorized; the
+    # rows (draws, each check's error and verdict, metrics) are the loop's to 1e-9.
+    sc = make() if make is _ex1 else make({"params.B.0": {"uniform": [0.4, 0.6]}})
+    batched = sweep(sc, n=4, seed=6)
+    loop = sweep(sc, n=4, seed=6, batch=False, workers=1)
+    assert (batched.backend, loop.backend) == ("batched", "serial")
+    a, b = _rows(batched), _rows(loop)
+    assert a.keys() == b.keys()
+    for key in a:
+        if all(isinstance(v, float) for v in a[key] + b[key]):
+            np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-9, err_msg=key)
+        else:
+            assert a[key] == b[key], key

@@ -130,6 +130,10 @@ def sweep(
     return out
 
 
+# Episodes stepped in one batch by sim.batched (exercises 1 and 3).
+BATCH_CHUNK = 50
+
+
 def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
                  spec: episodes.Spec, indices: list[int], law: str | None,
                  take: Callable[[list[Row]], None], *, nthread: int,
@@ -150,19 +154,23 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
     batched = backends.batched_module()
     if batched is None or not batched.supports(scenario, law):
         return False
-    drawn = [episodes.draw_feasible(spec, i, lambda sc: runner.prepare(sc, law=law))
-             for i in indices]
-    take([d for d in drawn if isinstance(d, Row)])
-    ok = [d for d in drawn if not isinstance(d, Row)]
-    trajectories = batched.trajectories([d[0] for d in ok], law)
-    for (sc, prepared, redraws, values), i, traj in zip(
-            ok, [i for i, d in zip(indices, drawn, strict=True) if not isinstance(d, Row)],
-            trajectories, strict=True):
-        exp = prepared.experiment
-        checks = list(exp.checks(traj))
-        if sc.design == "own":
-            checks = [c for c in checks if c.kind != "design"]
-        take([episodes.row_of(i, redraws, values, checks, dict(exp.metrics(traj)))])
+    # Chunks bound the recorded trajectories in memory (about 2 MB per exercise 3
+    # episode) and let the progress bar move.
+    for start in range(0, len(indices), BATCH_CHUNK):
+        chunk = indices[start:start + BATCH_CHUNK]
+        drawn = [episodes.draw_feasible(spec, i, lambda sc: runner.prepare(sc, law=law))
+                 for i in chunk]
+        take([d for d in drawn if isinstance(d, Row)])
+        ok = [(i, d) for i, d in zip(chunk, drawn, strict=True) if not isinstance(d, Row)]
+        if not ok:
+            continue
+        trajectories = batched.trajectories([d[0] for _, d in ok], law, nthread=nthread)
+        for (i, (sc, prepared, redraws, values)), traj in zip(ok, trajectories, strict=True):
+            exp = prepared.experiment
+            checks = list(exp.checks(traj))
+            if sc.design == "own":
+                checks = [c for c in checks if c.kind != "design"]
+            take([episodes.row_of(i, redraws, values, checks, dict(exp.metrics(traj)))])
     return True
 
 
