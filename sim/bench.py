@@ -172,6 +172,29 @@ def _exam_actions(env: Any, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     return actions, ctrl
 
 
+def _peer_actions(peer: Any, n_steps: int) -> list[np.ndarray]:
+    """The actions of a PD balance of the peer's pole, from its reset(seed=0).
+
+    a = 0.5 x + 10 theta + xdot + thetadot (within the peer's +/- 3) keeps the pole up
+    over the n steps, so that the peer is timed in an episode, as the testbed's
+    environments are under the exam's law (with a zero action the pole falls within a
+    second, the episode terminates, and the steps after it press the pole on its joint
+    limit). Replayed from the same reset, the actions give the same states.
+    """
+    obs, _ = peer.reset(seed=0)
+    space = peer.unwrapped.action_space
+    actions = []
+    for _ in range(n_steps):
+        x, theta, xdot, thetadot = obs.tolist()
+        u = min(max(0.5 * x + 10.0 * theta + xdot + thetadot, -3.0), 3.0)
+        a = np.array([u], dtype=space.dtype)
+        obs, _, terminated, _, _ = peer.step(a)
+        if terminated:
+            raise RuntimeError(f"the bench's PD balance let {PEER}'s pole fall")
+        actions.append(a)
+    return actions
+
+
 def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     """env.step minus the environment's own MuJoCo steps [us], peer and testbed side by side.
 
@@ -179,10 +202,13 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     gymnasium.make's wrappers) and the same n steps of bare physics, each a copy of the
     ctrl that env.step applied followed by the environment's mj_step calls (the peer's
     ``mj_step(nstep=frame_skip)``; mj_step2 and mj_step1 for the testbed's loop). The
-    testbed's environments run the exam's law as normalized actions; the peer a zero
-    action. The peer's TimeLimit wrapper is removed, so that both have the same
-    wrappers (OrderEnforcing, PassiveEnvChecker). Targets: the peer's overhead for
-    StopToRest and PRSegment, twice it for RPRVelocity (its velocity loop is overhead).
+    testbed's environments run the exam's law as normalized actions; the peer a PD
+    balance of its pole (_peer_actions), so that both are timed within an episode. The
+    peer's TimeLimit wrapper is removed, so that both have the same wrappers
+    (OrderEnforcing, PassiveEnvChecker). What an env.step computes beyond its steps is
+    overhead on both sides: the peer's mj_rnePostConstraint, PRSegment's normal force,
+    RPRVelocity's velocity loop. Targets: the peer's overhead for StopToRest and
+    PRSegment, twice it for RPRVelocity.
     """
     import gymnasium
     from gymnasium.wrappers import TimeLimit
@@ -198,21 +224,21 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
         peer = peer.env
     p_raw: Any = peer.unwrapped
     p_m, p_d = p_raw.model, p_raw.data
-    p_action = np.zeros(p_raw.action_space.shape, dtype=p_raw.action_space.dtype)
-    p_zero = np.zeros(p_m.nu)
+    p_actions = _peer_actions(peer, n_steps)
+    p_rows = [a.astype(np.float64).data for a in p_actions]
     skip = p_raw.frame_skip
 
     def peer_bare() -> None:
         peer.reset(seed=0)
-        ctrl, zero = p_d.ctrl.data, p_zero.data
-        for _ in range(n_steps):
-            ctrl[:] = zero
+        ctrl = p_d.ctrl.data
+        for row in p_rows:
+            ctrl[:] = row
             mujoco.mj_step(p_m, p_d, nstep=skip)
 
     def peer_env() -> None:
         peer.reset(seed=0)
-        for _ in range(n_steps):
-            peer.step(p_action)
+        for a in p_actions:
+            peer.step(a)
 
     fns[f"{PEER} bare"], fns[f"{PEER} env"] = peer_bare, peer_env
     counts[PEER] = n_steps
