@@ -208,6 +208,36 @@ class ObstacleAvoidance(MinEnergyVelocity):
         return self._closest(data.geom_xpos[lo:hi].tolist(),
                              data.geom_xmat[lo:hi, 2:6:3].tolist())
 
+    def clearance(self) -> float:
+        """Signed H_obs [m], eq. (7), of the data last bound (kinematics computed).
+
+        clearance_of(data)[0] without its closest point, for a caller that measures
+        H_obs each step (the RPRVelocity environment): the three rods unrolled as in
+        ``__call__``, read through the bound views (the same bits as clearance_of).
+        """
+        if not self._unrolled:
+            return self._closest(self._gpos.tolist(), self._gaxis.tolist())[0]
+        cx, cy = self.center
+        h0, h1, h2 = self._half_rows
+        x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
+        zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
+        s = (cx - x0) * zx0 + (cy - y0) * zy0
+        s = h0 if s > h0 else -h0 if s < -h0 else s
+        dx = x0 + s * zx0 - cx
+        dy = y0 + s * zy0 - cy
+        d0 = dx * dx + dy * dy  # squared distances [m^2]
+        s = (cx - x1) * zx1 + (cy - y1) * zy1
+        s = h1 if s > h1 else -h1 if s < -h1 else s
+        dx = x1 + s * zx1 - cx
+        dy = y1 + s * zy1 - cy
+        d1 = dx * dx + dy * dy
+        s = (cx - x2) * zx2 + (cy - y2) * zy2
+        s = h2 if s > h2 else -h2 if s < -h2 else s
+        dx = x2 + s * zx2 - cx
+        dy = y2 + s * zy2 - cy
+        d2 = dx * dx + dy * dy
+        return _sqrt(min(d0, d1, d2)) - self.radius
+
     def _gradient_fd(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """Central differences of H_obs in q (footnote 2)."""
         return self.gradient_fd_at(model, data.qpos)

@@ -159,6 +159,27 @@ def test_pr_segment_lambda_is_the_normal_force_of_the_run():
     assert np.allclose(lam, result.trajectory.signals["normal_force"][:50, 0], atol=1e-12, rtol=0)
 
 
+# ex3 in 1 s, at 1 ms, with q1 limited to [1, 2]: the motion presses the carriage on q1 = 1.
+Q1_LIMITED = {"params": {"joint_range": {"q1": [1.0, 2.0]}}, "duration": 1.0, "timestep": 1e-3,
+              "controller": {"T": 1.0}}
+
+
+def test_pr_segment_lambda_with_a_limit_on_q1_is_still_the_normal_force():
+    """With a limit on q1 qfrc_constraint mixes in its force: lambda comes from efc rows."""
+    from sim.envs.base import load_scenario
+
+    scenario = load_scenario(SCENARIOS / "ex3.yaml", "", Q1_LIMITED)
+    reference = runner.run(scenario).trajectory
+    env = gym.make("testbed/PRSegment-v0", scenario=scenario, action_space="physical")
+    raw = env.unwrapped
+    env.reset()
+    policy = _torque_policy(raw)
+    lam = [env.step(policy(raw.model, raw.data))[0][5] for _ in range(reference.n_steps)]
+    assert reference.q[:, 0].min() < 1.0  # the carriage is on its limit
+    assert np.allclose(lam, reference.signals["normal_force"][:, 0], atol=1e-12, rtol=0)
+    assert raw.lambda_weights is None and "limit" in raw.lambda_weights_refused
+
+
 def test_collision_terminates_rpr_velocity():
     env = gym.make("testbed/RPRVelocity-v0", scenario=SCENARIOS / "ex1_avoid_i.yaml",
                    action_space="physical")

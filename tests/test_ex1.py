@@ -325,6 +325,7 @@ def test_unrolled_clearance_of_the_step_is_the_loop_bit_for_bit():
         law(m, d)
         h, link, ax, ay, _, _, _ = law.clearance_of(d)  # the plain loop over the rods
         assert (law.H, law.link, law.closest) == (h, link, (ax, ay))
+        assert law.clearance() == h  # the environment's measure, unrolled
 
 
 def test_damped_switch_without_sqrt_is_the_singular_value_test():

@@ -90,3 +90,12 @@ def test_vector_env_raises_on_diverged_physics_naming_the_episode():
     with pytest.raises(SimulationError, match="episode 2"):
         for _ in range(10):
             venv.step(a)
+
+
+def test_pr_segment_vector_env_refuses_a_limit_on_q1():
+    """lambda from qfrc_constraint would include the limit's force: refused, saying why."""
+    from tests.test_envs import Q1_LIMITED
+
+    with pytest.raises(ValueError, match="qfrc_constraint: a limit acts on dof 0"):
+        gym.make_vec("testbed/PRSegment-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                     **Q1_LIMITED)

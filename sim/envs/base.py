@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import abc
 import math
-from array import array
-from operator import add, le, mul, sub
+import struct
+from operator import add, le, mul
 from pathlib import Path
 from typing import Any
 
@@ -56,8 +56,8 @@ def load_scenario(scenario: str | Path | Scenario | None, default: str,
 class Command:
     """The loop's controller for an agent's torques: it writes the last action into data.ctrl.
 
-    ``value`` holds the command (nu floats, physical units); the write goes through a
-    memoryview of data.ctrl bound at reset, with no numpy call in the step.
+    ``value`` holds the command (nu floats, physical units); the write packs them into
+    data.ctrl's buffer (bound at reset) with one struct call, no numpy call in the step.
 
     Attributes:
         command_size: nu.
@@ -69,18 +69,19 @@ class Command:
         self.law = self
         self.value: list[float] = [0.0] * nu
         self._data: mujoco.MjData | None = None
-        self._ctrl = memoryview(bytearray(8 * nu)).cast("d")
+        self._pack = struct.Struct(f"{nu}d").pack_into  # nu doubles, native order
+        self._ctrl: Any = bytearray(8 * nu)
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Bind data.ctrl; the agent supplies every command."""
         self._data = data
-        self._ctrl = data.ctrl.data
+        self._ctrl = data.ctrl
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
         """Apply the last action; return it."""
         if data is not self._data:
             self.reset(model, data)
-        self._ctrl[:] = array("d", self.value)
+        self._pack(self._ctrl, 0, *self.value)
         return self.value
 
 
@@ -182,7 +183,8 @@ class TestbedEnv(gym.Env, abc.ABC):
         self.command_low, self.command_high = c_lo, c_hi
         self.obs_unit = unit
         self.obs_names = list(obs_names)
-        self._mid = (0.5 * (c_lo + c_hi)).tolist()
+        mid = 0.5 * (c_lo + c_hi)
+        self._mid: list[float] | None = None if not mid.any() else mid.tolist()
         self._half = (0.5 * (c_hi - c_lo)).tolist()
         self._c_lo, self._c_hi = c_lo.tolist(), c_hi.tolist()
         if self.action_mode == "normalized":
@@ -202,8 +204,8 @@ class TestbedEnv(gym.Env, abc.ABC):
     # --- what each environment defines ------------------------------------------
 
     @abc.abstractmethod
-    def _observe(self) -> list[float]:
-        """The observation of the current state, physical units, as floats."""
+    def _observe(self, t: float) -> list[float]:
+        """The observation of the current state at time t [s], physical units, as floats."""
 
     @abc.abstractmethod
     def _reward(self) -> float:
@@ -213,8 +215,9 @@ class TestbedEnv(gym.Env, abc.ABC):
     def _terminated(self) -> bool:
         """Whether the episode reached its goal (after ``_observe``)."""
 
-    def _info(self) -> dict[str, Any]:
-        return {"time": self.data.time}
+    def _info(self, t: float) -> dict[str, Any]:
+        """A new info dict at time t [s] (after ``_observe``)."""
+        return {"time": t}
 
     def joint_bounds(self) -> tuple[list[float], list[float]]:
         """Observation bounds of the robot's joints.
@@ -249,15 +252,15 @@ class TestbedEnv(gym.Env, abc.ABC):
             else self._as_action(action)
         if not math.isfinite(sum(x)):
             raise ValueError(f"action must be finite, got {action}")
-        # map() and min/max on a handful of floats: no numpy call, no Python frame.
+        # Comprehensions and map() on a handful of floats: no numpy call. Clipping every
+        # component costs less than testing whether one needs it.
         if self.action_mode == "normalized":
-            if max(x) > 1.0 or min(x) < -1.0:
-                x = [1.0 if a > 1.0 else -1.0 if a < -1.0 else a for a in x]
+            x = [1.0 if a > 1.0 else -1.0 if a < -1.0 else a for a in x]
+            if self._mid is None:  # symmetric bounds: mid = 0
+                return list(map(mul, self._half, x))
             return list(map(add, self._mid, map(mul, self._half, x)))
-        if max(map(sub, x, self._c_hi)) > 0.0 or min(map(sub, x, self._c_lo)) < 0.0:
-            x = [h if a > h else lo if a < lo else a
-                 for a, lo, h in zip(x, self._c_lo, self._c_hi)]  # noqa: B905 (same length)
-        return x
+        return [h if a > h else lo if a < lo else a
+                for a, lo, h in zip(x, self._c_lo, self._c_hi)]  # noqa: B905 (same length)
 
     def _as_action(self, action: Any) -> list[float]:
         a = np.asarray(action, dtype=np.float64)
@@ -294,8 +297,8 @@ class TestbedEnv(gym.Env, abc.ABC):
         q, qdot = self.initial_state(options or {})
         self.sim.reset(q, qdot)
         self.command.reset(self.model, self.data)
-        values = self._observe()
-        return self.observation_of(values), self._info()
+        t = self.data.time
+        return self.observation_of(self._observe(t)), self._info(t)
 
     def step(self, action: Any):
         """Apply ``action`` (clipped to the action space) for one control period.
@@ -306,13 +309,14 @@ class TestbedEnv(gym.Env, abc.ABC):
         """
         self._apply_action(self.to_command(action))
         self._advance()
-        values = self._observe()
+        t = self.data.time  # [s] read once: each read is a call into the bindings
+        values = self._observe(t)
         # Plain floats: on a handful of numbers this beats numpy's comparisons and any().
         if not (all(map(le, self._o_lo, values)) and all(map(le, values, self._o_hi))):
             return self._left_bounds(values)
         inv = self._inv_unit
         obs = np.array(values if inv is None else list(map(mul, values, inv)))
-        return obs, self._reward(), self._terminated(), self.data.time >= self._t_end, self._info()
+        return obs, self._reward(), self._terminated(), t >= self._t_end, self._info(t)
 
     def _left_bounds(self, values: list[float]):
         """End the episode on an observation outside its bounds, saying which and why."""
@@ -320,7 +324,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         lo, hi = np.array(self._o_lo), np.array(self._o_hi)
         i = int(np.argmax((raw < lo) | (raw > hi)))
         side = f"< {lo[i]:g}" if raw[i] < lo[i] else f"> {hi[i]:g}"
-        info = self._info()
+        info = self._info(self.data.time)
         info["failure"] = (f"observation {self.obs_names[i]} = {raw[i]:.6g} {side} left its bound "
                            f"at t = {self.data.time:.6g} s (speed or workspace limit)")
         info["observation"] = self.observation_of(values)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -24,6 +24,11 @@ class PRSegmentEnv(TestbedEnv):
     ``force_penalty * |lambda| * dt``.
     Terminated: P at B at rest (|s - |AB|| < goal_tol and |qdot| < goal_tol), or an
     observation out of its bounds (info["failure"]). Truncated at the scenario's duration.
+
+    lambda is read from qfrc_constraint after the step (lambda_weights) where the
+    equality is the only constraint on the dofs q1 and s, as in the exam's model; else
+    from the equality's rows of efc_force after each mj_step2 (sim.exercises.ex3's
+    NormalForce), which mj_step1 rebuilds.
 
     Args:
         scenario: default scenarios/ex3.yaml (any pr_segment scenario).
@@ -48,8 +53,9 @@ class PRSegmentEnv(TestbedEnv):
         self.length = float(np.hypot(p.B[0] - p.A[0], p.B[1] - p.A[1]))  # |AB| [m]
         self._u = ((p.B[0] - p.A[0]) / self.length, (p.B[1] - p.A[1]) / self.length)
         self._normal = NormalForce(m, self.experiment.model)
-        self._lam = np.zeros(1)  # (1,) lambda of the last physics step [N]
-        self._lam_mv = self._lam.data  # read as a float without numpy's scalar
+        self._lam_buf = np.zeros(1)  # (1,) lambda of the last physics step [N] (efc path)
+        self._lam_mv = self._lam_buf.data  # read as a float without numpy's scalar
+        self._lam = 0.0  # lambda of the last physics step [N]
         nx, ny = self.experiment.model.normal
         self._n = (float(nx), float(ny))  # unit normal of AB (x, y)
         self._rows_first = False  # set at reset: the equality's rows are efc rows 0-2
@@ -58,6 +64,15 @@ class PRSegmentEnv(TestbedEnv):
         v_adr = [int(m.joint(j).dofadr[0]) for j in self.robot.joints]
         if q_adr != [0, 1] or v_adr != [0, 1]:
             raise ValueError("PRSegment expects the robot's joints q1, q2 first in qpos and qvel")
+        # lambda from qfrc_constraint, or None and why not (then from efc rows).
+        self.lambda_weights: LambdaWeights | None = None
+        self.lambda_weights_refused = ""
+        try:
+            self.lambda_weights = lambda_weights(m, self._site, self._n, 0)
+        except ValueError as exc:
+            self.lambda_weights_refused = str(exc)
+        self._qfrc = self.data.qfrc_constraint.data  # live (nv,) view
+        self._w: LambdaWeights | None = None  # set at reset: lambda_weights if the equality is on
         self._robot_q = self._robot_v = slice(0, 2)
         self.force_penalty = float(force_penalty)
         self.goal_tol = float(goal_tol)
@@ -82,34 +97,121 @@ class PRSegmentEnv(TestbedEnv):
             f = data.efc_force
             self._lam_mv[0] = self._n[0] * f.item(0) + self._n[1] * f.item(2)
         else:
-            self._normal(model, data, self._lam)
+            self._normal(model, data, self._lam_buf)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at A at rest (the inverse kinematics of exercise 3)."""
-        self._lam[0] = 0.0
+        self._lam = 0.0
         out = super().reset(seed=seed, options=options)
         m, d = self.model, self.data
         self._rows_first = bool(m.neq == 1 and d.eq_active[0] and d.nefc >= 3
                                 and d.efc_type[0] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        self._w = self.lambda_weights if self._rows_first else None
         return out
 
     def _advance(self) -> None:
         self._s_prev = self._s_now
-        self.sim.step(self.command, self._after_step2)
+        w = self._w
+        if w is not None:
+            # qfrc_constraint = J^T efc_force of the last mj_step2; mj_step1 keeps it.
+            self.sim.step(self.command)
+            f = self._qfrc
+            self._lam = w.w_q1 * f[w.q1] + w.w_s * f[w.s]
+        else:
+            self.sim.step(self.command, self._after_step2)
+            self._lam = self._lam_mv[0]
 
-    def _observe(self) -> list[float]:
+    def _observe(self, t: float) -> list[float]:
         x, _, z = self._ee.tolist()
         a, u = self._a, self._u
         self._s_now = s = (x - a[0]) * u[0] + (z - a[1]) * u[1]  # (P - A) . u [m]
         q = self._qpos.tolist()
         self._v = v = self._qvel.tolist()
-        return [q[0], q[1], v[0], v[1], s, self._lam_mv[0]]
+        return [q[0], q[1], v[0], v[1], s, self._lam]
 
     def _reward(self) -> float:
-        return (self._s_now - self._s_prev) - self.force_penalty * abs(self._lam_mv[0]) * self.dt
+        return (self._s_now - self._s_prev) - self.force_penalty * abs(self._lam) * self.dt
 
     def _terminated(self) -> bool:
         if abs(self._s_now - self.length) >= self.goal_tol:
             return False
         v = self._v
         return max(abs(v[0]), abs(v[1])) < self.goal_tol
+
+
+class LambdaWeights(NamedTuple):
+    """lambda = w_q1 qfrc_constraint[q1] + w_s qfrc_constraint[s] (see lambda_weights).
+
+    Attributes:
+        q1: dof of the carriage's slider q1.
+        s: dof of the guide's slider s.
+        w_q1: weight of qfrc_constraint[q1] [1].
+        w_s: weight of qfrc_constraint[s] [1].
+    """
+
+    q1: int
+    s: int
+    w_q1: float
+    w_s: float
+
+
+def lambda_weights(model: mujoco.MjModel, site: int, normal: tuple[float, float],
+                   q1: int) -> LambdaWeights:
+    """The normal force lambda as two columns of qfrc_constraint, for the PR on AB.
+
+    qfrc_constraint = J^T f over the constraint rows. Where the connect equality (force
+    f on P, world frame, in the plane) is the only constraint on the carriage's slider
+    q1 and the guide's slider s, their columns are constant: q1 moves P along a fixed
+    axis a and s moves the guide's point along AB (u), so qfrc[q1] = a . f and
+    qfrc[s] = -u . f; f follows, and lambda = n . f = w . qfrc[[q1, s]].
+
+    Args:
+        model: the pr_segment model (one site-to-site connect equality, 3 dofs).
+        site: the end-effector site P (site1 of the equality).
+        normal: (2,) unit normal n of AB, (x, y) of the exam (the world's x, z).
+        q1: dof of the carriage's slider.
+
+    Raises:
+        ValueError: another constraint can act on q1 or s (a joint limit, friction
+            loss, a contact, a tendon), or the model is not the PR on AB.
+    """
+    m = model
+    if m.neq != 1 or m.nv != 3 or m.eq_objtype[0] != mujoco.mjtObj.mjOBJ_SITE:
+        raise ValueError("expected the model's one site-to-site connect equality and 3 dofs")
+    off = int(m.opt.disableflags)
+    dsbl = mujoco.mjtDisableBit
+    if off & (dsbl.mjDSBL_CONSTRAINT | dsbl.mjDSBL_EQUALITY):
+        raise ValueError("expected the equality constraint enabled")
+    guide = int(m.eq_obj2id[0])
+    # The guide's slider: the dof that moves the guide's site.
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    jac_ee, jac_guide = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, data, jac_ee, None, site)
+    mujoco.mj_jacSite(m, data, jac_guide, None, guide)
+    moving = [j for j in range(m.nv) if abs(jac_guide[:, j]).max() > 0]
+    if len(moving) != 1 or moving[0] == q1 or abs(jac_ee[:, moving[0]]).max() > 0 \
+            or abs(jac_guide[:, q1]).max() > 0:
+        raise ValueError("expected q1 and the guide's slider s on separate chains")
+    s = moving[0]
+    for dof in (q1, s):
+        jnt = int(m.dof_jntid[dof])
+        if m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_SLIDE:
+            raise ValueError(f"expected dof {dof} to be a slider")
+        if m.jnt_limited[jnt] and not off & dsbl.mjDSBL_LIMIT:
+            raise ValueError(f"a limit acts on dof {dof}")
+        if m.dof_frictionloss[dof] > 0 and not off & dsbl.mjDSBL_FRICTIONLOSS:
+            raise ValueError(f"friction loss acts on dof {dof}")
+    contype, conaffinity = m.geom_contype, m.geom_conaffinity
+    can_touch = m.npair > 0 or bool((contype[:, None] & conaffinity[None, :]).any())
+    if can_touch and not off & dsbl.mjDSBL_CONTACT:
+        raise ValueError("a contact may act on the robot")
+    if m.ntendon or m.nflex:
+        raise ValueError("expected no tendon and no flex")
+    a = jac_ee[[0, 2], q1]  # (x, z) of q1's axis
+    u = jac_guide[[0, 2], s]  # (x, z) of s's axis
+    A = np.array([a, -u])  # qfrc[[q1, s]] = A f
+    if abs(np.linalg.det(A)) < 1e-9:
+        raise ValueError("expected AB not parallel to q1's axis")
+    w = np.linalg.solve(A.T, np.array(normal))  # lambda = n . A^-1 qfrc = w . qfrc[[q1, s]]
+    return LambdaWeights(q1, s, float(w[0]), float(w[1]))

@@ -91,25 +91,22 @@ class RPRVelocityEnv(TestbedEnv):
         self._rods = None if obstacle is None else ObstacleAvoidance(
             self.model, pdot_d=tuple(self.pdot_d), center=obstacle.center,
             radius=obstacle.radius, alpha=0.0)
+        if self._rods is not None:
+            self._rods.bind(self.data)  # the views its clearance() reads, of this env's data
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start at the scenario's state; the line starts at P(0)."""
         super().reset(seed=seed, options=options)  # binds the velocity loop, runs mj_forward
         x, y, _ = self._ee.tolist()
         self._p0 = (x, y)
-        return self.observation_of(self._observe()), self._info()
-
-    def _clearance(self) -> float:
-        if self._rods is None:
-            return self._h_far
-        return self._rods.clearance_of(self.data)[0]
-
-    def _observe(self) -> list[float]:
         t = self.data.time
+        return self.observation_of(self._observe(t)), self._info(t)
+
+    def _observe(self, t: float) -> list[float]:
         x, y, _ = self._ee.tolist()
         (x0, y0), (vx, vy) = self._p0, self._pdot
         self._e = e = (x0 + vx * t - x, y0 + vy * t - y)
-        self._h = h = self._clearance()
+        self._h = h = self._h_far if self._rods is None else self._rods.clearance()
         return [*self._qpos.tolist(), *self._qvel.tolist(), x, y, e[0], e[1], h]
 
     def _reward(self) -> float:
@@ -122,5 +119,5 @@ class RPRVelocityEnv(TestbedEnv):
     def _apply_action(self, command: list[float]) -> None:
         self._command.value = tuple(command)
 
-    def _info(self) -> dict[str, Any]:
-        return {"time": self.data.time, "collision": self._h <= 0.0, "clearance": self._h}
+    def _info(self, t: float) -> dict[str, Any]:
+        return {"time": t, "collision": self._h <= 0.0, "clearance": self._h}

@@ -50,9 +50,9 @@ class StopToRestEnv(TestbedEnv):
             obs_names=[f"q{i + 1}" for i in range(n)] + [f"qdot{i + 1}" for i in range(n)] + ["t"])
         self._v: list[float] = [0.0] * n
 
-    def _observe(self) -> list[float]:
+    def _observe(self, t: float) -> list[float]:
         self._v = v = self._qvel.tolist()
-        return [*self._qpos.tolist(), *v, self.data.time]
+        return [*self._qpos.tolist(), *v, t]
 
     def _reward(self) -> float:
         v = self._v

@@ -245,12 +245,10 @@ class StopToRestVectorEnv(TestbedVectorEnv):
 class PRSegmentVectorEnv(TestbedVectorEnv):
     """testbed/PRSegment-v0, N at a time (see PRSegmentEnv).
 
-    lambda: efc_force lives in the arena and cannot be bound, so the connect force f
-    (world frame, in the plane of the robot) is read from qfrc_constraint of the last
-    physics step. Two of its columns are constant: the carriage's slider q1 moves P
-    along a fixed axis a and the guide's slider s moves the guide's point along AB
-    (u), so qfrc_constraint[q1] = a . f and qfrc_constraint[s] = -u . f; f follows,
-    and lambda = n . f.
+    lambda: efc_force lives in the arena and cannot be bound, so lambda is read from
+    qfrc_constraint of the last physics step (sim.envs.pr_segment.lambda_weights): the
+    vector env refuses a model where another constraint than the equality can act on
+    the sliders q1 and s (a limit on q1, say).
     """
 
     env_class = PRSegmentEnv
@@ -260,30 +258,13 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
     stage = _VEL
 
     def _bind(self) -> None:
-        m, b = self.model, self.batch
-        proto = self.proto
-        if m.neq != 1 or m.nv != 3:
-            raise ValueError("the PRSegment vector env expects the model's one equality and 3 dofs")
-        # The constant columns, at the initial state (any state: they do not depend on q).
-        d = proto.data
-        jac_ee, jac_guide = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        mujoco.mj_jacSite(m, d, jac_ee, None, proto._site)
-        guide = int(m.eq_obj2id[0]) if m.eq_objtype[0] == mujoco.mjtObj.mjOBJ_SITE else -1
-        if guide < 0:
-            raise ValueError("the PRSegment vector env expects a site-to-site connect equality")
-        mujoco.mj_jacSite(m, d, jac_guide, None, guide)
-        j1 = int(m.joint(proto.robot.joints[0]).dofadr[0])
-        js = ({0, 1, 2} - {j1, int(m.joint(proto.robot.joints[1]).dofadr[0])}).pop()
-        a = jac_ee[[0, 2], j1]  # (x, z) of q1's axis
-        u = jac_guide[[0, 2], js]  # (x, z) of s's axis
-        if abs(jac_guide[:, j1]).max() > 0 or abs(jac_ee[:, js]).max() > 0:
-            raise ValueError("the PRSegment vector env expects q1 and s on separate chains")
-        A = np.array([a, -u])  # qfrc[[q1, s]] = A f
-        if abs(np.linalg.det(A)) < 1e-9:
-            raise ValueError("the PRSegment vector env needs AB not parallel to q1's axis")
-        n = np.array(proto._n)
-        self._w = np.linalg.solve(A.T, n)  # lambda = n . A^-1 qfrc = w . qfrc[[q1, s]]
-        self._cols = [j1, js]
+        b = self.batch
+        w = self.proto.lambda_weights
+        if w is None:
+            raise ValueError("the PRSegment vector env reads lambda from qfrc_constraint: "
+                             f"{self.proto.lambda_weights_refused}")
+        self._w = np.array([w.w_q1, w.w_s])  # lambda = w . qfrc[[q1, s]]
+        self._cols = [w.q1, w.s]
         self.qfrc_constraint = b.bind("qfrc_constraint")
         self.site_xpos = b.bind("site_xpos")
         self._lam = np.zeros(self.num_envs)
