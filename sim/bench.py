@@ -213,8 +213,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     import gymnasium
     from gymnasium.wrappers import TimeLimit
 
-    import sim  # noqa: F401 (registers the environments)
-    from sim.envs import environments
+    from sim.envs import environments  # importing it registers the environments
 
     fns: dict[str, Callable[[], object]] = {}
     counts: dict[str, int] = {}
@@ -309,7 +308,7 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
     """
     import gymnasium
 
-    import sim  # noqa: F401 (registers the environments)
+    import sim.envs  # noqa: F401 (registers the environments)
 
     native: Any = gymnasium.make_vec(env_id, num_envs=num_envs,
                                      vectorization_mode="vector_entry_point", nthread=1)

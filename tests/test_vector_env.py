@@ -26,18 +26,42 @@ def test_vector_env_matches_single_envs(env_id):
     if env_id.endswith("RPRVelocity-v0"):
         kwargs = {"duration": 0.02}
     options = {"randomize": True, "qdot_max": 0.5} if not env_id.endswith("PRSegment-v0") else None
+    _matches_single_envs(env_id, kwargs, options)
+
+
+@pytest.mark.parametrize("qdot2", [0.0, 10.0])
+def test_pr_segment_vector_env_ends_at_b_at_rest_as_single_envs(qdot2):
+    """goal_tol 1.5 m puts A within reach of B: at rest the first step ends the episode, at
+    10 rad/s on q2 (3.6 rad/s after the step) it does not."""
+    kwargs = {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01}, "goal_tol": 1.5}
+    first = _matches_single_envs("testbed/PRSegment-v0", kwargs, {"qdot": [0.0, qdot2, 0.0]})
+    assert first.all() if qdot2 == 0.0 else not first.any()
+
+
+@pytest.mark.parametrize("seed", [16, 56])
+def test_rpr_velocity_vector_env_collisions_as_single_envs(seed):
+    """Random starts of these seeds put some arms in the obstacle: penalty and end."""
+    first = _matches_single_envs("testbed/RPRVelocity-v0", {"duration": 0.02},
+                                 {"randomize": True, "qdot_max": 0.5}, seed=seed)
+    assert first.any() and not first.all()
+
+
+def _matches_single_envs(env_id, kwargs, options, seed=5):
+    """Step the vector env beside N single envs; the terminated flags of the first step."""
     venv = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
     assert isinstance(venv, TestbedVectorEnv)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     singles = [gym.make(env_id, **kwargs) for _ in range(N)]
-    obs_v, _ = venv.reset(seed=5, options=options)
-    obs_s = np.array([e.reset(seed=5 + i, options=options)[0] for i, e in enumerate(singles)])
+    obs_v, _ = venv.reset(seed=seed, options=options)
+    obs_s = np.array([e.reset(seed=seed + i, options=options)[0] for i, e in enumerate(singles)])
     assert np.abs(obs_v - obs_s).max() <= 1e-12
     steps = int(round(kwargs["duration"] / singles[0].unwrapped.dt)) + 3  # past one autoreset
     done = np.zeros(N, dtype=bool)
     n_resets = 0
+    first = None
     for a in _actions(env_id, steps, N, venv.single_action_space):
         obs_v, r_v, term_v, trunc_v, info = venv.step(a)
+        first = term_v.copy() if first is None else first
         for i, e in enumerate(singles):
             if done[i]:  # NEXT_STEP: this step resets the episode
                 o, _ = e.reset(options=options)
@@ -50,6 +74,7 @@ def test_vector_env_matches_single_envs(env_id):
             done[i] = term or trunc
     assert n_resets >= N
     venv.close()
+    return first
 
 
 def test_vector_env_seeds_and_spaces_follow_gymnasium():

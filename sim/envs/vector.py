@@ -21,6 +21,7 @@ SimulationError naming the episode.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -71,7 +72,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self.qpos, self.qvel, self.ctrl, self.time = (b.bind("qpos"), b.bind("qvel"),
                                                       b.bind("ctrl"), b.bind("time"))
         self._bind()
-        self._mid = (proto.command_low + proto.command_high) / 2
+        mid = (proto.command_low + proto.command_high) / 2
+        self._mid = mid if mid.any() else None
         self._half = (proto.command_high - proto.command_low) / 2
         self._o_lo = np.array(proto._o_lo)
         self._o_hi = np.array(proto._o_hi)
@@ -152,14 +154,15 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"expected actions of shape {self.action_space.shape}, got {a.shape}")
         # One reduction; a NaN or an inf makes the sum one (so may a float32 overflow: then
         # look element by element).
-        if not np.isfinite(a.sum()) and not np.isfinite(a).all():
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
         u = self._u
         if self.proto.action_mode == "normalized":
             np.maximum(a, -1.0, out=u)
             np.minimum(u, 1.0, out=u)
             np.multiply(self._half, u, out=u)
-            np.add(self._mid, u, out=u)
+            if self._mid is not None:  # None: symmetric bounds, mid = 0 (as the single env)
+                np.add(self._mid, u, out=u)
         else:
             np.maximum(a, self.proto.command_low, out=u)
             np.minimum(u, self.proto.command_high, out=u)
@@ -208,8 +211,10 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
 
     def _check(self) -> None:
         b = self.batch
-        if not b.warning.any() and np.isfinite(self.state.sum()):
-            return  # the common case in two reductions
+        # MuJoCo's checks in each mj_step (qpos, qvel, qacc finite and within mjMAXVAL)
+        # raise a warning counter at any divergence, as the single env's loop reads them.
+        if not b.warning.any():
+            return  # the common case in one reduction
         # (N, nwarn, 2): mjWarningStat's lastinfo, number; a warning raises the number.
         warned = b.warning[:, :, 1].any(axis=1)
         bad = warned | ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
@@ -258,113 +263,166 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
     stage = _VEL
 
     def _bind(self) -> None:
-        b = self.batch
-        w = self.proto.lambda_weights
+        b, p, n = self.batch, self.proto, self.num_envs
+        w = p.lambda_weights
         if w is None:
             raise ValueError("the PRSegment vector env reads lambda from qfrc_constraint: "
-                             f"{self.proto.lambda_weights_refused}")
-        self._w = np.array([w.w_q1, w.w_s])  # lambda = w . qfrc[[q1, s]]
-        self._cols = [w.q1, w.s]
+                             f"{p.lambda_weights_refused}")
+        self._w = np.zeros(self.model.nv)  # lambda = w . qfrc_constraint
+        self._w[w.q1], self._w[w.s] = w.w_q1, w.w_s
+        self._u3 = np.array([p._u[0], 0.0, p._u[1]])  # AB's direction u in the world (x, y, z)
+        self._au = p._a[0] * p._u[0] + p._a[1] * p._u[1]  # A . u [m]
         self.qfrc_constraint = b.bind("qfrc_constraint")
         self.site_xpos = b.bind("site_xpos")
-        self._lam = np.zeros(self.num_envs)
-        self._s_now = np.zeros(self.num_envs)
-        self._s_prev = np.zeros(self.num_envs)
+        self._p = self.site_xpos[:, p._site]  # (N, 3) P, live
+        self._q2, self._v2 = self.qpos[:, 0:2], self.qvel[:, 0:2]  # (N, 2) q, qdot, live
+        self._lam = np.zeros(n)
+        self._s_now = np.zeros(n)  # s at the current state [m]
+        self._s_prev = np.zeros(n)  # s before the last step [m]
+
+    def _s(self, out: np.ndarray) -> np.ndarray:
+        """(N,) s = (P - A) . u, into ``out``."""
+        np.matmul(self._p, self._u3, out=out)
+        out -= self._au
+        return out
 
     def _on_reset(self, ids: np.ndarray) -> None:
         self._lam[ids] = 0.0
-        self._s_now[ids] = self._s()[ids]
+        self._s_now[ids] = self._s(np.empty(self.num_envs))[ids]
 
     def _advance(self, ids: np.ndarray | None) -> None:
-        self._s_prev[:] = self._s_now
+        # s before the step; _observe refills the other buffer with s after it.
+        self._s_prev, self._s_now = self._s_now, self._s_prev
         self.batch.step(ids=ids, nstep=self.spc, stage=self.stage)
-        lam = self.qfrc_constraint[:, self._cols] @ self._w
         if ids is None:
-            self._lam[:] = lam
+            np.matmul(self.qfrc_constraint, self._w, out=self._lam)
         else:
-            self._lam[ids] = lam[ids]
-
-    def _s(self) -> np.ndarray:
-        p = self.proto
-        x, z = self.site_xpos[:, p._site, 0], self.site_xpos[:, p._site, 2]
-        return (x - p._a[0]) * p._u[0] + (z - p._a[1]) * p._u[1]
+            self._lam[ids] = (self.qfrc_constraint @ self._w)[ids]
 
     def _observe(self) -> np.ndarray:
-        self._s_now = s = self._s()
-        return np.column_stack([self.qpos[:, 0:2], self.qvel[:, 0:2], s, self._lam])
+        s = self._s(self._s_now)
+        return np.concatenate((self._q2, self._v2, s[:, None], self._lam[:, None]), axis=1)
 
     def _reward(self, obs: np.ndarray) -> np.ndarray:
         p = self.proto
-        return (self._s_now - self._s_prev) - p.force_penalty * np.abs(self._lam) * p.dt
+        penalty = np.abs(self._lam)
+        penalty *= p.force_penalty
+        penalty *= p.dt
+        r = np.subtract(self._s_now, self._s_prev)
+        r -= penalty
+        return r
 
     def _terminated(self, obs: np.ndarray) -> np.ndarray:
         p = self.proto
         at_b = np.abs(self._s_now - p.length) < p.goal_tol
-        return at_b & (np.abs(self.qvel[:, 0:2]).max(axis=1) < p.goal_tol)
+        if not at_b.any():
+            return at_b  # the common case: no episode at B
+        return at_b & (np.abs(self._v2).max(axis=1) < p.goal_tol)
 
 
 class RPRVelocityVectorEnv(TestbedVectorEnv):
     """testbed/RPRVelocity-v0, N at a time (see RPRVelocityEnv).
 
     The velocity loop tau = M kv (q'_r - q') + c + g runs on the batch's M (the six
-    entries of the serial chain's lower triangle) and qfrc_bias, as VelocityLoop does;
-    the clearance H_obs of the rods is eq. (7) on the batch's geom frames.
+    entries of the serial chain's lower triangle, gathered into the full 3 x 3) and
+    qfrc_bias, as VelocityLoop does; the clearance H_obs of the rods is eq. (7) on the
+    batch's geom frames, in the operations of ObstacleAvoidance.clearance.
     """
 
     env_class = RPRVelocityEnv
     proto: RPRVelocityEnv
 
     def _bind(self) -> None:
-        b, m = self.batch, self.model
+        b, m, n = self.batch, self.model, self.num_envs
         adr = _dense_addresses(m) if m.nv == 3 else None
         if adr is None:
             raise ValueError("the RPRVelocity vector env expects 3 dofs of a serial chain")
-        self._madr = list(adr)
+        # data.M indices of M[i, j], row by row, from the lower triangle's (M00, M10, M11,
+        # M20, M21, M22).
+        self._m9 = np.array([adr[k] for k in (0, 1, 3, 1, 2, 4, 3, 4, 5)])
         self.M, self.bias = b.bind("M"), b.bind("qfrc_bias")
+        self._M9 = np.zeros((n, 9))  # (N, 9) M row by row
+        self._e = np.zeros((n, 3))  # (N, 3) kv (q'_r - q')
+        self._tau = np.zeros((n, 3))  # (N, 3) M kv (q'_r - q')
         self.site_xpos = b.bind("site_xpos")
+        self._pxy = self.site_xpos[:, self.proto._site, 0:2]  # (N, 2) p, live
         self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
-        self._p0 = np.zeros((self.num_envs, 2))
-        self._h = np.zeros(self.num_envs)
+        self._pdot = np.array(self.proto._pdot)  # (2,) p'_d [m/s]
+        self._p0 = np.zeros((n, 2))
+        self._err = np.zeros((n, 2))  # (N, 2) p_d - p [m]
+        self._h = np.zeros(n)
+        rods = self.proto._rods
+        if rods is not None:
+            rows = [k for k, h in enumerate(rods._half_rows) if h > 0.0]
+            geoms = rods._lo + np.array(rows)  # the link geoms
+            self._rod_half = np.array([rods._half_rows[k] for k in rows])  # (k,) [m]
+            contiguous = rows == list(range(rows[0], rows[-1] + 1))
+            # Basic slicing gives views; an index array (geoms apart) copies each step.
+            self._rod_cols: slice | np.ndarray = (
+                slice(int(geoms[0]), int(geoms[-1]) + 1) if contiguous else geoms)
+            self._rod_s = np.zeros((n, len(rows)))  # (N, k) scratch
+            self._rod_t = np.zeros((n, len(rows)))
+            self._rod_d = np.zeros((n, len(rows)))
 
     def _on_reset(self, ids: np.ndarray) -> None:
-        self._p0[ids] = self.site_xpos[ids, self.proto._site, 0:2]
+        self._p0[ids] = self._pxy[ids]
 
     def _apply(self, command: np.ndarray) -> None:
-        kv = self.proto.command.kv
-        e = kv * (command - self.qvel)  # (N, 3)
-        M = self.M[:, self._madr]  # (N, 6): M00, M10, M11, M20, M21, M22
-        e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
-        c = self.bias
-        self.ctrl[:, 0] = M[:, 0] * e0 + M[:, 1] * e1 + M[:, 3] * e2 + c[:, 0]
-        self.ctrl[:, 1] = M[:, 1] * e0 + M[:, 2] * e1 + M[:, 4] * e2 + c[:, 1]
-        self.ctrl[:, 2] = M[:, 3] * e0 + M[:, 4] * e1 + M[:, 5] * e2 + c[:, 2]
+        e = self._e
+        np.subtract(command, self.qvel, out=e)
+        np.multiply(e, self.proto.command.kv, out=e)
+        np.take(self.M, self._m9, axis=1, out=self._M9)
+        np.einsum("nij,nj->ni", self._M9.reshape(-1, 3, 3), e, out=self._tau)
+        np.add(self._tau, self.bias, out=self.ctrl)
 
     def _clearance(self) -> np.ndarray:
         rods = self.proto._rods
         if rods is None:
             return np.full(self.num_envs, self.proto._h_far)
-        lo, hi = rods._lo, rods._hi
-        half = np.array(rods._half_rows)
-        keep = half > 0.0
-        pos = self.geom_xpos[:, lo:hi][:, keep, 0:2]  # (N, k, 2)
-        axis = self.geom_xmat[:, lo:hi, 2:6:3][:, keep]  # (N, k, 2)
-        h = half[keep]
+        cols = self._rod_cols
+        pos, mat = self.geom_xpos[:, cols], self.geom_xmat[:, cols]
+        x, y, zx, zy = pos[..., 0], pos[..., 1], mat[..., 2], mat[..., 5]  # (N, k)
         cx, cy = rods.center
-        s = np.clip((cx - pos[..., 0]) * axis[..., 0] + (cy - pos[..., 1]) * axis[..., 1], -h, h)
-        dx = pos[..., 0] + s * axis[..., 0] - cx
-        dy = pos[..., 1] + s * axis[..., 1] - cy
-        return np.sqrt((dx * dx + dy * dy).min(axis=1)) - rods.radius
+        h = self._rod_half
+        s, t, d = self._rod_s, self._rod_t, self._rod_d
+        # s = (c - x) . z, clipped to the rod [-h, h]
+        np.subtract(cx, x, out=s)
+        s *= zx
+        np.subtract(cy, y, out=t)
+        t *= zy
+        s += t
+        np.maximum(s, -h, out=s)
+        np.minimum(s, h, out=s)
+        # |x + s z - c|^2
+        np.multiply(s, zx, out=t)
+        t += x
+        t -= cx
+        np.multiply(t, t, out=d)
+        np.multiply(s, zy, out=t)
+        t += y
+        t -= cy
+        t *= t
+        d += t
+        out = d.min(axis=1)
+        np.sqrt(out, out=out)
+        out -= rods.radius
+        return out
 
     def _observe(self) -> np.ndarray:
-        p = self.site_xpos[:, self.proto._site, 0:2]
-        e = self._p0 + np.array(self.proto._pdot) * self.time[:, None] - p
-        self._e = e
+        p, e = self._pxy, self._err
+        np.multiply(self.time[:, None], self._pdot, out=e)  # p_d - p = p(0) + p'_d t - p
+        e += self._p0
+        e -= p
         self._h = h = self._clearance()
-        return np.column_stack([self.qpos, self.qvel, p, e, h])
+        return np.concatenate((self.qpos, self.qvel, p, e, h[:, None]), axis=1)
 
     def _reward(self, obs: np.ndarray) -> np.ndarray:
-        hit = np.where(self._h <= 0.0, self.proto.collision_penalty, 0.0)
-        return -(np.hypot(self._e[:, 0], self._e[:, 1]) + hit)
+        r = np.hypot(self._err[:, 0], self._err[:, 1])
+        hit = self._h <= 0.0
+        if hit.any():
+            r[hit] += self.proto.collision_penalty
+        np.negative(r, out=r)
+        return r
 
     def _terminated(self, obs: np.ndarray) -> np.ndarray:
         return self._h <= 0.0
