@@ -1,8 +1,9 @@
 """Benchmarks: each figure a ratio against a bare ``mj_step`` loop measured in the same run.
 
 Timings are interleaved (bare, measured, bare, measured, ...) and repeated; each figure is
-the median over rounds. It is a measurement, not a test: ``testbed bench`` exits 0
-whether or not a target is met, and prints each figure beside its target.
+the median over rounds (the environments' overheads and the vector speedups: the median
+of the per-round differences or ratios). It is a measurement, not a test: ``testbed
+bench`` exits 0 whether or not a target is met, and prints each figure beside its target.
 """
 
 from __future__ import annotations
@@ -58,15 +59,30 @@ class Figure:
                 "better": self.better, "met": self.met, "detail": self.detail}
 
 
-def interleaved(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, float]:
-    """Median wall time [s] of each callable over ``rounds`` interleaved rounds."""
+def interleaved_rounds(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, list[float]]:
+    """Wall times [s] of each callable in each of ``rounds`` interleaved rounds."""
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(rounds):
         for name, fn in fns.items():
             t0 = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t0)
-    return {k: statistics.median(v) for k, v in times.items()}
+    return times
+
+
+def interleaved(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, float]:
+    """Median wall time [s] of each callable over ``rounds`` interleaved rounds."""
+    return {k: statistics.median(v) for k, v in interleaved_rounds(fns, rounds).items()}
+
+
+def paired_median(times: dict[str, list[float]], of: Callable[..., float], *names: str) -> float:
+    """Median over rounds of ``of(t_a, t_b, ...)``, the named timings of one round each.
+
+    A figure made of two timings (a difference, a ratio) is taken round by round, from
+    timings a few hundred milliseconds apart, so that a slow spell of a shared machine
+    moves both: steadier than the figure of the two medians.
+    """
+    return statistics.median(of(*row) for row in zip(*(times[n] for n in names), strict=True))
 
 
 def closed_loop_ratio(scenario_file: Path, *, n_steps: int, rounds: int, name: str,
@@ -276,12 +292,15 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
         fns[f"{name} bare"], fns[f"{name} env"] = bare, stepped
         counts[name] = n
 
-    t = interleaved(fns, rounds)
+    times = interleaved_rounds(fns, rounds)
+    t = {k: statistics.median(v) for k, v in times.items()}
 
     def per_step(name: str) -> tuple[float, float, float]:
+        """Overhead (median over rounds of env - bare), env.step and its steps [us]."""
         n = counts[name]
-        env_us, bare_us = t[f"{name} env"] / n * 1e6, t[f"{name} bare"] / n * 1e6
-        return env_us - bare_us, env_us, bare_us
+        over = paired_median(times, lambda env, bare: (env - bare) / n * 1e6,
+                             f"{name} env", f"{name} bare")
+        return over, t[f"{name} env"] / n * 1e6, t[f"{name} bare"] / n * 1e6
 
     peer_over, peer_env_us, peer_bare_us = per_step(PEER)
     figures = [Figure(f"gym_overhead_us_{PEER}", peer_over, None, "us",
@@ -303,8 +322,10 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
 
     Both step N episodes of ``env_id`` with the same zero actions (normalized), from
     the same seeded reset, interleaved over rounds, on one thread each (the batch's
-    ``nthread=1``; SyncVectorEnv steps its envs one after the other). The detail also
-    gives the floor: the native env's own batch.step calls alone.
+    ``nthread=1``; SyncVectorEnv steps its envs one after the other); the figure is the
+    median over rounds of the ratio (paired_median). The detail also gives the physics
+    floor: the native env's own batch.step calls alone, and SyncVectorEnv's time over
+    it, the ceiling of the speedup.
     """
     import gymnasium
 
@@ -328,13 +349,16 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
         for _ in range(n_steps):
             b.step(nstep=spc, stage=stage)
 
-    t = interleaved({"native": run(native), "sync": run(sync), "floor": floor}, rounds)
-    rate = {k: num_envs * n_steps / v for k, v in t.items()}
+    times = interleaved_rounds({"native": run(native), "sync": run(sync), "floor": floor}, rounds)
+    rate = {k: num_envs * n_steps / statistics.median(v) for k, v in times.items()}
+    speedup = paired_median(times, lambda native_t, sync_t: sync_t / native_t, "native", "sync")
+    ceiling = paired_median(times, lambda floor_t, sync_t: sync_t / floor_t, "floor", "sync")
     name = env_id.split("/")[-1]
-    return Figure(f"vector_env_speedup_{name}", rate["native"] / rate["sync"], target, "x",
-                  better="higher",
+    return Figure(f"vector_env_speedup_{name}", speedup, target, "x", better="higher",
                   detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s, SyncVectorEnv "
-                         f"{rate['sync']:.0f} steps/s; batch.step alone {rate['floor']:.0f} steps/s")
+                         f"{rate['sync']:.0f} steps/s; physics floor: batch.step alone "
+                         f"{rate['floor']:.0f} steps/s, {ceiling:.2f} x SyncVectorEnv "
+                         f"(no native env can beat it)")
 
 
 def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) -> list[Figure]:
@@ -459,8 +483,8 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
                           name="closed_loop_ratio_ex2"),
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
-        *gym_overheads(n_steps=steps, rounds=rounds),
-        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 200, rounds=3 if quick else 5)
+        *gym_overheads(n_steps=steps, rounds=7 if quick else 15),
+        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 200, rounds=3 if quick else 9)
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
         *batched_sweeps(n=200, rounds=1 if quick else 3),

@@ -66,6 +66,24 @@ def test_normalized_action_maps_affinely_onto_the_physical_bounds(env_id):
     assert physical.to_command(3 * hi) == hi.tolist()
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_command_map_is_the_affine_map_of_the_clipped_action(n):
+    """Every size (2 and 3 unrolled) against numpy, on bounds that are not symmetric."""
+    from sim.envs.base import command_map
+
+    rng = np.random.default_rng(n)
+    lo = -rng.uniform(1, 5, n)
+    hi = rng.uniform(0, 5, n)
+    normalized = command_map(lo.tolist(), hi.tolist(), normalized=True)
+    physical = command_map(lo.tolist(), hi.tolist(), normalized=False)
+    for a in rng.uniform(-1.5, 1.5, (50, n)):
+        expected = (lo + hi) / 2 + (hi - lo) / 2 * np.clip(a, -1, 1)
+        assert np.allclose(normalized(a.tolist()), expected, rtol=0, atol=1e-15)
+        assert physical((5 * a).tolist()) == np.clip(5 * a, lo, hi).tolist()
+    a[-1] = np.nan
+    assert normalized(a.tolist()) is None and physical(a.tolist()) is None
+
+
 @pytest.mark.parametrize("env_id", ENVS)
 def test_unit_observation_scale_divides_by_the_documented_units(env_id):
     physical = gym.make(env_id)

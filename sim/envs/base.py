@@ -11,7 +11,8 @@ from __future__ import annotations
 import abc
 import math
 import struct
-from operator import add, le, mul
+from collections.abc import Callable
+from operator import le, mul
 from pathlib import Path
 from typing import Any
 
@@ -110,9 +111,9 @@ class TestbedEnv(gym.Env, abc.ABC):
     physics diverged and there is no observation to return.
 
     Subclasses set ``default_scenario``, call ``_set_spaces`` in their ``__init__`` and
-    implement ``_observe``, ``_reward`` and ``_terminated``; they may replace
-    ``self.command`` by a controller that turns the action into joint torques (a
-    low-level loop), overriding ``_apply_action``.
+    implement ``_observe`` and ``_outcome``; they may replace ``self.command`` by a
+    controller that turns the action into joint torques (a low-level loop), and set
+    ``self.action_target`` to the object whose ``value`` takes the physical command.
 
     Args:
         scenario: a scenario file or Scenario (default: the subclass's).
@@ -155,6 +156,7 @@ class TestbedEnv(gym.Env, abc.ABC):
         self._size = (height, width)
         self._renderer: Any = None
         self.command: Any = Command(self.model.nu)
+        self.action_target: Any = self.command  # its ``value``: the physical command
         self._t_end = self.scenario.duration - 0.5 * self.model.opt.timestep  # [s]
         # Live views of the state, bound once (MjData's arrays are views of its buffer).
         self._qpos, self._qvel = self.data.qpos.data, self.data.qvel.data
@@ -183,10 +185,8 @@ class TestbedEnv(gym.Env, abc.ABC):
         self.command_low, self.command_high = c_lo, c_hi
         self.obs_unit = unit
         self.obs_names = list(obs_names)
-        mid = 0.5 * (c_lo + c_hi)
-        self._mid: list[float] | None = None if not mid.any() else mid.tolist()
-        self._half = (0.5 * (c_hi - c_lo)).tolist()
-        self._c_lo, self._c_hi = c_lo.tolist(), c_hi.tolist()
+        self._command_of = command_map(c_lo.tolist(), c_hi.tolist(),
+                                       normalized=self.action_mode == "normalized")
         if self.action_mode == "normalized":
             na = len(c_lo)
             self.action_space = gym.spaces.Box(-1.0, 1.0, (na,), dtype=np.float32)
@@ -208,12 +208,11 @@ class TestbedEnv(gym.Env, abc.ABC):
         """The observation of the current state at time t [s], physical units, as floats."""
 
     @abc.abstractmethod
-    def _reward(self) -> float:
-        """The reward of the step just taken (after ``_observe``)."""
+    def _outcome(self, t: float) -> tuple[float, bool, dict[str, Any]]:
+        """Reward, goal reached, and a new info dict (as ``_info(t)``) of the last step.
 
-    @abc.abstractmethod
-    def _terminated(self) -> bool:
-        """Whether the episode reached its goal (after ``_observe``)."""
+        Called after ``_observe``.
+        """
 
     def _info(self, t: float) -> dict[str, Any]:
         """A new info dict at time t [s] (after ``_observe``)."""
@@ -242,25 +241,14 @@ class TestbedEnv(gym.Env, abc.ABC):
         """One control period of the stepping loop."""
         self.sim.step(self.command)
 
-    def _apply_action(self, command: list[float]) -> None:
-        """Hand the physical command (clipped to its bounds) to ``self.command``."""
-        self.command.value = command
-
     def to_command(self, action: Any) -> list[float]:
         """The physical command of an action of the action space (clipped to it)."""
         x = action.tolist() if type(action) is np.ndarray and action.shape == self._a_shape \
             else self._as_action(action)
-        if not math.isfinite(sum(x)):
+        u = self._command_of(x)
+        if u is None:
             raise ValueError(f"action must be finite, got {action}")
-        # Comprehensions and map() on a handful of floats: no numpy call. Clipping every
-        # component costs less than testing whether one needs it.
-        if self.action_mode == "normalized":
-            x = [1.0 if a > 1.0 else -1.0 if a < -1.0 else a for a in x]
-            if self._mid is None:  # symmetric bounds: mid = 0
-                return list(map(mul, self._half, x))
-            return list(map(add, self._mid, map(mul, self._half, x)))
-        return [h if a > h else lo if a < lo else a
-                for a, lo, h in zip(x, self._c_lo, self._c_hi)]  # noqa: B905 (same length)
+        return u
 
     def _as_action(self, action: Any) -> list[float]:
         a = np.asarray(action, dtype=np.float64)
@@ -307,7 +295,7 @@ class TestbedEnv(gym.Env, abc.ABC):
             ValueError: an action of the wrong shape or not finite.
             SimulationError: the physics diverged (a MuJoCo warning or a non-finite state).
         """
-        self._apply_action(self.to_command(action))
+        self.action_target.value = self.to_command(action)
         self._advance()
         t = self.data.time  # [s] read once: each read is a call into the bindings
         values = self._observe(t)
@@ -316,7 +304,8 @@ class TestbedEnv(gym.Env, abc.ABC):
             return self._left_bounds(values)
         inv = self._inv_unit
         obs = np.array(values if inv is None else list(map(mul, values, inv)))
-        return obs, self._reward(), self._terminated(), t >= self._t_end, self._info(t)
+        reward, terminated, info = self._outcome(t)
+        return obs, reward, terminated, t >= self._t_end, info
 
     def _left_bounds(self, values: list[float]):
         """End the episode on an observation outside its bounds, saying which and why."""
@@ -369,6 +358,60 @@ def _check_gl_backend() -> None:
         raise RuntimeError(
             "rgb_array rendering without a display needs MUJOCO_GL=egl or osmesa, set before "
             "mujoco is first imported (import sim first, or set it in the environment)")
+
+
+def command_map(lo: list[float], hi: list[float], *,
+                normalized: bool) -> Callable[[list[float]], list[float] | None]:
+    """The physical command of an action's floats, clipped; None if one is not finite.
+
+    Normalized: u = mid + half * clip(a, -1, 1), with mid = (lo + hi) / 2 and
+    half = (hi - lo) / 2; physical: u = clip(a, lo, hi). Unrolled for the environments'
+    2 and 3 components: right after MuJoCo's step, a comprehension's call (and map's)
+    costs several times the arithmetic.
+
+    Args:
+        lo: (na,) lower bounds of the physical command.
+        hi: (na,) upper bounds.
+        normalized: whether the action is in [-1, 1] (else in the command's units).
+    """
+    isfinite = math.isfinite
+    mid = [0.5 * (a + b) for a, b in zip(lo, hi, strict=True)]
+    half = [0.5 * (b - a) for a, b in zip(lo, hi, strict=True)]
+    n = len(lo)
+    if normalized and n == 2:
+        (m0, m1), (h0, h1) = mid, half
+
+        def normalized2(x: list[float]) -> list[float] | None:
+            a0, a1 = x
+            if not isfinite(a0 + a1):
+                return None
+            return [m0 + h0 * (1.0 if a0 > 1.0 else -1.0 if a0 < -1.0 else a0),
+                    m1 + h1 * (1.0 if a1 > 1.0 else -1.0 if a1 < -1.0 else a1)]
+        return normalized2
+    if normalized and n == 3:
+        (m0, m1, m2), (h0, h1, h2) = mid, half
+
+        def normalized3(x: list[float]) -> list[float] | None:
+            a0, a1, a2 = x
+            if not isfinite(a0 + a1 + a2):
+                return None
+            return [m0 + h0 * (1.0 if a0 > 1.0 else -1.0 if a0 < -1.0 else a0),
+                    m1 + h1 * (1.0 if a1 > 1.0 else -1.0 if a1 < -1.0 else a1),
+                    m2 + h2 * (1.0 if a2 > 1.0 else -1.0 if a2 < -1.0 else a2)]
+        return normalized3
+    if normalized:
+        def normalized_n(x: list[float]) -> list[float] | None:
+            if not isfinite(sum(x)):
+                return None
+            return [m + h * (1.0 if a > 1.0 else -1.0 if a < -1.0 else a)
+                    for m, h, a in zip(mid, half, x, strict=True)]
+        return normalized_n
+
+    def physical(x: list[float]) -> list[float] | None:
+        if not isfinite(sum(x)):
+            return None
+        return [b if a > b else c if a < c else a for a, c, b in zip(x, lo, hi, strict=True)]
+    return physical
 
 
 def box(low: Any, high: Any) -> gym.spaces.Box:

@@ -129,14 +129,13 @@ class PRSegmentEnv(TestbedEnv):
         self._v = v = self._qvel.tolist()
         return [q[0], q[1], v[0], v[1], s, self._lam]
 
-    def _reward(self) -> float:
-        return (self._s_now - self._s_prev) - self.force_penalty * abs(self._lam) * self.dt
-
-    def _terminated(self) -> bool:
-        if abs(self._s_now - self.length) >= self.goal_tol:
-            return False
+    def _outcome(self, t: float) -> tuple[float, bool, dict[str, Any]]:
+        s = self._s_now
+        reward = (s - self._s_prev) - self.force_penalty * abs(self._lam) * self.dt
+        if abs(s - self.length) >= self.goal_tol:
+            return reward, False, {"time": t}
         v = self._v
-        return max(abs(v[0]), abs(v[1])) < self.goal_tol
+        return reward, max(abs(v[0]), abs(v[1])) < self.goal_tol, {"time": t}
 
 
 class LambdaWeights(NamedTuple):

@@ -17,12 +17,12 @@ class _ActionVelocity:
     """The high-level command of the velocity loop: the agent's last action."""
 
     def __init__(self, n: int):
-        self.value: tuple[float, ...] = (0.0,) * n
+        self.value: list[float] = [0.0] * n
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Nothing to capture."""
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
         """The commanded joint velocity q'_r (3,)."""
         return self.value
 
@@ -62,8 +62,8 @@ class RPRVelocityEnv(TestbedEnv):
         kv = getattr(self.scenario.controller, "kv", None)
         if kv is None:
             raise ValueError("RPRVelocity needs an exercise 1 controller (its kv sets the loop)")
-        self._command = _ActionVelocity(self.model.nv)
-        self.command = VelocityLoop(self.model, self._command, kv=kv)
+        self.action_target = _ActionVelocity(self.model.nv)
+        self.command = VelocityLoop(self.model, self.action_target, kv=kv)
         self.pdot_d = np.array(self.scenario.task.pdot_d)
         obstacle = self.scenario.section("obstacle")
         self.obstacle = obstacle
@@ -109,15 +109,12 @@ class RPRVelocityEnv(TestbedEnv):
         self._h = h = self._h_far if self._rods is None else self._rods.clearance()
         return [*self._qpos.tolist(), *self._qvel.tolist(), x, y, e[0], e[1], h]
 
-    def _reward(self) -> float:
+    def _outcome(self, t: float) -> tuple[float, bool, dict[str, Any]]:
         e0, e1 = self._e
-        return -(math.hypot(e0, e1) + (self.collision_penalty if self._h <= 0.0 else 0.0))
-
-    def _terminated(self) -> bool:
-        return self._h <= 0.0
-
-    def _apply_action(self, command: list[float]) -> None:
-        self._command.value = tuple(command)
+        h = self._h
+        hit = h <= 0.0
+        reward = -(math.hypot(e0, e1) + (self.collision_penalty if hit else 0.0))
+        return reward, hit, {"time": t, "collision": hit, "clearance": h}
 
     def _info(self, t: float) -> dict[str, Any]:
         return {"time": t, "collision": self._h <= 0.0, "clearance": self._h}

@@ -54,9 +54,6 @@ class StopToRestEnv(TestbedEnv):
         self._v = v = self._qvel.tolist()
         return [*self._qpos.tolist(), *v, t]
 
-    def _reward(self) -> float:
+    def _outcome(self, t: float) -> tuple[float, bool, dict[str, Any]]:
         v = self._v
-        return -sum(map(mul, v, v)) * self.dt
-
-    def _terminated(self) -> bool:
-        return False
+        return -sum(map(mul, v, v)) * self.dt, False, {"time": t}
