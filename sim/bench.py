@@ -483,8 +483,9 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
                           name="closed_loop_ratio_ex2"),
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
-        *gym_overheads(n_steps=steps, rounds=7 if quick else 15),
-        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 200, rounds=3 if quick else 9)
+        # Short rounds, many: each env's steps and its bare steps a few ms apart.
+        *gym_overheads(n_steps=600, rounds=15 if quick else 45),
+        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 100, rounds=5 if quick else 15)
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
         *batched_sweeps(n=200, rounds=1 if quick else 3),
