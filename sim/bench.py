@@ -492,8 +492,10 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     ]
     figures += [realtime_factor(path, rounds=3) for path in timed]
     figures += grading_figures(quick=quick)
+    # 120 episodes (12 s on one core): the pool's start (about 0.6 s: its server imports
+    # MuJoCo and the exercises, then forks) is paid once, as in a real sweep.
     figures.append(sweep_pool_speedup(SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
-                                      n=12 if quick else 48))
+                                      n=12 if quick else 120))
     figures += ray_task_overhead(n_tasks=200 if quick else 1000)
     figures += symbolic_derivation()
     return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
