@@ -202,6 +202,22 @@ def from_mjcf(path: str | Path, *, plane: Plane, name: str | None = None,
     return robot
 
 
+def motor_limits(spec: Any, actuators: Any, limits: Any) -> None:
+    """Limit each named actuator of a mujoco.MjSpec to +/- its entry of ``limits``.
+
+    ``limits``: one positive number per actuator, or None (every one unlimited).
+    """
+    import mujoco
+
+    for name, limit in zip(actuators, limits or [None] * len(actuators), strict=True):
+        act = spec.actuator(name)
+        if limit is None:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = [-limit, limit]
+
+
 def resolve(model: Any, *, source: str = "") -> RobotDefinition:
     """The robot a scenario's ``model:`` names: a registered name, or an MJCF mapping.
 

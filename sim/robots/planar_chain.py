@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from sim.robots import motor_limits
+
 # Inertia about a thin rod's own axis, relative to the transverse one: it never enters
 # planar motion, and MuJoCo needs every principal inertia positive (and A + B >= C).
 AXIAL = 1e-6
@@ -153,15 +155,9 @@ class PlanarChain:
             tip.add_site(name="ee", pos=[0, 0, 0], size=[0.01, 0, 0])
         else:
             tip.add_site(name="ee", pos=list(offset), size=[0.01, 0, 0])
-        tau_max = getattr(params, "tau_max", None)
-        for i, (joint, actuator) in enumerate(zip(self.joints, self.actuators, strict=True)):
-            act = spec.add_actuator(name=actuator, target=joint,
-                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            if tau_max is None:
-                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-            else:
-                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                act.ctrlrange = [-tau_max[i], tau_max[i]]
+        for joint, actuator in zip(self.joints, self.actuators, strict=True):
+            spec.add_actuator(name=actuator, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor_limits(spec, self.actuators, getattr(params, "tau_max", None))
         return spec
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 from sim.errors import ScenarioError
 from sim.params import PRSegmentParams
-from sim.robots import RobotDefinition
+from sim.robots import RobotDefinition, motor_limits
 from sim.robots.planar_chain import AXIAL
 
 MJCF = Path(__file__).resolve().parent.parent.parent / "mjcf" / "pr_segment.xml"
@@ -44,13 +44,7 @@ def spec(p: PRSegmentParams) -> Any:
     spec.site("A").pos = [xa, 0, ya]
     spec.site("B").pos = [xb, 0, yb]
     spec.geom("segment").fromto = [xa, 0, ya, xb, 0, yb]
-    for name, limit in zip(("f1", "tau2"), p.tau_max or (None, None), strict=True):
-        act = spec.actuator(name)
-        if limit is None:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        else:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-limit, limit]
+    motor_limits(spec, ("f1", "tau2"), p.tau_max)
     return spec
 
 

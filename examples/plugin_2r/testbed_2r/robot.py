@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.params import NonNegative, Positive, PosVec2, RobotParams
-from sim.robots import RobotDefinition
+from sim.robots import RobotDefinition, motor_limits
 
 MJCF = Path(__file__).resolve().parent / "two_r.xml"
 
@@ -37,12 +37,7 @@ def spec(p: TwoRParams) -> Any:
         spec.geom(f"link{i}_geom").fromto = [0, 0, 0, length, 0, 0]
     spec.body("link2").pos = [p.l1, 0, 0]
     spec.site("ee").pos = [p.l2, 0, 0]
-    for name, limit in zip(("tau1", "tau2"), p.tau_max or (None, None), strict=True):
-        motor = spec.actuator(name)
-        motor.ctrllimited = (mujoco.mjtLimited.mjLIMITED_FALSE if limit is None
-                             else mujoco.mjtLimited.mjLIMITED_TRUE)
-        if limit is not None:
-            motor.ctrlrange = [-limit, limit]
+    motor_limits(spec, ("tau1", "tau2"), p.tau_max)
     return spec
 
 
