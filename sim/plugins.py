@@ -67,6 +67,14 @@ def import_file(path: Path, *, source: str | None, key: str, prefix: str,
     return module
 
 
+def attribute(target: Any) -> Any:
+    """``target`` itself, or the object a ``"module:NAME"`` string names (imported now)."""
+    if not isinstance(target, str):
+        return target
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
 def load_files(files: Iterable[str], *, source: str) -> None:
     """Import the plug-in files a scenario names (relative to its folder), once each.
 

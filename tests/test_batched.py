@@ -165,10 +165,10 @@ def test_a_wrong_normal_force_is_caught(monkeypatch):
 
     sc = load(SCENARIOS / "ex3.yaml").with_overrides({"duration": 0.02, "controller.T": 0.02})
     ref = runner.run(sc).trajectory
-    real = ex3.connect_force_map
+    real = ex3.lambda_weights
     # The guide's column with the sign of P's (the connect's two sides confused).
-    monkeypatch.setattr(ex3, "connect_force_map",
-                        lambda m: (real(m)[0] * np.array([[1.0], [-1.0]]), real(m)[1]))
+    monkeypatch.setattr(ex3, "lambda_weights",
+                        lambda *a: real(*a)._replace(w_s=-real(*a).w_s))
     with pytest.raises(AssertionError, match="normal_force"):
         assert_same(batched.trajectories([sc])[0], ref)
 

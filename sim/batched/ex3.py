@@ -24,6 +24,7 @@ import numpy as np
 
 from controllers.constrained_inverse_dynamics import BatchedConstrainedInverseDynamics
 from sim.batched import Signal
+from sim.exercises.ex3 import lambda_weights
 
 
 def supports(scenario: Any) -> bool:
@@ -34,35 +35,6 @@ def supports(scenario: Any) -> bool:
 def group_key(experiment: Any) -> tuple[Any, ...]:
     """Episodes of one batch run the same timing law and formulas."""
     return (experiment.timing, experiment.printed)
-
-
-def connect_force_map(model: mujoco.MjModel, joints: tuple[str, str] = ("q1", "q2"),
-                         site: str = "ee") -> tuple[np.ndarray, list[int]]:
-    """A (2, 2) with qfrc_constraint[[q1, s]] = A f for a connect force f, and [q1, s].
-
-    f is the force on P in the robot's plane (world x, z); both columns are constant.
-
-    Raises:
-        ValueError: not the PR on a rail: one site-to-site connect, 3 dofs, q1 and s on
-            separate chains, AB not parallel to q1's axis.
-    """
-    if model.neq != 1 or model.nv != 3 or model.eq_objtype[0] != mujoco.mjtObj.mjOBJ_SITE:
-        raise ValueError("expected the PR on a rail: one site-to-site connect, 3 dofs")
-    d = mujoco.MjData(model)
-    mujoco.mj_forward(model, d)
-    jac_ee, jac_guide = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacSite(model, d, jac_ee, None, model.site(site).id)
-    mujoco.mj_jacSite(model, d, jac_guide, None, int(model.eq_obj2id[0]))
-    j1 = int(model.joint(joints[0]).dofadr[0])
-    js = ({0, 1, 2} - {j1, int(model.joint(joints[1]).dofadr[0])}).pop()
-    if abs(jac_guide[:, j1]).max() > 0 or abs(jac_ee[:, js]).max() > 0:
-        raise ValueError("expected q1 and the guide's s on separate chains")
-    a = jac_ee[[0, 2], j1]  # (x, z) of q1's axis
-    u = jac_guide[[0, 2], js]  # (x, z) of s's axis
-    A = np.array([a, -u])  # qfrc[[q1, s]] = A f
-    if abs(np.linalg.det(A)) < 1e-9:
-        raise ValueError("expected AB not parallel to q1's axis")
-    return A, [j1, js]
 
 
 class Episodes:
@@ -86,11 +58,14 @@ class Episodes:
         self._B = np.array([e.model.B for e in experiments], dtype=float)  # (nsim, 2) [m]
         w, cols = [], None
         for e, n in zip(experiments, normals, strict=True):
-            A, c = connect_force_map(e.robot.model)
+            m = e.robot.model  # lambda = w . qfrc_constraint[[q1, s]], as the env reads it
+            lw = lambda_weights(m, m.site("ee").id, (float(n[0]), float(n[1])),
+                                int(m.joint("q1").dofadr[0]))
+            c = [lw.q1, lw.s]
             if cols not in (None, c):
                 raise ValueError("expected the same dofs q1 and s in every episode")
             cols = c
-            w.append(np.linalg.solve(A.T, n))  # lambda = n . A^-1 qfrc = w . qfrc[[q1, s]]
+            w.append((lw.w_q1, lw.w_s))
         assert cols is not None
         self._w = np.array(w)  # (nsim, 2)
         self._cols = cols

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from sim.envs.base import TestbedEnv
-from sim.exercises.ex3 import NormalForce
+from sim.exercises.ex3 import LambdaWeights, NormalForce, lambda_weights
 
 
 class PRSegmentEnv(TestbedEnv):
@@ -136,81 +136,3 @@ class PRSegmentEnv(TestbedEnv):
             return reward, False, {"time": t}
         v = self._v
         return reward, max(abs(v[0]), abs(v[1])) < self.goal_tol, {"time": t}
-
-
-class LambdaWeights(NamedTuple):
-    """lambda = w_q1 qfrc_constraint[q1] + w_s qfrc_constraint[s] (see lambda_weights).
-
-    Attributes:
-        q1: dof of the carriage's slider q1.
-        s: dof of the guide's slider s.
-        w_q1: weight of qfrc_constraint[q1] [1].
-        w_s: weight of qfrc_constraint[s] [1].
-    """
-
-    q1: int
-    s: int
-    w_q1: float
-    w_s: float
-
-
-def lambda_weights(model: mujoco.MjModel, site: int, normal: tuple[float, float],
-                   q1: int) -> LambdaWeights:
-    """The normal force lambda as two columns of qfrc_constraint, for the PR on AB.
-
-    qfrc_constraint = J^T f over the constraint rows. Where the connect equality (force
-    f on P, world frame, in the plane) is the only constraint on the carriage's slider
-    q1 and the guide's slider s, their columns are constant: q1 moves P along a fixed
-    axis a and s moves the guide's point along AB (u), so qfrc[q1] = a . f and
-    qfrc[s] = -u . f; f follows, and lambda = n . f = w . qfrc[[q1, s]].
-
-    Args:
-        model: the pr_segment model (one site-to-site connect equality, 3 dofs).
-        site: the end-effector site P (site1 of the equality).
-        normal: (2,) unit normal n of AB, (x, y) of the exam (the world's x, z).
-        q1: dof of the carriage's slider.
-
-    Raises:
-        ValueError: another constraint can act on q1 or s (a joint limit, friction
-            loss, a contact, a tendon), or the model is not the PR on AB.
-    """
-    m = model
-    if m.neq != 1 or m.nv != 3 or m.eq_objtype[0] != mujoco.mjtObj.mjOBJ_SITE:
-        raise ValueError("expected the model's one site-to-site connect equality and 3 dofs")
-    off = int(m.opt.disableflags)
-    dsbl = mujoco.mjtDisableBit
-    if off & (dsbl.mjDSBL_CONSTRAINT | dsbl.mjDSBL_EQUALITY):
-        raise ValueError("expected the equality constraint enabled")
-    guide = int(m.eq_obj2id[0])
-    # The guide's slider: the dof that moves the guide's site.
-    data = mujoco.MjData(m)
-    mujoco.mj_forward(m, data)
-    jac_ee, jac_guide = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, data, jac_ee, None, site)
-    mujoco.mj_jacSite(m, data, jac_guide, None, guide)
-    moving = [j for j in range(m.nv) if abs(jac_guide[:, j]).max() > 0]
-    if len(moving) != 1 or moving[0] == q1 or abs(jac_ee[:, moving[0]]).max() > 0 \
-            or abs(jac_guide[:, q1]).max() > 0:
-        raise ValueError("expected q1 and the guide's slider s on separate chains")
-    s = moving[0]
-    for dof in (q1, s):
-        jnt = int(m.dof_jntid[dof])
-        if m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_SLIDE:
-            raise ValueError(f"expected dof {dof} to be a slider")
-        if m.jnt_limited[jnt] and not off & dsbl.mjDSBL_LIMIT:
-            raise ValueError(f"a limit acts on dof {dof}")
-        if m.dof_frictionloss[dof] > 0 and not off & dsbl.mjDSBL_FRICTIONLOSS:
-            raise ValueError(f"friction loss acts on dof {dof}")
-    contype, conaffinity = m.geom_contype, m.geom_conaffinity
-    can_touch = m.npair > 0 or bool((contype[:, None] & conaffinity[None, :]).any())
-    if can_touch and not off & dsbl.mjDSBL_CONTACT:
-        raise ValueError("a contact may act on the robot")
-    if m.ntendon or m.nflex:
-        raise ValueError("expected no tendon and no flex")
-    a = jac_ee[[0, 2], q1]  # (x, z) of q1's axis
-    u = jac_guide[[0, 2], s]  # (x, z) of s's axis
-    A = np.array([a, -u])  # qfrc[[q1, s]] = A f
-    if abs(np.linalg.det(A)) < 1e-9:
-        raise ValueError("expected AB not parallel to q1's axis")
-    w = np.linalg.solve(A.T, np.array(normal))  # lambda = n . A^-1 qfrc = w . qfrc[[q1, s]]
-    return LambdaWeights(q1, s, float(w[0]), float(w[1]))

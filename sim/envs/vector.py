@@ -251,7 +251,7 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
     """testbed/PRSegment-v0, N at a time (see PRSegmentEnv).
 
     lambda: efc_force lives in the arena and cannot be bound, so lambda is read from
-    qfrc_constraint of the last physics step (sim.envs.pr_segment.lambda_weights): the
+    qfrc_constraint of the last physics step (sim.exercises.ex3.lambda_weights): the
     vector env refuses a model where another constraint than the equality can act on
     the sliders q1 and s (a limit on q1, say).
     """

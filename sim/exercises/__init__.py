@@ -135,18 +135,15 @@ class Exercise:
 
     def experiment_class(self) -> type[Any]:
         """The Experiment class (imported on first use when given as a string)."""
-        return _attribute(self.experiment)
+        from sim.plugins import attribute
+
+        return attribute(self.experiment)
 
     def variants_function(self) -> Callable[..., Any] | None:
         """The variants function, or None."""
-        return None if self.variants is None else _attribute(self.variants)
+        from sim.plugins import attribute
 
-
-def _attribute(target: Any) -> Any:
-    if not isinstance(target, str):
-        return target
-    module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)
+        return None if self.variants is None else attribute(self.variants)
 
 
 _REGISTRY: dict[str, Exercise] = {}

@@ -278,11 +278,9 @@ def description(name: str) -> RobotDescription:
 
     if name in robots.names():
         desc = robots.get(name).description
-        if isinstance(desc, str):  # "module:NAME", imported on first use
-            import importlib
+        from sim.plugins import attribute
 
-            module, _, attr = desc.partition(":")
-            desc = getattr(importlib.import_module(module), attr)
+        desc = attribute(desc)  # "module:NAME" is imported on first use
         if isinstance(desc, RobotDescription):
             return desc
     try:
