@@ -15,7 +15,7 @@ import yaml
 
 from sim import runner
 from sim.grading import grade as g
-from sim.grading import variants
+from sim.grading import outputs, variants
 from sim.grading.remote import WORKER, LawProcess, Limits
 from sim.scenario import load
 from tests.conftest import ROOT, SCENARIOS
@@ -114,7 +114,7 @@ def test_infeasible_draws_are_redrawn_and_counted(write_scenario):
 ])
 def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
     grade = g.grade(law, SCENARIOS / scenario, n=2, seed=1)
-    assert grade.score == 1.0, g.format_table(grade)
+    assert grade.score == 1.0, outputs.format_table(grade)
     assert len(grade.variants) == 3
     assert {c["pass_rate"] for c in grade.as_dict()["checks"]} == {1.0}
 
@@ -124,9 +124,9 @@ def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
 def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, check):
     grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=1, seed=1)
     assert grade.score < 1.0
-    assert grade.pass_rate(check) < 1.0, g.format_table(grade)
+    assert grade.pass_rate(check) < 1.0, outputs.format_table(grade)
     assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it
-    worst = g.worst_variant(grade, check)
+    worst = outputs.worst_variant(grade, check)
     assert worst is not None and check in worst.failed_checks
 
 

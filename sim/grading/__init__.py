@@ -4,6 +4,8 @@
   (``RemoteLaw``), with the process's limits (``Limits``);
 - ``worker``: the law process itself (standard library, numpy and MuJoCo only);
 - ``variants``: the hidden variants, drawn with a seed from ranges per exercise;
-- ``grade``: ``testbed grade``: the runs, the score, the outputs;
+- ``grade``: ``testbed grade``: the runs and the score;
+- ``outputs``: what a grade prints and writes (the table, the worst variants' files);
+- ``gradescope``: Gradescope's results.json of a grade;
 - ``cli``: the ``testbed grade`` subcommand.
 """

@@ -14,6 +14,8 @@ from typing import Any
 from sim import errors
 from sim.errors import ScenarioError
 from sim.grading import grade as g
+from sim.grading import outputs
+from sim.grading.gradescope import gradescope as gradescope_results
 from sim.grading.remote import Limits
 
 
@@ -74,18 +76,18 @@ def cmd_grade(args: argparse.Namespace) -> int:
         return _grade_folder(args, target, limits, out)
     grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
                     isolate=args.isolate)
-    _finish(grade, out / g._slug(Path(args.law.rpartition(":")[0]).stem or args.law),
+    _finish(grade, out / outputs.slug(Path(args.law.rpartition(":")[0]).stem or args.law),
             args.gradescope and Path(args.gradescope))
-    print(json.dumps(grade.as_dict()) if args.json else g.format_table(grade))
+    print(json.dumps(grade.as_dict()) if args.json else outputs.format_table(grade))
     return errors.EXIT_OK if grade.score == 1.0 else errors.EXIT_CHECK_FAILED
 
 
 def _finish(grade: g.Grade, folder: Path, gradescope: Path | None | str) -> None:
     """Write the worst variants, the results file and the Gradescope file of one law."""
-    grade.worst = g.write_worst(grade, folder)
+    grade.worst = outputs.write_worst(grade, folder)
     _write_json(folder.with_suffix(".json"), grade.as_dict())
     if gradescope:
-        _write_json(Path(gradescope), g.gradescope(grade))
+        _write_json(Path(gradescope), gradescope_results(grade))
 
 
 def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: Path) -> int:
@@ -110,7 +112,7 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
                 print(json.dumps({"law": item["law"], "score": 0.0, "error": item["error"]}))
             continue
         grade: g.Grade = item["grade"]
-        _finish(grade, out / g._slug(stem), gs)
+        _finish(grade, out / outputs.slug(stem), gs)
         failing = [c for c in grade.check_names if grade.pass_rate(c) < 1.0]
         passed = sum(v.passed for v in grade.variants)
         rows.append((stem, f"{grade.score:.3g}", f"{passed}/{len(grade.variants)}",

@@ -15,7 +15,6 @@ scenario file that reruns it: ``testbed run FILE --law LAW``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -174,107 +173,6 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
         output = process.output()
     return Grade(law=law, scenario=str(path), n=n, seed=seed, variants=runs,
                  rejected=drawn.rejected, wall_time=time.perf_counter() - t0, output=output)
-
-
-# --- output ------------------------------------------------------------------------
-
-
-def format_table(g: Grade) -> str:
-    """Per-check pass rates, the score, and the reasons of the variants without checks."""
-    rows = [("check", "pass rate", "passed", "worst variant")]
-    total = len(g.variants)
-    for name in g.check_names:
-        rate = g.pass_rate(name)
-        worst = worst_variant(g, name)
-        rows.append((name, f"{rate:.0%}", f"{round(rate * total)}/{total}",
-                     "-" if worst is None else str(worst.index)))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)).rstrip() for r in rows]
-    lines.insert(1, "  ".join("-" * wd for wd in widths))
-    passed = sum(v.passed for v in g.variants)
-    head = (f"{g.law} on {g.scenario}: score {g.score:.3g} ({passed}/{total} variants: the "
-            f"scenario and {g.n} hidden, seed {g.seed}; {g.rejected} infeasible draws redrawn; "
-            f"{g.wall_time:.1f} s)")
-    out = [head, *lines]
-    for v in g.variants:
-        if v.reason is not None:
-            out.append(f"  variant {v.index}: {v.reason}")
-    for name, file in g.worst.items():
-        out.append(f"  worst variant of {name}: {file}")
-    return "\n".join(out)
-
-
-def worst_variant(g: Grade, name: str) -> Variant | None:
-    """The variant that failed check ``name`` worst (None if every variant passed it)."""
-    if name == COMPLETED:
-        return next((v for v in g.variants if v.reason is not None), None)
-    failed = [v for v in g.variants if not v.checks.get(name, (False, 0.0))[0]]
-    with_check = [v for v in failed if name in v.checks]
-    if with_check:
-        return max(with_check, key=lambda v: v.checks[name][1])
-    return failed[0] if failed else None
-
-
-def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text).strip("_") or "law"
-
-
-def write_worst(g: Grade, folder: Path) -> dict[str, str]:
-    """One scenario file per failing check, of its worst variant; check -> path."""
-    written: dict[str, str] = {}
-    for name in g.check_names:
-        v = worst_variant(g, name)
-        if v is None:
-            continue
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"worst-{_slug(name)}.yaml"
-        stem = Path(g.scenario).stem
-        data = {"name": f"{stem}_variant{v.index}", **{k: x for k, x in v.data.items() if k != "name"}}
-        why = v.reason or f"failed {', '.join(v.failed_checks)}"
-        text = (f"# Variant {v.index} of {g.scenario} (seed {g.seed}), the worst for check "
-                f"{name}: {why}\n# Rerun: testbed run {path.name} --law {g.law}\n"
-                + yaml.safe_dump(data, sort_keys=False))
-        _write(path, text)
-        written[name] = str(path)
-    return written
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-
-
-def gradescope(g: Grade) -> dict[str, Any]:
-    """Gradescope's results.json of a grade.
-
-    One test per check (visible), and one per variant: the scenario's visible, the hidden
-    ones' (with their data) after_published.
-    """
-    total = len(g.variants)
-    tests: list[dict[str, Any]] = []
-    for name in g.check_names:
-        good = round(g.pass_rate(name) * total)
-        worst = worst_variant(g, name)
-        text = f"passed on {good} of {total} variants"
-        if worst is not None:
-            text += f"; worst: variant {worst.index}"
-            if worst.reason is not None:
-                text += f" ({worst.reason})"
-        tests.append({"name": name, "score": float(good), "max_score": float(total),
-                      "status": "passed" if good == total else "failed", "output": text,
-                      "visibility": "visible"})
-    for v in g.variants:
-        what = "passed" if v.passed else (v.reason or f"failed {', '.join(v.failed_checks)}")
-        tests.append({"name": f"variant {v.index}" + (" (the scenario)" if v.index == 0 else ""),
-                      "score": float(v.passed), "max_score": 1.0,
-                      "status": "passed" if v.passed else "failed",
-                      "output": f"{what}\ndata: {json.dumps(v.data)}",
-                      "visibility": "visible" if v.index == 0 else "after_published"})
-    return {"score": g.score * total, "max_score": float(total),
-            "output": f"{sum(v.passed for v in g.variants)} of {total} variants passed "
-                      f"(the scenario and {g.n} hidden ones)",
-            "visibility": "visible", "execution_time": round(g.wall_time), "tests": tests}
 
 
 # --- many laws -----------------------------------------------------------------------
