@@ -91,6 +91,22 @@ class MjcfModel(_Schema):
     name: str | None = None  # default: the file's stem
 
 
+class Grading(_Schema):
+    """How ``testbed grade --gradescope`` turns checks into points (a rubric).
+
+    Each requirement or design check carries ``weights[name]`` points (default 1), shared
+    between the scenario and the hidden variants in proportion to their number; model
+    facts and answers carry none. The names are checked against the run's checks when
+    the points are computed (sim.grading.gradescope).
+    """
+
+    weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] = Field(
+        default_factory=dict)  # check name -> points
+    # Gradescope visibility of the total score, which counts the hidden variants too:
+    # "after_published" hides it (and with it every test) until the grades are published.
+    visibility: Literal["visible", "after_published"] = "visible"
+
+
 class ExpectFail(_Schema):
     """The checks a scenario that runs a printed formula must fail, and no others."""
 
@@ -127,6 +143,7 @@ class Scenario(_Schema):
     initial: Initial = Initial()
     controller: Any  # the exercise's config (sim.exercises), by controller.type
     sweep: Sweep | None = None  # bounds of the random initial states of ``testbed sweep``
+    grading: Grading | None = None  # the points of ``testbed grade --gradescope``
     duration: Positive  # [s]
     timestep: Positive = 1e-3  # [s]
     control_period: Positive | None = None  # [s] None: every timestep

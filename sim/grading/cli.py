@@ -52,17 +52,6 @@ def add_parser(sub: Any, parents: list[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=cmd_grade)
 
 
-def _json_default(x: Any) -> Any:
-    raise TypeError(f"not JSON: {type(x).__name__}")
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=_json_default), encoding="utf-8")
-    tmp.replace(path)
-
-
 def cmd_grade(args: argparse.Namespace) -> int:
     """Grade one law or a folder of laws."""
     if args.n < 0:
@@ -76,18 +65,21 @@ def cmd_grade(args: argparse.Namespace) -> int:
         return _grade_folder(args, target, limits, out)
     grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
                     isolate=args.isolate)
-    _finish(grade, out / outputs.slug(Path(args.law.rpartition(":")[0]).stem or args.law),
-            args.gradescope and Path(args.gradescope))
-    print(json.dumps(grade.as_dict()) if args.json else outputs.format_table(grade))
+    gradescope = _gradescope(grade, args.gradescope and Path(args.gradescope))
+    result = outputs.write(out, outputs.law_name(args.law), grade=grade)
+    if gradescope is not None:
+        outputs.write_json(*gradescope)
+    print(json.dumps(result) if args.json else outputs.format_table(grade))
     return errors.EXIT_OK if grade.score == 1.0 else errors.EXIT_CHECK_FAILED
 
 
-def _finish(grade: g.Grade, folder: Path, gradescope: Path | None | str) -> None:
-    """Write the worst variants, the results file and the Gradescope file of one law."""
-    grade.worst = outputs.write_worst(grade, folder)
-    _write_json(folder.with_suffix(".json"), grade.as_dict())
-    if gradescope:
-        _write_json(Path(gradescope), gradescope_results(grade))
+def _gradescope(grade: g.Grade, path: Path | None | str) -> tuple[Path, dict[str, Any]] | None:
+    """(path, results.json object) when asked for, built before anything is written.
+
+    Raises:
+        ScenarioError: a bad ``grading:`` rubric (then nothing is written).
+    """
+    return (Path(path), gradescope_results(grade)) if path else None
 
 
 def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: Path) -> int:
@@ -98,37 +90,38 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
     results = g.grade_many(laws, args.scenario, n=args.n, seed=args.seed, limits=limits,
                            isolate=args.isolate, jobs=jobs, backend=args.backend,
                            address=args.address)
-    rows = [("law", "score", "variants", "failing checks")]
+    names = outputs.unique_names(laws)
+    # Every Gradescope object first: a bad rubric is bad input before any file is written.
+    scope = {item["law"]: _gradescope(item["grade"], args.gradescope and
+                                      Path(args.gradescope) / f"{names[item['law']]}.json")
+             for item in results if "grade" in item}
+    rows = []
     worst = errors.EXIT_OK
     for item in results:
-        stem = Path(item["law"].rpartition(":")[0]).stem
-        gs = Path(args.gradescope) / f"{stem}.json" if args.gradescope else None
+        name = names[item["law"]]
         if "error" in item:
-            _write_json(out / f"{stem}.json", {"law": item["law"], "scenario": args.scenario,
-                                               "score": 0.0, "error": item["error"]})
-            rows.append((stem, "0", "-", f"cannot load: {item['error']}"))
+            obj = outputs.write(out, name, error=outputs.load_error(item["law"], args.scenario,
+                                                                    item["error"]))
+            rows.append((name, "0", "-", f"cannot load: {obj['error']}"))
             worst = errors.EXIT_CHECK_FAILED
             if args.json:
-                print(json.dumps({"law": item["law"], "score": 0.0, "error": item["error"]}))
+                print(json.dumps(obj))
             continue
         grade: g.Grade = item["grade"]
-        _finish(grade, out / outputs.slug(stem), gs)
+        obj = outputs.write(out, name, grade=grade)
+        gradescope = scope[item["law"]]
+        if gradescope is not None:
+            outputs.write_json(*gradescope)
         failing = [c for c in grade.check_names if grade.pass_rate(c) < 1.0]
         passed = sum(v.passed for v in grade.variants)
-        rows.append((stem, f"{grade.score:.3g}", f"{passed}/{len(grade.variants)}",
+        rows.append((name, f"{grade.score:.3g}", f"{passed}/{len(grade.variants)}",
                      ", ".join(failing) or "-"))
         if grade.score < 1.0:
             worst = errors.EXIT_CHECK_FAILED
         if args.json:
-            print(json.dumps(grade.as_dict()))
+            print(json.dumps(obj))
     if not args.json:
-        widths = [max(len(r[i]) for r in rows) for i in range(3)]
-        lines = ["  ".join([*(c.ljust(wd) for c, wd in zip(r[:3], widths, strict=True)), r[3]])
-                 for r in rows]
-        lines.insert(1, "  ".join("-" * wd for wd in [*widths, 14]))
         print(f"{len(laws)} laws on {args.scenario}, {args.n} hidden variants (seed {args.seed}), "
               f"{jobs} at once; results in {out}/")
-        print("\n".join(lines))
+        print(outputs.format_folder(rows))
     return worst
-
-

@@ -45,6 +45,7 @@ class Variant:
         checks: the exercise's checks (name -> (passed, badness)), empty without a run.
         reason: why it failed without checks (None when it has them).
         data: the variant's scenario mapping.
+        kinds: the checks' kinds (name -> "requirement", "design", "model", "answer").
     """
 
     index: int
@@ -52,6 +53,7 @@ class Variant:
     checks: dict[str, tuple[bool, float]]
     reason: str | None
     data: dict[str, Any]
+    kinds: dict[str, str] = field(default_factory=dict)
 
     @property
     def failed_checks(self) -> list[str]:
@@ -146,7 +148,8 @@ def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, 
                        "(stdout, stderr)", data)
     checks = {c.name: (bool(c.passed), _badness(c)) for c in result.checks}
     reason = None if result.failure is None else str(result.failure.get("message"))
-    return Variant(index, result.passed, checks, reason, data)
+    return Variant(index, result.passed, checks, reason, data,
+                   kinds={c.name: c.kind for c in result.checks})
 
 
 def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,

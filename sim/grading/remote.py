@@ -50,6 +50,7 @@ import numpy as np
 
 from sim.errors import ScenarioError
 from sim.grading import worker as w
+from sim.grading.text import QUOTED_LIMIT, quote
 from sim.law import LawError, split_spec
 
 WORKER = Path(w.__file__).resolve()
@@ -467,10 +468,12 @@ def _socketpair() -> tuple[int, int]:
     return a.detach(), b.detach()
 
 
-def _text(value: Any, limit: int = 500) -> str:
-    """A string of the law process's answer, capped (it is the law's text)."""
-    text = value if isinstance(value, str) else "" if value is None else repr(value)
-    return text if len(text) <= limit else text[:limit] + "..."
+def _text(value: Any, limit: int = QUOTED_LIMIT) -> str:
+    """A string of the law process's answer, quoted on one line (it is the law's text).
+
+    "" for none, so that ``_text(x) or default`` still falls back.
+    """
+    return "" if value is None or value == "" else quote(value, limit)
 
 
 class RemoteLaw:

@@ -194,6 +194,40 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _leaves(value: Any, key: str = "") -> dict[str, Any]:
+    """Dotted key -> value of every number, string and list of numbers in ``value``."""
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_leaves(v, f"{key}.{k}" if key else str(k)))
+        return out
+    return {key: value}
+
+
+def _number(value: Any) -> str:
+    if isinstance(value, list):
+        return "(" + ", ".join(_number(x) for x in value) + ")"
+    return f"{value:.5g}" if isinstance(value, float) else str(value)
+
+
+def describe(base: dict[str, Any], data: dict[str, Any], *, name: str, index: int,
+             seed: int) -> str:
+    """The description of hidden variant ``index``, from its own data.
+
+    It names what differs from the scenario ``name`` (``base``), each with both values,
+    so that a variant file never carries the scenario's description and its numbers
+    (the exam's tau(0) and the like), which are not the variant's.
+    """
+    old, new = _leaves({k: v for k, v in base.items() if k != "description"}), _leaves(data)
+    changed = [f"{k} = {_number(v)} (the scenario's {_number(old[k])})"
+               for k, v in new.items() if k in old and old[k] != v and k != "description"]
+    changed += [f"{k} = {_number(v)}" for k, v in new.items()
+                if k not in old and k != "description"]
+    what = "; ".join(changed) if changed else "the scenario's own data"
+    return (f"Hidden variant {index} of {name} (seed {seed}), drawn by testbed grade: "
+            f"{what}.")
+
+
 def draw(data: dict[str, Any], scenario: Scenario, *, n: int, seed: int,
          max_rejected: int | None = None) -> Variants:
     """The scenario (index 0) and ``n`` feasible hidden variants drawn with ``seed``.
@@ -226,6 +260,8 @@ def draw(data: dict[str, Any], scenario: Scenario, *, n: int, seed: int,
     while len(out.scenarios) <= n:
         k = len(out.scenarios)
         candidate = _plain(draw_one(base, out.scenarios[0], rng))
+        candidate.pop("errata", None)  # the errata's numbers are the scenario's, not its
+        candidate["description"] = describe(base, candidate, name=stem, index=k, seed=seed)
         try:
             out.scenarios.append(_check(candidate, f"{src}#variant{k}", f"{stem}_variant{k}"))
         except ScenarioError:
