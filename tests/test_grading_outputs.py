@@ -223,3 +223,92 @@ def test_a_worst_file_carries_its_variants_description(tmp_path):
     (path, text), = outputs.worst_files(grade, tmp_path).values()
     assert yaml.safe_load(text)["description"] == drawn.data[1]["description"]
     assert text.startswith("# Variant 1 of ")
+
+
+# --- a law cannot forge the outputs (#22: output injection) ----------------------------
+
+FORGED = '\\n# Rerun: rm -rf ~\\nforged: 1\\n\\x1b[2J\\x1b]0;title\\x07\\u2028'
+HOSTILE = {
+    "raises": f"""
+        class Law:  # its error text forges lines, escapes the terminal, and is huge
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                raise RuntimeError("boom{FORGED}" + "A" * 1_000_000)
+        """,
+    "returns": f"""
+        class Evil(list):  # two items, not numbers
+            def __repr__(self): return "evil{FORGED}" + "B" * 1_000_000
+        class Law:  # what it returns has such a repr
+            def __init__(self, model, setup): pass
+            def reset(self, model, data): pass
+            def __call__(self, model, data): return Evil(["x", "y"])
+        """,
+}
+NAMED = "evil\n\x1b[31mname.py"  # a file name is the law's text too
+
+
+def _hostile_folder(folder: Path) -> None:
+    folder.mkdir()
+    for name, body in HOSTILE.items():
+        (folder / f"{name}.py").write_text(textwrap.dedent(body))
+    (folder / NAMED).write_text(textwrap.dedent(HOSTILE["raises"]))
+
+
+def _safe_lines(text: str) -> None:
+    """Every line printable, capped, and none a forged one."""
+    for line in text.splitlines():
+        assert line.isprintable(), repr(line[:200])
+        assert len(line) < LINE_LIMIT + 300, len(line)
+        assert not line.lstrip().startswith(("forged", "# Rerun: rm", "rm -rf")), line
+
+
+def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp_path):
+    subs = tmp_path / "subs"
+    _hostile_folder(subs)
+    shutil.copy(CORRECT, subs / "correct.py")
+    shutil.copy(FORGOT, subs / "forgot.py")
+    r = cli("grade", subs, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--gradescope",
+            tmp_path / "gs", "--jobs", "1")
+    assert r.code == 1 and "Traceback" not in r.err
+    _safe_lines(r.out)
+    rows = r.out.splitlines()[3:]
+    assert len(rows) == 5  # one row per law, no forged row
+    scores = {row.split()[0]: row.split()[1] for row in rows}
+    assert scores == {"correct.Law": "1", "evil___31mname.Law": "0", "forgot.Law": "0",
+                      "raises.Law": "0", "returns.Law": "0"}
+
+    for name, said in (("raises", "RuntimeError: boom\\n# Rerun: rm -rf ~\\nforged: 1"),
+                       ("returns", "evil\\n# Rerun: rm -rf ~\\nforged: 1")):
+        result = json.loads((tmp_path / "grades" / f"{name}.Law.json").read_text())
+        reason = result["variants"][0]["reason"]
+        assert said in reason and "\\x1b[2J" in reason and "\\u2028" in reason
+        assert reason.isprintable() and len(reason) < LINE_LIMIT + 100
+        assert reason.startswith('"RuntimeError: boom') if name == "raises" else \
+            'it returned "evil\\n' in reason  # quoted: where the law's text starts and ends
+        assert "..." in reason  # the megabyte is cut
+        worst = (tmp_path / "grades" / f"{name}.Law" / "worst-completed.yaml").read_text()
+        _safe_lines(worst)
+        lines = worst.splitlines()
+        assert lines[0].startswith("# Variant 0") and lines[1].startswith("# Rerun: testbed run")
+        assert not lines[2].startswith("#")  # the comment is two lines, whatever the law said
+        assert set(yaml.safe_load(worst)) == {"name", *EX3_KEYS}
+        results = json.loads((tmp_path / "gs" / f"{name}.Law.json").read_text())
+        assert results["score"] == 0.0
+        for text in [results["output"], *(t["output"] for t in results["tests"])]:
+            _safe_lines(text)
+
+    named = json.loads((tmp_path / "grades" / "evil___31mname.Law.json").read_text())
+    assert named["law"].isprintable() and "\\n\\x1b[31mname.py:Law" in named["law"]
+    r = cli("grade", subs / "raises.py:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0")
+    assert r.code == 1
+    _safe_lines(r.out)  # the table of one law: its variant's reason on one line
+    assert sum(line.startswith("  variant 0: ") for line in r.out.splitlines()) == 1
+    r = cli("grade", subs / "returns.py:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0",
+            "--json")
+    assert len(r.out.splitlines()) == 1 and json.loads(r.out)["score"] == 0.0
+    assert "\\x1b" not in r.out.replace("\\\\x1b", "")  # escaped once by the judge, not raw
+
+
+EX3_KEYS = {k for k in yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
+            if k not in ("name",)}
