@@ -177,14 +177,14 @@ def test_a_bad_rubric_is_refused_naming_its_key(rubric, key):
 
 def test_grade_writes_results_that_validate_and_add_up(cli, tmp_path):
     law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
-    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "2",
+    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1",
             "--gradescope", tmp_path / "results.json")
     assert r.code == 1
     results = json.loads((tmp_path / "results.json").read_text())
     _consistent(results)
     by = {t["name"]: t for t in results["tests"]}
     assert by["lambda_max (the scenario)"]["status"] == "failed"
-    assert by["lambda_max (2 hidden variants)"]["visibility"] == "after_published"
+    assert by["lambda_max (1 hidden variant)"]["visibility"] == "after_published"
     assert not any(t["name"].startswith(("q_0", "M_q0", "g_q0")) for t in results["tests"])
     for name in ("q_0", "M_q0", "g_q0"):
         assert f"{name} (model, no points)" in results["output"]
@@ -205,3 +205,14 @@ def test_a_bad_rubric_through_the_command_is_bad_input_and_writes_nothing(cli, t
     assert "grading.weights.M_q0" in r.err and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1
     assert not (tmp_path / "results.json").exists() and not (tmp_path / "grades").exists()
+
+
+def test_a_law_that_cannot_be_loaded_gets_results_that_say_why(cli, tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("class Law(:\n")
+    r = cli("grade", f"{bad}:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0",
+            "--gradescope", tmp_path / "results.json")
+    assert r.code == 2 and "SyntaxError" in r.err
+    results = json.loads((tmp_path / "results.json").read_text())
+    _consistent(results)
+    assert results["score"] == 0.0 and "SyntaxError" in results["output"]

@@ -24,10 +24,10 @@ CORRECT = ROOT / "examples/submissions/correct.py"
 FORGOT = ROOT / "examples/submissions/forgot_velocity_term.py"
 
 ZERO = """
-    class {cls}:  # commands nothing: every check of motion fails
+    class {cls}:  # fails at its first step (quickly)
         def __init__(self, model, setup): self.n = model.nu
         def reset(self, model, data): pass
-        def __call__(self, model, data): return [0.0] * self.n
+        def __call__(self, model, data): raise RuntimeError("not yet")
 """
 
 

@@ -16,7 +16,8 @@ from sim.errors import ScenarioError
 from sim.grading import grade as g
 from sim.grading import outputs
 from sim.grading.gradescope import gradescope as gradescope_results
-from sim.grading.remote import Limits
+from sim.grading.gradescope import unloadable
+from sim.grading.remote import Limits, LoadError
 
 
 def add_parser(sub: Any, parents: list[argparse.ArgumentParser]) -> None:
@@ -63,8 +64,13 @@ def cmd_grade(args: argparse.Namespace) -> int:
     target = Path(args.law)
     if target.is_dir():
         return _grade_folder(args, target, limits, out)
-    grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                    isolate=args.isolate)
+    try:
+        grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
+                        isolate=args.isolate)
+    except LoadError as exc:  # still bad input (exit 2); Gradescope shows the student why
+        if args.gradescope:
+            outputs.write_json(Path(args.gradescope), unloadable(str(exc)))
+        raise
     gradescope = _gradescope(grade, args.gradescope and Path(args.gradescope))
     result = outputs.write(out, outputs.law_name(args.law), grade=grade)
     if gradescope is not None:

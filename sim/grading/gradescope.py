@@ -87,6 +87,10 @@ def _why(v: Variant) -> str:
     return f"failed {', '.join(v.failed_checks)}"
 
 
+def _hidden(variants: list[Variant]) -> str:
+    return f"{len(variants)} hidden variant{'' if len(variants) == 1 else 's'}"
+
+
 def _test(name: str, score: float, max_score: float, output: str, visibility: str
           ) -> dict[str, Any]:
     return {"name": name, "score": score, "max_score": max_score,
@@ -118,8 +122,7 @@ def gradescope(g: Grade) -> dict[str, Any]:
     tests: list[dict[str, Any]] = []
     for name, w in points.items():
         for group, visibility, label in ((scenario, "visible", "the scenario"),
-                                         (hidden, "after_published",
-                                          f"{len(hidden)} hidden variants")):
+                                         (hidden, "after_published", _hidden(hidden))):
             if not group:
                 continue
             share = w * len(group) / total
@@ -139,7 +142,7 @@ def gradescope(g: Grade) -> dict[str, Any]:
             what = "passed" if v.passed else _why(v)
             lines.append(f"variant {v.index}: {what}; {one_line(v.data.get('description', ''))}")
         facts = _facts(g, hidden, points)
-        tests.append(_test(f"the {len(hidden)} hidden variants", 0.0, 0.0,
+        tests.append(_test(f"the {_hidden(hidden)}", 0.0, 0.0,
                            "\n".join(lines + ([facts] if facts else [])), "after_published"))
     if not points:  # no check ran anywhere and no rubric: nothing to give points to
         tests.append(_test(COMPLETED, 0.0, 0.0, "no variant ran to its end", "visible"))
@@ -149,7 +152,15 @@ def gradescope(g: Grade) -> dict[str, Any]:
     rubric, _ = _rubric(g)
     return {"score": round(sum(t["score"] for t in tests), DIGITS),
             "execution_time": round(g.wall_time),
-            "output": "\n".join([f"{head} ({len(hidden)} hidden variants: results when the "
-                                 "grades are published)", *([facts] if facts else [])]),
+            "output": "\n".join([f"{head} ({_hidden(hidden)}: results when the grades are "
+                                 "published)", *([facts] if facts else [])]),
             "visibility": rubric.get("visibility", "visible"),
             "tests": tests}
+
+
+def unloadable(error: str) -> dict[str, Any]:
+    """The results.json of a law that could not be loaded: score 0, and why (visible)."""
+    why = one_line(error)
+    return {"score": 0.0, "execution_time": 0, "output": f"the law could not be loaded: {why}",
+            "visibility": "visible",
+            "tests": [_test("the law loads", 0.0, 0.0, why, "visible")]}
