@@ -216,3 +216,12 @@ def test_a_law_that_cannot_be_loaded_gets_results_that_say_why(cli, tmp_path):
     results = json.loads((tmp_path / "results.json").read_text())
     _consistent(results)
     assert results["score"] == 0.0 and "SyntaxError" in results["output"]
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    bad.rename(folder / "bad.py")
+    r = cli("grade", folder, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0",
+            "--gradescope", tmp_path / "gs")
+    assert r.code == 1 and "cannot load" in r.out
+    results = json.loads((tmp_path / "gs" / "bad.Law.json").read_text())
+    _consistent(results)
+    assert results["score"] == 0.0 and "SyntaxError" in results["output"]

@@ -109,6 +109,9 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
             obj = outputs.write(out, name, error=outputs.load_error(item["law"], args.scenario,
                                                                     item["error"]))
             rows.append((name, "0", "-", f"cannot load: {obj['error']}"))
+            if args.gradescope:
+                outputs.write_json(Path(args.gradescope) / f"{name}.json",
+                                   unloadable(item["error"]))
             worst = errors.EXIT_CHECK_FAILED
             if args.json:
                 print(json.dumps(obj))
