@@ -7,5 +7,6 @@
 - ``grade``: ``testbed grade``: the runs and the score;
 - ``outputs``: what a grade prints and writes (the table, the worst variants' files);
 - ``gradescope``: Gradescope's results.json of a grade;
+- ``text``: law-supplied strings made one quoted, printable, capped line;
 - ``cli``: the ``testbed grade`` subcommand.
 """
