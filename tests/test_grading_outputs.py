@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -263,14 +265,37 @@ def _safe_lines(text: str) -> None:
         assert not line.lstrip().startswith(("forged", "# Rerun: rm", "rm -rf")), line
 
 
-def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp_path):
+def _children() -> list[int]:
+    """Pids of the processes this test process started that still run."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if parent == os.getpid():
+                found.append(int(entry.name))
+    return found
+
+
+def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp_path,
+                                                                        monkeypatch):
+    private_tmp = tmp_path / "tmp"
+    private_tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(private_tmp))
+    scenario = tmp_path / "ex3.yaml"
+    shutil.copy(SCENARIOS / "ex3.yaml", scenario)
+    digest = hashlib.sha256(scenario.read_bytes()).hexdigest()
     subs = tmp_path / "subs"
     _hostile_folder(subs)
     shutil.copy(CORRECT, subs / "correct.py")
     shutil.copy(FORGOT, subs / "forgot.py")
-    r = cli("grade", subs, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--gradescope",
+    r = cli("grade", subs, "--scenario", scenario, "--n", "0", "--gradescope",
             tmp_path / "gs", "--jobs", "1")
     assert r.code == 1 and "Traceback" not in r.err
+    assert list(private_tmp.iterdir()) == [] and _children() == []
+    assert hashlib.sha256(scenario.read_bytes()).hexdigest() == digest
     _safe_lines(r.out)
     rows = r.out.splitlines()[3:]
     assert len(rows) == 5  # one row per law, no forged row
