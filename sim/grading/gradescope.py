@@ -131,7 +131,8 @@ def gradescope(g: Grade) -> dict[str, Any]:
             bad = [v for v in group if not _passed(v, name)]
             text = f"passed on {len(good)} of {len(group)}"
             if bad:
-                worst = worst_variant(Grade(g.law, g.scenario, g.n, g.seed, bad), name)
+                worst = worst_variant(Grade(law=g.law, scenario=g.scenario, n=g.n, seed=g.seed,
+                                            variants=bad), name)
                 assert worst is not None
                 text += f"; worst: variant {worst.index} ({_why(worst)})"
             tests.append(_test(f"{name} ({label})", score, round(share, DIGITS), text,
