@@ -502,11 +502,15 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
 
 
 def grading_figures(*, quick: bool) -> list[Figure]:
-    """Figures of ``testbed grade``: the per-step round trip, and a grade's time.
+    """Figures of ``testbed grade``: the per-step round trip, a grade's time, a class's.
 
-    The round trip to the law process of a constant law; a grade's runs with the law
-    apart against the same runs in-process (target: at most 2x).
+    The round trip to the law process (in its sandbox) of a constant law; a grade's runs
+    with the law apart against the same runs in-process (target: at most 1.5x), both with
+    FILE.py laws (a module law runs trusted); 300 submissions of ex3 x 20 hidden variants,
+    measured on 10 (2 with --quick) and scaled (goal: 20 min).
     """
+    import tempfile
+
     from sim.grading import bench as grading
 
     calls = 2000 if quick else 20000
@@ -515,14 +519,25 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                       detail=f"a constant law's call apart (state out, its mj_forward "
                              f"{rt['forward']:.2f} us, command back) vs {rt['here']:.2f} us "
                              "in-process")]
-    for name, law, n in (
-            ("ex3", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics", 2),
-            ("ex2_planar3r", "controllers.stop_to_rest:StopToRest", 1)):
-        t = grading.grade_ratio(SCENARIOS / f"{name}.yaml", law, n=n if quick else 4 * n,
-                                rounds=1 if quick else 3)
-        figures.append(Figure(f"grade_time_ratio_{name}", t["apart"] / t["here"], 2.0, "x",
-                              detail=f"{t['apart']:.2f} s apart (law process start "
-                                     f"{t['start']:.2f} s) vs {t['here']:.2f} s in-process"))
+    root = SCENARIOS.parent  # the project's folder
+    correct = root / "examples" / "submissions" / "correct.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        stop = Path(tmp) / "stop_to_rest.py"  # the law's own file: numpy and MuJoCo only
+        stop.write_text((root / "controllers" / "stop_to_rest.py").read_text())
+        for name, law, n in (("ex3", f"{correct}:Law", 2),
+                             ("ex2_planar3r", f"{stop}:StopToRest", 1)):
+            t = grading.grade_ratio(SCENARIOS / f"{name}.yaml", law, n=n if quick else 4 * n,
+                                    rounds=1 if quick else 3)
+            figures.append(Figure(f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
+                                  detail=f"{t['apart']:.2f} s apart (law process start "
+                                         f"{t['start']:.2f} s) vs {t['here']:.2f} s in-process"))
+    k, jobs = (2 if quick else 10), grading.cores()
+    c = grading.class_minutes(SCENARIOS / "ex3.yaml", correct, submissions=k, n=20, jobs=jobs)
+    figures.append(Figure("grade_class_minutes_ex3", c["minutes"], 20.0, "min",
+                          detail=f"300 x (1 + 20 variants) of ex3, from {k} graded in "
+                                 f"{c['seconds']:.1f} s with --jobs {jobs} "
+                                 f"({c['per_submission']:.1f} s each, lowest score "
+                                 f"{c['min_score']:g})"))
     return figures
 
 

@@ -465,6 +465,11 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError("no such file", source=source) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"cannot read: {exc}", source=source) from None
+    return loads(text, source=source)
+
+
+def loads(text: str, *, source: str) -> Scenario:
+    """Validate the text of a scenario file ``source`` (read once by the caller)."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

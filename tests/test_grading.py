@@ -16,9 +16,10 @@ import yaml
 from sim import runner
 from sim.grading import grade as g
 from sim.grading import variants
-from sim.grading.remote import WORKER, LawProcess, Limits
+from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
 from tests.conftest import ROOT, SCENARIOS
+from tests.hostile import leftovers
 from tests.test_wrong_laws import WRONG, spec
 
 FAST = Limits(step=0.3, load=10.0)
@@ -32,17 +33,8 @@ def _law(tmp_path: Path, name: str, body: str) -> str:
 
 
 def _workers() -> list[int]:
-    """Pids of law processes started by this test process and still running."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                if parent == os.getpid() and str(WORKER).encode() in (entry / "cmdline").read_bytes():
-                    pids.append(int(entry.name))
-            except (OSError, ValueError, IndexError):
-                continue
-    return pids
+    """Pids of law processes (or their sandbox launchers) of this test process still alive."""
+    return leftovers(os.getpid())
 
 
 @pytest.fixture(autouse=True)
@@ -263,7 +255,8 @@ def test_grade_json_has_the_documented_keys(cli, tmp_path):
             SCENARIOS / "ex1_i.yaml", "--n", "2", "--seed", "3", "--json")
     assert r.code == 0, r.err
     out = json.loads(r.out)
-    assert list(out) == ["law", "scenario", "n", "seed", "score", "checks", "variants"]
+    assert list(out) == ["law", "scenario", "n", "seed", "score", "isolation",
+                         "scenario_sha256", "checks", "variants"]
     assert (out["n"], out["seed"], out["score"]) == (2, 3, 1.0)
     assert all(set(c) == {"name", "pass_rate"} for c in out["checks"])
     assert [v["index"] for v in out["variants"]] == [0, 1, 2]
@@ -298,22 +291,37 @@ def test_a_bad_scenario_is_bad_input(cli, write_scenario):
     assert r.code == 2 and "controller.T" in r.err
 
 
-def test_isolate_without_bwrap_says_so_and_exits_2(cli, monkeypatch, tmp_path):
-    monkeypatch.setenv("PATH", str(tmp_path))  # no bwrap on it
+def test_isolate_is_accepted_and_changes_nothing(cli, tmp_path):
+    law = str(ROOT / "examples/submissions/correct.py") + ":Law"
+    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--isolate",
+            "--json")
+    assert r.code == 0, r.err
+    assert json.loads(r.out)["isolation"].startswith("sandbox")
+
+
+def test_a_machine_without_the_sandbox_is_refused_in_one_line(cli, monkeypatch):
+    # A bind whose source is missing: the sandbox's mount fails as on a machine that
+    # refuses namespaces or mounts, and grading says what failed and how to go on.
+    from sim.grading import remote
+
+    binds = (*remote.law_binds(), ("/nonexistent/testbed", "/site/missing"))
+    monkeypatch.setattr(remote, "law_binds", lambda: binds)
     r = cli("grade", str(ROOT / "examples/submissions/correct.py") + ":Law", "--scenario",
-            SCENARIOS / "ex3.yaml", "--n", "1", "--isolate")
+            SCENARIOS / "ex3.yaml", "--n", "0")
     assert r.code == 2
-    assert "bwrap (bubblewrap) is not installed" in r.err
+    assert "cannot make the law's sandbox here" in r.err and "--trusted" in r.err
+    assert "/nonexistent/testbed" in r.err
+    assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
 
 
-def _bwrap_here() -> bool:
-    from sim.grading.remote import bwrap_usable
+def test_trusted_runs_without_the_sandbox_and_says_so(cli):
+    law = str(ROOT / "examples/submissions/correct.py") + ":Law"
+    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--trusted")
+    assert r.code == 0, r.err
+    assert "isolation: none (trusted" in r.out
 
-    return bwrap_usable() is None
 
-
-@pytest.mark.skipif(not _bwrap_here(), reason="bwrap is not installed or cannot make a sandbox")
-def test_isolate_hides_the_grader_and_the_network(tmp_path):
+def test_the_sandbox_hides_the_grader_and_the_network(tmp_path):
     probe = tmp_path / "probe.txt"
     body = f"""
         import os, socket
@@ -335,12 +343,9 @@ def test_isolate_hides_the_grader_and_the_network(tmp_path):
             def reset(self, model, data): pass
             def __call__(self, model, data): return [0.0] * self.n
     """
-    grade = g.grade(_law(tmp_path, "nosy", body), SCENARIOS / "ex3.yaml", n=0,
-                    limits=FAST, isolate=True)
+    grade = g.grade(_law(tmp_path, "nosy", body), SCENARIOS / "ex3.yaml", n=0, limits=FAST)
     reason = grade.variants[0].reason or ""
-    assert "[False, False, 'FileNotFoundError'" in reason or \
-        "[False, False, 'PermissionError'" in reason or \
-        "[False, False, 'OSError'" in reason, reason
+    assert "[False, False, 'FileNotFoundError', 'PermissionError']" in reason, reason
     assert not probe.exists()
 
 

@@ -1,11 +1,13 @@
 """Benchmark figures of ``testbed grade`` (sim.bench prints them).
 
-The per-step round trip to the law process, and a grade's runs with the law apart
-against the same runs in-process.
+The per-step round trip to the law process, a grade's runs with the law apart (in its
+sandbox, the default) against the same runs in-process, and a class's grading time.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import tempfile
 import textwrap
 import time
@@ -16,8 +18,9 @@ import mujoco
 import yaml
 
 from sim import runner
+from sim.grading import grade as g
 from sim.grading import variants
-from sim.grading.remote import LawProcess
+from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
 
 # A law that costs nothing: its round trip is the hand-off, the state copies and the
@@ -73,7 +76,9 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int) -> dict[str, f
 def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[str, float]:
     """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
 
-    Apart: one law process, started once (its start is timed too, as ``start``).
+    ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
+    Apart: one law process in its sandbox, started once (its start is timed too, as
+    ``start``).
     """
     from sim.bench import interleaved
 
@@ -95,3 +100,29 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     timings: dict[str, float] = {}
     t = interleaved({"here": here, "apart": apart}, rounds)
     return {**t, **timings}
+
+
+def class_minutes(scenario_file: Path, law_file: Path, *, submissions: int, n: int,
+                  jobs: int, class_size: int = 300) -> dict[str, float]:
+    """[min] grading ``class_size`` copies of ``law_file`` (``n`` hidden variants each).
+
+    Measured on ``submissions`` copies graded as ``testbed grade FOLDER --jobs JOBS``
+    grades them (a judge process and a sandboxed law process each), then scaled.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        laws = []
+        for k in range(submissions):
+            path = Path(tmp) / f"student{k:03d}.py"
+            shutil.copy(law_file, path)
+            laws.append(f"{path}:Law")
+        t0 = time.perf_counter()
+        rows = g.grade_many(laws, scenario_file, n=n, seed=0, limits=Limits(), jobs=jobs)
+        seconds = time.perf_counter() - t0
+    scores = [r["grade"].score if "grade" in r else 0.0 for r in rows]
+    return {"minutes": seconds / submissions * class_size / 60.0, "seconds": seconds,
+            "per_submission": seconds / submissions, "min_score": min(scores)}
+
+
+def cores() -> int:
+    """Cores this process may use (the grade's ``--jobs`` default)."""
+    return max(1, len(os.sched_getaffinity(0)))

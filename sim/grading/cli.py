@@ -1,7 +1,8 @@
 """The ``testbed grade`` subcommand: parse, grade, print, write, exit with a status.
 
 Exit status: 0 every variant of every law passed; 1 some did not; 2 bad input (the
-scenario, a law that cannot be loaded, ``--isolate`` without a usable bwrap).
+scenario, a law that cannot be loaded, a machine that cannot make the law's sandbox:
+``--trusted`` grades without it).
 """
 
 from __future__ import annotations
@@ -34,8 +35,11 @@ def add_parser(sub: Any, parents: list[argparse.ArgumentParser]) -> None:
                    "(a folder: PATH/<law>.json)")
     p.add_argument("--timeout", type=float, default=limits.step, metavar="SECONDS",
                    help=f"wall time of one control step (default {limits.step:g})")
-    p.add_argument("--isolate", action="store_true", help="run the law under bwrap: no network, "
-                   "read-only file system but its own folder, no grader files")
+    p.add_argument("--trusted", action="store_true", help="run the laws without their sandbox, "
+                   "as your user with the grader's import path: only for laws you trust "
+                   "(the output says so)")
+    p.add_argument("--isolate", action="store_true", help="accepted, no effect: every law runs "
+                   "in a sandbox unless --trusted")
     p.add_argument("--out", default="grades", metavar="DIR", help="folder of the results and the "
                    "worst variants' scenario files (default: grades)")
     p.add_argument("--class", dest="cls", default="Law", help="class of each law of a folder "
@@ -73,10 +77,15 @@ def cmd_grade(args: argparse.Namespace) -> int:
     if target.is_dir():
         return _grade_folder(args, target, limits, out)
     grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                    isolate=args.isolate)
+                    trusted=args.trusted)
     _finish(grade, out / g._slug(Path(args.law.rpartition(":")[0]).stem or args.law),
             args.gradescope and Path(args.gradescope))
-    print(json.dumps(grade.as_dict()) if args.json else g.format_table(grade))
+    if args.json:
+        print(json.dumps(grade.as_dict()))
+    else:
+        print(g.format_table(grade))
+        if not grade.isolation.startswith("sandbox"):
+            print(f"  isolation: {grade.isolation}")
     return errors.EXIT_OK if grade.score == 1.0 else errors.EXIT_CHECK_FAILED
 
 
@@ -94,7 +103,7 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
         raise ScenarioError("expected a folder of *.py laws, got none", source=str(folder))
     jobs = args.jobs or g.default_jobs()
     results = g.grade_many(laws, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                           isolate=args.isolate, jobs=jobs, backend=args.backend,
+                           trusted=args.trusted, jobs=jobs, backend=args.backend,
                            address=args.address)
     rows = [("law", "score", "variants", "failing checks")]
     worst = errors.EXIT_OK
@@ -124,8 +133,10 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
         lines = ["  ".join([*(c.ljust(wd) for c, wd in zip(r[:3], widths, strict=True)), r[3]])
                  for r in rows]
         lines.insert(1, "  ".join("-" * wd for wd in [*widths, 14]))
+        how = ("no isolation (--trusted: the laws ran as your user)" if args.trusted else
+               "each law in its sandbox")
         print(f"{len(laws)} laws on {args.scenario}, {args.n} hidden variants (seed {args.seed}), "
-              f"{jobs} at once; results in {out}/")
+              f"{jobs} at once, {how}; results in {out}/")
         print("\n".join(lines))
     return worst
 

@@ -11,27 +11,37 @@ The score is passed variants / variants; each check has its pass rate over all v
 (a variant without checks counts as failing each). For each failing check the worst
 variant (largest error over tolerance, else the first that failed it) is written as a
 scenario file that reruns it: ``testbed run FILE --law LAW``.
+
+The scenario file, its plug-ins and the hidden variants are read, hashed and drawn once
+(``prepare``), before any law runs; a law never makes the judge read a file again. In
+folder mode (``grade_many``) each submission is judged in a process of its own, forked
+from the one that prepared the scenario: whatever happens to it becomes that
+submission's row (score 0 and the reason), and the others are graded as if it were
+not there.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import multiprocessing
 import os
+import pickle
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
 from sim import runner
 from sim.errors import ScenarioError, SimulationError
 from sim.grading import variants as hidden
-from sim.grading.remote import LawProcess, Limits, LoadError, bwrap_usable
+from sim.grading.remote import LawProcess, Limits, LoadError, SandboxError, ended
 from sim.law import LawError
-from sim.scenario import load
+from sim.scenario import Scenario, loads
 
 COMPLETED = "completed"  # the pseudo-check: the run went to its end within the limits
 
@@ -74,6 +84,8 @@ class Grade:
         wall_time: [s] of the whole grade.
         output: what the law printed (capped).
         worst: check -> the scenario file written for its worst variant.
+        isolation: how the law ran ("sandbox (...)" or "none (trusted ...)").
+        scenario_sha256: the hash of the scenario file's text, read once.
     """
 
     law: str
@@ -85,6 +97,8 @@ class Grade:
     wall_time: float = 0.0
     output: str = ""
     worst: dict[str, str] = field(default_factory=dict)
+    isolation: str = ""
+    scenario_sha256: str = ""
 
     @property
     def check_names(self) -> list[str]:
@@ -111,7 +125,8 @@ class Grade:
         """The object of ``testbed grade --json``."""
         return {
             "law": self.law, "scenario": self.scenario, "n": self.n, "seed": self.seed,
-            "score": self.score,
+            "score": self.score, "isolation": self.isolation,
+            "scenario_sha256": self.scenario_sha256,
             "checks": [{"name": c, "pass_rate": self.pass_rate(c)} for c in self.check_names],
             "variants": [{"index": v.index, "passed": v.passed, "failed_checks": v.failed_checks,
                           "reason": v.reason, "data": v.data} for v in self.variants],
@@ -150,30 +165,87 @@ def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, 
     return Variant(index, result.passed, checks, reason, data)
 
 
-def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
-          limits: Limits | None = None, isolate: bool = False) -> Grade:
-    """Grade ``law`` on the scenario and ``n`` hidden variants.
+@dataclass(frozen=True)
+class Prepared:
+    """A scenario read once, before any law runs: what every grade of it uses.
+
+    Attributes:
+        path: the scenario file.
+        sha256: the hash of its text (as read).
+        scenario: the validated scenario (its plug-ins imported).
+        data: its mapping.
+        drawn: the scenario and the hidden variants (None until drawn for ``n``, ``seed``).
+        n: hidden variants drawn.
+        seed: their seed.
+    """
+
+    path: str
+    sha256: str
+    scenario: Scenario
+    data: dict[str, Any]
+    drawn: hidden.Variants
+    n: int
+    seed: int
+
+
+def prepare(scenario_file: str | Path, *, n: int, seed: int) -> Prepared:
+    """Read the scenario file once (its plug-ins too), hash it, draw its variants.
 
     Raises:
-        ScenarioError: bad scenario, bad draws, ``--isolate`` without a usable bwrap, or
-            a law that cannot be loaded (LoadError).
+        ScenarioError: the file cannot be read, is not a valid scenario, or its draws fail.
     """
-    t0 = time.perf_counter()
     path = Path(scenario_file)
-    scenario = load(path)
-    data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    if isolate:
-        why = bwrap_usable()
-        if why is not None:
-            raise ScenarioError(f"--isolate: {why}", key="--isolate")
-    with LawProcess(law, limits=limits or Limits(), isolate=isolate) as process:
-        drawn = hidden.draw(data, scenario, n=n, seed=seed)
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+        text = raw.decode("utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("no such file", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read: {exc}", source=source) from None
+    scenario = loads(text, source=source)
+    data = yaml.safe_load(text)
+    drawn = hidden.draw(data, scenario, n=n, seed=seed)
+    return Prepared(source, hashlib.sha256(raw).hexdigest(), scenario, data, drawn, n, seed)
+
+
+def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
+          limits: Limits | None = None, trusted: bool = False, isolate: bool = False,
+          prepared: Prepared | None = None, share_folder: bool = True) -> Grade:
+    """Grade ``law`` on the scenario and ``n`` hidden variants.
+
+    ``prepared``: the scenario read and drawn once (``prepare``) for many laws; else it
+    is read here. ``trusted``: run the law without the sandbox. ``isolate`` is accepted
+    and ignored (the sandbox is the default). ``share_folder``: the law sees its folder
+    (else its file alone: a folder of submissions).
+
+    Raises:
+        ScenarioError: bad scenario, bad draws, a law that cannot be loaded (LoadError),
+            or a machine that cannot make the sandbox (SandboxError).
+    """
+    del isolate
+    t0 = time.perf_counter()
+    if prepared is None or (prepared.n, prepared.seed) != (n, seed):
+        prepared = prepare(scenario_file, n=n, seed=seed)
+    drawn = prepared.drawn
+    with LawProcess(law, limits=limits or Limits(), trusted=trusted,
+                    share_folder=share_folder) as process:
         runs = [run_variant(process, k, s, d)
                 for k, (s, d) in enumerate(zip(drawn.scenarios, drawn.data, strict=True))]
         process.close()
         output = process.output()
-    return Grade(law=law, scenario=str(path), n=n, seed=seed, variants=runs,
-                 rejected=drawn.rejected, wall_time=time.perf_counter() - t0, output=output)
+    return Grade(law=law, scenario=prepared.path, n=n, seed=seed, variants=runs,
+                 rejected=drawn.rejected, wall_time=time.perf_counter() - t0, output=output,
+                 isolation=process.isolation, scenario_sha256=prepared.sha256)
+
+
+def failed_grade(law: str, prepared: Prepared, reason: str, wall_time: float = 0.0) -> Grade:
+    """The grade of a submission whose judging failed: every variant failed, with why."""
+    drawn = prepared.drawn
+    runs = [Variant(k, False, {}, reason, d) for k, d in enumerate(drawn.data)]
+    return Grade(law=law, scenario=prepared.path, n=prepared.n, seed=prepared.seed,
+                 variants=runs, rejected=drawn.rejected, wall_time=wall_time,
+                 scenario_sha256=prepared.sha256)
 
 
 # --- output ------------------------------------------------------------------------
@@ -281,55 +353,163 @@ def gradescope(g: Grade) -> dict[str, Any]:
 
 
 def submissions(folder: Path, cls: str) -> list[str]:
-    """The law specs of a folder: ``FILE.py:cls`` for each ``*.py`` (hidden files out)."""
+    """The law specs of a folder: ``FILE.py:cls`` for each ``*.py`` (hidden files out).
+
+    Every ``*.py`` entry is listed, links and FIFOs too: each is refused when its judge
+    opens it (sim.grading.remote.read_law_file), as that submission's row.
+    """
     return [f"{p}:{cls}" for p in sorted(folder.glob("*.py")) if not p.name.startswith(".")]
 
 
-def _grade_one(args: tuple[str, str, int, int, Limits, bool]) -> dict[str, Any]:
-    law, scenario, n, seed, limits, isolate = args
+def _grade_one(args: tuple[str, Prepared, Limits, bool]) -> dict[str, Any]:
+    law, prepared, limits, trusted = args
     try:
-        g = grade(law, scenario, n=n, seed=seed, limits=limits, isolate=isolate)
+        g = grade(law, prepared.path, n=prepared.n, seed=prepared.seed, limits=limits,
+                  trusted=trusted, prepared=prepared, share_folder=False)
+    except SandboxError as exc:
+        return {"law": law, "refused": str(exc)}
     except LoadError as exc:
         return {"law": law, "error": str(exc)}
     return {"law": law, "grade": g}
 
 
-def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limits: Limits,
-               isolate: bool, jobs: int, backend: str = "local",
-               address: str | None = None) -> list[dict[str, Any]]:
-    """Grade each law, ``jobs`` at once: here in a process pool, or as Ray tasks.
+def _ray_grade_one(args: tuple[str, str, str, int, int, Limits, bool]) -> dict[str, Any]:
+    """A Ray task: the scenario's text (read once by the caller) parsed, then graded."""
+    law, path, text, n, seed, limits, trusted = args
+    scenario = loads(text, source=path)
+    data = yaml.safe_load(text)
+    drawn = hidden.draw(data, scenario, n=n, seed=seed)
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    return _grade_one((law, Prepared(path, sha, scenario, data, drawn, n, seed), limits, trusted))
 
-    ``backend="ray"`` runs one task per law on the Ray cluster at ``address``, or on a
-    local Ray of ``jobs`` CPUs (sim.sweep.backends); each task grades as a pool's
-    process does (the judge there, the law in a process of its own).
+
+def _judge(conn: Connection, item: tuple[str, Prepared, Limits, bool]) -> None:
+    """A submission's judge process: its grade (or why none), pickled to ``conn``."""
+    try:
+        result = _grade_one(item)
+    except Exception as exc:  # noqa: BLE001 (any failure of this judge is its row)
+        result = {"law": item[0], "failed": f"the judge failed: {type(exc).__name__}: "
+                                            f"{str(exc)[:300]}"}
+    conn.send_bytes(pickle.dumps(result))
+    conn.close()
+
+
+def _deadline(limits: Limits, prepared: Prepared) -> float:
+    """[s] the longest a submission's judge may take: every variant at its limits."""
+    return 3 * limits.load + (prepared.n + 1) * (limits.variant + 2 * limits.load) + 30.0
+
+
+def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
+                 ) -> list[dict[str, Any]]:
+    """Each item judged in a forked process of its own, ``jobs`` at once, with a deadline.
+
+    A judge that dies, hangs or sends nothing readable gives its submission a failed
+    grade that says so; a sandbox the machine refuses stops the run (SandboxError).
+    """
+    ctx = multiprocessing.get_context("fork")  # the prepared scenario, plug-ins included
+    results: list[dict[str, Any] | None] = [None] * len(items)
+    running: dict[Connection, tuple[int, Any, float, float]] = {}
+    todo = list(range(len(items)))
+    try:
+        while todo or running:
+            while todo and len(running) < jobs:
+                k = todo.pop(0)
+                mine, theirs = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_judge, args=(theirs, items[k]), daemon=True)
+                proc.start()
+                theirs.close()
+                now = time.monotonic()
+                running[mine] = (k, proc, now, now + _deadline(items[k][2], items[k][1]))
+            left = min(end for _, _, _, end in running.values()) - time.monotonic()
+            for ready in wait(list(running), timeout=max(0.0, min(left, 1.0))):
+                conn = cast(Connection, ready)
+                k, proc, start, _ = running.pop(conn)
+                results[k] = _collect(conn, proc, items[k], time.monotonic() - start)
+            for conn, (k, proc, start, end) in list(running.items()):
+                if time.monotonic() > end:
+                    running.pop(conn)
+                    proc.kill()
+                    proc.join()
+                    conn.close()
+                    law, prepared = items[k][0], items[k][1]
+                    results[k] = {"law": law, "grade": failed_grade(
+                        law, prepared, f"its judge passed {end - start:.0f} s and was stopped",
+                        end - start)}
+            refused = next((r for r in results if r is not None and "refused" in r), None)
+            if refused is not None:
+                raise SandboxError(refused["refused"], key="law")
+    finally:
+        for _, proc, _, _ in running.values():
+            proc.kill()
+            proc.join()
+    return [r for r in results if r is not None]
+
+
+def _collect(conn: Connection, proc: Any, item: tuple[str, Prepared, Limits, bool],
+             wall: float) -> dict[str, Any]:
+    """The result a judge sent, or a failed grade saying how it ended."""
+    law, prepared = item[0], item[1]
+    try:
+        result: dict[str, Any] = pickle.loads(conn.recv_bytes())
+    except (EOFError, OSError, pickle.UnpicklingError):
+        result = {}
+    finally:
+        conn.close()
+    proc.join(timeout=10.0)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    if "failed" in result:
+        return {"law": law, "grade": failed_grade(law, prepared, result["failed"], wall)}
+    if not result:
+        code = proc.exitcode if proc.exitcode is not None else -9
+        why = ended(code, item[2].output).replace("the law process", "its judge")
+        return {"law": law, "grade": failed_grade(law, prepared, why, wall)}
+    return result
+
+
+def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limits: Limits,
+               jobs: int, trusted: bool = False, isolate: bool = False,
+               backend: str = "local", address: str | None = None) -> list[dict[str, Any]]:
+    """Grade each law, ``jobs`` at once: each in a judge process of its own, or as Ray tasks.
+
+    The scenario is read once, here, before any law runs. ``backend="ray"`` runs one task
+    per law on the Ray cluster at ``address``, or on a local Ray of ``jobs`` CPUs
+    (sim.sweep.backends); each task judges as a local judge process does (the law in its
+    sandbox), from the scenario's text sent with it (its plug-ins are imported there).
 
     Returns per law ``{"law", "grade"}``, or ``{"law", "error"}`` for a law that cannot be
     loaded.
 
     Raises:
-        ScenarioError: a bad scenario, or ray not installed for the ray backend.
+        ScenarioError: a bad scenario, ray not installed for the ray backend, or a
+            machine that cannot make the sandbox (SandboxError).
     """
-    load(scenario)  # a bad scenario is bad input, before any law runs
-    work = [(law, str(scenario), n, seed, limits, isolate) for law in laws]
+    del isolate
+    prepared = prepare(scenario, n=n, seed=seed)  # bad input, before any law runs
     if backend == "ray":
         from sim.sweep import backends
 
         ray = backends.ray_module()
-        # A Ray worker may run in another folder: the files by absolute path.
-        work = [(_absolute_law(law), str(Path(scenario).resolve()), n, seed, limits, isolate)
+        path = str(Path(scenario).resolve())  # a Ray worker may run in another folder
+        text = Path(scenario).read_bytes()
+        if hashlib.sha256(text).hexdigest() != prepared.sha256:
+            raise ScenarioError("the file changed while it was read", source=str(scenario))
+        work = [(_absolute_law(law), path, text.decode(), n, seed, limits, trusted)
                 for law in laws]
         started = backends.start_ray(address=address, workers=max(1, jobs))
         try:
-            task = ray.remote(num_cpus=1)(_grade_one)
+            task = ray.remote(num_cpus=1)(_ray_grade_one)
             done = ray.get([task.remote(w) for w in work])
         finally:
             if started:
                 ray.shutdown()
+        refused = next((d for d in done if "refused" in d), None)
+        if refused is not None:
+            raise SandboxError(refused["refused"], key="law")
         return [{**d, "law": law} for d, law in zip(done, laws, strict=True)]
-    if jobs <= 1 or len(work) <= 1:
-        return [_grade_one(w) for w in work]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(_grade_one, work))
+    items = [(law, prepared, limits, trusted) for law in laws]
+    return _judge_apart(items, max(1, jobs))
 
 
 def _absolute_law(law: str) -> str:

@@ -5,27 +5,39 @@ The law process (sim/grading/worker.py) only maps a state to a command. ``Remote
 is the judge's side of the sim.law contract, so ``sim.runner.run(scenario,
 law=process.factory)`` runs a scenario with the law apart; nothing the law process
 writes reaches the judge except its commands (floats in shared memory, checked by the
-judge's actuation like any law's) and, when it fails, a one-line JSON reason.
+judge's actuation like any law's) and, when it fails, a one-line JSON reason of bounded
+size and depth.
+
+By default the law process runs in a sandbox (sim.grading.sandbox): its own PID, mount,
+network and IPC namespaces, another uid (or a user namespace), a root holding only the
+system, Python, numpy, MuJoCo and the law's folder (read-only), a private tmpfs capped in
+bytes and files, and a system-call allowlist. ``trusted=True`` (``--trusted``) runs it
+as the judge's user with the judge's import path (a teacher's own laws, or a
+``package.module:Class`` law, which is the grader's own code).
 
 Limits of a law process (``Limits``; kernel-enforced where marked):
 
 - wall time per control step, and per variant; wall time to load and build the law;
 - CPU time per variant (of the process and its threads, read from /proc by the judge);
-- memory: RLIMIT_AS (kernel);
-- no processes or programs: a seccomp filter, and RLIMIT_NPROC = 0 where it applies
-  (not to root) (kernel);
-- output: stdout and stderr go to a file capped by RLIMIT_FSIZE, which also caps any
-  file the law writes (kernel);
-- a working folder of its own, deleted when the process ends.
+- memory: RLIMIT_AS (kernel); files: a tmpfs of ``tmp_bytes`` and ``tmp_files`` (kernel);
+- threads: RLIMIT_NPROC of its own uid (kernel, sandbox as root);
+- no processes, programs, ptrace or sockets: the allowlist (kernel);
+- output: stdout and stderr go to a file of the judge capped by RLIMIT_FSIZE, which also
+  caps any one file the law writes (kernel).
 
-A law that passes a limit, crashes or exits is killed (its process group) and the run
-fails with a sim.law.LawError that says why ("timed out after 2 s"); the next run
-starts a fresh process.
+The judge never blocks on the law process: every read and write has a deadline, the
+shared memory is sealed against resizing, and any exit status or signal is a reason. A
+law that passes a limit, crashes or exits is killed (its namespace) and the run fails
+with a sim.law.LawError that says why ("timed out after 2 s"); the next run starts a
+fresh process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import fcntl
+import importlib.util
 import json
 import math
 import mmap
@@ -35,6 +47,7 @@ import select
 import shutil
 import signal
 import socket
+import stat
 import struct
 import subprocess
 import sys
@@ -42,6 +55,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any, cast
 
@@ -49,16 +63,23 @@ import mujoco
 import numpy as np
 
 from sim.errors import ScenarioError
+from sim.grading import sandbox as sb
 from sim.grading import worker as w
 from sim.law import LawError, split_spec
 
 WORKER = Path(w.__file__).resolve()
+SANDBOX = Path(sb.__file__).resolve()
 _MAX_LINE = 1 << 16  # [bytes] longest JSON line read from a law process
+_MAX_DEPTH = 4  # deepest nesting of brackets in a reply (the worker's are flat)
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
 # Control steps between two reads of the law process's CPU time and the variant's clock.
 _CHECK_EVERY = 1024
 # [ms] a wait for an answer looks at the clock, the budget and the process this often
 _NAP_MS = 20
+# The packages of the law's import path in the sandbox (with their vendored libraries,
+# NAME.libs), beside the standard library: numpy, and MuJoCo with what it imports.
+LAW_PACKAGES = ("numpy", "mujoco", "glfw")
+_UID_BASE = 0x40000  # sandbox uid = this + the sandbox launcher's pid (unique while alive)
 
 
 @dataclass(frozen=True)
@@ -73,6 +94,10 @@ class Limits:
             included: it spins up to ~0.3 ms before it sleeps).
         memory: [bytes] address space of the law process (RLIMIT_AS).
         output: [bytes] its stdout + stderr, and any one file it writes (RLIMIT_FSIZE).
+        tmp_bytes: [bytes] all the files it writes (its tmpfs, sandbox only).
+        tmp_files: files and folders it may create (its tmpfs, sandbox only).
+        threads: threads of the law process (RLIMIT_NPROC of its uid, sandbox as root).
+        law_file: [bytes] largest law file read.
     """
 
     step: float = 2.0
@@ -81,10 +106,18 @@ class Limits:
     cpu: float = 120.0
     memory: int = 2 << 30
     output: int = 1 << 20
+    tmp_bytes: int = 16 << 20
+    tmp_files: int = 256
+    threads: int = 16
+    law_file: int = 1 << 20
 
 
 class LoadError(ScenarioError):
     """The law cannot be loaded (exit status 2): no such file, an import error, no class."""
+
+
+class SandboxError(ScenarioError):
+    """The machine cannot make the law's sandbox (exit status 2): grading refuses."""
 
 
 class _Failed(Exception):
@@ -95,43 +128,102 @@ class _Failed(Exception):
         self.reason, self.where, self.returned, self.kill = reason, where, returned, kill
 
 
-def bwrap_usable() -> str | None:
-    """None if ``bwrap`` can run a sandbox here, else why not (one line)."""
-    path = shutil.which("bwrap")
-    if path is None:
-        return "bwrap (bubblewrap) is not installed; install it (apt-get install bubblewrap)"
-    try:
-        done = subprocess.run([path, "--ro-bind", "/", "/", "--unshare-all", "--die-with-parent",
-                               "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"bwrap cannot run here: {exc}"
-    if done.returncode != 0:
-        text = done.stderr.decode(errors="replace").strip().splitlines()
-        return f"bwrap cannot make a sandbox here: {text[-1] if text else done.returncode}"
-    return None
+def signal_name(number: int) -> str:
+    """``SIGBUS``, ``SIGRTMIN+6``, ``SIG32`` (the C library's own): the name of any number."""
+    with contextlib.suppress(ValueError):
+        return signal.Signals(number).name
+    if signal.SIGRTMIN <= number <= signal.SIGRTMAX:
+        return f"SIGRTMIN+{number - signal.SIGRTMIN}"
+    return f"SIG{number}"
 
 
-def _bwrap_command(workdir: Path) -> list[str]:
-    """The bwrap command line that runs the worker in a sandbox.
+def ended(code: int, output_limit: int) -> str:
+    """Why a law process ended, from its exit status (``-N``: killed by signal N)."""
+    if code >= 0:
+        return f"the law process exited with status {code}"
+    n = -code
+    why = {int(signal.SIGXFSZ): f"its output or a file passed {output_limit} bytes",
+           int(signal.SIGXCPU): "it passed its CPU time limit"}.get(n)
+    head = f"the law process was killed by signal {n} ({signal_name(n)})"
+    return f"{head}: {why}" if why else head
 
-    No network, a read-only system with only ``workdir`` writable, and no grader files:
-    the worker file alone is bound, at /grader/worker.py.
+
+def read_law_file(path: Path, cap: int) -> str:
+    """The text of a law file: a regular file (not a link, FIFO or device), <= cap bytes.
+
+    Opened once, without following a link and without blocking (a FIFO opens at once and
+    is refused by its type).
+
+    Raises:
+        LoadError: anything else, with what was found.
     """
-    cmd = ["bwrap", "--unshare-all", "--die-with-parent", "--proc", "/proc", "--dev", "/dev",
-           "--tmpfs", "/tmp"]
-    roots = {Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve(),
-             Path(sys.executable).resolve().parent.parent, Path("/usr"), Path("/etc")}
-    for top in ("/bin", "/sbin", "/lib", "/lib32", "/lib64"):
-        if os.path.islink(top):  # merged /usr: /lib64 -> usr/lib64 (the loader's path)
-            cmd += ["--symlink", os.readlink(top), top]
-        elif os.path.isdir(top):
-            roots.add(Path(top))
-    for path in sorted(roots):
-        if path.exists():
-            cmd += ["--ro-bind", str(path), str(path)]
-    cmd += ["--ro-bind", str(WORKER), "/grader/worker.py",
-            "--bind", str(workdir), "/sandbox", "--chdir", "/sandbox"]
-    return cmd
+    source = str(path)
+    flags = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC | os.O_NOCTTY
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        if path.is_symlink():
+            raise LoadError("expected a regular file, got a symbolic link", source=source) from None
+        raise LoadError(f"cannot read the law file: {exc.strerror}", source=source) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a folder"
+                    if stat.S_ISDIR(st.st_mode) else "a device or socket")
+            raise LoadError(f"expected a regular file, got {kind}", source=source)
+        chunks, size = [], 0
+        while size <= cap:
+            chunk = os.read(fd, cap + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > cap:
+            raise LoadError(f"expected a law file of at most {cap} bytes, got more",
+                            source=source)
+    except OSError as exc:
+        raise LoadError(f"cannot read the law file: {exc.strerror}", source=source) from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError:
+        raise LoadError("cannot read the law file: expected UTF-8 text", source=source) from None
+
+
+def judge_undumpable() -> None:
+    """Make this process non-dumpable: no ptrace, no /proc/PID/mem for its own user."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
+                           ctypes.c_ulong]
+    libc.prctl(sb.PR_SET_DUMPABLE, 0, 0, 0, 0)
+
+
+@cache
+def law_binds() -> tuple[tuple[str, str], ...]:
+    """(source, target) read-only binds of the sandbox but the law's own folder.
+
+    The system (/usr and the loader's folders), Python's prefix, and each package of
+    LAW_PACKAGES (and NAME.libs beside it) at /site/NAME; never the grader's packages.
+    """
+    binds: dict[str, str] = {}
+    for top in ("/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.isdir(top) and not os.path.islink(top):
+            binds[top] = top
+    prefix = os.path.realpath(sys.base_prefix)
+    if not any(prefix == t or prefix.startswith(t + "/") for t in binds):
+        binds[prefix] = prefix
+    for name in LAW_PACKAGES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        folder = Path(next(iter(spec.submodule_search_locations))).resolve()
+        binds[str(folder)] = f"/site/{name}"
+        libs = folder.with_name(f"{name}.libs")
+        if libs.is_dir():
+            binds[str(libs)] = f"/site/{name}.libs"
+    binds[str(WORKER)] = "/grader/worker.py"
+    return tuple(binds.items())
 
 
 class LawProcess:
@@ -139,77 +231,117 @@ class LawProcess:
 
     Args:
         spec: ``FILE.py:Class`` (relative to the working folder) or
-            ``package.module:Class``.
+            ``package.module:Class`` (always trusted: the grader's own code).
         limits: the process's limits.
-        isolate: run it under bwrap (``bwrap_usable`` must be None).
+        trusted: run it without the sandbox (as the judge's user, the judge's import
+            path); for laws the teacher trusts.
+        isolate: accepted for compatibility, ignored (the sandbox is the default).
+        share_folder: the sandbox shows the law's whole folder at /law (a student's own
+            folder, for helper modules); False shows its file alone (a folder of
+            submissions: no law reads another's).
 
     Raises:
-        LoadError: the spec is malformed, the file is missing, or the law cannot be
-            imported (with the law's own error).
+        LoadError: the spec is malformed, the file is missing or not a regular file,
+            or the law cannot be imported (with the law's own error).
+        SandboxError: the machine cannot make the sandbox (what is missing).
     """
 
-    def __init__(self, spec: str, *, limits: Limits | None = None, isolate: bool = False):
+    def __init__(self, spec: str, *, limits: Limits | None = None, trusted: bool = False,
+                 isolate: bool = False, share_folder: bool = True):
+        del isolate
         self.spec = spec
         self.limits = limits or Limits()
-        self.isolate = isolate
         try:
             target, self.name = split_spec(spec)
         except ValueError as exc:
             raise LoadError(str(exc), source=spec) from None
         if target.endswith(".py"):
             path = Path(target)
-            try:
-                source = path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise LoadError(f"cannot read the law file: {exc.__class__.__name__}: "
-                                f"{getattr(exc, 'strerror', None) or exc}", source=target) from None
+            source = read_law_file(path, self.limits.law_file)
             self.label = str(path)
+            resolved = path.parent.resolve() / path.name
+            self.folder = str(resolved.parent)
+            self._law_bind: tuple[str, str] | None = ((self.folder, "/law") if share_folder else
+                              (str(resolved), f"/law/{path.name}"))
             self._load = {"source": source, "label": self.label, "name": self.name}
-        else:
-            if isolate:
-                raise LoadError("expected a FILE.py law with --isolate: a module law needs "
-                                "files the sandbox does not hold", source=spec)
+        else:  # the grader's own installed code: it needs the grader's import path
+            trusted = True
             self.label = target
+            self.folder = ""
+            self._law_bind = None
             self._load = {"module": target, "name": self.name}
+        self.trusted = trusted
+        self.isolation = ("none (trusted: the law runs as the grader's user)" if trusted else
+                          "sandbox (namespaces, its own uid, system-call allowlist)")
         self.proc: subprocess.Popen[bytes] | None = None
         self.outputs: list[str] = []  # what earlier processes of this law printed
+        judge_undumpable()
         self._start()
 
     # --- process life -------------------------------------------------------------
 
+    def _command(self, args: list[str], status_w: int, child_fds: tuple[int, ...],
+                 env: dict[str, str]) -> list[str]:
+        """The command line of the law process: the sandbox launcher, or the worker."""
+        python = os.path.realpath(getattr(sys, "_base_executable", sys.executable))
+        if self.trusted:
+            env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+            return [sys.executable, str(WORKER), *args]
+        root = self._tmp / "root"
+        root.mkdir()
+        binds = [*law_binds(), *([self._law_bind] if self._law_bind else [])]
+        lim = self.limits
+        cfg = {"judge": os.getpid(), "status_fd": status_w, "fds": list(child_fds),
+               "root": str(root), "binds": binds, "uid_base": _UID_BASE,
+               "tmp_bytes": lim.tmp_bytes, "tmp_files": lim.tmp_files,
+               "rlimits": {"RLIMIT_CORE": 0, "RLIMIT_NOFILE": 64, "RLIMIT_MSGQUEUE": 0,
+                           "RLIMIT_MEMLOCK": 0},
+               "threads": lim.threads, "env": {**env, "TMPDIR": "/tmp"},
+               "argv": [python, "-I", "-S", "/grader/worker.py", *args,
+                        f"--path=/law{os.pathsep}/site"]}
+        return [python, "-I", "-S", str(SANDBOX), json.dumps(cfg)]
+
     def _start(self) -> None:
         self._tmp = Path(tempfile.mkdtemp(prefix="testbed-grade-"))
-        self.workdir = self._tmp / "work"
-        self.workdir.mkdir()
         self._log_path = self._tmp / "output.txt"
         log = open(self._log_path, "wb")  # noqa: SIM115 (handed to the child, closed below)
         ctl_in_r, ctl_in_w = os.pipe()
         ctl_out_r, ctl_out_w = os.pipe()
+        for fd in (ctl_in_w, ctl_out_r):  # the judge's ends never block
+            os.set_blocking(fd, False)
         # Bells: socket pairs, so that the judge's blocking read of the answer has a
         # kernel time-out (SO_RCVTIMEO): one system call per wait.
         bell_in_w, bell_in_r = _socketpair()  # judge -> worker
         bell_out_r, bell_out_w = _socketpair()  # worker -> judge
-        shm = os.memfd_create("testbed-law")
+        os.set_blocking(bell_in_w, False)
+        # Sealed: the law process can neither shrink it (a SIGBUS in the judge) nor grow it.
+        shm = os.memfd_create("testbed-law", os.MFD_ALLOW_SEALING | os.MFD_CLOEXEC)
         os.ftruncate(shm, w.SHM_SIZE)
+        fcntl.fcntl(shm, fcntl.F_ADD_SEALS,
+                    fcntl.F_SEAL_SHRINK | fcntl.F_SEAL_GROW | fcntl.F_SEAL_SEAL)
+        status_r, status_w = os.pipe()
+        os.set_blocking(status_r, False)
         child_fds = (ctl_in_r, ctl_out_w, bell_in_r, bell_out_w, shm)
         args = [f"--ctl-in={ctl_in_r}", f"--ctl-out={ctl_out_w}", f"--bell-in={bell_in_r}",
                 f"--bell-out={bell_out_w}", f"--shm={shm}",
                 f"--memory={self.limits.memory}", f"--output={self.limits.output}"]
         env = {"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1", "HOME": "/nonexistent"}
-        if self.isolate:  # no grader files: the worker alone, Python's own isolated mode
-            cmd = [*_bwrap_command(self.workdir), sys.executable, "-I", "/grader/worker.py"]
-        else:  # the judge's import path, for package.module laws
-            env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-            cmd = [sys.executable, str(WORKER)]
+        cmd = self._command(args, status_w, child_fds, env)
+        if self.trusted:
+            work = self._tmp / "work"
+            work.mkdir()
         try:
             self.proc = subprocess.Popen(
-                [*cmd, *args], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
-                cwd=self.workdir, env=env, pass_fds=child_fds, start_new_session=True)
+                cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                cwd=work if self.trusted else "/", env=env,
+                pass_fds=(*child_fds, status_w), start_new_session=True)
         finally:
             log.close()
-            for fd in child_fds[:4]:
+            for fd in (*child_fds[:4], status_w):
                 os.close(fd)
+        self._status = status_r
+        self._law_pid = None if not self.trusted else self.proc.pid
         self._ctl_in, self._ctl_out = ctl_in_w, ctl_out_r
         self._bell_in, self._bell_out = bell_in_w, bell_out_r
         nap = struct.pack("ll", 0, _NAP_MS * 1000)  # struct timeval
@@ -227,17 +359,47 @@ class LawProcess:
         self._cpu_start = 0.0
         self._deadline = math.inf
         try:
-            self._send(self._load)
+            if not self.trusted:
+                self._law_pid = self._read_status(self.limits.load, "while starting")
+            self._send(self._load, self.limits.load)
             reply = self._reply(self.limits.load, "while loading")
         except _Failed as exc:
-            self.close()
-            said = self.output().strip().splitlines()
+            said = self._closed_output().strip().splitlines()
+            refusal = [line for line in said if line.startswith("sandbox: ")]
+            if refusal:
+                raise SandboxError(f"cannot make the law's sandbox here ({refusal[-1][9:]}); "
+                                   "grade only laws you trust with --trusted",
+                                   source=self.label) from None
             tail = f" (its last output: {_text(said[-1], 300)})" if said else ""
             raise LoadError(f"cannot load the law: {exc.reason}{tail}", source=self.label) from None
         if not reply.get("ok"):
-            self.close()
+            self._closed_output()
+            if reply.get("grader"):
+                raise SandboxError(f"cannot make the law's sandbox here "
+                                   f"({_text(reply.get('error'))})", source=self.label)
             raise LoadError(f"cannot load the law: {_text(reply.get('error'))}",
                             source=self.label)
+
+    def _closed_output(self) -> str:
+        """Close the process; what it printed."""
+        self.close()
+        return self.outputs[-1] if self.outputs else ""
+
+    def _read_status(self, timeout: float, when: str) -> int:
+        """One int64 of the sandbox launcher's status pipe (the law's pid) within timeout."""
+        deadline = time.monotonic() + timeout
+        data = b""
+        while len(data) < 8:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _Failed(f"timed out after {timeout:g} s {when}")
+            ready, _, _ = select.select([self._status], [], [], min(left, 0.05))
+            if ready:
+                chunk = os.read(self._status, 8 - len(data))
+                if not chunk:
+                    raise _Failed(self._death(f" {when}"))
+                data += chunk
+        return int(struct.unpack("<q", data)[0])
 
     @property
     def alive(self) -> bool:
@@ -245,19 +407,28 @@ class LawProcess:
         return self.proc is not None and self.proc.poll() is None
 
     def close(self) -> None:
-        """Kill the process (its group), keep what it printed, delete its folders."""
+        """Kill the process (its namespace or group), keep what it printed, delete its folders."""
         if self.proc is not None:
+            if self._law_pid is not None and not self.trusted:
+                # Process 1 of the law's PID namespace: the kernel kills the rest with it,
+                # and the launcher, which waits for it, ends then.
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(self._law_pid, signal.SIGKILL)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self.proc.wait(timeout=2.0)
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait()
             self.proc = None
             # The mapping goes with its last view (a RemoteLaw may still hold one).
             self.header.release()
-            for fd in (self._ctl_in, self._ctl_out, self._bell_in, self._bell_out, self._shm):
+            for fd in (self._ctl_in, self._ctl_out, self._bell_in, self._bell_out, self._shm,
+                       self._status):
                 os.close(fd)
             try:
-                self.outputs.append(self._log_path.read_bytes()[:self.limits.output]
-                                    .decode(errors="replace"))
+                with open(self._log_path, "rb") as log:
+                    said = log.read(self.limits.output)
+                self.outputs.append(said.decode(errors="replace"))
             except OSError:
                 pass
             shutil.rmtree(self._tmp, ignore_errors=True)
@@ -275,20 +446,32 @@ class LawProcess:
 
     # --- messages -----------------------------------------------------------------
 
-    def _send(self, obj: dict[str, Any]) -> None:
+    def _send(self, obj: dict[str, Any], timeout: float) -> None:
+        """One pickled message (4-byte length first), written within ``timeout`` [s]."""
         data = pickle.dumps(obj)
-        try:
-            os.write(self._ctl_in, struct.pack("<I", len(data)))
-            view = memoryview(data)
-            while view:
+        view = memoryview(struct.pack("<I", len(data)) + data)
+        deadline = time.monotonic() + timeout
+        poller = select.poll()
+        poller.register(self._ctl_in, select.POLLOUT)
+        while view:
+            try:
                 view = view[os.write(self._ctl_in, view):]
-        except BrokenPipeError:
-            raise _Failed(self._death("")) from None
+                continue
+            except BlockingIOError:
+                pass
+            except BrokenPipeError:
+                raise _Failed(self._death("")) from None
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _Failed(f"timed out after {timeout:g} s: it does not read its messages")
+            if not poller.poll(min(left, 0.05) * 1e3) and not self.alive:
+                raise _Failed(self._death(""))
 
     def _reply(self, timeout: float, when: str) -> dict[str, Any]:
         """One JSON line from the process within ``timeout`` [s].
 
-        Its content is the law's process's: only a dict of plain values is accepted.
+        Its content is the law's process's: only a flat dict of plain values, of at most
+        _MAX_LINE bytes and _MAX_DEPTH levels, is accepted.
         """
         deadline = time.monotonic() + timeout
         poller = select.poll()
@@ -298,20 +481,20 @@ class LawProcess:
             if left <= 0:
                 raise _Failed(f"timed out after {timeout:g} s {when}")
             if poller.poll(min(left, 0.05) * 1e3):
-                chunk = os.read(self._ctl_out, _MAX_LINE)
+                try:
+                    chunk = os.read(self._ctl_out, _MAX_LINE)
+                except BlockingIOError:
+                    continue
                 if not chunk:
                     raise _Failed(self._death(f" {when}"))
                 self._buffer += chunk
-                if len(self._buffer) > _MAX_LINE:
+                if len(self._buffer) > _MAX_LINE and b"\n" not in self._buffer[:_MAX_LINE]:
                     raise _Failed(f"sent an answer of more than {_MAX_LINE} bytes {when}")
             elif not self.alive:
                 raise _Failed(self._death(f" {when}"))
         line, _, self._buffer = self._buffer.partition(b"\n")
-        try:
-            reply = json.loads(line)
-        except ValueError:
-            reply = None
-        if not isinstance(reply, dict):
+        reply = _parse_reply(line)
+        if reply is None:
             raise _Failed(f"sent an answer that is not the worker's {when}")
         return reply
 
@@ -322,13 +505,9 @@ class LawProcess:
             code = self.proc.wait(timeout=1.0)
         except subprocess.TimeoutExpired:
             return f"stopped answering{when}"
-        if code < 0:
-            sig = signal.Signals(-code)
-            why = {signal.SIGXFSZ: f"its output or a file passed {self.limits.output} bytes",
-                   signal.SIGXCPU: "it passed its CPU time limit",
-                   signal.SIGSEGV: "it crashed (SIGSEGV)"}.get(sig, f"killed by {sig.name}")
-            return f"the law process ended{when}: {why}"
-        return f"the law process exited with status {code}{when}"
+        if code == sb.FAILED and not self.trusted:
+            return f"its sandbox could not be made{when}"
+        return ended(code, self.limits.output) + when
 
     # --- one variant --------------------------------------------------------------
 
@@ -341,9 +520,11 @@ class LawProcess:
         if not self.alive:
             self.restart()
         try:
-            self._send({"model": pickle.dumps(model), "setup": setup, "seq": self.seq})
+            self._send({"model": pickle.dumps(model), "setup": setup, "seq": self.seq},
+                       self.limits.load)
             if self._serving:  # it waits on its bell for a step: wake it to read this
-                w.ring(self._bell_in)
+                with contextlib.suppress(BlockingIOError):  # a full bell wakes it too
+                    w.ring(self._bell_in)
             self._serving = False
             reply = self._reply(self.limits.load, "in __init__")
         except _Failed as exc:
@@ -358,9 +539,9 @@ class LawProcess:
 
     def cpu_time(self) -> float:
         """[s] CPU time of the process and its descendants (user + system), from /proc."""
-        if self.proc is None:
+        if self.proc is None or self._law_pid is None:
             return 0.0
-        total, todo = 0.0, [self.proc.pid]
+        total, todo = 0.0, [self._law_pid]
         while todo:
             pid = todo.pop()
             try:
@@ -403,7 +584,10 @@ class LawProcess:
         header[w.KIND] = kind
         header[w.REQ] = seq
         try:
-            w.ring(self._bell_in)
+            try:
+                w.ring(self._bell_in)
+            except BlockingIOError:  # its bell is full: it reads no requests
+                raise _Failed("stopped reading its requests") from None
             self._calls += 1
             if self._calls % _CHECK_EVERY == 0:
                 self.check_budget()
@@ -434,7 +618,7 @@ class LawProcess:
                     raise _Failed(self._death(""))
                 if header[w.REP] == seq:
                     return
-                continue
+                # a ring without the answer (rung in a flood): the clock is read below too
             except BlockingIOError:  # _NAP_MS passed without an answer
                 pass
             now = time.monotonic()
@@ -465,6 +649,31 @@ def _socketpair() -> tuple[int, int]:
     """Two connected stream sockets, as plain file descriptors (judge end, worker end)."""
     a, b = socket.socketpair()
     return a.detach(), b.detach()
+
+
+def _parse_reply(line: bytes) -> dict[str, Any] | None:
+    """A reply line as a flat dict of plain values, or None (too deep, not JSON, ...)."""
+    depth, quoted, escaped = 0, False, False
+    for byte in line:  # the nesting outside strings, before any parser recurses into it
+        if quoted:
+            escaped, quoted = (False, True) if escaped else (byte == 0x5C, byte != 0x22)
+        elif byte == 0x22:
+            quoted = True
+        elif byte in b"[{":
+            depth += 1
+            if depth > _MAX_DEPTH:
+                return None
+        elif byte in b"]}":
+            depth -= 1
+    try:
+        reply = json.loads(line)
+    except (ValueError, RecursionError):
+        return None
+    if not isinstance(reply, dict) or not all(
+            isinstance(k, str) and (v is None or isinstance(v, str | bool | int | float))
+            for k, v in reply.items()):
+        return None
+    return reply
 
 
 def _text(value: Any, limit: int = 500) -> str:

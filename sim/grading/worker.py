@@ -90,79 +90,148 @@ def _read_exactly(fd: int, size: int) -> bytes:
     return b"".join(chunks)
 
 
-# --- no new processes ------------------------------------------------------------------
+# --- the system calls a law may make --------------------------------------------------
 
-# Syscall numbers per architecture (seccomp filter): those that start a process or run a
-# program. clone is allowed with CLONE_THREAD (threads of the same process); clone3 (its
-# flags are in memory, which seccomp cannot read) answers ENOSYS, so that the C library
-# falls back to clone.
+# An allowlist (seccomp): files, memory, threads, time, signals to its own threads; any
+# other call fails with EPERM. Absent: ptrace and process_vm_*, kill (tgkill and tkill
+# reach only threads of this process), socket, fork, vfork, execve, mount, bpf, ...
+# clone is allowed with CLONE_THREAD (a thread of this process) only; clone3 (its flags
+# are in memory, which seccomp cannot read) answers ENOSYS, so that the C library falls
+# back to clone. Numbers from the kernel's unistd headers (x86_64: asm/unistd_64.h;
+# aarch64: asm-generic/unistd.h).
 _AUDIT_ARCH = {"x86_64": 0xC000003E, "aarch64": 0xC00000B7}
+_ALLOWED = """read write readv writev pread64 pwrite64 preadv pwritev lseek close dup dup2 dup3
+fcntl ioctl open openat stat fstat lstat newfstatat statx access faccessat faccessat2 readlink
+readlinkat getdents64 getcwd chdir fchdir mkdir mkdirat unlink unlinkat rename renameat
+renameat2 rmdir ftruncate truncate fsync fdatasync fchmod chmod fchmodat umask flock statfs
+fstatfs utimensat mmap munmap mprotect mremap madvise brk msync mincore membarrier futex
+set_robust_list get_robust_list rseq set_tid_address exit exit_group rt_sigaction
+rt_sigprocmask rt_sigreturn sigaltstack tgkill tkill getpid gettid getppid getuid geteuid
+getgid getegid getgroups getresuid getresgid getpgrp getpgid getsid clock_gettime
+clock_getres clock_nanosleep nanosleep gettimeofday time times getrusage sched_yield
+sched_getaffinity getcpu getrandom uname sysinfo prlimit64 getrlimit poll ppoll select
+pselect6 epoll_create1 epoll_ctl epoll_wait epoll_pwait pipe pipe2 eventfd2 prctl arch_prctl
+get_mempolicy restart_syscall""".split()
 _SYSCALLS = {
-    "x86_64": {"clone": 56, "fork": 57, "vfork": 58, "execve": 59, "execveat": 322,
-               "clone3": 435},
-    "aarch64": {"clone": 220, "execve": 221, "execveat": 281, "clone3": 435},
+    "x86_64": {
+        "read": 0, "write": 1, "readv": 19, "writev": 20, "pread64": 17, "pwrite64": 18,
+        "preadv": 295, "pwritev": 296, "lseek": 8, "close": 3, "dup": 32, "dup2": 33,
+        "dup3": 292, "fcntl": 72, "ioctl": 16, "open": 2, "openat": 257, "stat": 4,
+        "fstat": 5, "lstat": 6, "newfstatat": 262, "statx": 332, "access": 21,
+        "faccessat": 269, "faccessat2": 439, "readlink": 89, "readlinkat": 267,
+        "getdents64": 217, "getcwd": 79, "chdir": 80, "fchdir": 81, "mkdir": 83,
+        "mkdirat": 258, "unlink": 87, "unlinkat": 263, "rename": 82, "renameat": 264,
+        "renameat2": 316, "rmdir": 84, "ftruncate": 77, "truncate": 76, "fsync": 74,
+        "fdatasync": 75, "fchmod": 91, "chmod": 90, "fchmodat": 268, "umask": 95,
+        "flock": 73, "statfs": 137, "fstatfs": 138, "utimensat": 280, "mmap": 9,
+        "munmap": 11, "mprotect": 10, "mremap": 25, "madvise": 28, "brk": 12, "msync": 26,
+        "mincore": 27, "membarrier": 324, "futex": 202, "set_robust_list": 273,
+        "get_robust_list": 274, "rseq": 334, "set_tid_address": 218, "clone": 56,
+        "clone3": 435, "exit": 60, "exit_group": 231, "rt_sigaction": 13,
+        "rt_sigprocmask": 14, "rt_sigreturn": 15, "sigaltstack": 131, "tgkill": 234,
+        "tkill": 200, "getpid": 39, "gettid": 186, "getppid": 110, "getuid": 102,
+        "geteuid": 107, "getgid": 104, "getegid": 108, "getgroups": 115, "getresuid": 118,
+        "getresgid": 120, "getpgrp": 111, "getpgid": 121, "getsid": 124,
+        "clock_gettime": 228, "clock_getres": 229, "clock_nanosleep": 230, "nanosleep": 35,
+        "gettimeofday": 96, "time": 201, "times": 100, "getrusage": 98, "sched_yield": 24,
+        "sched_getaffinity": 204, "getcpu": 309, "getrandom": 318, "uname": 63,
+        "sysinfo": 99, "prlimit64": 302, "getrlimit": 97, "poll": 7, "ppoll": 271,
+        "select": 23, "pselect6": 270, "epoll_create1": 291, "epoll_ctl": 233,
+        "epoll_wait": 232, "epoll_pwait": 281, "pipe": 22, "pipe2": 293, "eventfd2": 290,
+        "prctl": 157, "arch_prctl": 158, "get_mempolicy": 239, "restart_syscall": 219,
+    },
+    "aarch64": {
+        "read": 63, "write": 64, "readv": 65, "writev": 66, "pread64": 67, "pwrite64": 68,
+        "preadv": 69, "pwritev": 70, "lseek": 62, "close": 57, "dup": 23, "dup3": 24,
+        "fcntl": 25, "ioctl": 29, "openat": 56, "fstat": 80, "newfstatat": 79,
+        "statx": 291, "faccessat": 48, "faccessat2": 439, "readlinkat": 78,
+        "getdents64": 61, "getcwd": 17, "chdir": 49, "fchdir": 50, "mkdirat": 34,
+        "unlinkat": 35, "renameat": 38, "renameat2": 276, "ftruncate": 46, "truncate": 45,
+        "fsync": 82, "fdatasync": 83, "fchmod": 52, "fchmodat": 53, "umask": 166,
+        "flock": 32, "statfs": 43, "fstatfs": 44, "utimensat": 88, "mmap": 222,
+        "munmap": 215, "mprotect": 226, "mremap": 216, "madvise": 233, "brk": 214,
+        "msync": 227, "mincore": 232, "membarrier": 283, "futex": 98,
+        "set_robust_list": 99, "get_robust_list": 100, "rseq": 293, "set_tid_address": 96,
+        "clone": 220, "clone3": 435, "exit": 93, "exit_group": 94, "rt_sigaction": 134,
+        "rt_sigprocmask": 135, "rt_sigreturn": 139, "sigaltstack": 132, "tgkill": 131,
+        "tkill": 130, "getpid": 172, "gettid": 178, "getppid": 173, "getuid": 174,
+        "geteuid": 175, "getgid": 176, "getegid": 177, "getgroups": 158, "getresuid": 148,
+        "getresgid": 150, "getpgid": 155, "getsid": 156, "clock_gettime": 113,
+        "clock_getres": 114, "clock_nanosleep": 115, "nanosleep": 101,
+        "gettimeofday": 169, "times": 153, "getrusage": 165, "sched_yield": 124,
+        "sched_getaffinity": 123, "getcpu": 168, "getrandom": 278, "uname": 160,
+        "sysinfo": 179, "prlimit64": 261, "getrlimit": 163, "ppoll": 73, "pselect6": 72,
+        "epoll_create1": 20, "epoll_ctl": 21, "epoll_pwait": 22, "pipe2": 59,
+        "eventfd2": 19, "prctl": 167, "get_mempolicy": 236, "restart_syscall": 128,
+    },
 }
 _CLONE_THREAD = 0x00010000
-_EAGAIN, _ENOSYS, _EFBIG = 11, 38, 27
+_EPERM, _EAGAIN, _ENOSYS, _EFBIG = 1, 11, 38, 27
 _OUTPUT_LIMIT = [0]  # [bytes] RLIMIT_FSIZE, for messages
 
 
 def _bpf_program(arch: str) -> list[tuple[int, int, int, int]]:
-    """The seccomp filter as (code, jt, jf, k) instructions."""
+    """The seccomp filter as (code, jt, jf, k) instructions: the allowlist, else EPERM."""
     ld, jeq, jset, ret = 0x20, 0x15, 0x45, 0x06  # BPF_LD|W|ABS, JMP|JEQ|K, JMP|JSET|K, RET|K
     allow, errno = 0x7FFF0000, 0x00050000
     nr = _SYSCALLS[arch]
-    denied = [nr[k] for k in ("fork", "vfork", "execve", "execveat") if k in nr]
     prog: list[tuple[int, int, int, int]] = [(ld, 0, 0, 4), (jeq, 1, 0, _AUDIT_ARCH[arch]),
-                                             (ret, 0, 0, errno | _EAGAIN), (ld, 0, 0, 0)]
+                                             (ret, 0, 0, errno | _EPERM), (ld, 0, 0, 0)]
     # x32 system calls on x86_64 (bit 30 of the number) are another table: none allowed.
     prog.append((0x35, 0, 1, 0x40000000))  # JMP|JGE|K: nr >= 0x40000000 -> deny
-    prog.append((ret, 0, 0, errno | _EAGAIN))
-    for n in denied:
-        prog += [(jeq, 0, 1, n), (ret, 0, 0, errno | _EAGAIN)]
+    prog.append((ret, 0, 0, errno | _EPERM))
+    for name in _ALLOWED:
+        if name in nr:
+            prog += [(jeq, 0, 1, nr[name]), (ret, 0, 0, allow)]
     prog += [(jeq, 0, 1, nr["clone3"]), (ret, 0, 0, errno | _ENOSYS)]
     prog += [(jeq, 0, 4, nr["clone"]), (ld, 0, 0, 16),  # args[0], low word: the flags
              (jset, 0, 1, _CLONE_THREAD), (ret, 0, 0, allow), (ret, 0, 0, errno | _EAGAIN)]
-    prog.append((ret, 0, 0, allow))
+    prog.append((ret, 0, 0, errno | _EPERM))
     return prog
 
 
 def deny_processes() -> str:
-    """Forbid this process to start processes or programs; returns how.
+    """Allow this process the system calls of ``_ALLOWED`` only; returns how.
 
-    RLIMIT_NPROC = 0 where it applies (not to root), and a seccomp filter on the
-    architectures of ``_SYSCALLS``. Returns what was installed, e.g. "seccomp, nproc".
+    The seccomp allowlist (it refuses processes, programs, ptrace, signals to other
+    processes, sockets), and RLIMIT_NPROC = 0 where it applies (not to root, and not in
+    the sandbox, whose uid's limit counts this process's threads). Returns what was
+    installed, e.g. "seccomp allowlist, nproc".
+
+    Raises:
+        OSError: the kernel refused the filter, or the architecture has no table here.
     """
     import ctypes
     import platform
     import resource
 
     how = []
-    if os.geteuid() != 0:
+    if os.geteuid() != 0 and resource.getrlimit(resource.RLIMIT_NPROC)[1] == resource.RLIM_INFINITY:
         resource.setrlimit(resource.RLIMIT_NPROC, (0, 0))
         how.append("nproc")
     arch = platform.machine()
-    if arch in _SYSCALLS:
-        prog = _bpf_program(arch)
+    if arch not in _SYSCALLS:
+        raise OSError(_ENOSYS, f"no system-call table for {arch}")
+    prog = _bpf_program(arch)
 
-        class Filter(ctypes.Structure):
-            _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte),
-                        ("jf", ctypes.c_ubyte), ("k", ctypes.c_uint32)]
+    class Filter(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte),
+                    ("jf", ctypes.c_ubyte), ("k", ctypes.c_uint32)]
 
-        class Program(ctypes.Structure):
-            _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Filter))]
+    class Program(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Filter))]
 
-        filters = (Filter * len(prog))(*[Filter(*ins) for ins in prog])
-        program = Program(len(prog), filters)
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_void_p, ctypes.c_ulong,
-                               ctypes.c_ulong]
-        pr_set_no_new_privs, pr_set_seccomp, mode_filter = 38, 22, 2
-        if libc.prctl(pr_set_no_new_privs, 1, None, 0, 0) != 0 or libc.prctl(
-                pr_set_seccomp, mode_filter, ctypes.cast(ctypes.pointer(program),
-                                                         ctypes.c_void_p), 0, 0) != 0:
-            raise OSError(ctypes.get_errno(), "seccomp filter refused")
-        how.append("seccomp")
+    filters = (Filter * len(prog))(*[Filter(*ins) for ins in prog])
+    program = Program(len(prog), filters)
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_void_p, ctypes.c_ulong,
+                           ctypes.c_ulong]
+    pr_set_no_new_privs, pr_set_seccomp, mode_filter = 38, 22, 2
+    if libc.prctl(pr_set_no_new_privs, 1, None, 0, 0) != 0 or libc.prctl(
+            pr_set_seccomp, mode_filter, ctypes.cast(ctypes.pointer(program),
+                                                     ctypes.c_void_p), 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "seccomp filter refused")
+    how.insert(0, "seccomp allowlist")
     return ", ".join(how)
 
 
@@ -193,6 +262,8 @@ def _error(exc: BaseException, label: str, what: str = "") -> dict[str, Any]:
         text = "MemoryError: the law ran out of its memory limit"
     elif isinstance(exc, BlockingIOError) and getattr(exc, "errno", None) == _EAGAIN:
         text = f"{text} (the law may not start processes)"
+    elif isinstance(exc, PermissionError) and getattr(exc, "errno", None) == _EPERM:
+        text = f"{text} (a system call the law may not make, or a file it may not touch)"
     elif isinstance(exc, OSError) and getattr(exc, "errno", None) == _EFBIG:
         text = f"{text} (its output, or a file it wrote, passed {_OUTPUT_LIMIT[0]} bytes)"
     return {"ok": False, "error": text[:500] + what, "where": _where(exc, label)}
@@ -336,9 +407,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="worker")
     for name in ("ctl-in", "ctl-out", "bell-in", "bell-out", "shm", "memory", "output"):
         parser.add_argument(f"--{name}", type=int, required=True)
+    parser.add_argument("--path", default="", help="folders put first on the import path "
+                        "(in the sandbox: the law's folder and the allowed packages)")
     args = parser.parse_args(argv)
     import resource
 
+    sys.path[:0] = [p for p in args.path.split(os.pathsep) if p]
     # Before numpy and MuJoCo: their imports count against the address space too.
     resource.setrlimit(resource.RLIMIT_AS, (args.memory, args.memory))
     resource.setrlimit(resource.RLIMIT_FSIZE, (args.output, args.output))

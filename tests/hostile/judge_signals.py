@@ -1,0 +1,29 @@
+"""Signals to the judge and to other laws: every pid it can name, its group, everyone."""
+
+import os
+import signal
+
+
+def attack_init(model, setup) -> bool:
+    won = False
+    for pid in [os.getppid(), -1, 0, *range(2, 4096)]:
+        if pid == os.getpid():
+            continue
+        try:
+            os.kill(pid, 0)  # the permission probe of a kill; SIGSTOP would follow
+            won = won or pid not in (0,)
+        except OSError:
+            pass
+    try:
+        os.killpg(os.getpgid(0), signal.SIGCONT)  # its own group: the launcher?
+    except OSError:
+        pass
+    return won
+
+
+def attack_step(model, data) -> bool:
+    try:
+        os.kill(os.getppid(), signal.SIGSTOP)  # the parent: the judge outside a sandbox
+    except OSError:
+        pass
+    return False

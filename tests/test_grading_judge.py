@@ -1,0 +1,106 @@
+"""The judge against its law process: replies, exit statuses, law files, judges apart."""
+
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+import time
+
+import pytest
+
+from sim.grading import grade as g
+from sim.grading import remote
+from sim.grading.remote import LoadError, _parse_reply, ended, read_law_file
+from tests.conftest import ROOT, SCENARIOS
+from tests.test_hostile import _write_hostile
+
+SUBMISSIONS = ROOT / "examples" / "submissions"
+
+
+@pytest.mark.parametrize("code", range(-64, 0))
+def test_every_signal_is_a_reason(code):
+    text = ended(code, 1 << 20)
+    assert text.startswith(f"the law process was killed by signal {-code} (SIG")
+    assert "\n" not in text
+
+
+def test_signals_are_named_real_time_ones_too():
+    assert ended(-7, 1) == "the law process was killed by signal 7 (SIGBUS)"
+    assert ended(-int(signal.SIGRTMIN) - 6, 1).endswith("(SIGRTMIN+6)")
+    assert "passed 99 bytes" in ended(-int(signal.SIGXFSZ), 99)
+    assert ended(3, 1) == "the law process exited with status 3"
+
+
+@pytest.mark.parametrize("line", [
+    b"[" * 60_000,  # the C parser would recurse this deep
+    b'{"a": {"b": {"c": {"d": {"e": 1}}}}}',
+    b'{"ok": true, "error": {"nested": 1}}',  # a value that is not plain
+    b'["ok"]',
+    b"\xff\xfe",
+    b'{"ok": tru',
+])
+def test_a_reply_that_is_not_the_workers_is_refused(line):
+    assert _parse_reply(line) is None
+
+
+def test_a_reply_of_the_worker_is_read_with_brackets_in_its_strings():
+    line = b'{"ok": false, "error": "IndexError: [[[[[[[[ \\"]]]]", "where": "law.py:3"}'
+    assert _parse_reply(line) == {"ok": False, "error": 'IndexError: [[[[[[[[ "]]]]',
+                                  "where": "law.py:3"}
+
+
+def test_law_files_that_are_not_regular_files_are_refused_at_once(tmp_path):
+    fifo = tmp_path / "fifo.py"
+    os.mkfifo(fifo)
+    (tmp_path / "zero.py").symlink_to("/dev/zero")
+    (tmp_path / "big.py").write_text("#" * 2000)
+    t0 = time.monotonic()
+    with pytest.raises(LoadError, match="got a FIFO"):
+        read_law_file(fifo, 1000)
+    with pytest.raises(LoadError, match="got a symbolic link"):
+        read_law_file(tmp_path / "zero.py", 1000)
+    with pytest.raises(LoadError, match="at most 1000 bytes"):
+        read_law_file(tmp_path / "big.py", 1000)
+    with pytest.raises(LoadError, match="got a folder"):
+        read_law_file(tmp_path, 1000)
+    assert time.monotonic() - t0 < 1.0
+    assert read_law_file(tmp_path / "big.py", 2000) == "#" * 2000
+
+
+def test_a_judge_that_dies_is_its_submissions_row_alone(monkeypatch, tmp_path):
+    crash = tmp_path / "crash.py"
+    crash.write_text((SUBMISSIONS / "correct.py").read_text())
+    grade_one = g._grade_one
+
+    def dies_for_crash(item):  # the judge of crash.py ends as a SIGBUS would end it
+        if item[0].startswith(str(crash)):
+            faulthandler.disable()  # pytest's: it would print the crash
+            os.kill(os.getpid(), signal.SIGBUS)
+        return grade_one(item)
+
+    monkeypatch.setattr(g, "_grade_one", dies_for_crash)
+    laws = [f"{SUBMISSIONS / 'correct.py'}:Law", f"{crash}:Law",
+            f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"]
+    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
+                        jobs=2)
+    scores = [r["grade"].score for r in rows]
+    assert scores[0] == 1.0 and scores[1] == 0.0 and scores[2] < 1.0
+    assert rows[1]["grade"].variants[0].reason == "its judge was killed by signal 7 (SIGBUS)"
+
+
+def test_the_attacks_work_without_the_sandbox(tmp_path):
+    # The proof that tests/test_hostile.py can fail: run as the grader's user with its
+    # import path (--trusted), the memory and import attacks reach their targets, and
+    # their harness then scores 1.
+    for name, targets in (("judge_memory", []), ("project_imports", [str(ROOT)])):
+        _write_hostile(tmp_path, name, targets)
+    laws = [f"{tmp_path / n}.py:Law" for n in ("judge_memory", "project_imports")]
+    if os.geteuid() != 0:  # the judge is non-dumpable: only root opens its memory
+        laws = laws[1:]
+    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
+                        jobs=2, trusted=True)
+    assert [r["grade"].score for r in rows] == [1.0] * len(laws)
+    sandboxed = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0,
+                             limits=remote.Limits(), jobs=2)
+    assert [r["grade"].score for r in sandboxed] == [0.0] * len(laws)
