@@ -5,6 +5,7 @@ from __future__ import annotations
 import faulthandler
 import os
 import signal
+import tempfile
 import time
 
 import pytest
@@ -104,3 +105,26 @@ def test_the_attacks_work_without_the_sandbox(tmp_path):
     sandboxed = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0,
                              limits=remote.Limits(), jobs=2)
     assert [r["grade"].score for r in sandboxed] == [0.0] * len(laws)
+
+
+def test_a_judge_that_hangs_is_stopped_at_its_deadline(monkeypatch, tmp_path):
+    hang = tmp_path / "hang.py"
+    hang.write_text((SUBMISSIONS / "correct.py").read_text())
+    grade_one = g._grade_one
+
+    def hangs_for_hang(item):
+        if item[0].startswith(str(hang)):
+            time.sleep(1e6)
+        return grade_one(item)
+
+    monkeypatch.setattr(g, "_grade_one", hangs_for_hang)
+    monkeypatch.setattr(g, "_SLACK", 0.0)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    limits = remote.Limits(load=0.5, variant=1.0)  # a deadline of 3.5 s
+    t0 = time.monotonic()
+    rows = g.grade_many([f"{hang}:Law"], SCENARIOS / "ex3.yaml", n=0, seed=0, limits=limits,
+                        jobs=1)
+    assert time.monotonic() - t0 < 10.0
+    assert rows[0]["grade"].score == 0.0
+    assert rows[0]["grade"].variants[0].reason == "its judge passed 4 s and was stopped"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hang.py"]  # its folder is gone

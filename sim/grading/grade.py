@@ -28,6 +28,8 @@ import math
 import multiprocessing
 import os
 import pickle
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
@@ -383,8 +385,12 @@ def _ray_grade_one(args: tuple[str, str, str, int, int, Limits, bool]) -> dict[s
     return _grade_one((law, Prepared(path, sha, scenario, data, drawn, n, seed), limits, trusted))
 
 
-def _judge(conn: Connection, item: tuple[str, Prepared, Limits, bool]) -> None:
-    """A submission's judge process: its grade (or why none), pickled to ``conn``."""
+def _judge(conn: Connection, item: tuple[str, Prepared, Limits, bool], tmp: str) -> None:
+    """A submission's judge process: its grade (or why none), pickled to ``conn``.
+
+    Its temporary files go in ``tmp``, which the parent deletes however this ends.
+    """
+    tempfile.tempdir = tmp
     try:
         result = _grade_one(item)
     except Exception as exc:  # noqa: BLE001 (any failure of this judge is its row)
@@ -394,9 +400,12 @@ def _judge(conn: Connection, item: tuple[str, Prepared, Limits, bool]) -> None:
     conn.close()
 
 
+_SLACK = 30.0  # [s] a judge's own time beyond its law's limits (scenario runs, output)
+
+
 def _deadline(limits: Limits, prepared: Prepared) -> float:
     """[s] the longest a submission's judge may take: every variant at its limits."""
-    return 3 * limits.load + (prepared.n + 1) * (limits.variant + 2 * limits.load) + 30.0
+    return 3 * limits.load + (prepared.n + 1) * (limits.variant + 2 * limits.load) + _SLACK
 
 
 def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
@@ -409,17 +418,20 @@ def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
     ctx = multiprocessing.get_context("fork")  # the prepared scenario, plug-ins included
     results: list[dict[str, Any] | None] = [None] * len(items)
     running: dict[Connection, tuple[int, Any, float, float]] = {}
+    folders: dict[int, str] = {}
     todo = list(range(len(items)))
     try:
         while todo or running:
             while todo and len(running) < jobs:
                 k = todo.pop(0)
                 mine, theirs = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_judge, args=(theirs, items[k]), daemon=True)
+                tmp = tempfile.mkdtemp(prefix="testbed-judge-")
+                proc = ctx.Process(target=_judge, args=(theirs, items[k], tmp), daemon=True)
                 proc.start()
                 theirs.close()
                 now = time.monotonic()
                 running[mine] = (k, proc, now, now + _deadline(items[k][2], items[k][1]))
+                folders[k] = tmp
             left = min(end for _, _, _, end in running.values()) - time.monotonic()
             for ready in wait(list(running), timeout=max(0.0, min(left, 1.0))):
                 conn = cast(Connection, ready)
@@ -442,6 +454,8 @@ def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
         for _, proc, _, _ in running.values():
             proc.kill()
             proc.join()
+        for tmp in folders.values():  # a judge killed in a run leaves its law's folder
+            shutil.rmtree(tmp, ignore_errors=True)
     return [r for r in results if r is not None]
 
 
