@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import shutil
 import signal
 import tempfile
 import time
@@ -128,3 +129,15 @@ def test_a_judge_that_hangs_is_stopped_at_its_deadline(monkeypatch, tmp_path):
     assert rows[0]["grade"].score == 0.0
     assert rows[0]["grade"].variants[0].reason == "its judge passed 4 s and was stopped"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hang.py"]  # its folder is gone
+
+
+def test_the_user_namespace_sandbox_of_a_judge_that_is_not_root(monkeypatch, tmp_path):
+    # The judge's own uid mapped to the namespace's root, capabilities dropped: what a
+    # judge that is not root gets; forced here, so that a root machine runs it too.
+    monkeypatch.setattr(remote, "USER_NAMESPACE", True)
+    _write_hostile(tmp_path, "judge_memory", [])
+    shutil.copy(SUBMISSIONS / "correct.py", tmp_path / "correct.py")
+    laws = [f"{tmp_path / 'correct.py'}:Law", f"{tmp_path / 'judge_memory.py'}:Law"]
+    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
+                        jobs=2)
+    assert [r["grade"].score for r in rows] == [1.0, 0.0]

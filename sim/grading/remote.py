@@ -80,6 +80,9 @@ _NAP_MS = 20
 # NAME.libs), beside the standard library: numpy, and MuJoCo with what it imports.
 LAW_PACKAGES = ("numpy", "mujoco", "glfw")
 _UID_BASE = 0x40000  # sandbox uid = this + the sandbox launcher's pid (unique while alive)
+# A user namespace even as root (the judge's uid mapped to its root, every capability
+# dropped) instead of another uid: the way of a judge that is not root.
+USER_NAMESPACE = False
 
 
 @dataclass(frozen=True)
@@ -293,6 +296,7 @@ class LawProcess:
         lim = self.limits
         cfg = {"judge": os.getpid(), "status_fd": status_w, "fds": list(child_fds),
                "root": str(root), "binds": binds, "uid_base": _UID_BASE,
+               "user_namespace": USER_NAMESPACE,
                "tmp_bytes": lim.tmp_bytes, "tmp_files": lim.tmp_files,
                "rlimits": {"RLIMIT_CORE": 0, "RLIMIT_NOFILE": 64, "RLIMIT_MSGQUEUE": 0,
                            "RLIMIT_MEMLOCK": 0},

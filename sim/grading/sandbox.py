@@ -4,8 +4,9 @@
 started by the judge (sim.grading.remote) as root or as any user. It:
 
 1. asks the kernel to kill it when the judge dies (PR_SET_PDEATHSIG);
-2. unshares new mount, PID, network, IPC and UTS namespaces (and, when not root, a user
-   namespace first, the judge's uid mapped to the namespace's root);
+2. unshares new mount, PID, network, IPC and UTS namespaces (and, when not root or when
+   CONFIG asks for ``user_namespace``, a user namespace first, the judge's uid mapped to
+   the namespace's root);
 3. forks: the child is process 1 of the new PID namespace, so that when it ends the
    kernel kills every process left in it; this process waits for it, writes its wait
    status to the status pipe, and ends the same way (the same exit status or signal);
@@ -169,7 +170,7 @@ def main(argv: list[str]) -> None:
         _prctl(PR_SET_PDEATHSIG, signal.SIGKILL, "parent-death signal")
         if os.getppid() != int(cfg["judge"]):  # the judge died before the line above
             os._exit(FAILED)
-        as_root = os.geteuid() == 0
+        as_root = os.geteuid() == 0 and not cfg.get("user_namespace")
         cfg["as_root"] = as_root
         cfg["uid"] = int(cfg["uid_base"]) + os.getpid()  # unique while this process lives
         if as_root:  # the uid is this process's alone: its process limit counts threads
