@@ -1,8 +1,11 @@
 """The law process of ``testbed grade``: it loads one law and answers commands.
 
-This file is run on its own (``python worker.py``), with the standard library, numpy and
-MuJoCo only, so that ``--isolate`` can run it in a sandbox that holds none of the
-grader's files. The judge (sim.grading.remote) starts it with five file descriptors:
+This file is run on its own (``python -I -S worker.py``), with the standard library,
+numpy and MuJoCo only, so that it runs in the law's sandbox (sim.grading.sandbox), which
+holds none of the grader's files; ``--path`` puts the sandbox's /law and /site first on
+its import path. Before it loads the law it installs its system-call allowlist
+(``deny_processes``). The judge (sim.grading.remote) starts it with five file
+descriptors:
 
 - ``--ctl-in`` / ``--ctl-out``: the control pipes. Judge -> worker messages are pickled
   (the judge's own data: the law's source, the model, the setup); worker -> judge
