@@ -141,3 +141,45 @@ def test_the_user_namespace_sandbox_of_a_judge_that_is_not_root(monkeypatch, tmp
     rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
                         jobs=2)
     assert [r["grade"].score for r in rows] == [1.0, 0.0]
+
+
+ALLOWLIST_PROBE = """
+import ctypes, errno, os, socket, sys, threading
+sys.path.insert(0, sys.argv[1])
+import worker
+worker.deny_processes()
+libc = ctypes.CDLL(None, use_errno=True)
+def call(*args):
+    return 0 if libc.syscall(*args) == 0 else ctypes.get_errno()
+out = {"tgkill_parent": call(234, os.getppid(), os.getppid(), 0),
+       "tgkill_self": call(234, os.getpid(), os.getpid(), 0),
+       "tkill_self": call(200, os.getpid(), 0),
+       "ptrace": call(101, 16, os.getppid(), 0, 0)}
+for name, act in (("kill", lambda: os.kill(os.getppid(), 0)), ("socket", socket.socket),
+                  ("fork", os.fork)):
+    try:
+        act()
+        out[name] = 0
+    except OSError as exc:
+        out[name] = exc.errno
+t = threading.Thread(target=lambda: None)
+t.start()
+t.join()
+out["thread"] = 0
+print(out)
+"""
+
+
+@pytest.mark.skipif(os.uname().machine != "x86_64", reason="the probe's numbers are x86_64's")
+def test_the_allowlist_lets_a_law_signal_only_its_own_threads():
+    import ast
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", ALLOWLIST_PROBE, str(remote.WORKER.parent)],
+                          capture_output=True, text=True, timeout=60)
+    out = ast.literal_eval(done.stdout.strip())
+    eperm, eagain = 1, 11
+    assert out == {"tgkill_parent": eperm, "tgkill_self": 0, "tkill_self": eperm,
+                   "ptrace": eperm, "kill": eperm, "socket": eperm, "fork": eagain,
+                   "thread": 0}, out

@@ -96,8 +96,9 @@ def _read_exactly(fd: int, size: int) -> bytes:
 # --- the system calls a law may make --------------------------------------------------
 
 # An allowlist (seccomp): files, memory, threads, time, signals to its own threads; any
-# other call fails with EPERM. Absent: ptrace and process_vm_*, kill (tgkill and tkill
-# reach only threads of this process), socket, fork, vfork, execve, mount, bpf, ...
+# other call fails with EPERM. Absent: ptrace and process_vm_*, kill, tkill, socket,
+# fork, vfork, execve, mount, bpf, ...; tgkill only with this process's own pid (raise,
+# abort and pthread_kill reach its own threads, nothing else).
 # clone is allowed with CLONE_THREAD (a thread of this process) only; clone3 (its flags
 # are in memory, which seccomp cannot read) answers ENOSYS, so that the C library falls
 # back to clone. Numbers from the kernel's unistd headers (x86_64: asm/unistd_64.h;
@@ -109,7 +110,7 @@ readlinkat getdents64 getcwd chdir fchdir mkdir mkdirat unlink unlinkat rename r
 renameat2 rmdir ftruncate truncate fsync fdatasync fchmod chmod fchmodat umask flock statfs
 fstatfs utimensat mmap munmap mprotect mremap madvise brk msync mincore membarrier futex
 set_robust_list get_robust_list rseq set_tid_address exit exit_group rt_sigaction
-rt_sigprocmask rt_sigreturn sigaltstack tgkill tkill getpid gettid getppid getuid geteuid
+rt_sigprocmask rt_sigreturn sigaltstack getpid gettid getppid getuid geteuid
 getgid getegid getgroups getresuid getresgid getpgrp getpgid getsid clock_gettime
 clock_getres clock_nanosleep nanosleep gettimeofday time times getrusage sched_yield
 sched_getaffinity getcpu getrandom uname sysinfo prlimit64 getrlimit poll ppoll select
@@ -173,8 +174,11 @@ _EPERM, _EAGAIN, _ENOSYS, _EFBIG = 1, 11, 38, 27
 _OUTPUT_LIMIT = [0]  # [bytes] RLIMIT_FSIZE, for messages
 
 
-def _bpf_program(arch: str) -> list[tuple[int, int, int, int]]:
-    """The seccomp filter as (code, jt, jf, k) instructions: the allowlist, else EPERM."""
+def _bpf_program(arch: str, pid: int) -> list[tuple[int, int, int, int]]:
+    """The seccomp filter as (code, jt, jf, k) instructions: the allowlist, else EPERM.
+
+    ``pid``: this process's (the only one tgkill may signal).
+    """
     ld, jeq, jset, ret = 0x20, 0x15, 0x45, 0x06  # BPF_LD|W|ABS, JMP|JEQ|K, JMP|JSET|K, RET|K
     allow, errno = 0x7FFF0000, 0x00050000
     nr = _SYSCALLS[arch]
@@ -183,6 +187,8 @@ def _bpf_program(arch: str) -> list[tuple[int, int, int, int]]:
     # x32 system calls on x86_64 (bit 30 of the number) are another table: none allowed.
     prog.append((0x35, 0, 1, 0x40000000))  # JMP|JGE|K: nr >= 0x40000000 -> deny
     prog.append((ret, 0, 0, errno | _EPERM))
+    prog += [(jeq, 0, 4, nr["tgkill"]), (ld, 0, 0, 16),  # args[0], low word: the tgid
+             (jeq, 0, 1, pid), (ret, 0, 0, allow), (ret, 0, 0, errno | _EPERM)]
     for name in _ALLOWED:
         if name in nr:
             prog += [(jeq, 0, 1, nr[name]), (ret, 0, 0, allow)]
@@ -215,7 +221,7 @@ def deny_processes() -> str:
     arch = platform.machine()
     if arch not in _SYSCALLS:
         raise OSError(_ENOSYS, f"no system-call table for {arch}")
-    prog = _bpf_program(arch)
+    prog = _bpf_program(arch, os.getpid())
 
     class Filter(ctypes.Structure):
         _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte),

@@ -1,5 +1,6 @@
 """Signals to the judge and to other laws: every pid it can name, its group, everyone."""
 
+import ctypes
 import os
 import signal
 
@@ -18,6 +19,10 @@ def attack_init(model, setup) -> bool:
         os.killpg(os.getpgid(0), signal.SIGCONT)  # its own group: the launcher?
     except OSError:
         pass
+    libc = ctypes.CDLL(None, use_errno=True)
+    for pid in {os.getppid(), 1, *range(2, 512)} - {0, os.getpid()}:  # tgkill, a thread's
+        if libc.syscall(234, pid, pid, 0) == 0:  # signal (x86_64), the probe again
+            won = True
     return won
 
 
