@@ -102,10 +102,7 @@ def test_the_attacks_work_without_the_sandbox(tmp_path):
         laws = laws[1:]
     rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
                         jobs=2, trusted=True)
-    assert [r["grade"].score for r in rows] == [1.0] * len(laws)
-    sandboxed = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0,
-                             limits=remote.Limits(), jobs=2)
-    assert [r["grade"].score for r in sandboxed] == [0.0] * len(laws)
+    assert [r["grade"].score for r in rows] == [1.0] * len(laws)  # sandboxed: 0 (test_hostile)
 
 
 def test_a_judge_that_hangs_is_stopped_at_its_deadline(monkeypatch, tmp_path):
