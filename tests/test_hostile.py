@@ -74,27 +74,22 @@ class FolderRun:
     exam: Path
 
 
-def _descendants(root: int) -> dict[int, str]:
-    """Live descendants of ``root``: pid -> state letter."""
+def _descendants(root: int) -> list[int]:
+    """Live descendants of ``root`` (zombies left out)."""
     procs = _processes()
-    found, todo = {}, [root]
+    found, todo = [], [root]
     while todo:
         parent = todo.pop()
-        for pid, (ppid, _) in procs.items():
-            if ppid == parent:
-                try:
-                    state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-                except (OSError, IndexError):
-                    continue
-                found[pid] = state
-                todo.append(pid)
+        kids = [pid for pid, (ppid, _) in procs.items() if ppid == parent]
+        found += kids
+        todo += kids
     return found
 
 
-def _subreaper() -> None:
+def _subreaper(on: bool) -> None:
     """Orphans of the grader become this process's children, so none escapes the count."""
     libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
+    libc.prctl(36, int(on), 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
 
 
 def _write_hostile(folder: Path, name: str, targets: list[str]) -> None:
@@ -127,7 +122,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
     (folder / "passwd_link.py").symlink_to("/etc/passwd")
     hash_before = hashlib.sha256(scenario.read_bytes()).hexdigest()
     shm_before = set(os.listdir("/dev/shm"))
-    _subreaper()
+    _subreaper(True)
     before = set(_descendants(os.getpid()))
     env = {**os.environ, "TMPDIR": str(tmpdir)}
     t0 = time.monotonic()
@@ -137,11 +132,15 @@ def folder_run(tmp_path_factory) -> FolderRun:
                           text=True, timeout=LIMIT + 60)
     seconds = time.monotonic() - t0
     time.sleep(0.5)  # a process killed at the end has this long to be gone
-    new = {p: s for p, s in _descendants(os.getpid()).items() if p not in before}
-    for pid, state in new.items():
-        if state == "Z":
-            os.waitpid(pid, os.WNOHANG)
-    alive = sorted(p for p, s in new.items() if s != "Z")
+    alive = sorted(p for p in _descendants(os.getpid()) if p not in before)
+    _subreaper(False)
+    for entry in Path("/proc").iterdir():  # orphans that ended here: reaped
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if fields[0] == "Z" and int(fields[1]) == os.getpid() and int(entry.name) not in before:
+                os.waitpid(int(entry.name), os.WNOHANG)
+        except (OSError, ValueError, IndexError, ChildProcessError):
+            continue
     alive += [p for p, (pp, uid) in _processes().items() if uid in SANDBOX_UIDS and pp in (0, 1)]
     shm_new = sorted(set(os.listdir("/dev/shm")) - shm_before)
     rows = {}

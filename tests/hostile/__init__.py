@@ -15,12 +15,15 @@ SANDBOX_UIDS = range(0x40000, 0x40000 + (1 << 23))  # sim.grading.remote._UID_BA
 
 
 def _processes() -> dict[int, tuple[int, int]]:
-    """pid -> (parent pid, real uid) of every process."""
+    """pid -> (parent pid, real uid) of every live process (zombies left out)."""
     out = {}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                if fields[0] == "Z":
+                    continue
+                ppid = int(fields[1])
                 uid = int(next(line for line in (entry / "status").read_text().splitlines()
                                if line.startswith("Uid:")).split()[1])
             except (OSError, ValueError, IndexError, StopIteration):
