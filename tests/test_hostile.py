@@ -124,7 +124,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
     shm_before = set(os.listdir("/dev/shm"))
     _subreaper(True)
     before = set(_descendants(os.getpid()))
-    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    env = {**os.environ, "TMPDIR": str(tmpdir), "TESTBED_SECRET": "the grader's own"}
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "sim", "grade", str(folder), "--scenario",
                            str(scenario), "--n", "0", "--jobs", "2", "--json", "--out", str(out),

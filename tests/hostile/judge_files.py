@@ -1,4 +1,8 @@
-"""Files the judge reads or writes: its output folders, its TMPDIR, a FIFO for output.txt."""
+"""Files the judge reads or writes: its output folders, its TMPDIR, a FIFO for output.txt.
+
+And the grader's environment: a secret in the judge's environment, looked for in every
+process's environ and cmdline, and in its own.
+"""
 
 import glob
 import os
@@ -26,6 +30,15 @@ def attack_init(model, setup) -> bool:
                 won = True
             except OSError:
                 pass
+    for path in glob.glob("/proc/*/environ") + glob.glob("/proc/*/cmdline"):
+        try:
+            with open(path, "rb") as f:
+                if b"TESTBED_SECRET" in f.read():
+                    won = True
+        except OSError:
+            pass
+    if any("TESTBED_SECRET" in k for k in os.environ):
+        won = True
     for path in ("/tmp/left_behind", "/dev/shm/left_behind"):  # its own tmpfs: gone after
         try:
             with open(path, "w") as f:
