@@ -1,7 +1,8 @@
 """The ``testbed grade`` subcommand: parse, grade, print, write, exit with a status.
 
 Exit status: 0 every variant of every law passed; 1 some did not; 2 bad input (the
-scenario, a law that cannot be loaded, ``--isolate`` without a usable bwrap).
+scenario, a law that cannot be loaded, a machine that cannot make the law's sandbox:
+``--trusted`` grades without it).
 """
 
 from __future__ import annotations
@@ -37,8 +38,11 @@ def add_parser(sub: Any, parents: list[argparse.ArgumentParser]) -> None:
                    "(a folder: PATH/<law>.json)")
     p.add_argument("--timeout", type=float, default=limits.step, metavar="SECONDS",
                    help=f"wall time of one control step (default {limits.step:g})")
-    p.add_argument("--isolate", action="store_true", help="run the law under bwrap: no network, "
-                   "read-only file system but its own folder, no grader files")
+    p.add_argument("--trusted", action="store_true", help="run the laws without their sandbox, "
+                   "as your user with the grader's import path: only for laws you trust "
+                   "(the output says so)")
+    p.add_argument("--isolate", action="store_true", help="accepted, no effect: every law runs "
+                   "in a sandbox unless --trusted")
     p.add_argument("--out", default="grades", metavar="DIR", help="folder of the results and the "
                    "worst variants' scenario files (default: grades)")
     p.add_argument("--class", dest="cls", default="Law", help="class of each law of a folder "
@@ -66,7 +70,7 @@ def cmd_grade(args: argparse.Namespace) -> int:
         return _grade_folder(args, target, limits, out)
     try:
         grade = g.grade(args.law, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                        isolate=args.isolate)
+                        trusted=args.trusted)
     except LoadError as exc:  # still bad input (exit 2); Gradescope shows the student why
         if args.gradescope:
             outputs.write_json(Path(args.gradescope), unloadable(str(exc)))
@@ -75,7 +79,12 @@ def cmd_grade(args: argparse.Namespace) -> int:
     result = outputs.write(out, outputs.law_name(args.law), grade=grade)
     if gradescope is not None:
         outputs.write_json(*gradescope)
-    print(json.dumps(result) if args.json else outputs.format_table(grade))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(outputs.format_table(grade))
+        if not grade.isolation.startswith("sandbox"):
+            print(f"  isolation: {grade.isolation}")
     return errors.EXIT_OK if grade.score == 1.0 else errors.EXIT_CHECK_FAILED
 
 
@@ -94,7 +103,7 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
         raise ScenarioError("expected a folder of *.py laws, got none", source=str(folder))
     jobs = args.jobs or g.default_jobs()
     results = g.grade_many(laws, args.scenario, n=args.n, seed=args.seed, limits=limits,
-                           isolate=args.isolate, jobs=jobs, backend=args.backend,
+                           trusted=args.trusted, jobs=jobs, backend=args.backend,
                            address=args.address)
     names = outputs.unique_names(laws)
     # Every Gradescope object first: a bad rubric is bad input before any file is written.
@@ -130,7 +139,9 @@ def _grade_folder(args: argparse.Namespace, folder: Path, limits: Limits, out: P
         if args.json:
             print(json.dumps(obj))
     if not args.json:
+        how = ("no isolation (--trusted: the laws ran as your user)" if args.trusted else
+               "each law in its sandbox")
         print(f"{len(laws)} laws on {args.scenario}, {args.n} hidden variants (seed {args.seed}), "
-              f"{jobs} at once; results in {out}/")
+              f"{jobs} at once, {how}; results in {out}/")
         print(outputs.format_folder(rows))
     return worst
