@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml $(LOCK) | $(PY)
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/testbed check scenarios
+	$(VENV)/bin/testbed check
 
 test: $(STAMP)
 	$(PY) -m pytest

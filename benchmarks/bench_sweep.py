@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-from sim import runner, sweep
+from sim import resources, runner, sweep
 from sim.model import build
 from sim.scenario import load
 
-SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "ex2_planar3r.yaml"
+SCENARIO = resources.scenarios() / "ex2_planar3r.yaml"
 
 
 def main() -> None:

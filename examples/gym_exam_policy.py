@@ -2,7 +2,7 @@
 
     .venv/bin/python examples/gym_exam_policy.py
 
-The environment is the scenario scenarios/ex3.yaml stepped by the testbed's own loop;
+The environment is the packaged scenario ex3.yaml stepped by the testbed's own loop;
 the exam's law (25) reads the state and returns the torque as the action, in physical
 units (action_space="physical"; the default action space is [-1, 1]).
 """
@@ -11,7 +11,7 @@ import gymnasium as gym
 
 import sim.envs  # noqa: F401 (registers the testbed/... environments)
 
-env = gym.make("testbed/PRSegment-v0", scenario="scenarios/ex3.yaml", action_space="physical")
+env = gym.make("testbed/PRSegment-v0", action_space="physical")  # the packaged ex3.yaml
 obs, info = env.reset(seed=0)
 law = env.unwrapped.experiment.controller  # the exam's law (25), lambda_d = 0
 law.reset(env.unwrapped.model, env.unwrapped.data)

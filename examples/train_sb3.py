@@ -3,7 +3,7 @@
     pip install -e ".[rl]"      # stable-baselines3 (and torch); `make test-rl` does it
     .venv/bin/python examples/train_sb3.py --steps 200000
 
-The environment: scenarios/ex2_planar3r.yaml at a 1 ms timestep with a 2 ms control
+The environment: the packaged ex2_planar3r.yaml at a 1 ms timestep with a 2 ms control
 period (1250 steps per 2.5 s episode), torques within +/- (80, 40, 10) N m as normalized actions,
 observation_scale="unit", and a random start per episode (|q0_i| <= 2 rad, |qdot0_i| <=
 2 rad/s). After training, the PPO policy (deterministic) and the exam's law (15), read

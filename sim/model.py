@@ -9,17 +9,16 @@ compiles it. Nothing else edits a model.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from sim import robots
+from sim import resources, robots
 from sim.errors import ScenarioError
 from sim.robots import RobotDefinition
 
-MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
+MJCF_DIR = resources.path("mjcf")  # the packaged MJCF files
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,

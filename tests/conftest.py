@@ -17,7 +17,8 @@ if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIOS = ROOT / "scenarios"
+SCENARIOS = ROOT / "sim" / "resources" / "scenarios"
+SUBMISSIONS = ROOT / "sim" / "resources" / "submissions"
 
 
 @dataclass

@@ -61,7 +61,7 @@ MUTANTS = [
            ("tests/test_ex3.py::test_line_violation_probe_measures_the_distance_from_the_line",)),
 ]
 
-_COPY = ("sim", "controllers", "tests", "mjcf", "scenarios", "pyproject.toml")
+_COPY = ("sim", "controllers", "tests", "pyproject.toml")
 
 
 def _pytest(where: Path, tests: tuple[str, ...]) -> bool:

@@ -6,14 +6,14 @@ import pytest
 
 from sim.grading import grade as g
 from sim.grading.remote import Limits
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 
 
 def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
     pytest.importorskip("ray")
     scenario = SCENARIOS / "ex3.yaml"
     monkeypatch.chdir(ROOT)  # the folder's laws by relative path, as the CLI names them
-    laws = g.submissions(ROOT / "examples" / "submissions", "Law")
+    laws = g.submissions(SUBMISSIONS, "Law")
     kw = {"n": 0, "seed": 3, "limits": Limits(), "isolate": False, "jobs": 2}
     local = g.grade_many(laws, scenario, **kw)
     remote = g.grade_many(laws, scenario, backend="ray", **kw)

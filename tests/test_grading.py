@@ -18,7 +18,7 @@ from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading.remote import WORKER, LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 from tests.test_wrong_laws import WRONG, spec
 
 FAST = Limits(step=0.3, load=10.0)
@@ -131,7 +131,7 @@ def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, ch
 
 
 def test_the_worst_variant_file_reruns_the_failure(tmp_path, cli):
-    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1", "--out",
             tmp_path / "grades")
     assert r.code == 1
@@ -300,7 +300,7 @@ def test_a_bad_scenario_is_bad_input(cli, write_scenario):
 
 def test_isolate_without_bwrap_says_so_and_exits_2(cli, monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))  # no bwrap on it
-    r = cli("grade", str(ROOT / "examples/submissions/correct.py") + ":Law", "--scenario",
+    r = cli("grade", str(SUBMISSIONS / "correct.py") + ":Law", "--scenario",
             SCENARIOS / "ex3.yaml", "--n", "1", "--isolate")
     assert r.code == 2
     assert "bwrap (bubblewrap) is not installed" in r.err
@@ -346,7 +346,7 @@ def test_isolate_hides_the_grader_and_the_network(tmp_path):
 
 def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
     out = tmp_path / "grades"
-    r = cli("grade", ROOT / "examples/submissions", "--scenario", SCENARIOS / "ex3.yaml",
+    r = cli("grade", SUBMISSIONS, "--scenario", SCENARIOS / "ex3.yaml",
             "--n", "1", "--out", out, "--jobs", "2")
     assert r.code == 1  # one law is wrong
     lines = {line.split()[0]: line for line in r.out.splitlines()[3:]}
@@ -404,7 +404,7 @@ GRADESCOPE_SCHEMA = {
 
 
 def test_gradescope_results_validate_against_its_format(cli, tmp_path):
-    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "2",
             "--gradescope", tmp_path / "results.json")
     assert r.code == 1

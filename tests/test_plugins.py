@@ -21,11 +21,12 @@ import sim
 from sim import exercises, robots
 from sim.errors import ScenarioError
 from sim.scenario import load, parse
+from tests.conftest import SCENARIOS
 
 ROOT = Path(__file__).resolve().parent.parent
 PLUGIN = ROOT / "examples" / "plugin_2r"
 DATA = Path(__file__).resolve().parent / "data"
-EX2 = ROOT / "scenarios" / "ex2_planar3r.yaml"
+EX2 = SCENARIOS / "ex2_planar3r.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,7 @@ from sim import render, report  # noqa: E402
 from sim.cli import main  # noqa: E402
 from sim.errata import BY_ID, ERRATA  # noqa: E402
 from sim.loop import Trajectory  # noqa: E402
+from tests.conftest import SCENARIOS  # noqa: E402
 
 pytest.importorskip("sim.exercises.ex2")
 
@@ -206,7 +207,7 @@ def test_still_is_rendered_when_a_backend_works(checked):
 
 def test_link_clearance_from_mujoco_geometry_matches_the_recorded_H_obs():
     """Two independent measures of exercise 1's clearance agree where the links are clear."""
-    path = Path(__file__).resolve().parent.parent / "scenarios" / "ex1_avoid_ii.yaml"
+    path = SCENARIOS / "ex1_avoid_ii.yaml"
     from sim import runner
 
     res = runner.run(path)

@@ -20,10 +20,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from sim import runner
+from sim import resources, runner
 from sim.scenario import Scenario, load, parse
 
-SCENARIOS = Path(__file__).resolve().parent.parent.parent / "scenarios"
+SCENARIOS = resources.scenarios()
 
 
 def load_scenario(scenario: str | Path | Scenario | None, default: str,

@@ -8,15 +8,15 @@ y vertical, are the world's (x, z).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
+from sim import resources
 from sim.errors import ScenarioError
 from sim.params import PRSegmentParams
 from sim.robots import RobotDefinition, motor_limits
 from sim.robots.planar_chain import AXIAL
 
-MJCF = Path(__file__).resolve().parent.parent.parent / "mjcf" / "pr_segment.xml"
+MJCF = resources.path("mjcf", "pr_segment.xml")
 
 
 def spec(p: PRSegmentParams) -> Any:
