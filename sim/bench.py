@@ -20,10 +20,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim import runner
+from sim import resources, runner
 from sim.scenario import load
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIOS = resources.scenarios()
 
 
 @dataclass(frozen=True)
@@ -468,8 +468,51 @@ def symbolic_derivation(target_s: float = 5.0) -> list[Figure]:
     return figures
 
 
+# The optional peers of the benchmark: (figures, what is imported, the extra that brings
+# it). Without one, its figures are skipped and named with the extra (see missing_peers).
+OPTIONAL_PEERS: tuple[tuple[str, str, str], ...] = (
+    ("gym_overhead_us_*", f"gymnasium's MuJoCo environments ({PEER})", "testbed[bench]"),
+    ("ray_task_overhead_ms", "ray", "testbed[cluster]"),
+)
+
+
+def _peer_problem(what: str) -> str | None:
+    """Why the optional peer ``what`` (an entry of OPTIONAL_PEERS) is missing, or None."""
+    try:
+        if what.startswith("gymnasium"):
+            import gymnasium
+
+            gymnasium.make(PEER).close()  # its MuJoCo envs import imageio (gymnasium[mujoco])
+        else:
+            import ray  # noqa: F401
+    except ImportError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # gymnasium.error.DependencyNotInstalled is not an ImportError
+        if type(exc).__name__ != "DependencyNotInstalled":
+            raise
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def missing_peers() -> list[dict[str, str]]:
+    """The optional peers that cannot be imported here: figures, why, and the extra to install."""
+    out = []
+    for figures, what, extra in OPTIONAL_PEERS:
+        why = _peer_problem(what)
+        if why is not None:
+            out.append({"figures": figures, "peer": what, "extra": extra,
+                        "why": why.splitlines()[0][:200]})
+    return out
+
+
 def run_all(*, quick: bool = False) -> dict[str, Any]:
-    """Every figure of the benchmark, with the machine it ran on."""
+    """Every figure of the benchmark, with the machine it ran on.
+
+    A figure whose optional peer is missing (OPTIONAL_PEERS) is skipped and listed under
+    ``skipped`` with the extra that brings the peer.
+    """
+    skipped = missing_peers()
+    missing = {s["figures"] for s in skipped}
     rounds = 5 if quick else 9
     steps = 1000 if quick else 3000
     # Realtime factors of runs that last (a one-step scenario checks a command, not a motion).
@@ -484,7 +527,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
         # Short rounds, many: each env's steps and its bare steps a few ms apart.
-        *gym_overheads(n_steps=600, rounds=15 if quick else 45),
+        *([] if "gym_overhead_us_*" in missing else gym_overheads(n_steps=600, rounds=15 if quick else 45)),
         *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 100, rounds=5 if quick else 15)
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
@@ -496,9 +539,17 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     # MuJoCo and the exercises, then forks) is paid once, as in a real sweep.
     figures.append(sweep_pool_speedup(SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
                                       n=12 if quick else 120))
-    figures += ray_task_overhead(n_tasks=200 if quick else 1000)
+    if "ray_task_overhead_ms" not in missing:
+        figures += ray_task_overhead(n_tasks=200 if quick else 1000)
     figures += symbolic_derivation()
-    return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
+    return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures],
+            "skipped": skipped}
+
+
+def format_skipped(skipped: list[dict[str, str]]) -> str:
+    """One line per missing optional peer: its figures and the extra that brings it."""
+    return "\n".join(f"skipped {s['figures']}: no {s['peer']} ({s['why']}); "
+                     f"pip install '{s['extra']}'" for s in skipped)
 
 
 def grading_figures(*, quick: bool) -> list[Figure]:
@@ -540,6 +591,8 @@ def format_figures(out: dict[str, Any]) -> str:
     m = out["machine"]
     lines.append(f"machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}, "
                  f"MuJoCo {m['mujoco']}")
+    if out.get("skipped"):
+        lines.append(format_skipped(out["skipped"]))
     return "\n".join(lines)
 
 

@@ -60,6 +60,12 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
     ("derive", errors.EXIT_OK, "derived forms printed (--check: every model check passed)"),
     ("derive", errors.EXIT_CHECK_FAILED, "--check: a derived quantity differs from MuJoCo's"),
     ("derive", errors.EXIT_BAD_INPUT, "unknown model, or one with no description"),
+    ("examples", errors.EXIT_OK, "the scenarios, sweeps and example submissions copied"),
+    ("examples", errors.EXIT_BAD_INPUT, "a file exists already or cannot be written (nothing "
+                                        "is written)"),
+    ("new", errors.EXIT_OK, "the law file or the plug-in package written"),
+    ("new", errors.EXIT_BAD_INPUT, "unknown exercise, a bad name, a file that exists already "
+                                   "(nothing is written)"),
 )
 
 
@@ -159,11 +165,19 @@ def scenario_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.glob("*.yaml") if not p.name.startswith("."))
 
 
+def _scenario_dir(arg: str | None) -> Path:
+    """The folder named on the command line, or the package's built-in scenarios."""
+    from sim import resources
+
+    return Path(arg) if arg is not None else resources.scenarios()
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     """Run every scenario of a folder; good when each meets its expectation."""
     from sim import runner
 
-    files = scenario_files(Path(args.dir))
+    folder = _scenario_dir(args.dir)
+    files = scenario_files(folder)
     worst = errors.EXIT_OK
     good = 0
     finished = 0
@@ -223,7 +237,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         return errors.EXIT_INTERRUPTED
     print(f"{len(files)} scenarios: {good} as expected, {len(files) - good} not")
     if not (args.no_log or args.no_report):
-        print(_report(args.dir, args.logs))
+        print(_report(folder, args.logs))
     return worst
 
 
@@ -237,7 +251,7 @@ def _save_results(result: Any, logs: Path) -> None:
         raise ScenarioError(f"cannot write results: {exc}", source=str(logs)) from None
 
 
-def _report(scenario_dir: str, logs: str) -> str:
+def _report(scenario_dir: Path, logs: str) -> str:
     from sim import report
 
     out = report.write_report(scenario_dir, logs)
@@ -253,7 +267,7 @@ def _report(scenario_dir: str, logs: str) -> str:
 def cmd_report(args: argparse.Namespace) -> int:
     """Write logs/report.md and logs/report.html from the results (running what is missing)."""
     try:
-        print(_report(args.dir, args.logs))
+        print(_report(_scenario_dir(args.dir), args.logs))
     except OSError as exc:
         raise ScenarioError(f"cannot write the report: {exc}", source=str(args.logs)) from None
     return errors.EXIT_OK
@@ -275,6 +289,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Measure the benchmark's figures; exit 0 whether or not targets are met."""
     from sim import bench
 
+    if args.peers:
+        skipped = bench.missing_peers()
+        if args.json:
+            print(json.dumps({"skipped": skipped}))
+        else:
+            print(bench.format_skipped(skipped) or "every optional peer is installed")
+        return errors.EXIT_OK
     out = bench.run_all(quick=args.quick)
     print(json.dumps(out) if args.json else bench.format_figures(out))
     return errors.EXIT_OK
@@ -328,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", parents=[common],
                        help="run every scenario of a folder, record each, write the report")
-    p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
+    p.add_argument("dir", nargs="?", help="folder (default: the built-in scenarios)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
     p.add_argument("--no-log", action="store_true", help="write no results, recordings or report")
     p.add_argument("--no-report", action="store_true", help="write results but no report")
@@ -336,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", parents=[common],
                        help="write LOGS/report.md and report.html from the results")
-    p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
+    p.add_argument("dir", nargs="?", help="folder (default: the built-in scenarios)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
     p.set_defaults(func=cmd_report)
 
@@ -351,6 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", parents=[common],
                        help="measure speed against a bare mj_step (not a test)")
     p.add_argument("--quick", action="store_true", help="fewer steps, rounds and episodes")
+    p.add_argument("--peers", action="store_true",
+                   help="only say which optional peers are missing and the extra of each")
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_bench)
 
@@ -367,7 +390,63 @@ def build_parser() -> argparse.ArgumentParser:
     fmt.add_argument("--json", action="store_true", help="one JSON object, sympy-parsable strings")
     fmt.add_argument("--latex", action="store_true", help="LaTeX, one quantity a line")
     p.set_defaults(func=cmd_derive)
+
+    p = sub.add_parser("examples", parents=[common],
+                       help="copy the built-in scenarios, sweeps and example submissions into DIR")
+    p.add_argument("dir", help="folder to create (its scenarios/ and submissions/ must not exist)")
+    p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("new", parents=[common], help="write a first law file or a plug-in package")
+    new = p.add_subparsers(dest="what", required=True)
+    q = new.add_parser("law", parents=[common], help="a law file for an exercise, to complete")
+    q.add_argument("exercise", help="ex1, ex2, ex3, or a plug-in's exercise")
+    q.add_argument("file", help="the law file to write (FILE.py)")
+    q.add_argument("--scenario", metavar="FILE.yaml",
+                   help="the scenario whose set-up the file lists (default: the exercise's "
+                   "first built-in scenario; needed for a plug-in's exercise)")
+    q.set_defaults(func=cmd_new_law)
+    q = new.add_parser("plugin", parents=[common],
+                       help="a plug-in package (robot, exercise, law, scenario, tests)")
+    q.add_argument("name", help="its package name (lowercase letters, digits, _)")
+    q.add_argument("dir", help="folder to write it into (pip install -e DIR)")
+    q.set_defaults(func=cmd_new_plugin)
     return parser
+
+
+def cmd_examples(args: argparse.Namespace) -> int:
+    """Copy the packaged scenarios, sweeps and example submissions into a folder."""
+    from sim import scaffold
+
+    files = scaffold.copy_examples(args.dir)
+    dest = Path(args.dir)
+    print(f"{len(files)} files in {dest}: scenarios/ (sweeps/ inside), submissions/")
+    print(f"  testbed check {dest / 'scenarios'}")
+    print(f"  testbed grade {dest / 'submissions' / 'correct.py'}:Law "
+          f"--scenario {dest / 'scenarios' / 'ex3.yaml'}")
+    return errors.EXIT_OK
+
+
+def cmd_new_law(args: argparse.Namespace) -> int:
+    """Write a law file for an exercise."""
+    from sim import scaffold
+
+    path = scaffold.new_law(args.exercise, args.file, scenario=args.scenario)
+    scenario = args.scenario or scaffold.scenario_of(args.exercise)
+    print(f"wrote {path}: complete its __call__, then")
+    print(f"  testbed run {scenario} --law {path}:Law")
+    return errors.EXIT_OK
+
+
+def cmd_new_plugin(args: argparse.Namespace) -> int:
+    """Write a plug-in package."""
+    from sim import scaffold
+
+    files = scaffold.new_plugin(args.name, args.dir)
+    dest = Path(args.dir)
+    print(f"wrote {len(files)} files in {dest}; then")
+    print(f"  pip install -e {dest}")
+    print(f"  testbed run {dest / args.name / 'scenarios' / (args.name + '.yaml')}")
+    return errors.EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:

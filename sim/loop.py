@@ -97,7 +97,21 @@ class Controller(Protocol):
 
 
 class Probe(Protocol):
-    """An extra signal recorded after each mj_step2, of the state the step started from.
+    """An extra signal recorded once per physics step, into row k of Trajectory.signals.
+
+    When it is called: after mj_step2 of step k, before mj_step1 of step k + 1. So in
+    ``data``:
+
+    - ``time``, ``qpos`` and ``qvel`` are already those of step k + 1 (the integrator
+      has run): do not read the state there; the trajectory's ``q[k]``, ``qdot[k]`` and
+      ``t[k]`` hold state k;
+    - everything mj_step1 and mj_step2 computed from state k is still that of state k:
+      positions and frames (``xpos``, ``site_xpos``, and a Jacobian from them),
+      ``qacc``, ``qfrc_bias``, ``qfrc_constraint``, ``efc_force``, ``actuator_force``,
+      ``sensordata``, and the ``ctrl`` applied in step k.
+
+    A probe therefore records what belongs to state k: exercise 3's NormalForce reads
+    qfrc_constraint and EndEffector reads site_xpos, row k beside q[k].
 
     Attributes:
         name: key in Trajectory.signals.

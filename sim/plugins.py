@@ -19,17 +19,18 @@ Example (examples/plugin_2r/ is a complete plug-in package)::
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import sys
 import traceback
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from importlib.metadata import entry_points
 from pathlib import Path
 from types import ModuleType
 from typing import Any, TypeVar
 
-from sim.errors import ScenarioError
+from sim.errors import ScenarioError, TestbedError
 
 T = TypeVar("T")
 
@@ -65,6 +66,67 @@ def import_file(path: Path, *, source: str | None, key: str, prefix: str,
         raise ScenarioError(f"cannot import {str(path)!r}: {type(exc).__name__}: {exc} "
                             f"(line {where.lineno})", source=source, key=key) from None
     return module
+
+
+_SIM_DIR = Path(__file__).resolve().parent
+
+
+def _library_dirs() -> tuple[str, ...]:
+    """Folders whose frames are not a plug-in's own: the testbed, the stdlib, numpy, MuJoCo."""
+    import sysconfig
+
+    import mujoco
+    import numpy
+
+    dirs = [_SIM_DIR, Path(sysconfig.get_paths()["stdlib"]).resolve()]
+    dirs += [Path(m.__file__).resolve().parent for m in (mujoco, numpy) if m.__file__]
+    return tuple(f"{d}{'/' if not str(d).endswith('/') else ''}" for d in dirs)
+
+
+def where_raised(exc: BaseException) -> str:
+    """``file:line`` of the innermost frame of ``exc`` in a plug-in's own code.
+
+    The innermost frame outside the testbed, the standard library, numpy and MuJoCo (a
+    plug-in's numpy call that raised is placed at the plug-in's line); the innermost
+    frame when every frame is theirs.
+    """
+    frames = traceback.extract_tb(exc.__traceback__)
+    if not frames:
+        return "?"
+    libraries = _library_dirs()
+    own = [f for f in frames if not str(Path(f.filename).resolve()).startswith(libraries)]
+    frame = (own or frames)[-1]
+    return f"{frame.filename}:{frame.lineno}"
+
+
+def is_builtin(record: Any) -> bool:
+    """Whether a robot or exercise record is the testbed's own (sim.robots, sim.exercises)."""
+    module = getattr(record, "__module__", "")
+    target = getattr(record, "experiment", None)
+    named = target if isinstance(target, str) else getattr(target, "__module__", module)
+    return str(named).startswith(("sim.exercises.", "sim.robots."))
+
+
+@contextlib.contextmanager
+def guard(exercise: Any, what: str, *, source: str | None) -> Iterator[None]:
+    """Report an exception of a plug-in exercise's own code as bad input (exit 2).
+
+    Around the calls into an exercise's code (its set-up, checks, metrics, variants): a
+    plug-in's exception becomes a one-line ScenarioError naming the exercise, what it was
+    doing, and the file and line that raised. The testbed's errors pass as they are, and
+    so does any exception of a built-in exercise (a bug of the testbed: a traceback).
+    """
+    try:
+        yield
+    except TestbedError:
+        raise
+    except Exception as exc:
+        if is_builtin(exercise):
+            raise
+        name = getattr(exercise, "name", "?")
+        raise ScenarioError(f"plug-in exercise {name!r} raised in its {what} at "
+                            f"{where_raised(exc)}: {type(exc).__name__}: {exc}",
+                            source=source) from exc
 
 
 def attribute(target: Any) -> Any:

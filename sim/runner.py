@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sim import exercises, memory
+from sim import exercises, memory, plugins
 from sim.checks import Check
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, LawError, label_of
@@ -201,7 +201,8 @@ def prepare(scenario: Scenario, *, law: LawChoice = None) -> Prepared:
     robot = build_robot(scenario)
     if scenario.answers:
         answer_checks(scenario)  # an unknown name or a bad expression: exit 2 before any step
-    experiment = exercises.create(scenario, robot, law=law)
+    with plugins.guard(scenario.exercise, "set-up", source=src):
+        experiment = exercises.create(scenario, robot, law=law)
     simulation = Simulation(robot.model, steps_per_control=scenario.steps_per_control)
     try:
         simulation.reset(experiment.q0, experiment.qdot0)
@@ -275,7 +276,9 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         # run has not reached; it keeps what was run, for the recording, and no checks.
         return Result(scenario=scenario, robot=p.robot, trajectory=traj, checks=[],
                       interrupted=True, law=exp.law_name, name=run_name(scenario, law))
-    checks = list(exp.checks(traj))
+    with plugins.guard(scenario.exercise, "checks", source=scenario.source):
+        checks = list(exp.checks(traj))
+        metrics = dict(exp.metrics(traj))
     dropped: list[str] = []
     if scenario.design == "own":
         dropped = [c.name for c in checks if c.kind == "design"]
@@ -288,7 +291,7 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         robot=p.robot,
         trajectory=traj,
         checks=checks,
-        metrics=dict(exp.metrics(traj)),
+        metrics=metrics,
         interrupted=p.simulation.interrupted,
         law=exp.law_name,
         dropped=dropped,

@@ -44,7 +44,7 @@ class Section(_Schema):
 class Initial(_Schema):
     """Initial state; lengths are checked against the model when it is built."""
 
-    q: VecN | None = None  # [rad | m] None: the controller derives it (exercise 3)
+    q: VecN | None = None  # [rad | m] None: the robot's home (exercise 3: derived from A)
     qdot: VecN | None = None  # [rad/s | m/s] None: at rest
 
 

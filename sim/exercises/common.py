@@ -12,14 +12,20 @@ from sim.errors import ScenarioError
 def initial_state(scenario: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
     """The scenario's initial (q, qdot) of the robot's joints, checked against the model.
 
+    ``initial.q`` left out is the robot's ``home`` (its RobotDefinition's, else the
+    model's keyframe named ``home``); ``initial.qdot`` left out is zero.
+
     Raises:
-        ScenarioError: missing q, wrong lengths, or q outside a joint's range.
+        ScenarioError: missing q (and the robot has no home), wrong lengths, or q outside
+            a joint's range.
     """
     n = robot.n
     src = scenario.source
-    if scenario.initial.q is None:
-        raise ScenarioError(f"expected {n} numbers, got none", source=src, key="initial.q")
-    q = np.array(scenario.initial.q, dtype=float)
+    given = scenario.initial.q if scenario.initial.q is not None else home(robot)
+    if given is None:
+        raise ScenarioError(f"expected {n} numbers, got none (the robot has no home "
+                            "configuration)", source=src, key="initial.q")
+    q = np.array(given, dtype=float)
     if q.shape != (n,):
         raise ScenarioError(f"expected {n} numbers, got {len(q)}", source=src, key="initial.q")
     qdot = np.zeros(n) if scenario.initial.qdot is None else np.array(scenario.initial.qdot, float)
@@ -28,6 +34,25 @@ def initial_state(scenario: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
                             key="initial.qdot")
     check_in_range(q, robot, source=src, key="initial.q")
     return q, qdot
+
+
+def home(robot: Any) -> tuple[float, ...] | None:
+    """The robot's home configuration of its joints, or None when it has none.
+
+    Its RobotDefinition's ``home``, else the qpos of the robot's joints in the model's
+    keyframe named ``home`` (an MJCF file's ``<key name="home" .../>``).
+    """
+    definition = getattr(robot, "definition", None)
+    if definition is not None and definition.home is not None:
+        return tuple(float(x) for x in definition.home)
+    import mujoco
+
+    m = robot.model
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if key < 0:
+        return None
+    qpos = m.key_qpos[key]
+    return tuple(float(qpos[m.joint(name).qposadr[0]]) for name in robot.joints)
 
 
 def check_in_range(q: np.ndarray, robot: Any, *, source: str | None, key: str | None) -> None:

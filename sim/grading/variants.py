@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from sim import runner
+from sim import plugins, runner
 from sim.errors import ScenarioError
 from sim.scenario import Scenario, parse
 
@@ -86,7 +86,7 @@ def draw_ex1(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     if obstacle is not None and obstacle.outcome is not None:
         params.update(lengths)  # the scenario's geometry, designed for its outcome
         return out
-    q = list(scenario.initial.q or ())
+    q = list(scenario.initial.q or scenario.robot.home or ())  # no q: the home the run starts from
     if len(q) == 3:
         q[0] += _u(rng, -0.1, 0.1)
         q[1] *= _u(rng, 0.9, 1.1)
@@ -120,7 +120,7 @@ def draw_ex2(data: dict[str, Any], scenario: Scenario, rng: np.random.Generator
     params = out.setdefault("params", {})
     _robot_params(params, scenario, base, rng)
     prismatic = set(scenario.robot.prismatic)
-    q0 = list(scenario.initial.q or ())
+    q0 = list(scenario.initial.q or scenario.robot.home or ())  # no q: the home the run starts from
     out.setdefault("initial", {})["q"] = [
         x * _u(rng, 0.9, 1.1) if i in prismatic else x + _u(rng, -0.2, 0.2)
         for i, x in enumerate(q0)]
@@ -225,7 +225,8 @@ def draw(data: dict[str, Any], scenario: Scenario, *, n: int, seed: int,
     limit = 20 * n + 20 if max_rejected is None else max_rejected
     while len(out.scenarios) <= n:
         k = len(out.scenarios)
-        candidate = _plain(draw_one(base, out.scenarios[0], rng))
+        with plugins.guard(scenario.exercise, "variants", source=src):
+            candidate = _plain(draw_one(base, out.scenarios[0], rng))
         try:
             out.scenarios.append(_check(candidate, f"{src}#variant{k}", f"{stem}_variant{k}"))
         except ScenarioError:
