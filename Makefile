@@ -8,10 +8,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
-LOCK_EXTRAS := dev cluster
+LOCK_EXTRAS := dev cluster docs
 UV_VERSION := 0.13.15
 
-.PHONY: run test test-rl lint bench lock mutate clean
+.PHONY: run test test-wheel docs test-rl lint bench lock mutate clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,19 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# The wheel as a user gets it: built, installed with its declared dependencies only into
+# a fresh venv, and run from a folder outside the checkout (scripts/test-wheel).
+test-wheel: $(STAMP)
+	PYTHON=$(PY) bash scripts/test-wheel
+
+# The documentation site (docs/, Sphinx + MyST): warnings are errors, so a broken link
+# between pages, a page missing from the toctrees or a docstring that does not parse
+# fails the build. Its pages' code blocks run in tests/test_docs.py (make test).
+docs: $(STAMP)
+	rm -rf docs/_build
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 # The optional RL extra: torch's CPU build first (a plain `torch` would pull a CUDA one),
 # then stable-baselines3; runs the tests marked rl (deselected by `make test`).
@@ -57,4 +70,4 @@ mutate: $(STAMP)
 	$(PY) -m tests.named_mutants
 
 clean:
-	rm -rf $(VENV) mutants logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/*.parquet logs/*.csv logs/figures
+	rm -rf $(VENV) mutants docs/_build docs/_generated logs/*.rrd logs/*.png logs/*.md logs/*.html logs/*.json logs/*.npz logs/*.parquet logs/*.csv logs/figures

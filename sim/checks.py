@@ -3,7 +3,7 @@
 A check knows nothing of how either side was computed; it only compares and names. Two
 shapes of check:
 
-- a comparison (``compare``): |analytic - simulated| <= tol in every entry;
+- a comparison (``compare``): ``|analytic - simulated| <= tol`` in every entry;
 - a bound (``not_above``, ``at_least``, ``below``): the simulated value against a
   bound, shown as the analytic side; ``error`` is how far past the bound it went (0 when
   it holds) and ``margin`` how far inside it stayed.
@@ -41,7 +41,7 @@ class Check:
         name: short identifier (``qdot_r_ii``, ``tau_0``...).
         analytic: the closed form's value (number or nested list), or the bound.
         simulated: what MuJoCo recorded (or a quantity of the recorded run).
-        error: max |analytic - simulated| over all entries; for a bound, how far past it.
+        error: max ``|analytic - simulated|`` over all entries; for a bound, how far past it.
         tol: the absolute tolerance ``error`` must not exceed (0 for a bound).
         passed: error <= tol (False for any non-finite value).
         note: where the value comes from, or the errata id it shows.

@@ -142,7 +142,7 @@ class Trajectory:
         qacc: (N, nv) acceleration MuJoCo computed in each step.
         command: (N, n_command) the command the law returned for each step (held over a
             control period): q'_r for a velocity command, else the same as ctrl.
-        signals: probe name -> (N, *shape).
+        signals: probe name -> ``(N, *shape)``.
         n_steps: number of steps actually taken (N), less than planned if interrupted.
     """
 

@@ -1,14 +1,16 @@
 """Every command: a bad argument is one line on stderr, status 2, no traceback; the exit
-statuses are listed in ``testbed --help`` and in the README, from one table."""
+statuses are listed in ``testbed --help`` and in the docs' CLI page, from one table."""
 
 from __future__ import annotations
+
+import sys
 
 import pytest
 
 from sim import cli, errors
 from tests.conftest import ROOT, SCENARIOS, run_subprocess
 
-COMMANDS = ("run", "check", "report", "play", "sweep", "bench", "grade", "derive")
+COMMANDS = ("run", "check", "report", "play", "sweep", "bench", "grade", "derive", "examples", "new")
 
 # (arguments, text the one line must hold)
 BAD = [
@@ -30,6 +32,9 @@ BAD = [
     (["grade", "nowhere.py:Law", "--scenario", SCENARIOS / "ex3.yaml"],
      "testbed: nowhere.py: cannot read the law file"),
     (["derive", "scara"], "testbed: model: unknown model 'scara'; expected one of rpr"),
+    (["examples"], "testbed examples: the following arguments are required: dir"),
+    (["new", "law", "ex7", "x.py"], "testbed: EXERCISE: unknown exercise 'ex7'; expected one of"),
+    (["new", "robot"], "testbed new: argument what: invalid choice: 'robot'"),
     (["frob"], "testbed: argument command: invalid choice: 'frob'"),
 ]
 
@@ -66,5 +71,12 @@ def test_help_epilog_and_readme_list_every_status(capsys):
     assert cli.exit_status_text() in out
     for command, _, meaning in cli.EXIT_STATUS:
         assert f"  {command}" in out and meaning.split()[0] in out
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert cli.exit_status_markdown() in readme, "README's exit table is not EXIT_STATUS"
+    # The docs' CLI page includes the page written from EXIT_STATUS when the site is built.
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    try:
+        import testbed_docs
+    finally:
+        sys.path.pop(0)
+    assert cli.exit_status_markdown() in testbed_docs.cli_page()
+    page = (ROOT / "docs" / "reference" / "cli.md").read_text(encoding="utf-8")
+    assert "```{include} ../_generated/cli.md" in page
