@@ -162,3 +162,19 @@ def test_the_template_of_new_plugin_is_the_plugin_examples_exercise():
     strip = re.compile(r".*(testbed_2r|\$\{name\}|two_r|computed_torque|Environment|tracking"
                        r"|^from sim.exercises import ).*\n", re.M)
     assert strip.sub("", example) == strip.sub("", template)
+
+
+def test_check_with_no_folder_runs_the_packaged_scenarios(cli, tmp_path, monkeypatch):
+    """``testbed check`` (make run) reads the package's folder, not ./scenarios."""
+    from tests.conftest import SCENARIOS
+
+    assert resources.scenarios() == SCENARIOS
+    (tmp_path / "scenarios").mkdir()  # a folder of the working directory is not read
+    (tmp_path / "scenarios" / "broken.yaml").write_text("not: [a scenario\n")
+    packaged = tmp_path / "packaged"
+    packaged.mkdir()
+    (packaged / "ex2_rpr.yaml").write_bytes((SCENARIOS / "ex2_rpr.yaml").read_bytes())
+    monkeypatch.setattr(resources, "scenarios", lambda: packaged)
+    r = cli("check", "--no-log")
+    assert r.code == 0, r.out + r.err
+    assert r.out.splitlines() == ["ok   ex2_rpr: 7/7 checks pass", "1 scenarios: 1 as expected, 0 not"]
