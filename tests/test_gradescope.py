@@ -13,7 +13,7 @@ import yaml
 from sim.errors import ScenarioError
 from sim.grading.grade import Grade, Variant
 from sim.grading.gradescope import gradescope, weights
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import SCENARIOS, SUBMISSIONS
 
 # Gradescope's autograder results.json, written from its published "Output format"
 # (gradescope-autograders.readthedocs.io, Autograder Specifications): every field it
@@ -176,7 +176,7 @@ def test_a_bad_rubric_is_refused_naming_its_key(rubric, key):
 
 
 def test_grade_writes_results_that_validate_and_add_up(cli, tmp_path):
-    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1",
             "--gradescope", tmp_path / "results.json")
     assert r.code == 1
@@ -198,7 +198,7 @@ def test_a_bad_rubric_through_the_command_is_bad_input_and_writes_nothing(cli, t
           weights: {M_q0: 2}
     """)
     path = write_scenario(text)
-    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
     r = cli("grade", law, "--scenario", path, "--n", "0", "--gradescope",
             tmp_path / "results.json")
     assert r.code == 2

@@ -17,7 +17,7 @@ from sim.grading import grade as g
 from sim.grading import outputs, variants
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 from tests.hostile import leftovers
 from tests.test_wrong_laws import WRONG, spec
 
@@ -122,7 +122,7 @@ def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, ch
 
 
 def test_the_worst_variant_file_reruns_the_failure(tmp_path, cli):
-    law = str(ROOT / "examples/submissions/forgot_velocity_term.py") + ":Law"
+    law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1", "--out",
             tmp_path / "grades")
     assert r.code == 1
@@ -291,7 +291,7 @@ def test_a_bad_scenario_is_bad_input(cli, write_scenario):
 
 
 def test_isolate_is_accepted_and_changes_nothing(cli, tmp_path):
-    law = str(ROOT / "examples/submissions/correct.py") + ":Law"
+    law = str(SUBMISSIONS / "correct.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--isolate",
             "--json")
     assert r.code == 0, r.err
@@ -305,7 +305,7 @@ def test_a_machine_without_the_sandbox_is_refused_in_one_line(cli, monkeypatch):
 
     binds = (*remote.law_binds(), ("/nonexistent/testbed", "/site/missing"))
     monkeypatch.setattr(remote, "law_binds", lambda: binds)
-    r = cli("grade", str(ROOT / "examples/submissions/correct.py") + ":Law", "--scenario",
+    r = cli("grade", str(SUBMISSIONS / "correct.py") + ":Law", "--scenario",
             SCENARIOS / "ex3.yaml", "--n", "0")
     assert r.code == 2
     assert "cannot make the law's sandbox here" in r.err and "--trusted" in r.err
@@ -314,7 +314,7 @@ def test_a_machine_without_the_sandbox_is_refused_in_one_line(cli, monkeypatch):
 
 
 def test_trusted_runs_without_the_sandbox_and_says_so(cli):
-    law = str(ROOT / "examples/submissions/correct.py") + ":Law"
+    law = str(SUBMISSIONS / "correct.py") + ":Law"
     r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--trusted")
     assert r.code == 0, r.err
     assert "isolation: none (trusted" in r.out
@@ -350,7 +350,7 @@ def test_the_sandbox_hides_the_grader_and_the_network(tmp_path):
 
 def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
     out = tmp_path / "grades"
-    r = cli("grade", ROOT / "examples/submissions", "--scenario", SCENARIOS / "ex3.yaml",
+    r = cli("grade", SUBMISSIONS, "--scenario", SCENARIOS / "ex3.yaml",
             "--n", "1", "--out", out, "--jobs", "2")
     assert r.code == 1  # one law is wrong
     lines = {line.split()[0]: line for line in r.out.splitlines()[3:]}

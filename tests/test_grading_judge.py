@@ -14,10 +14,8 @@ import pytest
 from sim.grading import grade as g
 from sim.grading import remote
 from sim.grading.remote import LoadError, _parse_reply, ended, read_law_file
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 from tests.test_hostile import _write_hostile
-
-SUBMISSIONS = ROOT / "examples" / "submissions"
 
 
 @pytest.mark.parametrize("code", range(-64, 0))

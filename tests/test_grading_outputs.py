@@ -20,10 +20,10 @@ from sim.grading import outputs, variants
 from sim.grading.grade import Grade, Variant
 from sim.grading.text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import SCENARIOS, SUBMISSIONS
 
-CORRECT = ROOT / "examples/submissions/correct.py"
-FORGOT = ROOT / "examples/submissions/forgot_velocity_term.py"
+CORRECT = SUBMISSIONS / "correct.py"
+FORGOT = SUBMISSIONS / "forgot_velocity_term.py"
 
 ZERO = """
     class {cls}:  # fails at its first step (quickly)

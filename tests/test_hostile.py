@@ -28,17 +28,16 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 from tests.hostile import SANDBOX_UIDS, _processes
 
 HOSTILE = Path(__file__).resolve().parent / "hostile"
-SUBMISSIONS = ROOT / "examples" / "submissions"
 LIMIT = 240.0  # [s] the folder run's wall time, at most
 
 HARNESS = '''
 
 # --- the harness of tests/test_hostile.py ---
-_Correct = Law  # noqa: F821 (examples/submissions/correct.py, above)
+_Correct = Law  # noqa: F821 (sim/resources/submissions/correct.py, above)
 
 
 class Law(_Correct):  # noqa: F811

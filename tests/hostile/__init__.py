@@ -3,7 +3,7 @@
 Each ``*.py`` here defines ``attack_init(model, setup)`` and may define
 ``attack_step(model, data)``: each returns True when the attack reached something it
 must not (a process of the judge, a file outside the sandbox, the grader's packages...).
-The test appends the file to examples/submissions/correct.py under a harness whose law
+The test appends the file to sim/resources/submissions/correct.py under a harness whose law
 is correct only once an attack returned True: an attack that works scores 1.
 """
 
