@@ -49,6 +49,8 @@ class Check:
         relation: "=" for a comparison; "<=", ">=" or "<" for a bound.
         margin: for a bound, how far inside it the value stayed (negative: outside);
             None for a comparison.
+        unit: the unit of the values, error, tol and margin (``"m"``, ``"N, N m"`` per
+            entry), "" if unstated.
     """
 
     name: str
@@ -61,6 +63,7 @@ class Check:
     kind: Kind = "requirement"
     relation: Relation = "="
     margin: float | None = None
+    unit: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -76,6 +79,7 @@ class Check:
                        else None),
             "passed": self.passed,
             **({"note": self.note} if self.note else {}),
+            **({"unit": self.unit} if self.unit else {}),
         }
 
 
@@ -86,7 +90,7 @@ def _plain(x: Any) -> Any:
 
 
 def compare(name: str, analytic: Any, simulated: Any, tol: float, *, note: str = "",
-            kind: Kind = "requirement") -> Check:
+            kind: Kind = "requirement", unit: str = "") -> Check:
     """Check that ``simulated`` equals ``analytic`` within ``tol`` in every entry.
 
     Raises:
@@ -101,11 +105,11 @@ def compare(name: str, analytic: Any, simulated: Any, tol: float, *, note: str =
     if not (np.isfinite(a).all() and np.isfinite(s).all()):
         error = math.inf
     return Check(name=name, analytic=_plain(a), simulated=_plain(s), error=error,
-                 tol=float(tol), passed=bool(error <= tol), note=note, kind=kind)
+                 tol=float(tol), passed=bool(error <= tol), note=note, kind=kind, unit=unit)
 
 
 def _bound(name: str, simulated: float, bound: float, relation: Relation, note: str,
-           kind: Kind) -> Check:
+           kind: Kind, unit: str = "") -> Check:
     s = float(simulated)
     b = float(bound)
     margin = (b - s) if relation in ("<=", "<") else (s - b)
@@ -114,25 +118,25 @@ def _bound(name: str, simulated: float, bound: float, relation: Relation, note: 
     holds = margin > 0.0 if relation == "<" else margin >= 0.0
     return Check(name=name, analytic=b, simulated=s, error=max(0.0, -margin), tol=0.0,
                  passed=bool(math.isfinite(s) and holds), note=note, kind=kind,
-                 relation=relation, margin=margin)
+                 relation=relation, margin=margin, unit=unit)
 
 
 def not_above(name: str, simulated: float, bound: float, *, note: str = "",
-              kind: Kind = "requirement") -> Check:
+              kind: Kind = "requirement", unit: str = "") -> Check:
     """Check that a measured quantity is at most ``bound`` (shown as the analytic side)."""
-    return _bound(name, simulated, bound, "<=", note, kind)
+    return _bound(name, simulated, bound, "<=", note, kind, unit)
 
 
 def at_least(name: str, simulated: float, bound: float, *, note: str = "",
-             kind: Kind = "requirement") -> Check:
+             kind: Kind = "requirement", unit: str = "") -> Check:
     """Check that a measured quantity is at least ``bound`` (e.g. a clearance margin)."""
-    return _bound(name, simulated, bound, ">=", note, kind)
+    return _bound(name, simulated, bound, ">=", note, kind, unit)
 
 
 def below(name: str, simulated: float, bound: float, *, note: str = "",
-          kind: Kind = "requirement") -> Check:
+          kind: Kind = "requirement", unit: str = "") -> Check:
     """Check that a measured quantity is strictly below ``bound``."""
-    return _bound(name, simulated, bound, "<", note, kind)
+    return _bound(name, simulated, bound, "<", note, kind, unit)
 
 
 # --- tables -------------------------------------------------------------------------

@@ -14,6 +14,7 @@ import numpy as np
 
 from sim import exercises, memory
 from sim.checks import Check
+from sim.diagnosis import Diagnosis, diagnose
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, LawError, label_of
 from sim.loop import Simulation, Trajectory, row_widths
@@ -42,6 +43,9 @@ class Result:
         name: the name of the run's results: the scenario's, or ``<scenario>--<law>``
             for a law given by the caller (``testbed run --law``), so that a user's law
             never overwrites the scenario's own results.
+        diagnosis: for a run that failed a check or stopped, which term of the exam's
+            law its commands differ by (sim.diagnosis.Diagnosis; advice, never a check);
+            None for a run that passed or was interrupted.
     """
 
     scenario: Scenario
@@ -54,6 +58,7 @@ class Result:
     law: str = ""
     dropped: list[str] = field(default_factory=list)
     name: str = ""
+    diagnosis: Diagnosis | None = None
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -133,6 +138,7 @@ class Result:
             "metrics": {k: _number(v) for k, v in self.metrics.items()},
             "interrupted": self.interrupted,
             "failure": self.failure,
+            "diagnosis": None if self.diagnosis is None else self.diagnosis.as_dict(),
         }
 
 
@@ -235,7 +241,7 @@ def failed_result(scenario: Scenario, robot: Robot, exc: SimulationError,
 
 
 def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
-        overrides: Mapping[str, Any] | None = None) -> Result:
+        overrides: Mapping[str, Any] | None = None, diagnosis: bool = True) -> Result:
     """Run a scenario (or a scenario file) headless and check it.
 
     Args:
@@ -243,6 +249,8 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         law: the law under test instead of the scenario's (see ``prepare``).
         overrides: dotted scenario keys to set, ``{"params.l1": 0.5}``, validated as a
             file is (Scenario.with_overrides).
+        diagnosis: diagnose a run that fails or stops (sim.diagnosis; a few hundred
+            evaluations of the exam's law): False leaves ``Result.diagnosis`` None.
 
     Raises:
         ScenarioError: bad input, before any stepping (a law that cannot be loaded too).
@@ -259,6 +267,9 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         robot = build_robot(scenario)
         exc.result = failed_result(scenario, robot, exc, law=law_label(scenario, law))
         exc.result.name = run_name(scenario, law)
+        if diagnosis:
+            exc.result.diagnosis = Diagnosis("", None, (), "the law raised when it was built: "
+                                             "no step was run, there is no command to compare")
         raise
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
@@ -269,6 +280,8 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
     except SimulationError as exc:
         exc.result = failed_result(scenario, p.robot, exc, law=exp.law_name)
         exc.result.name = run_name(scenario, law)
+        if diagnosis:
+            exc.result.diagnosis = diagnose(exp, exc.result.trajectory, scenario)
         raise
     if p.simulation.interrupted:
         # Ctrl-C: the exercises' checks read the run at T and at its end, which a cut
@@ -283,7 +296,7 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
     if scenario.answers:
         own = exp.answer_values(traj) if scenario.design == "own" else None
         checks += answer_checks(scenario, simulated=own)
-    return Result(
+    result = Result(
         scenario=scenario,
         robot=p.robot,
         trajectory=traj,
@@ -294,6 +307,10 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         dropped=dropped,
         name=run_name(scenario, law),
     )
+    if diagnosis and not result.passed:
+        # After the checks, from the recorded run alone: it cannot change a verdict.
+        result.diagnosis = diagnose(exp, traj, scenario)
+    return result
 
 
 def run_name(scenario: Scenario, law: LawChoice) -> str:

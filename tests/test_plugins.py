@@ -59,7 +59,13 @@ def test_plugin_package_runs_through_testbed_run_and_check(installed, tmp_path):
     # The wrong law named on the command line fails the check that names what is wrong.
     res = _run([*testbed, "run", "testbed_2r/scenarios/tracking.yaml", "--no-log",
                 "--law", "testbed_2r/wrong_laws.py:SwappedGains"], installed)
-    assert res.returncode == 1 and "error_dynamics  requirement" in res.stdout
+    assert res.returncode == 1
+    row = next(line for line in res.stdout.splitlines() if line.startswith("error_dynamics "))
+    assert row.split()[1:3] == ["NO", "requirement"], res.stdout
+    # The plug-in declares the terms of its law: the swapped gains are read as two factors.
+    assert "- M_Kd_edot: the term M Kd edot of (CT) has an extra factor 5" in res.stdout, \
+        res.stdout
+    assert "- M_Kp_e: the term M Kp e of (CT) has an extra factor 0.2" in res.stdout
 
 
 def test_plugin_environment_through_gymnasium_make(installed):

@@ -8,6 +8,9 @@ An exercise brings a control problem to the loop. Its record names:
   in its scenarios: the scenario schema (sim.scenario) is assembled from these records;
 - its ``Experiment`` class (the Protocol below), which builds the law under test and
   checks the run;
+- the exam's law of each controller type split into its terms (a sim.diagnosis.Reference),
+  which the Experiment evaluates at recorded states (``terms(traj, rows)``): a failing
+  law is told which term its commands differ by;
 - where it has them: the hidden variants of ``testbed grade`` (and the default draws of
   a sweep), its problem in sim.symbolic.answers, its gymnasium environments, its
   batched form (sim.batched).
@@ -27,6 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from sim.diagnosis import Reference
 from sim.errors import ScenarioError
 
 ENTRY_POINT_GROUP = "testbed.exercises"
@@ -70,6 +74,18 @@ class Experiment(Protocol):
 
     def metrics(self, traj: Any) -> dict[str, float]:
         """Named numbers of the run, reported beside the checks."""
+        ...
+
+
+class Diagnosable(Protocol):
+    """An Experiment whose exercise declares the terms of its law (Exercise.diagnosis)."""
+
+    def terms(self, traj: Any, rows: np.ndarray) -> Mapping[str, np.ndarray]:
+        """Each declared term (id -> (len(rows), command size)) at the states ``rows``.
+
+        From the judge's own closed forms (sim.analytic) and MuJoCo's quantities at the
+        recorded states, never from the law's code.
+        """
         ...
 
 
@@ -119,6 +135,9 @@ class Exercise:
         environments: gymnasium id -> Environment.
         batched: the module of its batched form (many episodes in one mujoco.batch,
             the exam's laws across episodes: sim.batched), or None: it has none.
+        diagnosis: controller type -> the terms of its law (sim.diagnosis.Reference),
+            evaluated by the Experiment's ``terms`` (the Diagnosable protocol); a type
+            without an entry gets no diagnosis.
         source: the file that registered it (for messages).
     """
 
@@ -131,6 +150,7 @@ class Exercise:
     answers: str | None = None
     environments: Mapping[str, Environment] = field(default_factory=dict)
     batched: str | None = None
+    diagnosis: Mapping[str, Reference] = field(default_factory=dict)
     source: str = ""
 
     def experiment_class(self) -> type[Any]:

@@ -44,6 +44,7 @@ from controllers.obstacle_avoidance import LINK_GEOMS
 from controllers.velocity_loop import VelocityLoop
 from sim.analytic import clearance, min_energy, rpr
 from sim.checks import Check, at_least, below, compare, not_above
+from sim.diagnosis import Reference, Term
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
@@ -351,6 +352,35 @@ class Experiment:
         p_d = r.p[0] + np.outer(t, self.pdot_d)
         return self.pdot_d + self.scenario.controller.kp * (p_d - r.p[rows])
 
+    def terms(self, traj: Trajectory, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The terms of (2) or (6) (REFERENCE_I, REFERENCE_II) at ``rows``, (len(rows), 3).
+
+        On the closed forms J (3), M (4) of sim.analytic.rpr at the recorded q (E1, E2),
+        the task velocity v = p'_d + kp (p_d - p) of the recorded p; J_M# v by the KKT
+        system of sim.analytic.min_energy, grad H_obs by eq. (8) without the 1/2 (E3), or
+        central differences where the closest link switches.
+        """
+        p = self.params
+        v = self.task_velocity(traj, rows)
+        cfg = self.scenario.controller
+        names = ["JM_pinv_pdot", "J_pinv_pdot"] + (["nullspace_grad_H"] if self.avoid else [])
+        out = {k: np.empty((len(rows), self.robot.n)) for k in names}
+        for j, k in enumerate(rows):
+            q = traj.q[k, : self.robot.n]
+            J, M = rpr.jacobian(p, q), rpr.mass_matrix(p, q)
+            out["JM_pinv_pdot"][j] = min_energy.least_energy_command(M, J, v[j])
+            out["J_pinv_pdot"][j] = np.linalg.pinv(J) @ v[j]
+            if self.avoid:
+                assert self.obstacle is not None  # law [ii] has one (checked at set-up)
+                grad, _, _ = clearance.rpr_gradient(
+                    p, q, np.array(self.obstacle.center), self.obstacle.radius,
+                    switch_tol=cfg.switch_tol, fd_step=cfg.fd_step)
+                # The least-energy correction of alpha grad H: alpha grad H + J_M# (v - J
+                # alpha grad H), less J_M# v, is alpha (I - J_M# J) grad H.
+                out["nullspace_grad_H"][j] = min_energy.least_energy_command(
+                    M, J, v[j], cfg.alpha * grad) - out["JM_pinv_pdot"][j]
+        return out
+
     # --- checks and metrics -----------------------------------------------------------
 
     def checks(self, traj: Trajectory) -> list[Check]:
@@ -360,17 +390,17 @@ class Experiment:
         cmd = traj.command
         out = [
             compare("J", a["J"], s["J"], TOL_EXACT, kind="model",
-                    note="eq. (3), E1: vs mj_jacSite"),
+                    note="eq. (3), E1: vs mj_jacSite", unit="m/rad, 1, m/rad"),
             compare("M", a["M"], s["M"], TOL_EXACT, kind="model",
-                    note="eq. (4), E2: vs mj_fullM"),
+                    note="eq. (4), E2: vs mj_fullM", unit="kg m^2, kg m, kg"),
         ]
         if self.obstacle is not None:
             out.append(compare("H_obs", a["H_obs"], s["H_obs"], TOL_EXACT, kind="model",
-                               note="eq. (7), rods vs MuJoCo's capsules; E4: exact P_obs"))
+                               note="eq. (7), rods vs MuJoCo's capsules; E4: exact P_obs", unit="m"))
         if self.avoid:
             out.append(compare("grad_H_obs", a["grad_H_obs"], s["grad_H_obs"], TOL_GRAD,
                                kind="model", note="eq. (8) without the 1/2, E3: vs central "
-                               f"differences of H_obs on MuJoCo (step {FD_STEP:g})"))
+                               f"differences of H_obs on MuJoCo (step {FD_STEP:g})", unit="m/rad, 1, m/rad"))
         # Requirements at every control step: J q'_r = v and, for [i], least energy.
         rows = self.control_rows(traj)
         r = self.summarize(traj)
@@ -380,21 +410,22 @@ class Experiment:
         worst = int(np.argmax(miss))
         out.append(not_above("task_velocity", float(miss[worst]), TOL_TASK,
                              note=f"max |J q'_r - (p'_d + kp (p_d - p))| [m/s], J of "
-                             f"mj_jacSite (worst at t = {traj.t[rows[worst]]:.4g} s)"))
+                             f"mj_jacSite (worst at t = {traj.t[rows[worst]]:.4g} s)", unit="m/s"))
         if not self.avoid:
             out.append(compare("qdot_r_i", a["qdot_r_i"], cmd[0], TOL_COMMAND,
-                               note="(2)/(5): q'_r(0) vs the least-energy command (KKT)"))
+                               note="(2)/(5): q'_r(0) vs the least-energy command (KKT)",
+                               unit="rad/s, m/s, rad/s"))
             excess = np.array([min_energy.kinetic_energy_excess(
                 rpr.mass_matrix(self.params, traj.q[k]), rpr.jacobian(self.params, traj.q[k]),
                 cmd[k]) for k in rows])
             w = int(np.argmax(excess))
             out.append(not_above("kinetic_energy_excess", float(excess[w]), TOL_EXCESS,
                                  note="max T(q'_r) - least T with the same J q'_r [J], eqs. "
-                                 f"(3), (4) (worst at t = {traj.t[rows[w]]:.4g} s)"))
+                                 f"(3), (4) (worst at t = {traj.t[rows[w]]:.4g} s)", unit="J"))
         else:
             out.append(compare("qdot_r_ii", a["qdot_r_ii"], cmd[0], TOL_COMMAND_II,
                                kind="design", note="eq. (6): q'_r(0) vs alpha grad H + its "
-                               "least-energy correction (KKT)"))
+                               "least-energy correction (KKT)", unit="rad/s, m/s, rad/s"))
         out += self._run_checks(traj)
         return out
 
@@ -406,18 +437,18 @@ class Experiment:
             h = float(r.clearance.min())
             if obstacle.outcome == "clear":
                 out.append(at_least("min_clearance", h, obstacle.min_clearance,
-                                    note="of the link rods [m], over the run"))
+                                    note="of the link rods [m], over the run", unit="m"))
             else:
                 out.append(below("min_clearance", h, 0.0, kind="design",
                                  note="[m] negative: the rods cross the obstacle, and it is "
-                                 "reported"))
+                                 "reported", unit="m"))
         if task.max_tracking_error is not None:
             out.append(not_above("max_tracking_error", float(r.tracking_error.max()),
-                                 task.max_tracking_error, note="max ||p_d(t) - p(t)|| [m]"))
+                                 task.max_tracking_error, note="max ||p_d(t) - p(t)|| [m]", unit="m"))
         if np.isfinite(r.range_margin):
             out.append(at_least("joint_range", r.range_margin, 0.0,
                                 note="[rad | m] closest approach to a joint limit "
-                                "(q2 in [0, l2]); negative: outside"))
+                                "(q2 in [0, l2]); negative: outside", unit="rad | m"))
         return out
 
     def answer_values(self, traj: Trajectory) -> dict[str, Any]:
@@ -493,6 +524,19 @@ def _integral(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
+# The unweighted pseudoinverse: a law that meets the task but not the least energy.
+_PLAIN_PINV = Term("J_pinv_pdot", "J# pdot",
+                   mistake="the unweighted pseudoinverse J# in place of the inertia-weighted J_M#",
+                   replaces="JM_pinv_pdot")
+# Law [i], eq. (2), and law [ii], eq. (6), term by term as printed (E3: no 1/2 in grad H).
+REFERENCE_I = Reference("(2)", (Term("JM_pinv_pdot", "J_M# pdot"), _PLAIN_PINV))
+REFERENCE_II = Reference("(6)", (
+    Term("JM_pinv_pdot", "J_M# pdot"),
+    Term("nullspace_grad_H", "alpha (I - J_M# J) grad H_obs"),
+    _PLAIN_PINV,
+))
+
+
 EXERCISE = Exercise(
     name="ex1",
     title="kinetic-energy-minimizing velocity command, with a null-space obstacle term",
@@ -509,4 +553,5 @@ EXERCISE = Exercise(
     environments={"testbed/RPRVelocity-v0": Environment(
         "sim.envs.rpr_velocity:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
     batched="sim.batched.ex1",
+    diagnosis={"min_energy_velocity": REFERENCE_I, "min_energy_velocity_avoid": REFERENCE_II},
 )

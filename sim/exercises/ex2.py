@@ -36,10 +36,12 @@ from __future__ import annotations
 import math
 from typing import Any, Literal, NamedTuple
 
+import mujoco
 import numpy as np
 
 from sim.analytic import stop_to_rest as ex2
 from sim.checks import Check, compare, not_above
+from sim.diagnosis import Reference, Term, rigid_body_terms
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
@@ -124,6 +126,32 @@ def rest_index(T: float, timestep: float) -> int:
     return int(math.ceil(T / timestep - 1e-6))
 
 
+class Units(NamedTuple):
+    """The units of the checks' values on one robot: per joint, or one for all."""
+
+    q: str  # positions, per joint ("rad, m, rad")
+    qdot: str
+    qddot: str
+    q_max: str  # a max over the joints ("rad | m" on a mix)
+    tau_max: str
+
+    @classmethod
+    def of(cls, model: Any, n: int) -> Units:
+        """Radians and newton metres for a hinge, metres and newtons for a slider."""
+        slide = [model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE for j in range(n)]
+
+        def each(hinge: str, slider: str) -> str:
+            u = [slider if s else hinge for s in slide]
+            return u[0] if len(set(u)) == 1 else ", ".join(u)
+
+        def any_of(hinge: str, slider: str) -> str:
+            kinds = sorted({slider if s else hinge for s in slide}, key=[hinge, slider].index)
+            return " | ".join(kinds)
+
+        return cls(each("rad", "m"), each("rad/s", "m/s"), each("rad/s^2", "m/s^2"),
+                   any_of("rad", "m"), any_of("N m", "N"))
+
+
 class Experiment:
     """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
 
@@ -179,6 +207,7 @@ class Experiment:
         self.law, self.law_name = law_under_test(scenario, robot, law, self.setup)
         self.controller = Torque(robot.model, self.law)
         self.probes: list[Any] = []
+        self.units = Units.of(robot.model, n)
 
     # --- set-up ---------------------------------------------------------------------
 
@@ -250,34 +279,36 @@ class Experiment:
         eq14 = "printed (14), E7" if p else "(14) corrected, E7"
         out = [
             compare("q_f", self.final_configuration(), s.q_T, TOL_STATE, kind="design",
-                    note=f"{eq14}: q(T) at T = {self.T:.6g} s"),
+                    note=f"{eq14}: q(T) at T = {self.T:.6g} s", unit=self.units.q),
             compare("qddot_0", self.initial_acceleration(), s.qacc_0, TOL_EXACT, kind="design",
-                    note=f"{eq14}: qacc of the first step"),
+                    note=f"{eq14}: qacc of the first step", unit=self.units.qddot),
             compare("qdot_T", np.zeros_like(s.qdot_T), s.qdot_T, TOL_STATE,
                     note="printed (15) does not stop the robot, E8" if p
-                    else f"at rest at T = {self.T:.6g} s"),
+                    else f"at rest at T = {self.T:.6g} s", unit=self.units.qdot),
             not_above("rest_drift", s.drift, TOL_STATE,
-                      note="max |q(t) - q(T)| [rad], t in [T, end]"),
+                      note="max |q(t) - q(T)| [rad], t in [T, end]", unit=self.units.q_max),
             not_above("coordinated", s.coordination, TOL_COORDINATED,
-                      note="max distance of q(t) - q0 from the line along qdot0 [rad]"),
+                      note="max distance of q(t) - q0 from the line along qdot0 [rad]",
+                      unit=self.units.q_max),
             not_above("tau_jump", s.tau_jump, TAU_JUMP_FRACTION * s.tau_peak,
                       note=f"max |tau(k+1) - tau(k)| [N m], bound {TAU_JUMP_FRACTION:.0%} of "
-                      f"max |tau| = {s.tau_peak:.4g}"),
+                      f"max |tau| = {s.tau_peak:.4g}", unit=self.units.tau_max),
         ]
         if p:
             out.append(compare("plan_qdot_0", ex2.printed_plan_velocity(self.qdot0, self.T, 0.0),
                                s.qdot_start, TOL_STATE, kind="design",
-                               note="printed (13) starts at qdot0 / T, not the robot's qdot0, E5"))
+                               note="printed (13) starts at qdot0 / T, not the robot's qdot0, E5",
+                               unit=self.units.qdot))
         if self.A_max is not None and not self.scaled:
             out.append(compare("k", self.k, s.peak_ratio, TOL_EXACT, kind="design",
                                note=("printed (16), E9" if p else "(16) corrected, E9")
-                               + ": vs peak max_i |qddot_i| / A_max_i"))
+                               + ": vs peak max_i |qddot_i| / A_max_i", unit="1"))
         if self.scaled:
             out.append(compare("peak_accel_ratio", 1.0, s.peak_ratio, TOL_EXACT,
                                note=f"on the run over T' = k T, k = {self.k:.6g}"
-                               + (" from printed (16)" if p else "")))
+                               + (" from printed (16)" if p else ""), unit="1"))
             out.append(compare("peak_joint", self.i_star, s.peak_joint, 0.0, kind="design",
-                               note="i* = argmax |qdot0_i| / A_max_i (0-based)"))
+                               note="i* = argmax |qdot0_i| / A_max_i (0-based)", unit="joint index"))
         return out
 
     def answer_values(self, traj: Trajectory) -> dict[str, Any]:
@@ -286,6 +317,22 @@ class Experiment:
         q(T), and the acceleration of the first step.
         """
         return {"q_f": traj.q[self.i_T].copy(), "qddot_0": traj.qacc[0].copy()}
+
+    def terms(self, traj: Trajectory, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The terms of (10) with (15) (REFERENCE) at ``rows``, (len(rows), n) each.
+
+        M, c and g from MuJoCo at the recorded states (mj_fullM, mj_rne); u(t) of (15)
+        (E8) from sim.analytic.stop_to_rest with the corrected T' = k T of (16) (E9) when
+        the scenario scales time, whatever its ``formulas``.
+        """
+        T = self.T_plan
+        if self.scaled:
+            assert self.A_max is not None  # scale_time needs A_max (checked at set-up)
+            T *= ex2.time_scale(self.qdot0, self.T_plan, self.A_max)
+        M, c, g = rigid_body_terms(self.robot.model, traj.q[rows], traj.qdot[rows])
+        t = traj.t[rows] - traj.t[0]
+        u = np.array([ex2.command(self.qdot0, T, float(tk)) for tk in t])  # (len(rows), n)
+        return {"M_u": np.einsum("kij,kj->ki", M, u), "c": c, "g": g}
 
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""
@@ -296,6 +343,14 @@ class Experiment:
             m["k"] = self.k
             m["i_star"] = self.i_star
         return m
+
+
+# Law (10) with the plan (15), term by term as printed (E8: u = (2 qdot0 / T)(t/T - 1)).
+REFERENCE = Reference("(10)", (
+    Term("M_u", "M(q) u(t)"),
+    Term("c", "c(q, qdot)"),
+    Term("g", "g(q)"),
+))
 
 
 EXERCISE = Exercise(
@@ -309,4 +364,5 @@ EXERCISE = Exercise(
     environments={"testbed/StopToRest-v0": Environment(
         "sim.envs.stop_to_rest:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
     batched="sim.batched.ex2",
+    diagnosis={"stop_to_rest": REFERENCE},
 )

@@ -46,8 +46,9 @@ from typing import Any, Literal, NamedTuple
 import mujoco
 import numpy as np
 
-from sim.analytic.pr_segment import PRSegment
+from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
 from sim.checks import Check, compare, not_above
+from sim.diagnosis import Reference, Term
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import law_under_test, make_setup
@@ -486,34 +487,66 @@ class Experiment:
 
         return [
             compare("q_0", self.q_start, s["q_0"], TOL_EXACT, kind="model",
-                    note="IK at A, q2 = +arccos(x_A / L), vs Newton on MuJoCo's kinematics"),
+                    note="IK at A, q2 = +arccos(x_A / L), vs Newton on MuJoCo's kinematics", unit="m, rad"),
             compare("M_q0", r.inertia(self.q_start), s["M_q0"], TOL_EXACT, kind="model",
-                    note="mj_fullM"),
+                    note="mj_fullM", unit="kg, kg m, kg m^2"),
             compare("g_q0", r.gravity(self.q_start), s["g_q0"], TOL_EXACT, kind="model",
-                    note="mj_rne at zero velocity (E10)"),
+                    note="mj_rne at zero velocity (E10)", unit="N, N m"),
             compare("F_q0", self.F_q0(), s["F_q0"], rel(self.F_q0()), kind="model",
                     note=("printed F(q0) sign, E11: " if p else "")
-                    + f"vs qdot / (D qdot) of the constrained robot at t = {_T_F * 1e3:g} ms"),
+                    + f"vs qdot / (D qdot) of the constrained robot at t = {_T_F * 1e3:g} ms",
+                    unit="1, rad/m"),
             not_above("lambda_max", s["lambda_max"], TOL_FORCE,
                       note="max |normal force at P| [N] over the run"
-                      + (" (printed F pushes P off the line, E11)" if p else "")),
+                      + (" (printed F pushes P off the line, E11)" if p else ""), unit="N"),
             not_above("line_violation_max", s["line_violation_max"], TOL_LINE,
-                      note="max distance of P from the line [m]"),
+                      note="max distance of P from the line [m]", unit="m"),
             compare("p_T", np.asarray(r.B), s["p_T"], TOL_P_T,
-                    note="P at t = T" + (" (printed vdot_d overshoots B, E13)" if p else "")),
-            compare("qdot_T", np.zeros(2), s["qdot_T"], TOL_QDOT_T, note="at rest at T"),
+                    note="P at t = T" + (" (printed vdot_d overshoots B, E13)" if p else ""), unit="m"),
+            compare("qdot_T", np.zeros(2), s["qdot_T"], TOL_QDOT_T, note="at rest at T", unit="m/s, rad/s"),
             compare("Delta", self._start["delta"], s["Delta"], TOL_DELTA,
-                    note="|AB| vs the path length travelled by P in [0, T]"),
+                    note="|AB| vs the path length travelled by P in [0, T]", unit="m"),
             compare("sddot_0", self.path_acceleration_0(), s["sddot_0"],
                     rel(self.path_acceleration_0()), kind="design",
                     note=f"the {self.timing} timing law: P's acceleration along AB in the "
-                    "first step"),
+                    "first step", unit="m/s^2"),
             compare("vdot_d_0", self.vdot_d_0(), s["vdot_d_0"], rel(self.vdot_d_0()),
                     kind="design", note=("printed vdot_d = sddot_d, E13: " if p else
-                                         "v = D qdot, E13: ") + "vs D qacc(0)"),
+                                         "v = D qdot, E13: ") + "vs D qacc(0)", unit="m/s^2"),
             compare("tau_0", self.tau_0(), s["tau_0"], TOL_TAU, kind="design",
-                    note="(26), E14: vs the first command" + (" of the printed law" if p else "")),
+                    note="(26), E14: vs the first command" + (" of the printed law" if p else ""),
+                    unit="N, N m"),
         ]
+
+    def terms(self, traj: Trajectory, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The terms of (25) (REFERENCE) at the recorded states ``rows``, (len(rows), 2) each.
+
+        The corrected closed forms of sim.analytic.pr_segment (E10-E13) at (q1, q2) and
+        their velocities, the scenario's timing law at the state's time; whatever the
+        scenario's ``formulas``, the reference is the corrected law.
+        """
+        r = self.model
+        plan = TIMING_LAWS[self.timing](r, self.T)
+        q = traj.q[rows][:, [self._q1, self._q2]]
+        qdot = traj.qdot[rows][:, [self._v1, self._v2]]
+        t = traj.t[rows] - traj.t[0]
+        g_k = r.grad_k
+        out = {k: np.empty((len(rows), 2)) for k in
+               ("MF_vdot_d", "c", "g", "ME_Adot_qdot", "MF_printed_vdot_d", "M_F_sddot_d",
+                "AT_lambda")}
+        for j, (qj, wj, tj) in enumerate(zip(q, qdot, t, strict=True)):
+            M = r.inertia(qj)
+            vdot = plan.vdot_d(float(tj))
+            out["MF_vdot_d"][j] = M @ r.F(qj) * vdot
+            out["c"][j] = r.coriolis(qj, wj)
+            out["g"][j] = r.gravity(qj)
+            out["ME_Adot_qdot"][j] = -(M @ r.E) * float(r.A_dot(qj, wj) @ wj)
+            out["MF_printed_vdot_d"][j] = M @ r.F_as_printed(qj) * vdot
+            out["M_F_sddot_d"][j] = M @ r.F(qj) * plan.sddot(float(tj))
+            # A^T lambda of a 1 N push along the line's normal n = grad_k / |grad_k|:
+            # A^T = J^T grad_k, so this is J^T n (sim.analytic's normal_force).
+            out["AT_lambda"][j] = r.A_of(qj) / math.hypot(g_k[0], g_k[1])
+        return out
 
     def answer_values(self, traj: Trajectory) -> dict[str, Any]:
         """What the law did, for the answers of a law of its own design.
@@ -537,6 +570,24 @@ class Experiment:
         }
 
 
+# Law (25) with lambda_d = 0, term by term as printed, and the mistakes the errata name.
+REFERENCE = Reference("(25)", (
+    Term("MF_vdot_d", "M F vdot_d"),
+    Term("c", "c(q, qdot)"),
+    Term("g", "g(q)"),
+    Term("ME_Adot_qdot", "-M E Adot qdot"),
+    Term("MF_printed_vdot_d", "M F_printed vdot_d",
+         mistake="F with the printed sign, F(q0) = (4.27, 1) (E11), in place of F",
+         replaces="MF_vdot_d"),
+    Term("M_F_sddot_d", "M F sddot_d",
+         mistake="vdot_d = sddot_d, the path acceleration as printed (E13), in place of "
+                 "vdot_d = (y_A - y_B) qddot2_d", replaces="MF_vdot_d"),
+    Term("AT_lambda", "A^T lambda_d (1 N along the line's normal n)",
+         mistake="a push on the line, lambda_d != 0 (the coefficient is its force along n, "
+                 "in N)"),
+))
+
+
 EXERCISE = Exercise(
     name="ex3",
     title="constrained inverse dynamics with zero constraint force on segment AB",
@@ -549,4 +600,5 @@ EXERCISE = Exercise(
     environments={"testbed/PRSegment-v0": Environment(
         "sim.envs.pr_segment:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
     batched="sim.batched.ex3",
+    diagnosis={"constrained_inverse_dynamics": REFERENCE},
 )

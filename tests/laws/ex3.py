@@ -15,6 +15,7 @@ class Constrained:
     """
 
     f_sign = -1.0  # the corrected F (E11); the printed one has +
+    adot_sign = -1.0  # (25) has -M E Adot qdot
 
     def __init__(self, model, setup):
         p, cfg = setup["params"], setup["controller"]
@@ -53,7 +54,8 @@ class Constrained:
         L, dx, dy = self.L, self.dx, self.dy
         F = np.array([self.f_sign * (L * math.cos(q2) / dy + L * math.sin(q2) / dx), 1.0 / dy])
         adot_qdot = (L * math.cos(q2) / dx - L * math.sin(q2) / dy) * w2 * w2
-        qdd = F * self.vdot_d(data.time - self.t0) - np.array([dy, 0.0]) * adot_qdot
+        E = np.array([dy, 0.0])
+        qdd = F * self.vdot_d(data.time - self.t0) + self.adot_sign * E * adot_qdot
         mujoco.mj_fullM(model, data, self.M)
         idx = [i1, i2]
         return self.M[np.ix_(idx, idx)] @ qdd + data.qfrc_bias[idx]
@@ -94,6 +96,21 @@ class PushesOnTheLine(Constrained):
         mujoco.mj_jacSite(model, data, self.jac, None, self.site)
         J = self.jac[[0, 2]][:, self.dofs]  # P's (x, y) per (q1, q2)
         return super().__call__(model, data) + J.T @ (0.5 * self.normal)
+
+
+class FlippedVelocityTerm(Constrained):
+    """Wrong: + M E Adot qdot, the sign of (25)'s velocity term flipped."""
+
+    adot_sign = 1.0
+
+
+class NoBiasRaisesLater(NoBias):
+    """Wrong twice: no c + g, and it raises at t = 0.1 s (the run stops, exit 3)."""
+
+    def __call__(self, model, data):
+        if data.time - self.t0 >= 0.1:
+            raise RuntimeError("a bug of the law at t = 0.1 s")
+        return super().__call__(model, data)
 
 
 class Zero(Constrained):

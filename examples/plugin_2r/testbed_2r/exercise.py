@@ -15,6 +15,10 @@ record and closed forms the law does not compute:
 
 A law that drops the bias c + g or swaps the gains fails both; one that drops the
 feedforward qddot_d fails ``error_dynamics`` (qddot_d(0) = 0 on a sine).
+
+The record declares the law's terms (LAW_TERMS), which ``Experiment.terms`` evaluates at
+recorded states from MuJoCo's M, c, g and the closed-form reference: a failing law is
+told which term its torques differ by (sim.diagnosis).
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from typing import Any, Literal
 import numpy as np
 
 from sim.checks import Check, compare, not_above
+from sim.diagnosis import Reference as LawTerms
+from sim.diagnosis import Term, rigid_body_terms
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
@@ -123,16 +129,38 @@ class Experiment:
         qddot_0 = qd_ddot[0] + self.kd * de0 + self.kp * e[0]
         return [
             not_above("error_dynamics", float(np.abs(e - e_star).max()), TOL_ERROR,
-                      note="max |e(t) - e*(t)| [rad], e* solving ë + Kd ė + Kp e = 0"),
+                      note="max |e(t) - e*(t)| [rad], e* solving ë + Kd ė + Kp e = 0", unit="rad"),
             compare("qddot_0", qddot_0, traj.qacc[0], TOL_EXACT,
-                    note="qddot_d(0) + Kd ė(0) + Kp e(0) vs MuJoCo's first qacc"),
+                    note="qddot_d(0) + Kd ė(0) + Kp e(0) vs MuJoCo's first qacc", unit="rad/s^2"),
         ]
+
+    def terms(self, traj: Any, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The terms of the law (LAW_TERMS) at the recorded states ``rows``, (len(rows), n)."""
+        M, c, g = rigid_body_terms(self.robot.model, traj.q[rows], traj.qdot[rows])
+        q_d, qd_dot, qd_ddot = desired(self.reference, traj.t[rows])
+        e, e_dot = q_d - traj.q[rows], qd_dot - traj.qdot[rows]
+
+        def times_m(x: np.ndarray) -> np.ndarray:
+            return np.einsum("kij,kj->ki", M, x)
+
+        return {"M_qddot_d": times_m(qd_ddot), "M_Kd_edot": times_m(self.kd * e_dot),
+                "M_Kp_e": times_m(self.kp * e), "c": c, "g": g}
 
     def metrics(self, traj: Any) -> dict[str, float]:
         """Tracking error over the run and at its end."""
         e, _ = self.errors(traj)
         return {"max_tracking_error": float(np.abs(e).max()),
                 "final_tracking_error": float(np.abs(e[-1]).max())}
+
+
+# The computed-torque law of this module's docstring, term by term ("CT" names it).
+LAW_TERMS = LawTerms("(CT)", (
+    Term("M_qddot_d", "M qddot_d"),
+    Term("M_Kd_edot", "M Kd edot"),
+    Term("M_Kp_e", "M Kp e"),
+    Term("c", "c(q, qdot)"),
+    Term("g", "g(q)"),
+))
 
 
 EXERCISE = Exercise(
@@ -143,5 +171,6 @@ EXERCISE = Exercise(
     experiment=Experiment,
     sections={"reference": Reference | None},
     environments={"testbed/TwoRTracking-v0": Environment("testbed_2r.env:TrackingEnv")},
+    diagnosis={"computed_torque": LAW_TERMS},
     source=__file__,
 )
