@@ -43,7 +43,8 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
     ("check", errors.EXIT_BAD_INPUT, "no such folder, or a scenario file is bad input"),
     ("check", errors.EXIT_SIMULATION_FAILED, "a scenario's simulation or law failed"),
     ("report", errors.EXIT_OK, "report written (bad scenarios are listed in it)"),
-    ("report", errors.EXIT_BAD_INPUT, "no such folder, or the report cannot be written"),
+    ("report", errors.EXIT_BAD_INPUT, "no such folder, no results to report, or the report "
+     "cannot be written"),
     ("play", errors.EXIT_OK, "viewer opened, or how to view the file printed"),
     ("play", errors.EXIT_BAD_INPUT, "no such file"),
     ("sweep", errors.EXIT_OK, "every check passed in every episode"),
@@ -122,6 +123,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its checks, and record it (logs/<scenario>.rrd)."""
     from sim import runner
 
+    if args.report and args.no_log:
+        raise ScenarioError("expected --report without --no-log: the report is written from "
+                            "the run's results", source=args.file)
     failure: SimulationError | None = None
     try:
         result = runner.run(args.file, law=args.law)
@@ -138,6 +142,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.no_log:
         path = Path(args.log) if args.log else Path(args.logs) / f"{result.name}.rrd"
         print(f"recording: {_write_recording(result, path)}", file=info)
+        # The results beside the recording, for testbed report (<name>.json and .npz).
+        _save_results(result, path.parent, name=path.stem, recording=False)
+        if args.report:
+            try:
+                print(_report(None, str(path.parent)), file=info)
+            except OSError as exc:
+                raise ScenarioError(f"cannot write the report: {exc}",
+                                    source=str(path.parent)) from None
     if failure is not None:
         if args.debug:
             raise failure  # recorded; now the traceback asked for
@@ -227,17 +239,18 @@ def cmd_check(args: argparse.Namespace) -> int:
     return worst
 
 
-def _save_results(result: Any, logs: Path) -> None:
-    """logs/<scenario>.rrd, .json (the object of ``run --json``) and .npz (the arrays)."""
+def _save_results(result: Any, logs: Path, *, name: str | None = None,
+                  recording: bool = True) -> None:
+    """logs/<name>.rrd, .json (the object of ``run --json``) and .npz (the arrays)."""
     from sim import report
 
     try:
-        report.save_run(result, logs)
+        report.save_run(result, logs, name=name, recording=recording)
     except OSError as exc:
         raise ScenarioError(f"cannot write results: {exc}", source=str(logs)) from None
 
 
-def _report(scenario_dir: str, logs: str) -> str:
+def _report(scenario_dir: str | None, logs: str) -> str:
     from sim import report
 
     out = report.write_report(scenario_dir, logs)
@@ -251,7 +264,7 @@ def _report(scenario_dir: str, logs: str) -> str:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write logs/report.md and logs/report.html from the results (running what is missing)."""
+    """Write logs/report.md and report.html: of DIR's scenarios, or of every result in logs."""
     try:
         print(_report(args.dir, args.logs))
     except OSError as exc:
@@ -320,8 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.add_argument("--log", metavar="PATH", help="write the recording here "
                    "(default: LOGS/<scenario>.rrd)")
-    p.add_argument("--no-log", action="store_true", help="write no recording")
+    p.add_argument("--no-log", action="store_true",
+                   help="write no recording and no results (.json, .npz beside the recording)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
+    p.add_argument("--report", action="store_true",
+                   help="then write the report of the results folder (this run first if it "
+                   "failed)")
     p.add_argument("--viewer", action="store_true",
                    help="then show the run in MuJoCo's viewer in real time (needs a display)")
     p.set_defaults(func=cmd_run)
@@ -336,7 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", parents=[common],
                        help="write LOGS/report.md and report.html from the results")
-    p.add_argument("dir", nargs="?", default="scenarios", help="folder (default: scenarios)")
+    p.add_argument("dir", nargs="?", default=None,
+                   help="folder of scenarios to report, run where their results are missing "
+                   "(default: every result in LOGS)")
     p.add_argument("--logs", default="logs", help="folder of results (default: logs)")
     p.set_defaults(func=cmd_report)
 

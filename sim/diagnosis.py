@@ -174,6 +174,12 @@ def read_coefficient(term: Term, c: float, equation: str, *,
 # --- the fit ------------------------------------------------------------------------
 
 
+def law_command(reference: Reference, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The exam's law at the states of ``columns``: the sum of its terms (no known mistake)."""
+    law = [np.asarray(columns[t.id], float) for t in reference.terms if not t.mistake]
+    return np.sum(law, axis=0)
+
+
 def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndarray]
         ) -> Diagnosis:
     """Fit ``command - sum(law terms)`` over the reference's terms at the same states.
@@ -199,7 +205,7 @@ def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndar
             raise ValueError(f"reference {eq}: term {k} has shape {v.shape}, the commands "
                              f"{command.shape}")
     n = len(command)
-    law = sum((cols[t.id] for t in reference.terms if not t.mistake), np.zeros_like(command))
+    law = law_command(reference, cols)
     residual = command - law
     if not (np.isfinite(command).all() and np.isfinite(law).all()):
         keep = np.isfinite(command).all(axis=1) & np.isfinite(law).all(axis=1)

@@ -19,6 +19,7 @@ from sim import render, report  # noqa: E402
 from sim.cli import main  # noqa: E402
 from sim.errata import BY_ID, ERRATA  # noqa: E402
 from sim.loop import Trajectory  # noqa: E402
+from sim.scenario import parse  # noqa: E402
 
 pytest.importorskip("sim.exercises.ex2")
 
@@ -80,6 +81,11 @@ def test_json_result_is_the_run_json_object(checked, capsys):
     scen, logs, _, md, page = checked
     stored = json.loads((logs / "stop_3r.json").read_text())
     main(["run", str(scen / "a_stop_3r.yaml"), "--json", "--no-log"])
+    # ... and the scenario it ran, from which the report rebuilds it.
+    assert stored.pop("scenario_file") == str(scen / "a_stop_3r.yaml")
+    data = stored.pop("scenario_data")
+    assert parse(data, source="x.yaml") == parse(data, source="x.yaml").model_copy()
+    assert data["controller"]["T"] == 0.2 and data["name"] == "stop_3r"
     assert json.loads(capsys.readouterr().out) == stored
 
 
@@ -92,14 +98,16 @@ def test_report_contains_every_scenario_and_its_checks(checked):
     assert "Could not run" in md and "initial.q" in md
     for c in stored["checks"]:
         assert re.search(rf"^\| {re.escape(c['name'])} \|", md, re.MULTILINE), c["name"]
-    assert "| check | kind | analytic | simulated | error | tol | margin | pass | note |" in md
+    assert ("| check | pass | kind | analytic | simulated | error | tol | margin | unit | measures |"
+            in md)
 
 
 def test_figures_written_and_not_blank(checked):
     _, logs, _, md, page = checked
     images = _images(md)
     names = {Path(p).name for p in images}
-    for expected in ("stop_3r_q.png", "stop_3r_ctrl.png", "stop_rpr_q.png", "stop_rpr_ctrl.png"):
+    for expected in ("stop_3r_q.png", "stop_3r_command.png", "stop_rpr_q.png",
+                     "stop_rpr_command.png"):
         assert expected in names
     for rel in images:
         png = logs / rel
@@ -220,9 +228,8 @@ def test_errata_are_shown_printed_vs_derived_offline(checked):
     _, logs, _, md, page = checked
     section = md.split("## Errata as computed differences", 1)[1]
     images = _images(section)
-    ids = {e.id for e in ERRATA}
     shown = {line.split("![", 1)[1].split(":", 1)[0] for line in section.splitlines() if "![" in line}
-    assert shown == ids
+    assert shown == {"E7", "E8"}  # only those a scenario of the report declares
     for src in images:
         assert (logs / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "http://" not in page.replace("http://www.w3.org", "") and "https://" not in page

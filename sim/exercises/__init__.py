@@ -232,6 +232,12 @@ def find(controller_type: Any) -> Exercise | None:
     return None
 
 
+def exam_exercises() -> tuple[str, ...]:
+    """The names of the exam's own exercises (the built-in ones, not a plug-in's)."""
+    _load()
+    return tuple(importlib.import_module(m).EXERCISE.name for m in _BUILTIN)
+
+
 def controller_types() -> tuple[str, ...]:
     """Every registered controller type."""
     return tuple(t for e in all_exercises() for t in e.controllers)

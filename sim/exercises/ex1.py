@@ -44,7 +44,8 @@ from controllers.obstacle_avoidance import LINK_GEOMS
 from controllers.velocity_loop import VelocityLoop
 from sim.analytic import clearance, min_energy, rpr
 from sim.checks import Check, at_least, below, compare, not_above
-from sim.diagnosis import Reference, Term
+from sim.curves import Curve
+from sim.diagnosis import Reference, Term, diagnosis_rows, law_command
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
@@ -380,6 +381,16 @@ class Experiment:
                 out["nullspace_grad_H"][j] = min_energy.least_energy_command(
                     M, J, v[j], cfg.alpha * grad) - out["JM_pinv_pdot"][j]
         return out
+
+    def reference_curves(self, traj: Trajectory) -> list[Curve]:
+        """What the report draws beside the recorded series (sim.curves).
+
+        The exam's law, (2) or (6), at the recorded states, beside the command q'_r.
+        """
+        ref = REFERENCE_II if self.avoid else REFERENCE_I
+        rows = diagnosis_rows(traj, self.scenario.steps_per_control)
+        law = law_command(ref, self.terms(traj, rows))
+        return [Curve("command", f"{ref.equation} at the recorded states", traj.t[rows], law)]
 
     # --- checks and metrics -----------------------------------------------------------
 

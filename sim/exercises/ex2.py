@@ -41,7 +41,8 @@ import numpy as np
 
 from sim.analytic import stop_to_rest as ex2
 from sim.checks import Check, compare, not_above
-from sim.diagnosis import Reference, Term, rigid_body_terms
+from sim.curves import Curve
+from sim.diagnosis import Reference, Term, diagnosis_rows, law_command, rigid_body_terms
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
@@ -333,6 +334,27 @@ class Experiment:
         t = traj.t[rows] - traj.t[0]
         u = np.array([ex2.command(self.qdot0, T, float(tk)) for tk in t])  # (len(rows), n)
         return {"M_u": np.einsum("kij,kj->ki", M, u), "c": c, "g": g}
+
+    def reference_curves(self, traj: Trajectory) -> list[Curve]:
+        """What the report draws beside the recorded series (sim.curves).
+
+        The cubic plan q_d(t) of (13) (E6), at rest at q_f after T, with the band of
+        ``rest_drift`` after T; (10) at the recorded states.
+        """
+        T = self.T_plan
+        if self.scaled:
+            assert self.A_max is not None  # scale_time needs A_max (checked at set-up)
+            T *= ex2.time_scale(self.qdot0, self.T_plan, self.A_max)
+        t0 = float(traj.t[0])
+        t = np.linspace(t0, float(traj.t[-1]), 400)
+        q_d = ex2.plan(self.q0, self.qdot0, T, t - t0).q
+        after = t >= t0 + T
+        rows = diagnosis_rows(traj, self.scenario.steps_per_control)
+        law = law_command(REFERENCE, self.terms(traj, rows))
+        return [Curve("q", "q_d(t), the cubic plan (13)", t, q_d),
+                Curve("q", "at rest at q_f = q0 + T qdot0 / 3", t[after], q_d[after],
+                      band=TOL_STATE, check="rest_drift"),
+                Curve("command", "(10) at the recorded states", traj.t[rows], law)]
 
     def metrics(self, traj: Trajectory) -> dict[str, Any]:
         """Named numbers of the run."""

@@ -48,7 +48,8 @@ import numpy as np
 
 from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
 from sim.checks import Check, compare, not_above
-from sim.diagnosis import Reference, Term
+from sim.curves import Curve, constant
+from sim.diagnosis import Reference, Term, diagnosis_rows, law_command
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import law_under_test, make_setup
@@ -547,6 +548,33 @@ class Experiment:
             # A^T = J^T grad_k, so this is J^T n (sim.analytic's normal_force).
             out["AT_lambda"][j] = r.A_of(qj) / math.hypot(g_k[0], g_k[1])
         return out
+
+    def reference_curves(self, traj: Trajectory) -> list[Curve]:
+        """What the report draws beside the recorded series (sim.curves).
+
+        lambda = 0 and the line (distance 0), each with its check's band; the plan p_d(t)
+        and q_d(t) (the timing law on AB, then at rest at B); (25) at the recorded states.
+        """
+        r = self.model
+        plan = TIMING_LAWS[self.timing](r, self.T)
+        t0, t1 = float(traj.t[0]), float(traj.t[-1])
+        t = np.linspace(t0, t1, 400)
+        s = np.array([plan.s(float(tk - t0))[0] for tk in t])
+        p_d = np.asarray(r.A) + np.outer(s, r.direction)
+        q_d = np.full((len(t), self.robot.model.nq), np.nan)
+        for k, tk in enumerate(t):
+            q_d[k, [self._q1, self._q2]] = r.q_on_line(plan.q2(float(tk - t0))[0])
+        rows = diagnosis_rows(traj, self.scenario.steps_per_control)
+        law = law_command(REFERENCE, self.terms(traj, rows))
+        return [
+            constant("normal_force", "lambda = 0 (lambda_d of (25))", t0, t1, 0.0,
+                     band=TOL_FORCE, check="lambda_max"),
+            constant("line_violation", "on the line AB", t0, t1, 0.0, band=TOL_LINE,
+                     check="line_violation_max"),
+            Curve("p", f"p_d(t), the {self.timing} plan from A to B", t, p_d),
+            Curve("q", f"q_d(t), the {self.timing} plan on AB", t, q_d),
+            Curve("command", "(25) at the recorded states", traj.t[rows], law),
+        ]
 
     def answer_values(self, traj: Trajectory) -> dict[str, Any]:
         """What the law did, for the answers of a law of its own design.

@@ -29,8 +29,9 @@ from typing import Any, Literal
 import numpy as np
 
 from sim.checks import Check, compare, not_above
+from sim.curves import Curve
 from sim.diagnosis import Reference as LawTerms
-from sim.diagnosis import Term, rigid_body_terms
+from sim.diagnosis import Term, diagnosis_rows, law_command, rigid_body_terms
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
@@ -145,6 +146,17 @@ class Experiment:
 
         return {"M_qddot_d": times_m(qd_ddot), "M_Kd_edot": times_m(self.kd * e_dot),
                 "M_Kp_e": times_m(self.kp * e), "c": c, "g": g}
+
+    def reference_curves(self, traj: Any) -> list[Curve]:
+        """The report's references: q_d(t), and q_d - e*(t) with error_dynamics' band."""
+        e, e_star = self.errors(traj)
+        q_d = desired(self.reference, traj.t)[0]
+        rows = diagnosis_rows(traj, self.scenario.steps_per_control)
+        law = law_command(LAW_TERMS, self.terms(traj, rows))
+        return [Curve("q", "q_d(t), the reference", traj.t, q_d),
+                Curve("q", "q_d - e*(t), e* solving ë + Kd ė + Kp e = 0", traj.t, q_d - e_star,
+                      band=TOL_ERROR, check="error_dynamics"),
+                Curve("command", "the law at the recorded states", traj.t[rows], law)]
 
     def metrics(self, traj: Any) -> dict[str, float]:
         """Tracking error over the run and at its end."""
