@@ -631,8 +631,10 @@ class _Doc:
     def table(self, head: list[str], rows: list[list[str]]) -> None:
         self.blocks.append(("table", (head, rows)))
 
-    def image(self, caption: str, src: str, *, small: bool = False) -> None:
-        self.blocks.append(("img", (caption, src, small)))
+    def image(self, caption: str, src: str, *, small: bool = False,
+              areas: list[tuple[float, float, float, str]] | None = None) -> None:
+        """A figure; ``areas`` (x, y, r, text) [px] give its points hover texts (HTML)."""
+        self.blocks.append(("img", (caption, src, small, list(areas or ()))))
 
     def markdown(self) -> str:
         out = []
@@ -680,8 +682,17 @@ class _Doc:
                 out.append("</table>")
             elif kind == "img":
                 size = " class='small'" if b[2] else ""
-                out.append(f"<figure{size}><img src='{e(b[1])}' alt='{e(b[0])}'>"
-                           f"<figcaption>{e(b[0])}</figcaption></figure>")
+                name = f"map{len(out)}"
+                usemap = f" usemap='#{name}'" if b[3] else ""
+                # An image map's coordinates are the PNG's pixels: no scaling down then.
+                style = " style='max-width:none'" if b[3] else ""
+                out.append(f"<figure{size}{style}><img src='{e(b[1])}' alt='{e(b[0])}'"
+                           f"{usemap}{style}><figcaption>{e(b[0])}</figcaption></figure>")
+                if b[3]:
+                    out.append(f"<map name='{name}'>" + "".join(
+                        f"<area shape='circle' coords='{x:.0f},{y:.0f},{r:.0f}' "
+                        f"title='{e(text)}' alt='{e(text)}'>" for x, y, r, text in b[3])
+                        + "</map>")
         out.append("</body></html>")
         return "\n".join(out) + "\n"
 
@@ -904,10 +915,6 @@ def _run_section(doc: _Doc, r: Run, rel: Path) -> None:
     if d:
         readings = "".join(f" `{t['id']}`: {t['message']}." for t in d.get("terms", ()))
         doc.advice(f"**Diagnosis** (advice, not a check): {d['message']}.{readings}")
-        if d.get("terms"):
-            doc.table(["term", "coefficient", "reading"],
-                      [[f"`{t['id']}`", f"{t['coefficient']:+.4g}", t["message"]]
-                       for t in d["terms"]])
     if not failure:
         doc.table(VERDICT_COLUMNS, _check_rows(r.summary))
     metrics = r.summary.get("metrics", {})

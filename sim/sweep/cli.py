@@ -95,12 +95,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not args.no_log:
         png = None
         note = ("no map: it needs two drawn keys with numbers" if axes is None else "")
+        hover: list[tuple[float, float, str]] = []
         try:
             if axes is not None:
-                png = maps.draw_map(result, axes, check, logs / f"{name}.sweep-map.png")
+                png = maps.draw_map(result, axes, check, logs / f"{name}.sweep-map.png",
+                                    hover=hover)
                 written["map"] = str(png)
             written["page"] = str(maps.write_page(result, logs / f"{name}.sweep.html",
-                                                  map_png=png, note=note))
+                                                  map_png=png, note=note, hover=hover))
         except OSError as exc:
             raise ScenarioError(f"cannot write the map: {exc}", source=str(logs)) from None
     if args.json:

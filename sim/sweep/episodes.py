@@ -15,7 +15,7 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -30,6 +30,41 @@ MAX_DRAWS = 100
 PASSED, FAILED, INFEASIBLE, ERROR = "passed", "failed", "infeasible", "error"
 
 
+class CheckCell(NamedTuple):
+    """One check of one episode, as a sweep keeps it.
+
+    Attributes:
+        name: the check's name.
+        error: its error (for a bound: how far past it; 0 inside).
+        tol: its tolerance (0 for a bound).
+        passed: whether it passed.
+        value: for a bound, the measured value (the check's simulated side); None for a
+            comparison.
+        margin: for a bound, how far inside it the value stayed (negative: outside);
+            None for a comparison.
+        bound: for a bound, its relation and value (``"<= 0.01"``), else "".
+        unit: the check's unit, "" if unstated.
+    """
+
+    name: str
+    error: float
+    tol: float
+    passed: bool
+    value: float | None = None
+    margin: float | None = None
+    bound: str = ""
+    unit: str = ""
+
+    @classmethod
+    def of(cls, c: Any) -> CheckCell:
+        """The cell of a sim.checks.Check."""
+        if c.relation == "=":
+            return cls(c.name, float(c.error), float(c.tol), bool(c.passed), unit=c.unit)
+        margin = None if c.margin is None else float(c.margin)
+        return cls(c.name, float(c.error), float(c.tol), bool(c.passed), float(c.simulated),
+                   margin, f"{c.relation} {float(c.analytic):g}", c.unit)
+
+
 @dataclass
 class Row:
     """What one episode produced.
@@ -39,7 +74,8 @@ class Row:
         status: PASSED, FAILED, INFEASIBLE or ERROR.
         redraws: draws refused before this one.
         values: drawn key -> value (every key of the plan, and what the defaults drew).
-        checks: (name, error, tol, passed) of each check, in the exercise's order.
+        checks: a CheckCell (name, error, tol, passed, and a bound's measured value and
+            margin) of each check, in the exercise's order.
         metrics: name -> number (vectors flattened as name.0, name.1, ...).
         reason: why there are no checks (infeasible, or the failure), else None.
     """
@@ -48,7 +84,7 @@ class Row:
     status: str
     redraws: int = 0
     values: dict[str, Any] = field(default_factory=dict)
-    checks: list[tuple[str, float, float, bool]] = field(default_factory=list)
+    checks: list[CheckCell] = field(default_factory=list)
     metrics: dict[str, float] = field(default_factory=dict)
     reason: str | None = None
 
@@ -174,7 +210,8 @@ def run_episode(spec: Spec, index: int) -> Row:
 
     def accept(scenario: Any) -> Any:
         try:
-            return runner.run(scenario, law=spec.law)
+            # No diagnosis: a sweep keeps the checks of many episodes, not advice on one.
+            return runner.run(scenario, law=spec.law, diagnosis=False)
         except SimulationError as exc:
             failure.append(exc)
             return None
@@ -199,8 +236,8 @@ def row_of(index: int, redraws: int, values: dict[str, Any], checks: list[Any],
             flat[name] = float(a[0])
         else:
             flat.update({f"{name}.{i}": float(x) for i, x in enumerate(a)})
-    cells = [(c.name, float(c.error), float(c.tol), bool(c.passed)) for c in checks]
-    status = PASSED if all(p for *_, p in cells) else FAILED
+    cells = [CheckCell.of(c) for c in checks]
+    status = PASSED if all(c.passed for c in cells) else FAILED
     return Row(index=index, status=status, redraws=redraws, values=values, checks=cells,
                metrics=flat)
 

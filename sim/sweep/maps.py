@@ -4,7 +4,10 @@ The map puts each episode at its values of two swept keys (``--map KEY1,KEY2``; 
 default the first two numeric keys of the section). The left panel says whether every
 check passed there (infeasible draws and failed runs apart); the right one colours the
 error of one check (``--map-check``; by default the check that failed most often, else
-the one nearest its tolerance). A star marks the scenario's own point (the exam's).
+the one nearest its tolerance; a bound check's margin instead, negative past the bound).
+A star marks the scenario's own point (the exam's).
+On the page each point's hover text gives the episode's drawn values and every check's
+error, and for a bound check the measured value and its margin (negative: past the bound).
 """
 
 from __future__ import annotations
@@ -17,8 +20,11 @@ from typing import Any
 import numpy as np
 
 from sim.errors import ScenarioError
-from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED
-from sim.sweep.results import SweepResult, Worst
+from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
+from sim.sweep.results import SweepResult, Worst, check_columns, check_row
+
+# The radius of a point's hover area on the page [px].
+HOVER_RADIUS = 6
 
 
 def _numeric(v: Any) -> bool:
@@ -89,8 +95,44 @@ def nominal_value(result: SweepResult, key: str) -> Any:
         return None
 
 
-def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, path: Path) -> Path:
-    """Write the map (PNG) at ``path``, atomically."""
+def hover_text(row: Row, keys: tuple[str, str]) -> str:
+    """One episode as its point's hover text: drawn values, status, the checks' numbers.
+
+    Every bound check with its measured value, the bound and the margin left inside it
+    (negative: how far past it); a comparison with its error and tolerance when it failed.
+    """
+    def num(v: Any) -> str:
+        return f"{v:.4g}" if _numeric(v) else str(v)
+
+    kx, ky = keys
+    parts = [f"episode {row.index}: {kx} = {num(row.values.get(kx))}, "
+             f"{ky} = {num(row.values.get(ky))}; {row.status}"]
+    if row.reason:
+        parts.append(row.reason)
+    passed = 0
+    for c in row.checks:
+        verdict = "ok" if c[3] else "FAILED"
+        unit = f" {c[7]}" if len(c) > 7 and c[7] else ""
+        if len(c) > 6 and c[6]:
+            value = "nan" if c[4] is None else f"{c[4]:.4g}"
+            margin = "nan" if c[5] is None else f"{c[5]:.3g}"
+            parts.append(f"{c[0]} = {value}{unit} ({c[6]}, margin {margin}) {verdict}")
+        elif not c[3]:
+            parts.append(f"{c[0]}: error {c[1]:.3g}{unit} (tol {c[2]:.3g}) {verdict}")
+        else:
+            passed += 1
+    if passed:
+        parts.append(f"{passed} comparison(s) within tolerance")
+    return "; ".join(parts)
+
+
+def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, path: Path, *,
+             hover: list[tuple[float, float, str]] | None = None) -> Path:
+    """Write the map (PNG) at ``path``, atomically.
+
+    ``hover``: a list to fill with (x, y, text) per episode and panel: the point's pixel
+    position in the PNG (from its top left) and its hover_text, for the page's image map.
+    """
     import matplotlib
 
     matplotlib.use("Agg")  # no display needed, ever
@@ -115,7 +157,24 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
                        label=f"{label} ({int(sel.sum())})")
     ax.set_title(f"pass/fail of {len(rows)} episodes")
     ax = axes[1]
-    if check is not None:
+    if check is not None and check.bound:
+        # A bound check: its margin, the measured value's distance inside the bound.
+        i = [c[0] for c in next(r.checks for r in rows if r.checks)].index(check.name)
+        sel = np.array([bool(r.checks) for r in rows])
+        margin = np.array([np.nan if not r.checks or r.checks[i][5] is None
+                           else r.checks[i][5] for r in rows], dtype=float)[sel]
+        finite = margin[np.isfinite(margin)]
+        span = float(np.abs(finite).max()) if finite.size else 1.0
+        sc = ax.scatter(x[sel], y[sel], c=margin, cmap="RdYlGn", vmin=-span, vmax=span, s=28)
+        bar = fig.colorbar(sc, ax=ax)
+        bar.set_label(f"{check.name} margin ({check.bound}; negative: past it)"
+                      + (f" [{check.unit}]" if check.unit else ""))
+        failed = sel & np.array([bool(r.checks) and not r.checks[i][3] for r in rows])
+        if failed.any():
+            ax.scatter(x[failed], y[failed], facecolors="none", edgecolors="tab:red", s=80,
+                       linewidths=1.2, label=f"{check.name} failed ({int(failed.sum())})")
+        ax.set_title(f"margin of {check.name} ({check.bound})")
+    elif check is not None:
         i = [c[0] for c in next(r.checks for r in rows if r.checks)].index(check.name)
         sel = np.array([bool(r.checks) for r in rows])
         err = np.array([r.checks[i][1] if r.checks else np.nan for r in rows], dtype=float)
@@ -147,10 +206,21 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
                       frameon=False)
     fig.suptitle(f"{result.scenario.name}: robustness over ({kx}, {ky}), seed {result.seed}")
     fig.tight_layout()
+    dpi = 100
+    if hover is not None:
+        fig.canvas.draw()
+        height = fig.get_size_inches()[1] * dpi
+        texts = [hover_text(r, keys) for r in rows]
+        for ax in axes:
+            # Display coordinates at the figure's dpi, y from the bottom: flip for HTML.
+            pts = ax.transData.transform(np.column_stack([x, y])) * dpi / fig.dpi
+            hover += [(float(px), float(height - py), text)
+                      for (px, py), text in zip(pts, texts, strict=True)
+                      if np.isfinite(px) and np.isfinite(py)]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=100)
+        fig.savefig(tmp, dpi=dpi)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -160,8 +230,12 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
     return path
 
 
-def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: str = "") -> Path:
-    """The sweep's HTML page: the summary, the table of checks, the map, atomically."""
+def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: str = "",
+               hover: list[tuple[float, float, str]] | None = None) -> Path:
+    """The sweep's HTML page: the summary, the table of checks, the map, atomically.
+
+    ``hover``: the map's points (draw_map's), each given its hover text on the page.
+    """
     from sim.report import _Doc
 
     doc = _Doc()
@@ -176,11 +250,11 @@ def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: s
           "infeasible draws were drawn again.")
     doc.p("Drawn keys: " + (", ".join(f"`{k}`" for k in result.keys) or "the exercise's defaults")
           + ("; the table file: `" + result.table.name + "`" if result.table else "") + ".")
-    doc.table(["check", "worst error", "tol", "episode", "failed", "pass rate", "pass"],
-              [[w.name, f"{w.error:.3g}", f"{w.tol:.3g}", str(w.episode), f"{w.n_failed}/{w.n}",
-                f"{100 * w.pass_rate:.1f} %", "yes" if w.passed else "NO"] for w in result.worst])
+    doc.table(check_columns(), [check_row(w) for w in result.worst])
     if map_png is not None:
-        doc.image("robustness map", map_png.name)
+        doc.image("robustness map (hover over a point: its episode's values, each check's "
+                  "error, a bound's measured value and margin)", map_png.name,
+                  areas=[(px, py, HOVER_RADIUS, text) for px, py, text in (hover or ())])
     elif note:
         doc.p(note)
     path.parent.mkdir(parents=True, exist_ok=True)

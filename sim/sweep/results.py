@@ -6,6 +6,9 @@ The results table has one row per episode (sim.sweep.episodes.Row) and the colum
 - each drawn key under its own name (``params.B.0``), and what the exercise's default
   draws changed (``params.l1``, ...);
 - ``check.<name>.error``, ``check.<name>.tol`` and ``check.<name>.passed`` per check;
+  for a bound check also ``check.<name>.value`` (what was measured),
+  ``check.<name>.margin`` (how far inside the bound; negative: past it) and
+  ``check.<name>.bound`` (``"<= 0.01"``);
 - ``metric.<name>`` per metric of the exercise.
 
 It is written as Parquet (pyarrow) when pyarrow is installed, else as CSV, under a
@@ -38,6 +41,11 @@ class Worst:
         n_failed: episodes where the check failed.
         n: episodes that ran the check.
         passed: no episode failed it.
+        value: for a bound, the value measured in the episode of least margin (the
+            worst), else None.
+        margin: for a bound, the least margin over the episodes (negative: past it).
+        bound: for a bound, ``"<= 0.01"``, else "".
+        unit: the check's unit.
     """
 
     name: str
@@ -47,6 +55,10 @@ class Worst:
     n_failed: int
     n: int
     passed: bool
+    value: float | None = None
+    margin: float | None = None
+    bound: str = ""
+    unit: str = ""
 
     @property
     def pass_rate(self) -> float:
@@ -55,28 +67,73 @@ class Worst:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return {"name": self.name, "error": _finite(self.error), "tol": self.tol,
-                "episode": self.episode, "n_failed": self.n_failed,
-                "pass_rate": _finite(self.pass_rate), "passed": self.passed}
+        out = {"name": self.name, "error": _finite(self.error), "tol": self.tol,
+               "episode": self.episode, "n_failed": self.n_failed,
+               "pass_rate": _finite(self.pass_rate), "passed": self.passed}
+        if self.bound:
+            out.update(bound=self.bound, value=_finite_or_none(self.value),
+                       margin=_finite_or_none(self.margin))
+        if self.unit:
+            out["unit"] = self.unit
+        return out
 
 
 def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None else _finite(x)
+
+
+def _cell(c: Any) -> tuple[float | None, float | None]:
+    """(value, margin) of a check cell; None for a comparison (or an older 4-tuple)."""
+    return (c[4], c[5]) if len(c) > 5 else (None, None)
+
+
 def worst_of(rows: list[Row]) -> list[Worst]:
-    """The worst error and pass count of each check over the rows that ran the checks."""
+    """The worst error and pass count of each check over the rows that ran the checks.
+
+    For a bound check the worst episode is the one of least margin, with its measured value.
+    """
     ran = [r for r in rows if r.checks]
     if not ran:
         return []
     out = []
-    for i, (name, _, tol, _) in enumerate(ran[0].checks):
+    for i, first in enumerate(ran[0].checks):
+        name, tol = first[0], first[2]
         errors = np.array([r.checks[i][1] for r in ran])
         failed = sum(not r.checks[i][3] for r in ran)
-        e = int(np.argmax(np.nan_to_num(errors, nan=np.inf)))
+        cells = [_cell(r.checks[i]) for r in ran]
+        margins = np.array([np.nan if m is None else m for _, m in cells], dtype=float)
+        bound = first[6] if len(first) > 6 else ""
+        if bound and not np.isnan(margins).all():
+            e = int(np.nanargmin(margins))
+            value, margin = cells[e]
+        else:
+            e = int(np.argmax(np.nan_to_num(errors, nan=np.inf)))
+            value = margin = None
         out.append(Worst(name=name, error=float(errors[e]), tol=tol, episode=ran[e].index,
-                         n_failed=failed, n=len(ran), passed=failed == 0))
+                         n_failed=failed, n=len(ran), passed=failed == 0, value=value,
+                         margin=margin, bound=bound,
+                         unit=first[7] if len(first) > 7 else ""))
     return out
+
+
+def check_columns() -> list[str]:
+    """The columns of the checks' table, ``testbed sweep``'s and its page's."""
+    return ["check", "worst error", "tol", "bound", "worst value", "least margin", "unit",
+            "episode", "failed", "pass rate", "pass"]
+
+
+def check_row(w: Worst) -> list[str]:
+    """One check's cells (check_columns): a bound's measured value and margin, too."""
+    def num(x: float | None) -> str:
+        return "-" if x is None else f"{x:.4g}"
+
+    return [w.name, f"{w.error:.3g}", "-" if w.bound else f"{w.tol:.3g}", w.bound or "-",
+            num(w.value), num(w.margin), w.unit or "-", str(w.episode), f"{w.n_failed}/{w.n}",
+            f"{100 * w.pass_rate:.1f} %", "yes" if w.passed else "NO"]
 
 
 @dataclass
@@ -156,13 +213,13 @@ class SweepResult:
 
 
 def format_table(result: SweepResult) -> str:
-    """The worst error and pass rate of each check as an aligned text table."""
+    """The worst error and pass rate of each check as an aligned text table.
+
+    A bound check shows its bound, the value measured in its worst episode (least margin)
+    and that margin (negative: past the bound), not only its error.
+    """
     n = len(result.rows)
-    rows = [("check", "worst error", "tol", "episode", "failed", "pass rate", "pass")]
-    for w in result.worst:
-        rows.append((w.name, f"{w.error:.3g}", f"{w.tol:.3g}", str(w.episode),
-                     f"{w.n_failed}/{w.n}", f"{100 * w.pass_rate:.1f} %",
-                     "yes" if w.passed else "NO"))
+    rows = [tuple(check_columns()), *(tuple(check_row(w)) for w in result.worst)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)).rstrip()
              for r in rows]
@@ -205,6 +262,10 @@ def columns(rows: list[Row]) -> dict[str, list[Any]]:
         cols[f"check.{name}.error"] = [None if c is None else c[1] for c in cells]
         cols[f"check.{name}.tol"] = [None if c is None else c[2] for c in cells]
         cols[f"check.{name}.passed"] = [None if c is None else c[3] for c in cells]
+        if any(c is not None and len(c) > 6 and c[6] for c in cells):  # a bound
+            cols[f"check.{name}.value"] = [None if c is None else _cell(c)[0] for c in cells]
+            cols[f"check.{name}.margin"] = [None if c is None else _cell(c)[1] for c in cells]
+            cols[f"check.{name}.bound"] = [None if c is None else c[6] for c in cells]
     for name in metrics:
         cols[f"metric.{name}"] = [r.metrics.get(name) for r in rows]
     return cols
