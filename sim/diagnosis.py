@@ -151,6 +151,14 @@ def _near(c: float, target: float) -> bool:
     return abs(c - target) <= READ_TOL * abs(target)
 
 
+def _negated(symbol: str) -> str:
+    """``-M E Adot qdot`` -> ``+M E Adot qdot``; ``g(q)`` -> ``-g(q)``."""
+    s = symbol.strip()
+    if s.startswith("-"):
+        return "+" + s[1:].lstrip()
+    return "-" + (s[1:].lstrip() if s.startswith("+") else s)
+
+
 def read_coefficient(term: Term, c: float, equation: str, *,
                      replaced_by: Term | None = None) -> str:
     """The sentence reading coefficient ``c`` of ``term`` in the terms of ``equation``."""
@@ -165,7 +173,7 @@ def read_coefficient(term: Term, c: float, equation: str, *,
         return f"the term {term.symbol} of {equation} is missing (coefficient {c:+.3g})"
     if _near(c, -2.0):
         return (f"the term {term.symbol} of {equation} has its sign flipped: the law has "
-                f"-({term.symbol}) (coefficient {c:+.3g})")
+                f"{_negated(term.symbol)} (coefficient {c:+.3g})")
     k = 1.0 + c
     return (f"the term {term.symbol} of {equation} has an extra factor {k:.3g}: the law has "
             f"{k:.3g} ({term.symbol}) (coefficient {c:+.3g} = k - 1)")
@@ -246,7 +254,8 @@ def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndar
                    f"{MIN_COEFFICIENT:g}")
     else:
         message = (f"the law's commands differ from {eq} by "
-                   + ", ".join(f"{f.coefficient:+.3g} {by_id[f.id].symbol}" for f in findings)
+                   + ", ".join(f"{f.coefficient:+.3g} x ({by_id[f.id].symbol})"
+                               for f in findings)
                    + f" ({100 * explained:.1f} % of the difference explained, {n} states)")
     return Diagnosis(eq, round(explained, 6), tuple(findings), message, n)
 

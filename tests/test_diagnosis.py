@@ -106,7 +106,8 @@ def test_a_law_whose_mistake_is_a_term_is_told_that_term(scenario, module, cls, 
 
 def test_the_sentence_reads_the_coefficient_in_the_exams_terms():
     flipped = cached("ex3", "ex3", "FlippedVelocityTerm").diagnosis.terms[0]
-    assert flipped.message.startswith("the term -M E Adot qdot of (25) has its sign flipped")
+    assert flipped.message == ("the term -M E Adot qdot of (25) has its sign flipped: the law "
+                               "has +M E Adot qdot (coefficient -2)")
     missing = {t.id: t.message for t in cached("ex3", "ex3", "NoBias").diagnosis.terms}
     assert missing["g"].startswith("the term g(q) of (25) is missing")
     half = cached("ex1_ii", "ex1", "HalfGradient").diagnosis.terms[0]
@@ -240,7 +241,7 @@ def test_fit_refuses_a_term_list_that_does_not_match():
 def test_reading_a_coefficient():
     t = Term("g", "g(q)")
     assert "is missing" in read_coefficient(t, -1.02, "(1)")
-    assert "sign flipped" in read_coefficient(t, -1.97, "(1)")
+    assert "sign flipped: the law has -g(q)" in read_coefficient(t, -1.97, "(1)")
     assert "extra factor 3" in read_coefficient(t, 2.0, "(1)")
     assert "extra factor 0.8" in read_coefficient(t, -0.2, "(1)")
 
@@ -273,3 +274,11 @@ def test_every_check_of_the_exams_exercises_states_its_unit():
         assert r.checks and all(c.unit for c in r.checks), [c.name for c in r.checks if not c.unit]
     units = {c.name: c.unit for c in cached("ex2_rpr", "ex2", "Zero").checks}
     assert units["q_f"] == "rad, m, rad" and units["rest_drift"] == "rad | m"
+
+
+def test_the_docs_example_runs_as_written():
+    text = (ROOT / "docs" / "reading-a-verdict.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in text.split("```python\n")[1:]]
+    assert blocks
+    for code in blocks:
+        exec(compile(code, "docs/reading-a-verdict.md", "exec"), {"__name__": "docs"})
