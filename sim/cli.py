@@ -43,8 +43,7 @@ EXIT_STATUS: tuple[tuple[str, int, str], ...] = (
     ("check", errors.EXIT_BAD_INPUT, "no such folder, or a scenario file is bad input"),
     ("check", errors.EXIT_SIMULATION_FAILED, "a scenario's simulation or law failed"),
     ("report", errors.EXIT_OK, "report written (bad scenarios are listed in it)"),
-    ("report", errors.EXIT_BAD_INPUT, "no such folder, no results to report, or the report "
-     "cannot be written"),
+    ("report", errors.EXIT_BAD_INPUT, "no such folder, or the report cannot be written"),
     ("play", errors.EXIT_OK, "viewer opened, or how to view the file printed"),
     ("play", errors.EXIT_BAD_INPUT, "no such file"),
     ("sweep", errors.EXIT_OK, "every check passed in every episode"),

@@ -96,7 +96,7 @@ def cached(scenario: str, module: str, cls: str) -> runner.Result:
                          ids=[f"{m}.{c}@{s}" for s, m, c, _ in WRONG])
 def test_a_law_whose_mistake_is_a_term_is_told_that_term(scenario, module, cls, expected):
     r = cached(scenario, module, cls)
-    assert not r.passed
+    assert not r.passed and r.failed_checks
     assert_names(r, expected)
     d = r.diagnosis
     assert d.explained is not None and d.explained > 0.999
@@ -105,7 +105,9 @@ def test_a_law_whose_mistake_is_a_term_is_told_that_term(scenario, module, cls, 
 
 
 def test_the_sentence_reads_the_coefficient_in_the_exams_terms():
-    flipped = cached("ex3", "ex3", "FlippedVelocityTerm").diagnosis.terms[0]
+    flipped_run = cached("ex3", "ex3", "FlippedVelocityTerm")
+    assert "lambda_max" in flipped_run.failed_checks  # the example: 0.136 N at T = 2 s
+    flipped = flipped_run.diagnosis.terms[0]
     assert flipped.message == ("the term -M E Adot qdot of (25) has its sign flipped: the law "
                                "has +M E Adot qdot (coefficient -2)")
     missing = {t.id: t.message for t in cached("ex3", "ex3", "NoBias").diagnosis.terms}

@@ -52,7 +52,6 @@ def student(tmp_path_factory):
     scen.mkdir()
     path = short_ex3(scen)
     logs = root / "results"
-    assert main(["run", str(path), "--logs", str(logs), "--no-log"]) in (0, 1)
     assert main(["run", str(path), "--logs", str(logs)]) in (0, 1)  # the exam's law
     law = f"{LAWS / 'ex3.py'}:FlippedVelocityTerm"
     status = main(["run", str(path), "--law", law, "--logs", str(logs), "--report"])

@@ -528,8 +528,10 @@ def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli):
     assert report.load_trajectory(logs / "diverge.npz").n_steps == step
     assert len(RrdReader(logs / "diverge.rrd").recordings()) == 1
     md = (logs / "report.md").read_text()
-    assert f"| [diverge](#scenario-diverge) | rpr | pass | - | NO: simulation failed at step " \
-           f"{step} |" in md
+    law = "`controllers.min_energy_velocity:MinEnergyVelocity`"
+    # The exam's law itself diverged: its commands equal law (2), no term is named.
+    assert f"| [diverge](#scenario-diverge) | {law} | rpr | pass | - | NO: simulation failed " \
+           f"at step {step} | no term named |" in md
     assert "**FAILED**: `simulation failed at step" in md
     assert temporaries(logs) == []
     # The report reads the saved failure back; it does not run the scenario again.

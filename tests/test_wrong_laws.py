@@ -134,7 +134,6 @@ WRONG = [
     ("ex3", "PrintedVdot", "ex3", "p_T"),
     ("ex3", "NoBias", "ex3", "lambda_max"),
     ("ex3", "PushesOnTheLine", "ex3", "lambda_max"),
-    ("ex3", "FlippedVelocityTerm", "ex3", "lambda_max"),
     ("ex3", "Zero", "ex3", "lambda_max"),
 ]
 

@@ -10,7 +10,8 @@ An exercise brings a control problem to the loop. Its record names:
   checks the run;
 - the exam's law of each controller type split into its terms (a sim.diagnosis.Reference),
   which the Experiment evaluates at recorded states (``terms(traj, rows)``): a failing
-  law is told which term its commands differ by;
+  law is told which term its commands differ by; the Experiment may also offer the
+  report its reference curves (``reference_curves(traj)``, sim.curves);
 - where it has them: the hidden variants of ``testbed grade`` (and the default draws of
   a sweep), its problem in sim.symbolic.answers, its gymnasium environments, its
   batched form (sim.batched).
@@ -78,7 +79,11 @@ class Experiment(Protocol):
 
 
 class Diagnosable(Protocol):
-    """An Experiment whose exercise declares the terms of its law (Exercise.diagnosis)."""
+    """An Experiment whose exercise declares the terms of its law (Exercise.diagnosis).
+
+    It may also have ``reference_curves(traj) -> list[sim.curves.Curve]``: what the
+    report draws beside the recorded series, with the bands of the checks.
+    """
 
     def terms(self, traj: Any, rows: np.ndarray) -> Mapping[str, np.ndarray]:
         """Each declared term (id -> (len(rows), command size)) at the states ``rows``.
