@@ -33,8 +33,11 @@ import numpy as np
 MAX_STATES = 400
 # Terms with |c| above this are named [1].
 MIN_COEFFICIENT = 0.05
-# The fit names terms only when it explains at least this fraction of the residual [1].
-MIN_EXPLAINED = 0.999
+# The fit names terms only when it explains at least this fraction of the residual [1]: a
+# law with one wrong term leaves rounding (1 - 1e-12); a blend of look-alike columns that
+# fits a mistake of another kind leaves more (the printed law (25) over three of its
+# columns, 1 - 9e-4, before its own known mistake was declared).
+MIN_EXPLAINED = 0.9999
 # A residual below this fraction of the command is no difference at all [1].
 MATCH = 1e-6
 # Up to this many terms, every subset is tried for the sparsest fit (2^10 small solves).

@@ -99,9 +99,16 @@ def test_a_law_whose_mistake_is_a_term_is_told_that_term(scenario, module, cls, 
     assert not r.passed and r.failed_checks
     assert_names(r, expected)
     d = r.diagnosis
-    assert d.explained is not None and d.explained > 0.999
+    assert d.explained is not None and d.explained >= diagnosis.MIN_EXPLAINED
     assert d.reference == {"ex1_i": "(2)", "ex1_ii": "(6)", "ex1_avoid_ii": "(6)"}.get(
         scenario, {"ex2": "(10)", "ex3": "(25)"}.get(module))
+
+
+def test_the_printed_law_of_exercise_3_is_named_as_the_printed_law():
+    r = runner.run(SCENARIOS / "ex3_as_printed.yaml", overrides=EX3_SHORT)
+    assert r.as_expected or set(r.failed_checks) >= set(r.scenario.expected_failures)
+    assert_names(r, {"MF_vdot_d": -1.0, "MF_printed_sddot_d": 1.0})
+    assert "the law (25) as printed" in r.diagnosis.terms[1].message
 
 
 def test_the_sentence_reads_the_coefficient_in_the_exams_terms():

@@ -534,7 +534,7 @@ class Experiment:
         g_k = r.grad_k
         out = {k: np.empty((len(rows), 2)) for k in
                ("MF_vdot_d", "c", "g", "ME_Adot_qdot", "MF_printed_vdot_d", "M_F_sddot_d",
-                "AT_lambda")}
+                "MF_printed_sddot_d", "AT_lambda")}
         for j, (qj, wj, tj) in enumerate(zip(q, qdot, t, strict=True)):
             M = r.inertia(qj)
             vdot = plan.vdot_d(float(tj))
@@ -543,7 +543,9 @@ class Experiment:
             out["g"][j] = r.gravity(qj)
             out["ME_Adot_qdot"][j] = -(M @ r.E) * float(r.A_dot(qj, wj) @ wj)
             out["MF_printed_vdot_d"][j] = M @ r.F_as_printed(qj) * vdot
-            out["M_F_sddot_d"][j] = M @ r.F(qj) * plan.sddot(float(tj))
+            sddot = plan.sddot(float(tj))
+            out["M_F_sddot_d"][j] = M @ r.F(qj) * sddot
+            out["MF_printed_sddot_d"][j] = M @ r.F_as_printed(qj) * sddot
             # A^T lambda of a 1 N push along the line's normal n = grad_k / |grad_k|:
             # A^T = J^T grad_k, so this is J^T n (sim.analytic's normal_force).
             out["AT_lambda"][j] = r.A_of(qj) / math.hypot(g_k[0], g_k[1])
@@ -610,6 +612,9 @@ REFERENCE = Reference("(25)", (
     Term("M_F_sddot_d", "M F sddot_d",
          mistake="vdot_d = sddot_d, the path acceleration as printed (E13), in place of "
                  "vdot_d = (y_A - y_B) qddot2_d", replaces="MF_vdot_d"),
+    Term("MF_printed_sddot_d", "M F_printed sddot_d",
+         mistake="the law (25) as printed: F with the printed sign (E11) and vdot_d = sddot_d "
+                 "(E13)", replaces="MF_vdot_d"),
     Term("AT_lambda", "A^T lambda_d (1 N along the line's normal n)",
          mistake="a push on the line, lambda_d != 0 (the coefficient is its force along n, "
                  "in N)"),
