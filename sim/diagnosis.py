@@ -163,8 +163,13 @@ def _negated(symbol: str) -> str:
 
 
 def read_coefficient(term: Term, c: float, equation: str, *,
-                     replaced_by: Term | None = None) -> str:
-    """The sentence reading coefficient ``c`` of ``term`` in the terms of ``equation``."""
+                     replaced_by: Term | None = None,
+                     factors: Sequence[tuple[float, str]] = ()) -> str:
+    """The sentence reading coefficient ``c`` of ``term`` in the terms of ``equation``.
+
+    ``factors``: known extra factors of the term (value, what it means: ``1/T: u as
+    printed``); an extra factor k within READ_TOL of one is named by it.
+    """
     if term.mistake:
         if _near(c, 1.0):
             return f"the law has {term.symbol}: {term.mistake} (coefficient {c:+.3g})"
@@ -178,8 +183,10 @@ def read_coefficient(term: Term, c: float, equation: str, *,
         return (f"the term {term.symbol} of {equation} has its sign flipped: the law has "
                 f"{_negated(term.symbol)} (coefficient {c:+.3g})")
     k = 1.0 + c
-    return (f"the term {term.symbol} of {equation} has an extra factor {k:.3g}: the law has "
-            f"{k:.3g} ({term.symbol}) (coefficient {c:+.3g} = k - 1)")
+    known = next((meaning for value, meaning in factors if _near(k, value)), "")
+    return (f"the term {term.symbol} of {equation} has an extra factor {k:.3g}"
+            + (f" = {known}" if known else "") + f": the law has {k:.3g} ({term.symbol}) "
+            f"(coefficient {c:+.3g} = k - 1)")
 
 
 # --- the fit ------------------------------------------------------------------------
@@ -191,14 +198,15 @@ def law_command(reference: Reference, columns: Mapping[str, np.ndarray]) -> np.n
     return np.sum(law, axis=0)
 
 
-def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndarray]
-        ) -> Diagnosis:
+def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndarray], *,
+        factors: Mapping[str, Sequence[tuple[float, str]]] | None = None) -> Diagnosis:
     """Fit ``command - sum(law terms)`` over the reference's terms at the same states.
 
     Args:
         reference: the terms declared by the exercise.
         command: (n, m) the law's recorded commands at n states.
         columns: term id -> (n, m) its value at those states.
+        factors: term id -> known extra factors (value, meaning), for the sentences.
 
     Raises:
         ValueError: ``columns`` lacks a declared term or has another, or a shape differs
@@ -222,7 +230,8 @@ def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndar
         keep = np.isfinite(command).all(axis=1) & np.isfinite(law).all(axis=1)
         for v in cols.values():
             keep &= np.isfinite(v).all(axis=1)
-        return fit(reference, command[keep], {k: v[keep] for k, v in cols.items()}) \
+        return fit(reference, command[keep], {k: v[keep] for k, v in cols.items()},
+                   factors=factors) \
             if keep.any() else Diagnosis(eq, None, (), "no recorded state has finite "
                                          "commands and terms to compare", 0)
     # Each command entry in its own unit: scaled by its size over the run.
@@ -251,7 +260,8 @@ def fit(reference: Reference, command: np.ndarray, columns: Mapping[str, np.ndar
         instead = next((m for m in present if m.replaces == t.id and _near(c_of[m.id], 1.0)),
                        None)
         findings.append(Finding(t.id, t.symbol, round(c_of[t.id], 6),
-                                read_coefficient(t, c_of[t.id], eq, replaced_by=instead)))
+                                read_coefficient(t, c_of[t.id], eq, replaced_by=instead,
+                                                 factors=(factors or {}).get(t.id, ()))))
     if not findings:
         message = (f"the difference from {eq} is in no term of it with a coefficient above "
                    f"{MIN_COEFFICIENT:g}")
@@ -329,7 +339,8 @@ def diagnose(experiment: Any, traj: Any, scenario: Any) -> Diagnosis:
         return Diagnosis(ref.equation, None, (), "no step was recorded before the run "
                          "stopped: there is no command to compare")
     columns = experiment.terms(traj, rows)
-    d = fit(ref, traj.command[rows], columns)
+    known = getattr(experiment, "known_factors", None)
+    d = fit(ref, traj.command[rows], columns, factors=known() if known is not None else None)
     if traj.n_steps < scenario.n_steps:
         d = Diagnosis(d.reference, d.explained, d.terms,
                       d.message + f"; on the {traj.n_steps} step(s) recorded before the run "

@@ -120,7 +120,9 @@ def test_the_sentence_reads_the_coefficient_in_the_exams_terms():
     missing = {t.id: t.message for t in cached("ex3", "ex3", "NoBias").diagnosis.terms}
     assert missing["g"].startswith("the term g(q) of (25) is missing")
     half = cached("ex1_ii", "ex1", "HalfGradient").diagnosis.terms[0]
-    assert "has an extra factor 0.5" in half.message
+    assert "has an extra factor 0.5 = the factor 1/2 printed in (8), E3" in half.message
+    printed = cached("ex2_planar3r", "ex2", "PrintedU").diagnosis.terms[0]
+    assert "extra factor 0.667 = 1/T (T = 1.5 s): u as printed in (15)" in printed.message
     plain = {t.id: t.message for t in cached("ex1_i", "ex1", "PlainPseudoinverse").diagnosis.terms}
     assert "replaced by J# pdot: the unweighted pseudoinverse" in plain["JM_pinv_pdot"]
 
@@ -253,6 +255,9 @@ def test_reading_a_coefficient():
     assert "sign flipped: the law has -g(q)" in read_coefficient(t, -1.97, "(1)")
     assert "extra factor 3" in read_coefficient(t, 2.0, "(1)")
     assert "extra factor 0.8" in read_coefficient(t, -0.2, "(1)")
+    named = read_coefficient(t, -0.52, "(1)", factors=[(0.5, "half of it")])
+    assert "extra factor 0.48 = half of it" in named
+    assert "= half" not in read_coefficient(t, -0.3, "(1)", factors=[(0.5, "half of it")])
 
 
 # --- proven by breaking: a wrong term list makes the tests above fail ----------------

@@ -382,6 +382,10 @@ class Experiment:
                     M, J, v[j], cfg.alpha * grad) - out["JM_pinv_pdot"][j]
         return out
 
+    def known_factors(self) -> dict[str, list[tuple[float, str]]]:
+        """Extra factors of a term the diagnosis names by their meaning (sim.diagnosis)."""
+        return {"nullspace_grad_H": [(0.5, "the factor 1/2 printed in (8), E3")]}
+
     def reference_curves(self, traj: Trajectory) -> list[Curve]:
         """What the report draws beside the recorded series (sim.curves).
 

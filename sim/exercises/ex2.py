@@ -326,14 +326,25 @@ class Experiment:
         (E8) from sim.analytic.stop_to_rest with the corrected T' = k T of (16) (E9) when
         the scenario scales time, whatever its ``formulas``.
         """
-        T = self.T_plan
-        if self.scaled:
-            assert self.A_max is not None  # scale_time needs A_max (checked at set-up)
-            T *= ex2.time_scale(self.qdot0, self.T_plan, self.A_max)
+        T = self._reference_T()
         M, c, g = rigid_body_terms(self.robot.model, traj.q[rows], traj.qdot[rows])
         t = traj.t[rows] - traj.t[0]
         u = np.array([ex2.command(self.qdot0, T, float(tk)) for tk in t])  # (len(rows), n)
         return {"M_u": np.einsum("kij,kj->ki", M, u), "c": c, "g": g}
+
+    def known_factors(self) -> dict[str, list[tuple[float, str]]]:
+        """Extra factors of a term the diagnosis names by their meaning (sim.diagnosis)."""
+        T = self._reference_T()
+        return {"M_u": [(1.0 / T, f"1/T (T = {T:.4g} s): u as printed in (15), "
+                                 "2 qdot0 / T^2 (t/T - 1), E8")]}
+
+    def _reference_T(self) -> float:
+        """The motion time of the exam's law: T, or T' = k T with the corrected k (E9)."""
+        T = self.T_plan
+        if self.scaled:
+            assert self.A_max is not None  # scale_time needs A_max (checked at set-up)
+            T *= ex2.time_scale(self.qdot0, self.T_plan, self.A_max)
+        return T
 
     def reference_curves(self, traj: Trajectory) -> list[Curve]:
         """What the report draws beside the recorded series (sim.curves).
@@ -341,10 +352,7 @@ class Experiment:
         The cubic plan q_d(t) of (13) (E6), at rest at q_f after T, with the band of
         ``rest_drift`` after T; (10) at the recorded states.
         """
-        T = self.T_plan
-        if self.scaled:
-            assert self.A_max is not None  # scale_time needs A_max (checked at set-up)
-            T *= ex2.time_scale(self.qdot0, self.T_plan, self.A_max)
+        T = self._reference_T()
         t0 = float(traj.t[0])
         t = np.linspace(t0, float(traj.t[-1]), 400)
         q_d = ex2.plan(self.q0, self.qdot0, T, t - t0).q
