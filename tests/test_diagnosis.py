@@ -160,7 +160,8 @@ def test_a_mistake_that_is_no_term_is_not_guessed(scenario, module, cls):
 def test_a_student_law_of_another_form_is_not_given_a_blend_of_terms():
     # qddot_d = J^-1 u sddot_d, missing Jdot qdot: no term of (25), though a blend of the
     # velocity terms explains 99 % of it (the sparsest fit names none).
-    r = runner.run(SCENARIOS / "ex3.yaml", law=f"{SUBMISSIONS}/forgot_velocity_term.py:Law", overrides=EX3_SHORT)
+    r = runner.run(SCENARIOS / "ex3.yaml", law=f"{SUBMISSIONS}/forgot_velocity_term.py:Law",
+                   overrides=EX3_SHORT)
     assert not r.passed and r.diagnosis.terms == ()
 
 
