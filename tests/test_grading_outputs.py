@@ -178,7 +178,7 @@ def test_the_rerun_commands_work_pasted_where_grade_ran(tmp_path):
     rerun = subprocess.run(in_file, shell=True, cwd=tmp_path, env=env, capture_output=True,
                            text=True, timeout=300)
     assert rerun.returncode == 1, rerun.stderr  # it runs, and the check fails again
-    assert any(line.split()[:1] == ["lambda_max"] and line.split()[-1] == "NO"
+    assert any(line.split()[:2] == ["lambda_max", "NO"]
                for line in rerun.stdout.splitlines()), rerun.stdout
 
 
