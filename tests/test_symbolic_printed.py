@@ -99,3 +99,100 @@ def test_the_kkt_comparison_catches_a_wrong_F():
     facts = printed._kkt_facts(d, d["M"], d["c"], d["g"], d["A"], d["Adot"], d["E"], F_wrong,
                                d["D"], n_points=5)
     assert [f.zero for f in facts] == [False, False, False]
+
+
+# --- the on-disk cache of the facts and of their images -----------------------------------
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch, FACTS):
+    """An empty cache folder, the in-process memo cleared, the facts' computation counted.
+
+    The computation returns the session's facts (computed once by FACTS): what is under
+    test is when it runs, not what it gives.
+    """
+    computed = list(printed.facts())
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return tuple(computed)
+
+    monkeypatch.setenv("TESTBED_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(printed, "compute_facts", compute)
+    printed.facts.cache_clear()
+    yield calls
+    printed.facts.cache_clear()  # the next caller reads the session's cache folder
+
+
+def test_a_second_process_reads_the_facts_from_disk(fresh_cache):
+    first = printed.facts()
+    assert fresh_cache == [1] and printed.facts_path().is_file()
+    printed.facts.cache_clear()  # as a new process: the memo is empty, the file is there
+    second = printed.facts()
+    assert fresh_cache == [1]  # not computed again
+    assert [_exact(f) for f in second] == [_exact(f) for f in first]
+
+
+def _exact(f):
+    """Every field of a fact, the expressions in full (srepr: the same tree, not just equal)."""
+    import sympy as sp
+
+    forms = (f.printed, f.derived, f.difference)
+    shown = [repr(x.tolist()) if hasattr(x, "tolist") and not isinstance(x, sp.Basic)
+             else sp.srepr(x) for x in forms]
+    return (f.key, f.exercise, f.title, f.errata, f.zero, f.vanishes, f.numeric,
+            repr(f.printed_text), repr(f.alternative), f.sampled, *shown)
+
+
+def test_a_broken_cache_entry_is_computed_anew(fresh_cache):
+    path = printed.facts_path()
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"not a pickle")
+    assert len(printed.facts()) == len(printed.compute_facts())
+    assert len(fresh_cache) == 2  # the entry was refused, the facts computed
+    printed.facts.cache_clear()
+    printed.facts()
+    assert len(fresh_cache) == 2  # and the rewritten entry is read
+
+
+def test_the_facts_key_follows_the_code_and_the_data(monkeypatch):
+    seen = {}
+
+    def capture(files, extra):
+        seen["files"], seen["extra"] = [p.name for p in files], extra
+        return "k"
+
+    monkeypatch.setattr(printed.disk_cache, "source_key", capture)
+    printed.facts_key()
+    for name in ("printed.py", "derive.py", "stop_to_rest.py", "params.py", "pr_segment.py"):
+        assert name in seen["files"]
+    assert any(e.startswith("rpr:") for e in seen["extra"])  # the descriptions' digests
+
+
+def test_source_key_changes_with_any_file_or_string(tmp_path):
+    from sim.symbolic import cache
+
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("x = 1\n")
+    b.write_text("y = 2\n")
+    k = cache.source_key([a, b], ["v1"])
+    assert cache.source_key([a, b], ["v2"]) != k
+    a.write_text("x = 2\n")
+    assert cache.source_key([a, b], ["v1"]) != k
+
+
+def test_a_second_report_copies_the_errata_images(fresh_cache, tmp_path, monkeypatch):
+    from sim.symbolic import report
+
+    first = report.errata_section(tmp_path / "one")
+    assert first and all(p.stat().st_size > 0 for _, _, p in first)
+
+    def no_drawing(*args, **kwargs):
+        raise AssertionError("drew an image the cache holds")
+
+    monkeypatch.setattr(report, "formula_image", no_drawing)
+    second = report.errata_section(tmp_path / "two")
+    assert [(e, t, p.name) for e, t, p in second] == [(e, t, p.name) for e, t, p in first]
+    assert all(p2.read_bytes() == p1.read_bytes()
+               for (_, _, p1), (_, _, p2) in zip(first, second, strict=True))

@@ -7,6 +7,13 @@ and sympy's version, so that changing any of them derives anew. The file is the 
 Folder: $TESTBED_CACHE_DIR if set, else $XDG_CACHE_HOME/testbed, else
 ~/.cache/testbed; derivations go in its ``symbolic/`` subfolder. A folder that cannot
 be written is not an error: the derivation is then simply not cached.
+
+The same folder keeps two more kinds of entry, each under a key that hashes what it
+depends on (``source_key``): the errata facts of sim.symbolic.printed (a pickle, keyed by
+the source of the modules that compute them, the robot descriptions and the versions of
+sympy, numpy and Python) and the formula images of the report (PNG files, keyed by
+their text and matplotlib's version). A missing, stale or unreadable entry is computed
+anew; the cache is the user's own folder, read only by the user's own processes.
 """
 
 from __future__ import annotations
@@ -48,6 +55,41 @@ def key(desc: RobotDescription) -> str:
 def path_of(desc: RobotDescription) -> Path:
     """Where the derivation of ``desc`` is cached."""
     return cache_dir() / f"{desc.name}-{key(desc)}.json"
+
+
+def source_key(files: list[Path], extra: list[str]) -> str:
+    """A key of the contents of ``files`` (in the order given) and the strings ``extra``."""
+    h = hashlib.sha256()
+    for path in files:
+        h.update(path.name.encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    for text in extra:
+        h.update(text.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:32]
+
+
+def read_bytes(path: Path) -> bytes | None:
+    """The bytes of a cache entry, or None (missing or unreadable)."""
+    try:
+        return path.read_bytes()
+    except OSError:
+        return None
+
+
+def write_bytes(path: Path, data: bytes) -> Path | None:
+    """Write a cache entry atomically; None when the folder cannot be written."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        return None
+    return path
 
 
 def to_json(d: _derive.Derivation) -> dict[str, Any]:

@@ -22,15 +22,18 @@ sign; it is read as "+", the sign of the matrix product.
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from decimal import Decimal
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
+from sim.symbolic import cache as disk_cache
 from sim.symbolic import stop_to_rest as ex2
 from sim.symbolic.derive import reduce_trig
 
@@ -578,8 +581,57 @@ def _values(model: str, params: Any) -> list[float]:
 
 @cache
 def facts() -> tuple[Fact, ...]:
-    """Every printed formula or number of the exam that the testbed uses, compared."""
+    """Every printed formula or number of the exam that the testbed uses, compared.
+
+    Computed once per process, and read back from the on-disk cache (sim.symbolic.cache)
+    while nothing they depend on changed (``facts_key``): the exact simplifications take
+    seconds, and every ``testbed check`` or ``report`` lists them.
+    """
+    path = facts_path()
+    data = disk_cache.read_bytes(path)
+    if data is not None:
+        try:
+            # Unevaluated: the expressions come back as they were stored (evaluated, a
+            # Rational times a sum would be distributed, and the report would differ).
+            with sp.evaluate(False):
+                loaded = pickle.loads(data)
+        except Exception:  # a truncated or foreign entry: computed anew below
+            loaded = None
+        if isinstance(loaded, tuple) and all(isinstance(f, Fact) for f in loaded):
+            return loaded
+    out = compute_facts()
+    disk_cache.write_bytes(path, pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL))
+    return out
+
+
+def compute_facts() -> tuple[Fact, ...]:
+    """The facts of ``facts``, computed (no cache)."""
     return (*_exercise1(), *_exercise2(), *_exercise3())
+
+
+def facts_key() -> str:
+    """What the facts depend on: the source that computes them, the descriptions, versions.
+
+    The modules of sim.symbolic (the printed forms here, the derivation, exercise 2's
+    closed forms), sim.params (the exam's data) and sim.analytic (the line's states of
+    exercise 3), the digest of every robot description, and the versions of sympy,
+    numpy and Python (the pickle's readers).
+    """
+    import platform
+
+    from sim.symbolic.description import DESCRIPTIONS
+
+    root = Path(__file__).resolve().parent.parent
+    files = [*sorted((root / "symbolic").glob("*.py")), root / "params.py",
+             *sorted((root / "analytic").glob("*.py"))]
+    digests = [f"{name}:{d.digest()}" for name, d in sorted(DESCRIPTIONS.items())]
+    return disk_cache.source_key(files, [*digests, sp.__version__, np.__version__,
+                                    platform.python_version()])
+
+
+def facts_path() -> Path:
+    """Where the facts are cached."""
+    return disk_cache.cache_dir().parent / "errata" / f"facts-{facts_key()}.pickle"
 
 
 def by_key() -> dict[str, Fact]:

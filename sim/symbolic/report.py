@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import sympy as sp
 
@@ -75,29 +76,53 @@ def formula_image(lines: list[str], path: Path, *, fontsize: float = 11.0) -> Pa
 
 
 def errata_section(fig_dir: Path) -> list[tuple[str, str, Path]]:
-    """Per erratum: (id, what, PNG of printed / derived / difference / where it vanishes)."""
+    """Per erratum: (id, what, PNG of printed / derived / difference / where it vanishes).
+
+    Each image is kept in the on-disk cache (sim.symbolic.cache) under a key of the facts'
+    own key (sim.symbolic.printed.facts_key), the fact, this module's source and
+    matplotlib's version: a report whose facts did not change copies the images instead
+    of printing and drawing them again.
+    """
+    from importlib.metadata import version
+
     from sim.errata import ERRATA
-    from sim.symbolic.printed import errata_facts
+    from sim.symbolic.printed import errata_facts, facts_key
 
     evidence = errata_facts()
+    common = [facts_key(), version("matplotlib")]
+    folder = cache.cache_dir().parent / "formulas"
     out = []
     for erratum in ERRATA:
         for fact in evidence.get(erratum.id, []):
-            lines = [f"eq. {fact.key}: {fact.title}"]
-            for label, p, d, x in fact.entries():
-                if fact.numeric:
-                    lines += [f"printed: {_numbers(fact.printed_text)}",
-                              f"derived: {_numbers(d, 4)}",
-                              f"derived $-$ printed: {_numbers(x, 4)}"]
-                else:
-                    at = f" {label}" if label else ""
-                    lines += [f"printed{at}: ${mathtext(p)}$", f"derived{at}: ${mathtext(d)}$",
-                              f"derived $-$ printed{at}: ${mathtext(x)}$"]
-            lines.append(_plain(fact.vanishes))
             slug = "".join(ch if ch.isalnum() else "_" for ch in fact.key)
-            out.append((erratum.id, fact.title,
-                        formula_image(lines, fig_dir / f"erratum_{erratum.id}_{slug}.png")))
+            path = fig_dir / f"erratum_{erratum.id}_{slug}.png"
+            key = cache.source_key([Path(__file__)], [*common, erratum.id, fact.key])
+            cached = folder / f"{key}.png"
+            data = cache.read_bytes(cached)
+            if data is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+            else:
+                formula_image(_fact_lines(fact), path)
+                cache.write_bytes(cached, path.read_bytes())
+            out.append((erratum.id, fact.title, path))
     return out
+
+
+def _fact_lines(fact: Any) -> list[str]:
+    """The lines of a fact's image: its title, printed, derived, difference, where it vanishes."""
+    lines = [f"eq. {fact.key}: {fact.title}"]
+    for label, p, d, x in fact.entries():
+        if fact.numeric:
+            lines += [f"printed: {_numbers(fact.printed_text)}",
+                      f"derived: {_numbers(d, 4)}",
+                      f"derived $-$ printed: {_numbers(x, 4)}"]
+        else:
+            at = f" {label}" if label else ""
+            lines += [f"printed{at}: ${mathtext(p)}$", f"derived{at}: ${mathtext(d)}$",
+                      f"derived $-$ printed{at}: ${mathtext(x)}$"]
+    lines.append(_plain(fact.vanishes))
+    return lines
 
 
 def _numbers(x: object, digits: int | None = None) -> str:
