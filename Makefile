@@ -25,8 +25,10 @@ $(STAMP): pyproject.toml $(LOCK) | $(PY)
 run: $(STAMP)
 	$(VENV)/bin/testbed check scenarios
 
+# The suite on every core (pytest-xdist): each test is deterministic and writes only under
+# its own tmp_path.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto
 
 # The optional RL extra: torch's CPU build first (a plain `torch` would pull a CUDA one),
 # then stable-baselines3; runs the tests marked rl (deselected by `make test`).

@@ -37,6 +37,9 @@ class Figure:
         unit: what value is in ("x" for ratios).
         better: "lower" or "higher".
         detail: how it was measured (the two timings).
+        floor: the best value any implementation can reach, in the figure's unit (1 for
+            a ratio over its physics floor: no law, no recording costs nothing); None
+            where there is none.
     """
 
     name: str
@@ -45,6 +48,7 @@ class Figure:
     unit: str
     better: str = "lower"
     detail: str = ""
+    floor: float | None = None
 
     @property
     def met(self) -> bool:
@@ -55,8 +59,9 @@ class Figure:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return {"name": self.name, "value": self.value, "target": self.target, "unit": self.unit,
-                "better": self.better, "met": self.met, "detail": self.detail}
+        return {"name": self.name, "value": self.value, "floor": self.floor,
+                "target": self.target, "unit": self.unit, "better": self.better,
+                "met": self.met, "detail": self.detail}
 
 
 def interleaved_rounds(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, list[float]]:
@@ -115,7 +120,7 @@ def closed_loop_ratio(scenario_file: Path, *, n_steps: int, rounds: int, name: s
 
     t = interleaved({"bare": bare, "controlled": controlled}, rounds)
     per = {k: v / n_steps * 1e6 for k, v in t.items()}
-    return Figure(name, t["controlled"] / t["bare"], target, "x",
+    return Figure(name, t["controlled"] / t["bare"], target, "x", floor=1.0,
                   detail=f"controlled {per['controlled']:.2f} us/step, "
                          f"bare mj_step {per['bare']:.2f} us/step")
 
@@ -317,15 +322,17 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
 
 
 def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
-                target: float = 5.0) -> Figure:
-    """Steps per second of the native vector env over SyncVectorEnv of the same N.
+                target: float = 5.0, floor_target: float = 0.9) -> list[Figure]:
+    """Steps per second of the native vector env over SyncVectorEnv, and over its floor.
 
     Both step N episodes of ``env_id`` with the same zero actions (normalized), from
     the same seeded reset, interleaved over rounds, on one thread each (the batch's
     ``nthread=1``; SyncVectorEnv steps its envs one after the other); the figure is the
     median over rounds of the ratio (paired_median). The detail also gives the physics
     floor: the native env's own batch.step calls alone, and SyncVectorEnv's time over
-    it, the ceiling of the speedup.
+    it, the ceiling of the speedup. The second figure, ``vector_env_over_floor_<id>``, is
+    the native env's steps per second over its floor's (median over rounds of the
+    ratio): what its action map, observation, reward and checks leave of the physics.
     """
     import gymnasium
 
@@ -353,12 +360,21 @@ def vector_rate(env_id: str, *, num_envs: int, n_steps: int, rounds: int,
     rate = {k: num_envs * n_steps / statistics.median(v) for k, v in times.items()}
     speedup = paired_median(times, lambda native_t, sync_t: sync_t / native_t, "native", "sync")
     ceiling = paired_median(times, lambda floor_t, sync_t: sync_t / floor_t, "floor", "sync")
+    of_floor = paired_median(times, lambda floor_t, native_t: floor_t / native_t,
+                             "floor", "native")
     name = env_id.split("/")[-1]
-    return Figure(f"vector_env_speedup_{name}", speedup, target, "x", better="higher",
-                  detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s, SyncVectorEnv "
-                         f"{rate['sync']:.0f} steps/s; physics floor: batch.step alone "
-                         f"{rate['floor']:.0f} steps/s, {ceiling:.2f} x SyncVectorEnv "
-                         f"(no native env can beat it)")
+    return [
+        Figure(f"vector_env_speedup_{name}", speedup, target, "x", better="higher",
+               floor=ceiling,
+               detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s, SyncVectorEnv "
+                      f"{rate['sync']:.0f} steps/s; physics floor: batch.step alone "
+                      f"{rate['floor']:.0f} steps/s, {ceiling:.2f} x SyncVectorEnv "
+                      f"(no native env can beat it)"),
+        Figure(f"vector_env_over_floor_{name}", of_floor, floor_target, "x", better="higher",
+               floor=1.0,
+               detail=f"N = {num_envs}: native {rate['native']:.0f} steps/s over batch.step "
+                      f"alone {rate['floor']:.0f} steps/s (its physics floor)"),
+    ]
 
 
 def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) -> list[Figure]:
@@ -383,7 +399,7 @@ def sweep_rate(scenario_file: Path, *, n: int, target_s_per_1000: float = 60.0) 
         Figure("sweep_episodes_per_s", rate, 1000.0 / target_s_per_1000, "1/s", better="higher",
                detail=f"{n} episodes x {scenario.n_steps} steps in {result.wall_time:.1f} s; "
                       f"1000 episodes: {1000 / rate:.0f} s"),
-        Figure("sweep_over_open_loop_floor", result.wall_time / floor, 3.0, "x",
+        Figure("sweep_over_open_loop_floor", result.wall_time / floor, 3.0, "x", floor=1.0,
                detail=f"open-loop batched floor {floor:.1f} s for the same {n} episodes"),
     ]
 
@@ -470,13 +486,14 @@ def symbolic_derivation(target_s: float = 5.0) -> list[Figure]:
 
 def run_all(*, quick: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, with the machine it ran on."""
+    start = machine()
     rounds = 5 if quick else 9
     steps = 1000 if quick else 3000
     # Realtime factors of runs that last (a one-step scenario checks a command, not a motion).
     timed = [p for p in sorted(SCENARIOS.glob("*.yaml")) if load(p).duration >= 0.1]
     figures = [
         closed_loop_ratio(SCENARIOS / "ex1_avoid_ii.yaml", n_steps=steps, rounds=rounds,
-                          name="closed_loop_ratio_ex1"),
+                          name="closed_loop_ratio_ex1", target=3.0),
         closed_loop_ratio(SCENARIOS / "ex3.yaml", n_steps=steps, rounds=rounds,
                           name="closed_loop_ratio_ex3"),
         closed_loop_ratio(SCENARIOS / "ex2_planar3r.yaml", n_steps=steps, rounds=rounds,
@@ -485,8 +502,9 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
         # Short rounds, many: each env's steps and its bare steps a few ms apart.
         *gym_overheads(n_steps=600, rounds=15 if quick else 45),
-        *[vector_rate(env_id, num_envs=64, n_steps=50 if quick else 100, rounds=5 if quick else 15)
-          for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
+        *[f for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")
+          for f in vector_rate(env_id, num_envs=64, n_steps=50 if quick else 100,
+                               rounds=5 if quick else 15)],
         *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
         *batched_sweeps(n=200, rounds=1 if quick else 3),
     ]
@@ -498,7 +516,8 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
                                       n=12 if quick else 120))
     figures += ray_task_overhead(n_tasks=200 if quick else 1000)
     figures += symbolic_derivation()
-    return {"machine": machine(), "quick": quick, "figures": [f.as_dict() for f in figures]}
+    return {"machine": {**start, "loadavg_end": _loadavg()}, "quick": quick,
+            "figures": [f.as_dict() for f in figures]}
 
 
 def grading_figures(*, quick: bool) -> list[Figure]:
@@ -528,31 +547,45 @@ def grading_figures(*, quick: bool) -> list[Figure]:
 
 def format_figures(out: dict[str, Any]) -> str:
     """A text table of the figures and their targets."""
-    rows = [("figure", "value", "target", "met", "how")]
+    rows = [("figure", "value", "floor", "target", "met", "how")]
     for f in out["figures"]:
         sign = "<=" if f["better"] == "lower" else ">="
         target = "reference" if f["target"] is None else f"{sign} {f['target']:.3g}"
         met = "" if f["target"] is None else "yes" if f["met"] else "NO"
-        rows.append((f["name"], f"{f['value']:.3g} {f['unit']}", target, met, f["detail"]))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = ["  ".join([*(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)), r[4]])
+        floor = "" if f.get("floor") is None else f"{f['floor']:.3g}"
+        rows.append((f["name"], f"{f['value']:.3g} {f['unit']}", floor, target, met,
+                     f["detail"]))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = ["  ".join([*(c.ljust(w) for c, w in zip(r[:5], widths, strict=True)), r[5]])
              for r in rows]
     m = out["machine"]
     lines.append(f"machine: {m['processor']}, {m['cpus']} CPUs, Python {m['python']}, "
-                 f"MuJoCo {m['mujoco']}")
+                 f"MuJoCo {m['mujoco']}; load average {m.get('loadavg', '?')} at the start, "
+                 f"{m.get('loadavg_end', '?')} at the end; {m.get('date', '')}")
     return "\n".join(lines)
 
 
 def machine() -> dict[str, Any]:
     """What the figures were measured on."""
     return {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
-            "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__}
+            "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__,
+            "numpy": np.__version__, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "loadavg": _loadavg()}
 
 
-def batched_sweeps(*, n: int = 200, rounds: int = 3, target: float = 1.5) -> list[Figure]:
-    """Exercises 1 and 3 through sim.batched, each against its open-loop batched floor."""
-    return [*batched_sweep(SCENARIOS / "ex1_avoid_ii.yaml", n=n, rounds=rounds, target=target),
-            *batched_sweep(SCENARIOS / "ex3.yaml", n=n, rounds=rounds, target=target)]
+def _loadavg() -> str:
+    """The 1, 5 and 15 minute load averages: the figures move with the other jobs' load."""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def batched_sweeps(*, n: int = 200, rounds: int = 3) -> list[Figure]:
+    """Exercises 1 and 3 through sim.batched, each against its open-loop batched floor.
+
+    Targets: 1.5 x the floor for exercise 1 [ii] (its law and velocity loop run every
+    step), 1.3 x for exercise 3.
+    """
+    return [*batched_sweep(SCENARIOS / "ex1_avoid_ii.yaml", n=n, rounds=rounds, target=1.5),
+            *batched_sweep(SCENARIOS / "ex3.yaml", n=n, rounds=rounds, target=1.3)]
 
 
 def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1.5,
@@ -629,7 +662,7 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
                       f"in one batch (law across episodes, every field recorded); the "
                       f"one-at-a-time loop {ms['loop']:.2f} ms/episode ({len(few)} of them)"),
         Figure(f"batched_sweep_over_open_loop_floor_{name}", t["closed"] / t["floor"], target,
-               "x", detail=f"closed loop {ms['closed']:.2f} ms/episode, open-loop batched "
+               "x", floor=1.0, detail=f"closed loop {ms['closed']:.2f} ms/episode, open-loop batched "
                            f"floor {ms['floor']:.2f} ms/episode (the same episodes, the "
                            f"applied ctrl replayed)"),
     ]

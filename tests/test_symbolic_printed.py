@@ -183,10 +183,13 @@ def test_source_key_changes_with_any_file_or_string(tmp_path):
 
 
 def test_a_second_report_copies_the_errata_images(fresh_cache, tmp_path, monkeypatch):
+    import sim.errata
     from sim.symbolic import report
 
+    # Two errata, three images (E4 has two facts): drawing each costs about a second.
+    monkeypatch.setattr(sim.errata, "ERRATA", tuple(e for e in ERRATA if e.id in ("E3", "E4")))
     first = report.errata_section(tmp_path / "one")
-    assert first and all(p.stat().st_size > 0 for _, _, p in first)
+    assert len(first) == 3 and all(p.stat().st_size > 0 for _, _, p in first)
 
     def no_drawing(*args, **kwargs):
         raise AssertionError("drew an image the cache holds")
