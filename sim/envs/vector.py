@@ -355,14 +355,17 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         if rods is not None:
             rows = [k for k, h in enumerate(rods._half_rows) if h > 0.0]
             geoms = rods._lo + np.array(rows)  # the link geoms
-            self._rod_half = np.array([rods._half_rows[k] for k in rows])  # (k,) [m]
+            k = len(rows)
+            self._rod_half = np.array([rods._half_rows[r] for r in rows])  # (k,) [m]
             contiguous = rows == list(range(rows[0], rows[-1] + 1))
-            # Basic slicing gives views; an index array (geoms apart) copies each step.
+            # Basic slicing gives live views; an index array (geoms apart) copies each step.
             self._rod_cols: slice | np.ndarray = (
                 slice(int(geoms[0]), int(geoms[-1]) + 1) if contiguous else geoms)
-            self._rod_s = np.zeros((n, len(rows)))  # (N, k) scratch
-            self._rod_t = np.zeros((n, len(rows)))
-            self._rod_d = np.zeros((n, len(rows)))
+            self._rod_c = np.array(rods.center)  # (2,) P_obs [m]
+            self._rod_D = np.zeros((n, k, 2))  # (N, k, 2) scratch: P_obs - x, then a - P_obs
+            self._rod_Z = np.zeros((n, k, 2))  # (N, k, 2) x, y of each rod's z axis
+            self._rod_s = np.zeros((n, k))  # (N, k) s, then squared distances [m^2]
+            self._rod_E = np.zeros((n, k, 2))  # (N, k, 2) s z
 
     def _on_reset(self, ids: np.ndarray) -> None:
         self._p0[ids] = self._pxy[ids]
@@ -376,34 +379,24 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         np.add(self._tau, self.bias, out=self.ctrl)
 
     def _clearance(self) -> np.ndarray:
+        """(N,) H_obs: ObstacleAvoidance.clearance's operations, one array op each over (N, k).
+
+        For each rod (centre x, unit axis z in the plane, half-length h):
+        s = clip((P_obs - x) . z, -h, h), a = x + s z, and H_obs = min |a - P_obs| - r.
+        """
         rods = self.proto._rods
         if rods is None:
             return np.full(self.num_envs, self.proto._h_far)
         cols = self._rod_cols
-        pos, mat = self.geom_xpos[:, cols], self.geom_xmat[:, cols]
-        x, y, zx, zy = pos[..., 0], pos[..., 1], mat[..., 2], mat[..., 5]  # (N, k)
-        cx, cy = rods.center
-        h = self._rod_half
-        s, t, d = self._rod_s, self._rod_t, self._rod_d
-        # s = (c - x) . z, clipped to the rod [-h, h]
-        np.subtract(cx, x, out=s)
-        s *= zx
-        np.subtract(cy, y, out=t)
-        t *= zy
-        s += t
-        np.maximum(s, -h, out=s)
-        np.minimum(s, h, out=s)
-        # |x + s z - c|^2
-        np.multiply(s, zx, out=t)
-        t += x
-        t -= cx
-        np.multiply(t, t, out=d)
-        np.multiply(s, zy, out=t)
-        t += y
-        t -= cy
-        t *= t
-        d += t
-        out = d.min(axis=1)
+        D, Z, s, E = self._rod_D, self._rod_Z, self._rod_s, self._rod_E
+        np.subtract(self._rod_c, self.geom_xpos[:, cols, 0:2], out=D)  # P_obs - x
+        np.take(self.geom_xmat[:, cols], (2, 5), axis=2, out=Z)  # z (x, y)
+        np.einsum("nkj,nkj->nk", D, Z, out=s)  # (P_obs - x) . z
+        np.clip(s, -self._rod_half, self._rod_half, out=s)
+        np.multiply(s[:, :, None], Z, out=E)
+        E -= D  # x + s z - P_obs = a - P_obs
+        np.einsum("nkj,nkj->nk", E, E, out=s)  # |a - P_obs|^2
+        out = s.min(axis=1)
         np.sqrt(out, out=out)
         out -= rods.radius
         return out
