@@ -25,8 +25,10 @@ $(STAMP): pyproject.toml $(LOCK) | $(PY)
 run: $(STAMP)
 	$(VENV)/bin/testbed check
 
+# The suite on every core (pytest-xdist): each test is deterministic and writes only under
+# its own tmp_path.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto
 
 # The wheel as a user gets it: built, installed with its declared dependencies only into
 # a fresh venv, and run from a folder outside the checkout (scripts/test-wheel).
