@@ -226,3 +226,17 @@ def test_bench_with_every_peer_says_so(cli):
     pytest.importorskip("ray")
     r = cli("bench", "--peers")
     assert (r.code, r.out.strip()) == (0, "every optional peer is installed")
+
+
+def test_an_exception_in_a_plugins_variants_stops_a_sweep_with_exit_2(cli, boom, tmp_path):
+    # A sweep with no sweep: section draws from the exercise's variants, as grade does.
+    import sim.plugins
+
+    sim.plugins._FILES.clear()
+    path = boom("none")
+    r = cli("sweep", path, "--n", "2", "--workers", "1", "--no-log", "--logs", tmp_path / "logs")
+    assert r.code == 2, r.err
+    assert "plug-in exercise 'boom' raised in its variants at" in r.err
+    line = _line("no variants today")
+    assert f"{tmp_path / 'boom.py'}:{line}: RuntimeError: no variants today" in r.err
+    assert "Traceback" not in r.err

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from sim import plugins
 from sim.errors import ScenarioError, SimulationError
 from sim.sweep.distributions import Plan, full_mapping, set_key
 
@@ -157,7 +158,9 @@ def draw(spec: Spec, index: int, rng: np.random.Generator, base: Any) -> tuple[d
     data = copy.deepcopy(spec.data)
     values: dict[str, Any] = {}
     if spec.plan.defaults:
-        drawn = variants.sweep_defaults(base)(data, base, rng)
+        # A plug-in's variants raising is bad input naming its file and line (exit 2).
+        with plugins.guard(base.exercise, "variants", source=base.source):
+            drawn = variants.sweep_defaults(base)(data, base, rng)
         values.update(_changed(data, drawn))
         data = drawn
     fixed = spec.plan.grid_point(index)
