@@ -84,9 +84,19 @@ def symbolic_cache(tmp_path_factory):
     """Derivations cached in a temporary folder, shared by the session's tests.
 
     Each robot is derived once per test session (cold, in this folder); the user's cache
-    folder is left alone.
+    folder is left alone. Under pytest-xdist the folder is the run's, shared by its
+    workers: the errata facts (seconds of sympy) and the derivations computed by one
+    worker are read by the other instead of being computed again. Every entry is written
+    atomically (sim.symbolic.cache), so two workers that compute the same entry at once
+    both write the same bytes, and a reader never sees half a file. Tests of the cache
+    itself (cold runs, a second process) use a folder of their own.
     """
-    folder = tmp_path_factory.mktemp("symbolic-cache")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # The workers' base folders (popen-gw0, ...) share the run's folder as parent.
+        folder = tmp_path_factory.getbasetemp().parent / "symbolic-cache"
+        folder.mkdir(exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("symbolic-cache")
     previous = os.environ.get("TESTBED_CACHE_DIR")
     os.environ["TESTBED_CACHE_DIR"] = str(folder)
     yield folder
