@@ -113,7 +113,11 @@ def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
 @pytest.mark.parametrize(("module", "cls", "name", "check"), WRONG,
                          ids=[f"{m}.{c}@{n}" for m, c, n, _ in WRONG])
 def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, check):
-    grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=1, seed=1)
+    # The scenario alone (n=0): the grade of one failing variant is below one and names
+    # the check. Each wrong law fails its check on seeded variants too in test_wrong_laws
+    # (in process, the same laws), and drawn variants graded apart are
+    # test_builtin_laws_score_one_on_hidden_variants' and the worst-variant test's.
+    grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=0, seed=1)
     assert grade.score < 1.0
     assert grade.pass_rate(check) < 1.0, outputs.format_table(grade)
     assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it
