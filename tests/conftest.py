@@ -99,8 +99,48 @@ def symbolic_cache(tmp_path_factory):
         folder = tmp_path_factory.mktemp("symbolic-cache")
     previous = os.environ.get("TESTBED_CACHE_DIR")
     os.environ["TESTBED_CACHE_DIR"] = str(folder)
+    restore = _one_worker_computes_the_facts(folder) if os.environ.get("PYTEST_XDIST_WORKER") else None
     yield folder
+    if restore is not None:
+        restore()
     if previous is None:
         os.environ.pop("TESTBED_CACHE_DIR", None)
     else:
         os.environ["TESTBED_CACHE_DIR"] = previous
+
+
+def _one_worker_computes_the_facts(folder: Path):
+    """The errata facts computed by one xdist worker at a time, under a lock in ``folder``.
+
+    A worker that needs the facts while another computes them waits for its entry (and
+    leaves the core to the other's tests) instead of computing them a second time. The
+    facts themselves are unchanged: what is returned is ``compute_facts``'s tuple, or the
+    entry another worker wrote from it. Returns the function that undoes the wrapping.
+    """
+    import fcntl
+    import pickle
+
+    import sympy as sp
+
+    from sim.symbolic import printed
+
+    original = printed.compute_facts
+
+    def compute():
+        with open(folder / ".errata-facts.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                with sp.evaluate(False):  # as printed.facts reads its entry
+                    loaded = pickle.loads(printed.facts_path().read_bytes())
+                if isinstance(loaded, tuple) and all(isinstance(f, printed.Fact) for f in loaded):
+                    return loaded
+            except Exception:  # no entry yet (or a broken one): computed here
+                pass
+            return original()
+
+    printed.compute_facts = compute
+
+    def restore():
+        printed.compute_facts = original
+
+    return restore
