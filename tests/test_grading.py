@@ -354,8 +354,10 @@ def test_the_sandbox_hides_the_grader_and_the_network(tmp_path):
 
 def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
     out = tmp_path / "grades"
+    # The scenario alone (--n 0): what is checked is one row and one file per law of the
+    # folder; drawn variants are the hidden-variants tests'.
     r = cli("grade", SUBMISSIONS, "--scenario", SCENARIOS / "ex3.yaml",
-            "--n", "1", "--out", out, "--jobs", "2")
+            "--n", "0", "--out", out, "--jobs", "2")
     assert r.code == 1  # one law is wrong
     lines = {line.split()[0]: line for line in r.out.splitlines()[3:]}
     assert lines["correct.Law"].split()[1] == "1"
