@@ -113,7 +113,11 @@ def test_builtin_laws_score_one_on_hidden_variants(scenario, law):
 @pytest.mark.parametrize(("module", "cls", "name", "check"), WRONG,
                          ids=[f"{m}.{c}@{n}" for m, c, n, _ in WRONG])
 def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, check):
-    grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=1, seed=1)
+    # The scenario alone (n=0): the grade of one failing variant is below one and names
+    # the check. Each wrong law fails its check on seeded variants too in test_wrong_laws
+    # (in process, the same laws), and drawn variants graded apart are
+    # test_builtin_laws_score_one_on_hidden_variants' and the worst-variant test's.
+    grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=0, seed=1)
     assert grade.score < 1.0
     assert grade.pass_rate(check) < 1.0, outputs.format_table(grade)
     assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it
@@ -350,8 +354,10 @@ def test_the_sandbox_hides_the_grader_and_the_network(tmp_path):
 
 def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
     out = tmp_path / "grades"
+    # The scenario alone (--n 0): what is checked is one row and one file per law of the
+    # folder; drawn variants are the hidden-variants tests'.
     r = cli("grade", SUBMISSIONS, "--scenario", SCENARIOS / "ex3.yaml",
-            "--n", "1", "--out", out, "--jobs", "2")
+            "--n", "0", "--out", out, "--jobs", "2")
     assert r.code == 1  # one law is wrong
     lines = {line.split()[0]: line for line in r.out.splitlines()[3:]}
     assert lines["correct.Law"].split()[1] == "1"
