@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import yaml
 
 # MuJoCo picks its OpenGL backend when first imported, and some test modules import it
 # before sim does (which sets this too): headless rendering needs EGL, not GLFW.
@@ -19,6 +20,20 @@ if not os.environ.get("DISPLAY"):
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "sim" / "resources" / "scenarios"
 SUBMISSIONS = ROOT / "sim" / "resources" / "submissions"
+
+
+def _ex1_sweep() -> dict:
+    """Exercise 1 [ii] for 50 steps, its obstacle's centre drawn: a few ms an episode."""
+    data = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
+    data.update(duration=0.05, sweep={"obstacle.center.0": {"uniform": [0.5, 0.66]},
+                                      "obstacle.center.1": {"uniform": [-0.29, -0.13]}})
+    data["obstacle"].pop("outcome")
+    data["task"].pop("max_tracking_error")
+    data.pop("name")
+    return data
+
+
+EX1_SWEEP = _ex1_sweep()  # the sweep tests' scenario mapping (read, never changed)
 
 
 @dataclass

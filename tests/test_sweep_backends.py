@@ -18,15 +18,9 @@ from sim.grading import variants
 from sim.scenario import load, parse
 from sim.sweep import distributions, episodes, maps, results
 from sim.sweep.run import sweep
-from tests.conftest import SCENARIOS
+from tests.conftest import EX1_SWEEP, SCENARIOS
 
-# Exercise 1's ex1_avoid_ii for 50 steps, its obstacle's centre drawn: a few ms an episode.
-EX1 = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
-EX1.update(duration=0.05, sweep={"obstacle.center.0": {"uniform": [0.5, 0.66]},
-                                 "obstacle.center.1": {"uniform": [-0.29, -0.13]}})
-EX1["obstacle"].pop("outcome")
-EX1["task"].pop("max_tracking_error")
-EX1.pop("name")
+EX1 = EX1_SWEEP  # exercise 1 [ii], 50 steps, the obstacle's centre drawn
 
 
 def _ex1(**update):

@@ -9,7 +9,6 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 import pytest
-import yaml
 
 matplotlib.use("Agg")
 import matplotlib.image  # noqa: E402
@@ -17,15 +16,9 @@ import matplotlib.image  # noqa: E402
 from sim.scenario import parse  # noqa: E402
 from sim.sweep import maps, results  # noqa: E402
 from sim.sweep.run import sweep  # noqa: E402
-from tests.conftest import ROOT, SCENARIOS  # noqa: E402
+from tests.conftest import EX1_SWEEP, ROOT  # noqa: E402
 
-# Exercise 1 [ii] for 50 steps, its obstacle's centre drawn: a few ms an episode.
-EX1 = yaml.safe_load((SCENARIOS / "ex1_avoid_ii.yaml").read_text())
-EX1.update(duration=0.05, sweep={"obstacle.center.0": {"uniform": [0.5, 0.66]},
-                                 "obstacle.center.1": {"uniform": [-0.29, -0.13]}})
-EX1["obstacle"].pop("outcome")
-EX1["task"].pop("max_tracking_error")
-EX1.pop("name")
+EX1 = EX1_SWEEP  # exercise 1 [ii], 50 steps, the obstacle's centre drawn
 ZERO = f"{ROOT / 'tests' / 'laws' / 'ex1.py'}:Zero"  # J q'_r = 0: task_velocity far past
 
 
