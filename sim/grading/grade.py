@@ -156,7 +156,8 @@ def _reason(exc: SimulationError) -> str:
 def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, Any]) -> Variant:
     """Run one variant with the law in ``process`` and judge it."""
     try:
-        result = runner.run(scenario, law=process.factory)
+        # No diagnosis: a Variant keeps the checks alone (the worst variant's file reruns it).
+        result = runner.run(scenario, law=process.factory, diagnosis=False)
     except SimulationError as exc:
         return Variant(index, False, {}, _reason(exc), data)
     if process.output_full():  # a law that caught its failed writes and went on
