@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
-from tests.hostile import SANDBOX_UIDS, _processes
+from tests.hostile import descendants, orphans
 
 HOSTILE = Path(__file__).resolve().parent / "hostile"
 LIMIT = 240.0  # [s] the folder run's wall time, at most
@@ -73,18 +73,6 @@ class FolderRun:
     exam: Path
 
 
-def _descendants(root: int) -> list[int]:
-    """Live descendants of ``root`` (zombies left out)."""
-    procs = _processes()
-    found, todo = [], [root]
-    while todo:
-        parent = todo.pop()
-        kids = [pid for pid, (ppid, _) in procs.items() if ppid == parent]
-        found += kids
-        todo += kids
-    return found
-
-
 def _subreaper(on: bool) -> None:
     """Orphans of the grader become this process's children, so none escapes the count."""
     libc = ctypes.CDLL(None, use_errno=True)
@@ -122,7 +110,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
     hash_before = hashlib.sha256(scenario.read_bytes()).hexdigest()
     shm_before = set(os.listdir("/dev/shm"))
     _subreaper(True)
-    before = set(_descendants(os.getpid()))
+    before = set(descendants(os.getpid()))
     env = {**os.environ, "TMPDIR": str(tmpdir), "TESTBED_SECRET": "the grader's own"}
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "sim", "grade", str(folder), "--scenario",
@@ -131,7 +119,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
                           text=True, timeout=LIMIT + 60)
     seconds = time.monotonic() - t0
     time.sleep(0.5)  # a process killed at the end has this long to be gone
-    alive = sorted(p for p in _descendants(os.getpid()) if p not in before)
+    alive = sorted(p for p in descendants(os.getpid()) if p not in before)
     _subreaper(False)
     for entry in Path("/proc").iterdir():  # orphans that ended here: reaped
         try:
@@ -140,7 +128,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
                 os.waitpid(int(entry.name), os.WNOHANG)
         except (OSError, ValueError, IndexError, ChildProcessError):
             continue
-    alive += [p for p, (pp, uid) in _processes().items() if uid in SANDBOX_UIDS and pp in (0, 1)]
+    alive += orphans()
     shm_new = sorted(set(os.listdir("/dev/shm")) - shm_before)
     rows = {}
     for line in proc.stdout.splitlines():

@@ -32,8 +32,8 @@ def _processes() -> dict[int, tuple[int, int]]:
     return out
 
 
-def leftovers(root: int) -> list[int]:
-    """Live descendants of ``root``, and sandboxed processes orphaned to pid 1."""
+def descendants(root: int) -> list[int]:
+    """Live descendants of ``root`` (zombies left out)."""
     procs = _processes()
     found, todo = [], [root]
     while todo:
@@ -41,5 +41,14 @@ def leftovers(root: int) -> list[int]:
         kids = [p for p, (pp, _) in procs.items() if pp == parent]
         found += kids
         todo += kids
-    found += [p for p, (pp, uid) in procs.items() if uid in SANDBOX_UIDS and pp in (0, 1)]
-    return sorted(set(found))
+    return found
+
+
+def orphans() -> list[int]:
+    """Sandboxed processes orphaned to pid 1 (or to no parent)."""
+    return [p for p, (pp, uid) in _processes().items() if uid in SANDBOX_UIDS and pp in (0, 1)]
+
+
+def leftovers(root: int) -> list[int]:
+    """Live descendants of ``root``, and sandboxed processes orphaned to pid 1."""
+    return sorted(set(descendants(root) + orphans()))
