@@ -580,7 +580,7 @@ def grading_figures(*, quick: bool) -> list[Figure]:
     """
     import tempfile
 
-    from sim.grading import bench as grading
+    from sim.bench import grading
 
     calls = 2000 if quick else 20000
     rt = grading.round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5)
