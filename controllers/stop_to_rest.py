@@ -1,7 +1,7 @@
 """Exercise 2: finite-time state-to-rest control, tau = M(q) u(t) + c(q, qdot) + g(q).
 
 The feedback linearization (10) turns the robot into qddot = u; u(t) is the acceleration
-of the cubic state-to-rest plan (13) over T (sim.analytic.stop_to_rest):
+of the cubic state-to-rest plan (13) over T (sim.analytic.cubic_rest_plan):
 
     u(t) = (2 qdot0 / T)(t/T - 1) for t in [0, T],  u = 0 for t >= T,        (15, E8)
 

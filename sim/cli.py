@@ -384,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="recording file (.rrd)")
     p.set_defaults(func=cmd_play)
 
-    from sim.sweep import cli as sweep_cli
+    from sim.sweep import sweep_cli
 
     sweep_cli.add_parser(sub, [common])
 
@@ -396,9 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     p.set_defaults(func=cmd_bench)
 
-    from sim.grading import cli as grading_cli
+    from sim.grading import grade_cli
 
-    grading_cli.add_parser(sub, [common])
+    grade_cli.add_parser(sub, [common])
 
     p = sub.add_parser("derive", parents=[common],
                        help="print a robot's derived p, J, M, c, g (and constraint forms)")

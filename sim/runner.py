@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sim import exercises, memory, plugins
+from sim import exercises, memory_budget, plugins
 from sim.checks import Check
 from sim.diagnosis import Diagnosis, diagnose
 from sim.errors import ScenarioError, SimulationError
@@ -275,7 +275,7 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
     exp = p.experiment
     n_steps = int(round(exp.duration / scenario.timestep))
     # Every step is kept in memory: a run that cannot be is refused before any step.
-    memory.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes, exp.controller))
+    memory_budget.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes, exp.controller))
     try:
         traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
     except SimulationError as exc:

@@ -427,7 +427,7 @@ def parse(data: Any, *, source: str = "<scenario>") -> Scenario:
 
 
 # Most physics steps a scenario may ask for: beyond 2^53 a float step count is no longer
-# a whole number, and far before it no run fits in memory (sim.memory refuses it).
+# a whole number, and far before it no run fits in memory (sim.memory_budget refuses it).
 MAX_STEPS = 2**53
 
 

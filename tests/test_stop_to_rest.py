@@ -1,4 +1,4 @@
-"""Exercise 2's closed forms (sim.analytic.stop_to_rest) and the control law's three forms."""
+"""Exercise 2's closed forms (sim.analytic.cubic_rest_plan) and the control law's three forms."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controllers.stop_to_rest import BatchedStopToRest, StopToRest, reference_torque
-from sim.analytic import stop_to_rest as s
+from sim.analytic import cubic_rest_plan as s
 from sim.model import build, full_mass_matrix
 
 RNG_SEED = 20220111

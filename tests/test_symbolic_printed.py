@@ -165,7 +165,7 @@ def test_the_facts_key_follows_the_code_and_the_data(monkeypatch):
 
     monkeypatch.setattr(printed.disk_cache, "source_key", capture)
     printed.facts_key()
-    for name in ("printed.py", "derive.py", "stop_to_rest.py", "params.py", "pr_segment.py"):
+    for name in ("printed.py", "derive.py", "rest_plan_derivation.py", "params.py", "pr_segment.py"):
         assert name in seen["files"]
     assert any(e.startswith("rpr:") for e in seen["extra"])  # the descriptions' digests
 

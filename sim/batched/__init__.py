@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from sim import exercises, memory
+from sim import exercises, memory_budget
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, label_of
 from sim.loop import Trajectory, row_widths
@@ -206,7 +206,7 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     n_steps = int(ends.max())
     spc = sc.steps_per_control
     widths = row_widths(m, first.probes, first.controller)
-    memory.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
+    memory_budget.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
 
     b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
     if any(model is not m for model in models):

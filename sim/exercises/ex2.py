@@ -2,7 +2,7 @@
 
 The law under test (the exam's controllers.stop_to_rest, or a user's through sim.law)
 returns one torque per motor. The checks read MuJoCo's recorded run and the closed forms
-of sim.analytic.stop_to_rest (errata E5-E9 applied; ``formulas: printed`` compares with
+of sim.analytic.cubic_rest_plan (errata E5-E9 applied; ``formulas: printed`` compares with
 the printed (13)-(16) instead), which the exam's law does not call.
 
 Requirements (any correct law; T is the motion time the scenario asks for, T' = k T
@@ -39,7 +39,7 @@ from typing import Any, Literal, NamedTuple
 import mujoco
 import numpy as np
 
-from sim.analytic import stop_to_rest as ex2
+from sim.analytic import cubic_rest_plan as ex2
 from sim.checks import Check, compare, not_above
 from sim.curves import Curve
 from sim.diagnosis import Reference, Term, diagnosis_rows, law_command, rigid_body_terms
@@ -323,7 +323,7 @@ class Experiment:
         """The terms of (10) with (15) (REFERENCE) at ``rows``, (len(rows), n) each.
 
         M, c and g from MuJoCo at the recorded states (mj_fullM, mj_rne); u(t) of (15)
-        (E8) from sim.analytic.stop_to_rest with the corrected T' = k T of (16) (E9) when
+        (E8) from sim.analytic.cubic_rest_plan with the corrected T' = k T of (16) (E9) when
         the scenario scales time, whatever its ``formulas``.
         """
         T = self._reference_T()

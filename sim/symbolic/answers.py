@@ -140,7 +140,7 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
 
 
 def _ex2() -> Problem:
-    from sim.symbolic import stop_to_rest as ex2
+    from sim.symbolic import rest_plan_derivation as ex2
 
     d = ex2.derive()
 

@@ -34,7 +34,7 @@ import numpy as np
 import sympy as sp
 
 from sim.symbolic import cache as disk_cache
-from sim.symbolic import stop_to_rest as ex2
+from sim.symbolic import rest_plan_derivation as ex2
 from sim.symbolic.derive import reduce_trig
 
 # --- the exam's data, as given in the text of the exam ------------------------------------
