@@ -7,7 +7,7 @@ is the exam's open-loop value J_M# p'_d; kp > 0 closes the task-space loop on th
 position of P that MuJoCo reports, so the line is tracked without drift.
 
 The law is a velocity *command*: it returns q'_r (also kept in ``qdot_r``) and leaves
-the torques to a low-level loop (controllers.velocity_loop). Its per-step values are
+the torques to a low-level loop (sim.actuation). Its per-step values are
 plain floats and tuples, so that nothing on the step path goes through numpy for 2- or
 3-vectors. ``min_energy_velocity`` is the plain numpy
 reference of the same formula, and ``BatchedMinEnergyVelocity`` the law for many

@@ -77,7 +77,7 @@ class Controller(Protocol):
     (recorded in Trajectory.command).
 
     A law under test (sim.law) is wrapped in one: sim.law.Torque (the command is the
-    actuators' ctrl) or controllers.velocity_loop.VelocityLoop (the command is q'_r).
+    actuators' ctrl) or sim.actuation.VelocityLoop (the command is q'_r).
     Any state is set in ``reset`` (called once at t = 0, after mj_forward) and kept on
     the object, never global.
 

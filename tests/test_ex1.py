@@ -16,7 +16,7 @@ from controllers.obstacle_avoidance import (
     clearance_gradient_reference,
     obstacle_avoidance,
 )
-from controllers.velocity_loop import VelocityLoop, velocity_loop_torque
+from sim.actuation import VelocityLoop, velocity_loop_torque
 from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim import runner
 from sim.analytic import clearance as cl

@@ -3,7 +3,7 @@
 The laws are controllers.min_energy_velocity.BatchedMinEnergyVelocity and
 controllers.obstacle_avoidance.BatchedObstacleAvoidance, built from each episode's own
 law (its p'_d, gains, obstacle); the torques come from
-controllers.velocity_loop.BatchedVelocityLoop. The recorded signals are the loop's
+sim.actuation.BatchedVelocityLoop. The recorded signals are the loop's
 diagnostic probes (sim.exercises.ex1.DIAGNOSTICS), read from the batched law's
 attributes of the same names.
 """
@@ -18,7 +18,7 @@ import numpy as np
 
 from controllers.min_energy_velocity import BatchedMinEnergyVelocity
 from controllers.obstacle_avoidance import BatchedObstacleAvoidance
-from controllers.velocity_loop import BatchedVelocityLoop
+from sim.actuation import BatchedVelocityLoop
 from sim.batched import Signal
 from sim.exercises.ex1 import DIAGNOSTICS
 

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from controllers.obstacle_avoidance import ObstacleAvoidance
-from controllers.velocity_loop import VelocityLoop
+from sim.actuation import VelocityLoop
 from sim.envs.base import TestbedEnv
 
 

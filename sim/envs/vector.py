@@ -31,7 +31,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 
-from controllers.velocity_loop import _dense_addresses
+from sim.actuation import _dense_addresses
 from sim.envs.base import TestbedEnv
 from sim.envs.pr_segment import PRSegmentEnv
 from sim.envs.rpr_velocity import RPRVelocityEnv

@@ -3,7 +3,7 @@
 Controller types ``min_energy_velocity`` (law [i], eq. (2)) and
 ``min_energy_velocity_avoid`` (law [ii], eq. (6)). The law under test (the exam's, or a
 user's through sim.law) returns q'_r; the testbed realizes it with the computed-torque
-velocity loop of controllers.velocity_loop (bandwidth kv), and records it.
+velocity loop of sim.actuation (bandwidth kv), and records it.
 
 Every check reads what MuJoCo recorded (states, the applied command q'_r) and a closed
 form of sim.analytic that no law calls: the minimization of [i] is solved by its KKT
@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 
 from controllers.obstacle_avoidance import LINK_GEOMS
-from controllers.velocity_loop import VelocityLoop
+from sim.actuation import VelocityLoop
 from sim.analytic import clearance, min_energy, rpr
 from sim.checks import Check, at_least, below, compare, not_above
 from sim.curves import Curve
