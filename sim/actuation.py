@@ -1,6 +1,10 @@
-"""Low-level joint velocity loop that realizes a command q'_r on the simulated robot.
+"""The judge's actuation of a law's command: torques as they are, or a velocity loop.
 
-Computed torque on the velocity error::
+``Torque`` is the stepping loop's controller for a law that returns one torque or force
+per actuator (exercises 2 and 3): its command is ``data.ctrl``. ``VelocityLoop`` is the
+one for a law that returns a joint velocity command q'_r (exercise 1): the testbed's
+low-level joint velocity loop realizes it on the simulated robot with computed torque
+on the velocity error::
 
     tau = M(q) kv (q'_r - q') + c(q, q') + g(q),
 
@@ -28,7 +32,49 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
-from sim.law import check_command, law_raised
+from sim.law import LawError
+from sim.law_failures import check_command, describe, law_raised, source_of
+
+
+class Torque:
+    """The stepping loop's controller for a torque law: its command is ``data.ctrl``.
+
+    One value per actuator, in actuator order (exercises 2 and 3).
+
+    Args:
+        model: the compiled model.
+        law: the law under test (the sim.law contract).
+    """
+
+    def __init__(self, model: mujoco.MjModel, law: Any):
+        self.law = law
+        self.command_size = int(model.nu)
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Reset the law (t = 0, after mj_forward)."""
+        try:
+            self.law.reset(model, data)
+        except Exception as exc:
+            raise law_raised(exc, self.law) from exc
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Sequence[float]:
+        """Write the law's command into ``data.ctrl``; return it."""
+        try:
+            command = self.law(model, data)
+        except Exception as exc:
+            raise law_raised(exc, self.law) from exc
+        try:
+            sized = len(command) == self.command_size
+        except TypeError:
+            sized = False
+        if not sized:
+            check_command(self.law, command, self.command_size)
+        try:
+            data.ctrl[:] = command
+        except (TypeError, ValueError):
+            raise LawError(f"expected {self.command_size} numbers",
+                           where=source_of(self.law), returned=describe(command)) from None
+        return command
 
 
 class VelocityCommand(Protocol):
@@ -45,7 +91,7 @@ class VelocityLoop:
     """The sim.loop.Controller: a velocity command plus the computed-torque loop.
 
     The loop is the testbed's, not the law's: it realizes whatever q'_r the law returns,
-    after checking that it is nv numbers (sim.law.check_command).
+    after checking that it is nv numbers (sim.law_failures.check_command).
 
     Args:
         model: the compiled model; motor i must drive dof i with gear 1.

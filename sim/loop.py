@@ -29,7 +29,8 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.errors import SimulationError
-from sim.law import LawError, non_finite
+from sim.law import LawError
+from sim.law_failures import non_finite
 
 _step1, _step2 = mujoco.mj_step1, mujoco.mj_step2
 _get_warning_handler, _set_warning_handler = mujoco.get_mju_user_warning, mujoco.set_mju_user_warning
@@ -76,7 +77,7 @@ class Controller(Protocol):
     From the state (after mj_step1) to ``data.ctrl``, returning the command it applied
     (recorded in Trajectory.command).
 
-    A law under test (sim.law) is wrapped in one: sim.law.Torque (the command is the
+    A law under test (sim.law) is wrapped in one: sim.actuation.Torque (the command is the
     actuators' ctrl) or sim.actuation.VelocityLoop (the command is q'_r).
     Any state is set in ``reset`` (called once at t = 0, after mj_forward) and kept on
     the object, never global.

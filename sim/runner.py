@@ -16,7 +16,8 @@ from sim import exercises, memory_budget, plugins
 from sim.checks import Check
 from sim.diagnosis import Diagnosis, diagnose
 from sim.errors import ScenarioError, SimulationError
-from sim.law import LawChoice, LawError, label_of
+from sim.law import LawError
+from sim.law_loading import LawChoice, label_of
 from sim.loop import Simulation, Trajectory, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load

@@ -16,9 +16,9 @@ from controllers.obstacle_avoidance import (
     clearance_gradient_reference,
     obstacle_avoidance,
 )
-from sim.actuation import VelocityLoop, velocity_loop_torque
 from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim import runner
+from sim.actuation import VelocityLoop, velocity_loop_torque
 from sim.analytic import clearance as cl
 from sim.analytic import min_energy, rpr
 from sim.errors import ScenarioError

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sim import runner
-from sim.analytic import planar3r as arm
 from sim.analytic import cubic_rest_plan as s
+from sim.analytic import planar3r as arm
 from sim.errors import ScenarioError
 from sim.scenario import load, parse
 from tests.conftest import SCENARIOS

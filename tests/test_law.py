@@ -7,9 +7,12 @@ import textwrap
 
 import pytest
 
+from sim import law as contract
 from sim import runner
 from sim.errors import ScenarioError
-from sim.law import LawError, load_class
+from sim.law import SETUP_KEYS, LawError
+from sim.law_loading import load_class
+from sim.scenario import load
 from tests.conftest import ROOT, SCENARIOS, run_subprocess
 
 GOOD = ROOT / "tests" / "laws" / "ex2.py"
@@ -75,6 +78,35 @@ def bad(tmp_path):
     path = tmp_path / "bad_laws.py"
     path.write_text(textwrap.dedent(BAD_LAWS))
     return path
+
+
+@pytest.mark.parametrize("scenario", ["ex1_avoid_ii.yaml", "ex2_planar3r.yaml", "ex3.yaml"])
+def test_a_law_is_built_with_the_documented_setup_keys(scenario):
+    seen = {}
+
+    class Spy:
+        def __init__(self, model, setup):
+            seen.update(setup)
+
+        def reset(self, model, data):
+            pass
+
+        def __call__(self, model, data):
+            return [0.0] * model.nu
+
+    sc = load(SCENARIOS / scenario)
+    runner.prepare(sc, law=Spy)
+    assert set(seen) == set(SETUP_KEYS) | set(sc.exercise.sections)
+    assert isinstance(seen["model"], str) and seen["model"] == sc.robot.name
+    assert seen["duration"] == pytest.approx(sc.duration, abs=0)
+
+
+def test_the_contract_module_exports_only_the_contract():
+    assert sorted(contract.__all__) == ["Law", "LawError", "SETUP_KEYS"]
+    assert all(hasattr(contract, name) for name in contract.__all__)
+    # The protocol names the constructor a law is built with.
+    assert "__init__" in vars(contract.Law)
+    assert list(contract.Law.__init__.__code__.co_varnames[:3]) == ["self", "model", "setup"]
 
 
 def _run(law, scenario="ex2_planar3r.yaml"):

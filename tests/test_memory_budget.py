@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from sim import memory_budget as memory, runner
+from sim import memory_budget as memory
+from sim import runner
 from sim.errors import ScenarioError
 from sim.loop import Simulation, row_widths, trajectory_bytes
 from sim.model import build

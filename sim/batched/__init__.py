@@ -48,7 +48,7 @@ from mujoco import batch as mjbatch
 
 from sim import exercises, memory_budget
 from sim.errors import ScenarioError, SimulationError
-from sim.law import LawChoice, label_of
+from sim.law_loading import LawChoice, label_of
 from sim.loop import Trajectory, row_widths
 from sim.scenario import Scenario, load
 

@@ -101,7 +101,8 @@ def law_under_test(scenario: Any, robot: Any, choice: Any, setup: dict[str, Any]
         ScenarioError: the law cannot be loaded (exit 2).
         sim.law.LawError: the law raised in its constructor (exit 3).
     """
-    from sim import exercises, law
+    from sim import exercises
+    from sim import law_loading as law
 
     factory, name = law.resolve(choice, scenario_law=scenario.controller.law,
                                 builtin=exercises.builtin_law(scenario.controller.type),

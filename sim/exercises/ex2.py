@@ -39,6 +39,7 @@ from typing import Any, Literal, NamedTuple
 import mujoco
 import numpy as np
 
+from sim.actuation import Torque
 from sim.analytic import cubic_rest_plan as ex2
 from sim.checks import Check, compare, not_above
 from sim.curves import Curve
@@ -46,7 +47,6 @@ from sim.diagnosis import Reference, Term, diagnosis_rows, law_command, rigid_bo
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
-from sim.law import Torque
 from sim.loop import Trajectory
 from sim.params import Positive, PosVecN
 from sim.scenario import ControllerConfig

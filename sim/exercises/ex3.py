@@ -46,6 +46,7 @@ from typing import Any, Literal, NamedTuple
 import mujoco
 import numpy as np
 
+from sim.actuation import Torque
 from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
 from sim.checks import Check, compare, not_above
 from sim.curves import Curve, constant
@@ -53,7 +54,6 @@ from sim.diagnosis import Reference, Term, diagnosis_rows, law_command
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import law_under_test, make_setup
-from sim.law import Torque
 from sim.loop import Trajectory
 from sim.params import Positive
 from sim.scenario import ControllerConfig

@@ -66,7 +66,8 @@ from sim.errors import ScenarioError
 from sim.grading import sandbox as sb
 from sim.grading import worker as w
 from sim.grading.text import QUOTED_LIMIT, quote
-from sim.law import LawError, split_spec
+from sim.law import LawError
+from sim.law_loading import split_spec
 
 WORKER = Path(w.__file__).resolve()
 SANDBOX = Path(sb.__file__).resolve()

@@ -91,7 +91,7 @@ def sweep(
     if workers < 1:
         raise ScenarioError(f"expected at least 1 worker, got {workers}", key="--workers")
     from sim import exercises
-    from sim import law as laws
+    from sim import law_loading as laws
 
     # The law loads (exit 2 before any episode, not a row per episode).
     laws.resolve(law, scenario_law=scenario.controller.law,

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from sim.actuation import Torque
 from sim.checks import Check, compare, not_above
 from sim.curves import Curve
 from sim.diagnosis import Reference as LawTerms
@@ -35,7 +36,6 @@ from sim.diagnosis import Term, diagnosis_rows, law_command, rigid_body_terms
 from sim.errors import ScenarioError
 from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
-from sim.law import Torque
 from sim.params import Positive, VecN
 from sim.scenario import ControllerConfig, Section
 
