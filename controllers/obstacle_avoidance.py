@@ -44,8 +44,7 @@ from controllers.min_energy_velocity import (
     option_source,
 )
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
-
-LINK_GEOMS = ("link1_geom", "link2_geom", "link3_geom")
+from sim.robots.rpr import LINK_GEOMS
 
 _sqrt = math.sqrt
 _hypot = math.hypot

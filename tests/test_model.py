@@ -10,6 +10,7 @@ from sim import robots
 from sim.errors import ScenarioError
 from sim.exercises.ex1 import Obstacle
 from sim.model import MJCF_DIR, build, full_mass_matrix
+from sim.robots.rpr import LINK_GEOMS
 
 ROBOTS = sorted(robots.names())
 
@@ -143,3 +144,15 @@ def test_same_params_same_model_bits():
     a = build("rpr", {"l1": 0.5}).model
     b = build("rpr", {"l1": 0.5}).model
     assert np.array_equal(a.body_inertia, b.body_inertia) and np.array_equal(a.body_pos, b.body_pos)
+
+
+def test_the_rprs_rods_are_its_documented_link_capsules():
+    # The law (controllers.obstacle_avoidance) and the judge (exercise 1's clearance)
+    # both read the rods from the robot's definition; a user's law names them as the
+    # docs do, so the names are fixed.
+    assert LINK_GEOMS == ("link1_geom", "link2_geom", "link3_geom")
+    m = build("rpr").model
+    for name, body in zip(LINK_GEOMS, ("link1", "link2", "link3"), strict=True):
+        g = m.geom(name)
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_CAPSULE
+        assert m.body(int(g.bodyid[0])).name == body

@@ -40,7 +40,6 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
-from controllers.obstacle_avoidance import LINK_GEOMS
 from sim.actuation import VelocityLoop
 from sim.analytic import clearance, min_energy, rpr
 from sim.checks import Check, at_least, below, compare, not_above
@@ -51,6 +50,7 @@ from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
 from sim.params import NonNegative, Positive, Vec2
+from sim.robots.rpr import LINK_GEOMS
 from sim.scenario import ControllerConfig, Section
 
 # --- Scenario sections of this exercise ---------------------------------------

@@ -88,6 +88,11 @@ class PlanarChain:
         return tuple(i for i, link in enumerate(self.links) if link.joint == "P")
 
     @property
+    def link_geoms(self) -> tuple[str, ...]:
+        """Names of the links' capsule geoms, base first: each capsule's axis is its rod."""
+        return tuple(f"link{i}_geom" for i in range(1, len(self.links) + 1))
+
+    @property
     def actuators(self) -> tuple[str, ...]:
         """Actuator names, one motor per joint."""
         return tuple(f"tau{i}" for i in range(1, len(self.links) + 1))
@@ -138,7 +143,7 @@ class PlanarChain:
             body.mass = mass
             body.inertia = inertia
             body.ipos = [(a + b) / 2.0 for a, b in zip(start, end, strict=True)]
-            body.add_geom(name=f"link{i}_geom", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            body.add_geom(name=self.link_geoms[i - 1], type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                           fromto=[*start, *end], size=[self.radius, 0, 0], rgba=link_rgba,
                           contype=0, conaffinity=0, group=2, density=0)
             parent = body

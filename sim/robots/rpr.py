@@ -24,6 +24,11 @@ CHAIN = PlanarChain(
 )
 
 
+# The rods whose distance to the obstacle is H_obs (exercise 1): link 1 from the base to
+# (l1, 0), link 2 from (l1, q2 - l2) to (l1, q2), link 3 from (l1, q2) along q3, in link 1's
+# frame. The law and the judge both read them here.
+LINK_GEOMS: tuple[str, ...] = CHAIN.link_geoms
+
 
 def vary(base: RPRParams, rng: Any) -> dict[str, Any]:
     """A grading variant's parameters: lengths +/-10 %, masses +/-20 %, payload +/-50 %."""
