@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from sim.symbolic import cache
+import sim.symbolic.cache as cache
 from sim.symbolic.derive import Derivation, derive_cold
 from sim.symbolic.description import DESCRIPTIONS, RobotDescription, description
 from sim.symbolic.functions import Functions

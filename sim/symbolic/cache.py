@@ -27,7 +27,7 @@ from typing import Any
 
 import sympy as sp
 
-from sim.symbolic import derive as _derive
+import sim.symbolic.derive as _derive
 from sim.symbolic.description import RobotDescription
 
 ENV = "TESTBED_CACHE_DIR"

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from sim.symbolic import derive as _derive
+import sim.symbolic.derive as _derive
 from sim.symbolic.description import RobotDescription
 
 
