@@ -300,7 +300,7 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Measure the benchmark's figures; exit 0 whether or not targets are met."""
-    from sim import bench
+    from sim.bench import suite as bench
 
     if args.peers:
         skipped = bench.missing_peers()

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 import json
 
-from sim import bench
+from sim.bench import envs, suite, timing
 
 
 def test_a_figure_carries_its_floor_and_target_into_the_json():
-    f = bench.Figure("vector_env_over_floor_X", 0.8, 0.9, "x", better="higher", floor=1.0)
+    f = timing.Figure("vector_env_over_floor_X", 0.8, 0.9, "x", better="higher", floor=1.0)
     d = json.loads(json.dumps(f.as_dict()))
     assert (d["name"], d["value"], d["floor"], d["target"], d["better"]) == \
         ("vector_env_over_floor_X", 0.8, 1.0, 0.9, "higher")
     assert d["met"] is False
-    assert bench.Figure("r", 2.9, 3.0, "x", floor=1.0).met
-    assert not bench.Figure("r", 3.1, 3.0, "x", floor=1.0).met
+    assert timing.Figure("r", 2.9, 3.0, "x", floor=1.0).met
+    assert not timing.Figure("r", 3.1, 3.0, "x", floor=1.0).met
 
 
 def test_each_vector_env_gets_its_speedup_and_its_fraction_of_the_floor():
-    figs = bench.vector_rate("testbed/StopToRest-v0", num_envs=2, n_steps=3, rounds=1)
+    figs = envs.vector_rate("testbed/StopToRest-v0", num_envs=2, n_steps=3, rounds=1)
     by_name = {f.name: f for f in figs}
     assert set(by_name) == {"vector_env_speedup_StopToRest-v0",
                             "vector_env_over_floor_StopToRest-v0"}
@@ -30,9 +30,9 @@ def test_each_vector_env_gets_its_speedup_and_its_fraction_of_the_floor():
 
 
 def test_the_table_shows_the_floor_and_the_load():
-    out = {"machine": {**bench.machine(), "loadavg_end": "1.00 1.00 1.00"},
-           "figures": [bench.Figure("closed_loop_ratio_ex1", 3.5, 3.0, "x", floor=1.0).as_dict()]}
-    lines = bench.format_figures(out).splitlines()
+    out = {"machine": {**timing.machine(), "loadavg_end": "1.00 1.00 1.00"},
+           "figures": [timing.Figure("closed_loop_ratio_ex1", 3.5, 3.0, "x", floor=1.0).as_dict()]}
+    lines = suite.format_figures(out).splitlines()
     assert lines[0].split()[:5] == ["figure", "value", "floor", "target", "met"]
     assert lines[1].split()[:6] == ["closed_loop_ratio_ex1", "3.5", "x", "1", "<=", "3"]
     assert "NO" in lines[1]

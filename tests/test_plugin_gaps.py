@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from sim import bench, exercises, runner
+from sim import exercises, runner
+from sim.bench import suite
 from sim.exercises.common import home
 from sim.loop import Simulation
 from sim.model import build
@@ -214,7 +215,7 @@ def test_bench_names_the_extra_of_each_missing_peer(monkeypatch, cli):
 
     monkeypatch.setattr(gymnasium, "make", no_mujoco_envs)
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
-    missing = {s["extra"]: s for s in bench.missing_peers()}
+    missing = {s["extra"]: s for s in suite.missing_peers()}
     assert set(missing) == {"testbed[bench]", "testbed[cluster]"}
     assert "imageio" in missing["testbed[bench]"]["why"]
     r = cli("bench", "--peers")

@@ -11,7 +11,7 @@ Where each part lives:
 - ``results``: the rows, the worst error and pass rate per check, the table file;
 - ``maps``: the robustness map over two swept keys, and the sweep's HTML page;
 - ``progress``: the progress bar on a terminal;
-- ``cli``: the ``testbed sweep`` command.
+- ``sweep_cli``: the ``testbed sweep`` command.
 
 The names below are imported on first use, so that loading a scenario (which checks a
 sweep section's forms) loads neither MuJoCo nor the backends.
