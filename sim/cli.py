@@ -256,10 +256,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 def _save_results(result: Any, logs: Path, *, name: str | None = None,
                   recording: bool = True) -> None:
     """logs/<name>.rrd, .json (the object of ``run --json``) and .npz (the arrays)."""
-    from sim import report
+    from sim import saved_runs
 
     try:
-        report.save_run(result, logs, name=name, recording=recording)
+        saved_runs.save_run(result, logs, name=name, recording=recording)
     except OSError as exc:
         raise ScenarioError(f"cannot write results: {exc}", source=str(logs)) from None
 

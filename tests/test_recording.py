@@ -17,7 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from sim import recording, report, runner
+from sim import recording, runner, saved_runs
 from sim.checks import compare
 from sim.cli import main
 from sim.loop import Simulation
@@ -339,8 +339,8 @@ def test_a_velocity_laws_command_is_recorded_beside_ctrl(tmp_path):
     _, cmd = column(temporal["/timeseries/command"], "Scalars:scalars")
     np.testing.assert_array_equal(np.array(cmd), res.trajectory.command)
     assert not np.array_equal(res.trajectory.command, res.trajectory.ctrl)
-    report.save_trajectory(res.trajectory, tmp_path / "ex1.npz")
-    back = report.load_trajectory(tmp_path / "ex1.npz")
+    saved_runs.save_trajectory(res.trajectory, tmp_path / "ex1.npz")
+    back = saved_runs.load_trajectory(tmp_path / "ex1.npz")
     np.testing.assert_array_equal(back.command, res.trajectory.command)
     torque = runner.run(SCENARIOS / "ex2_rpr.yaml")
     assert not recording.has_own_command(torque.trajectory)

@@ -15,7 +15,7 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.image  # noqa: E402
 
-from sim import render, report  # noqa: E402
+from sim import render, report, report_figures, saved_runs  # noqa: E402
 from sim.cli import main  # noqa: E402
 from sim.errata import BY_ID, ERRATA  # noqa: E402
 from sim.loop import Trajectory  # noqa: E402
@@ -122,7 +122,7 @@ def test_figures_written_and_not_blank(checked):
 def test_q_figure_has_q_f_lines_from_the_q_f_check(checked):
     _, logs, _, md, page = checked
     stored = json.loads((logs / "stop_3r.json").read_text())
-    qf = report._q_final(stored, 3)
+    qf = report_figures._q_final(stored, 3)
     assert qf is not None
     check = next(c for c in stored["checks"] if c["name"] == "q_f")
     np.testing.assert_array_equal(qf, check["analytic"])
@@ -147,8 +147,8 @@ def test_stored_trajectory_round_trips(tmp_path):
     tr = Trajectory(timestep=1e-3, t=np.arange(4) * 1e-3, q=np.random.rand(4, 2),
                     qdot=np.random.rand(4, 2), ctrl=np.random.rand(3, 2),
                     qacc=np.random.rand(3, 2), signals={"lambda": np.random.rand(3, 1)})
-    report.save_trajectory(tr, tmp_path / "x.npz")
-    back = report.load_trajectory(tmp_path / "x.npz")
+    saved_runs.save_trajectory(tr, tmp_path / "x.npz")
+    back = saved_runs.load_trajectory(tmp_path / "x.npz")
     assert back.timestep == tr.timestep
     for k in ("t", "q", "qdot", "ctrl", "qacc"):
         np.testing.assert_array_equal(getattr(back, k), getattr(tr, k))
@@ -184,9 +184,9 @@ def test_clearance_comparison_overlays_runs_with_the_same_obstacle(tmp_path):
         tr = Trajectory(timestep=1e-3, t=np.arange(11) * 1e-3, q=np.zeros((11, 3)),
                         qdot=np.zeros((11, 3)), ctrl=np.zeros((10, 3)), qacc=np.zeros((10, 3)),
                         signals={"H_obs": np.linspace(0.09, 0.09 + 0.01 * i, 10)})
-        runs.append(report.Run(path=Path(f"x{i}.yaml"), scenario=s, summary={"checks": []},
+        runs.append(saved_runs.Run(path=Path(f"x{i}.yaml"), scenario=s, summary={"checks": []},
                                trajectory=tr))
-    figs = report.clearance_comparison(runs, tmp_path)
+    figs = report_figures.clearance_comparison(runs, tmp_path)
     assert len(figs) == 1
     caption, png = figs[0]
     assert caption == "clearance, ex1_0 vs ex1_1"
@@ -219,7 +219,7 @@ def test_link_clearance_from_mujoco_geometry_matches_the_recorded_H_obs():
     from sim import runner
 
     res = runner.run(path)
-    t, h = report.link_clearance(res.robot, res.trajectory, max_points=len(res.trajectory.q))
+    t, h = report_figures.link_clearance(res.robot, res.trajectory, max_points=len(res.trajectory.q))
     recorded = res.trajectory.signals["H_obs"].reshape(-1)
     np.testing.assert_allclose(h[:-1], recorded, rtol=0, atol=1e-9)
     assert h.min() > 0

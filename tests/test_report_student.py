@@ -21,7 +21,7 @@ import yaml
 matplotlib.use("Agg")
 import matplotlib.image  # noqa: E402
 
-from sim import exercises, report, robots  # noqa: E402
+from sim import exercises, report, report_figures, robots  # noqa: E402
 from sim.curves import Curve, constant  # noqa: E402
 from sim.scenario import load  # noqa: E402
 from tests.conftest import ROOT, SCENARIOS  # noqa: E402
@@ -139,15 +139,15 @@ def test_the_band_is_drawn(tmp_path):
     t = np.linspace(0, 1, 50)
     values = 0.004 * np.sin(6 * t)[:, None]
     kw = {"title": "x", "ylabel": "lambda"}
-    bare = report.figure_series(t, values, ["lambda"], out=tmp_path / "a.png", **kw)
-    band = report.figure_series(t, values, ["lambda"], out=tmp_path / "b.png", **kw,
+    bare = report_figures.figure_series(t, values, ["lambda"], out=tmp_path / "a.png", **kw)
+    band = report_figures.figure_series(t, values, ["lambda"], out=tmp_path / "b.png", **kw,
                                 curves=[constant("lambda", "0", 0, 1, 0.0, band=0.01,
                                                  check="lambda_max")])
     a, b = (matplotlib.image.imread(p)[..., :3] for p in (bare, band))
     # The shaded band covers a large area of the axes the bare plot leaves white.
     assert a.shape == b.shape and np.mean(np.abs(a - b).sum(axis=2) > 0.05) > 0.05
     # A band a thousand times thinner than the series gets a zoomed panel of its own.
-    tall = report.figure_series(t, 1e3 * values, ["lambda"], out=tmp_path / "c.png", **kw,
+    tall = report_figures.figure_series(t, 1e3 * values, ["lambda"], out=tmp_path / "c.png", **kw,
                                 curves=[constant("lambda", "0", 0, 1, 0.0, band=0.01,
                                                  check="lambda_max")])
     assert matplotlib.image.imread(tall).shape[0] > a.shape[0] * 1.4

@@ -33,7 +33,7 @@ from hypothesis import strategies as st
 from rerun.chunk import RrdReader
 
 from controllers.min_energy_velocity import min_energy_velocity
-from sim import report, runner
+from sim import report, runner, saved_runs
 from sim.analytic import planar3r, rpr
 from sim.analytic.pr_segment import PRSegment
 from sim.errors import EXIT_BAD_INPUT, ScenarioError, SimulationError
@@ -525,7 +525,7 @@ def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli):
     summary = json.loads((logs / "diverge.json").read_text())
     step = summary["failure"]["step"]
     assert summary["passed"] is False and summary["checks"] == []
-    assert report.load_trajectory(logs / "diverge.npz").n_steps == step
+    assert saved_runs.load_trajectory(logs / "diverge.npz").n_steps == step
     assert len(RrdReader(logs / "diverge.rrd").recordings()) == 1
     md = (logs / "report.md").read_text()
     law = "`controllers.min_energy_velocity:MinEnergyVelocity`"
@@ -608,7 +608,7 @@ def test_ctrl_c_during_check_keeps_the_finished_results_and_exits_130(tmp_path):
     # The finished scenario's results load; nothing of the interrupted one was written,
     # its earlier results are as they were; the third never ran; no temporary is left.
     assert json.loads((logs / "ex1_i.json").read_text())["passed"] is True
-    assert report.load_trajectory(logs / "ex1_i.npz").n_steps == 1
+    assert saved_runs.load_trajectory(logs / "ex1_i.npz").n_steps == 1
     assert len(RrdReader(logs / "ex1_i.rrd").recordings()) == 1
     assert sorted(p.name for p in logs.iterdir()) == [
         "b_long.json", "ex1_i.json", "ex1_i.npz", "ex1_i.rrd"]
@@ -668,7 +668,7 @@ def test_interrupted_array_write_leaves_no_temporary_and_the_previous_file(tmp_p
                                                                            monkeypatch):
     r = runner.run(parse(EX2, source="arm.yaml"))
     path = tmp_path / "arm.npz"
-    report.save_trajectory(r.trajectory, path)
+    saved_runs.save_trajectory(r.trajectory, path)
     before = path.read_bytes()
 
     def interrupted(*args, **kwargs):
@@ -677,7 +677,7 @@ def test_interrupted_array_write_leaves_no_temporary_and_the_previous_file(tmp_p
 
     monkeypatch.setattr(np, "savez_compressed", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        report.save_trajectory(r.trajectory, path)
+        saved_runs.save_trajectory(r.trajectory, path)
     assert path.read_bytes() == before and temporaries(tmp_path) == []
 
 

@@ -13,12 +13,13 @@ error, and for a bound check the measured value and its margin (negative: past t
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sim import atomic_files
+from sim.document import Document
 from sim.errors import ScenarioError
 from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
 from sim.sweep.results import SweepResult, Worst, check_columns, check_row
@@ -217,16 +218,11 @@ def draw_map(result: SweepResult, keys: tuple[str, str], check: Worst | None, pa
             hover += [(float(px), float(height - py), text)
                       for (px, py), text in zip(pts, texts, strict=True)
                       if np.isfinite(px) and np.isfinite(py)]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
     try:
-        fig.savefig(tmp, dpi=dpi)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        with atomic_files.replacing(path, suffix=".png") as tmp:  # savefig's format by suffix
+            fig.savefig(tmp, dpi=dpi)
     finally:
         plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 
@@ -236,9 +232,7 @@ def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: s
 
     ``hover``: the map's points (draw_map's), each given its hover text on the page.
     """
-    from sim.report import _Doc
-
-    doc = _Doc()
+    doc = Document()
     n = len(result.rows)
     doc.h(1, f"Sweep of {result.scenario.name}")
     doc.p(f"{n} episodes of {result.n} (seed {result.seed}, law `{result.law}`, backend "
@@ -257,12 +251,4 @@ def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: s
                   areas=[(px, py, HOVER_RADIUS, text) for px, py, text in (hover or ())])
     elif note:
         doc.p(note)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(doc.html(f"sweep {result.scenario.name}"), encoding="utf-8")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    os.replace(tmp, path)
-    return path
+    return atomic_files.write_text(path, doc.html(f"sweep {result.scenario.name}"))
