@@ -42,6 +42,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import yaml
 
+from sim import atomic_files
 from sim.checks import checks_markdown
 
 APP_ID = "testbed"
@@ -452,23 +453,18 @@ def record(result: Any, path: str | Path, *, yaml_text: str | None = None) -> Pa
         yaml_text: the scenario's YAML text (default: read from the scenario's source).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     rec = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4(), send_properties=True)
-    try:
-        rec.save(tmp, default_blueprint=blueprint(result))
-        w = _Writer(rec, result)
-        w.properties(scenario_yaml(result.scenario) if yaml_text is None else yaml_text)
-        w.time_series()
-        w.checks()
-        w.scene()
-        rec.flush()
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
-    rec.disconnect()
-    os.replace(tmp, path)
+    with atomic_files.replacing(path) as tmp:
+        try:
+            rec.save(tmp, default_blueprint=blueprint(result))
+            w = _Writer(rec, result)
+            w.properties(scenario_yaml(result.scenario) if yaml_text is None else yaml_text)
+            w.time_series()
+            w.checks()
+            w.scene()
+            rec.flush()
+        finally:
+            rec.disconnect()  # the file is complete and closed before it is renamed
     return path
 
 

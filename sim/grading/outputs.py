@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from sim import atomic_files
 from sim.grading.grade import COMPLETED, Grade, Variant
 from sim.grading.text import one_line
 
@@ -193,10 +194,7 @@ def worst_files(g: Grade, folder: Path) -> dict[str, tuple[Path, str]]:
 
 def write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` at once (a temporary file beside it, then renamed)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    atomic_files.write_text(path, text)
 
 
 def write_json(path: Path, obj: Any) -> None:

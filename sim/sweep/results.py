@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sim import atomic_files
 from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
 
 
@@ -300,9 +300,7 @@ def table_path(logs: Path, name: str) -> Path:
 def write_table(rows: list[Row], path: Path) -> Path:
     """Write the rows at ``path`` (Parquet or CSV by its suffix), atomically."""
     cols = {k: _typed(v) for k, v in columns(rows).items()}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
+    with atomic_files.replacing(path) as tmp:
         if path.suffix == ".parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -313,10 +311,6 @@ def write_table(rows: list[Row], path: Path) -> Path:
                 out = csv.writer(f)
                 out.writerow(cols)
                 out.writerows(zip(*cols.values(), strict=True))
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    os.replace(tmp, path)
     return path
 
 

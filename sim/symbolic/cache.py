@@ -21,13 +21,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import sympy as sp
 
 import sim.symbolic.derive as _derive
+from sim import atomic_files
 from sim.symbolic.description import RobotDescription
 
 ENV = "TESTBED_CACHE_DIR"
@@ -82,11 +82,7 @@ def read_bytes(path: Path) -> bytes | None:
 def write_bytes(path: Path, data: bytes) -> Path | None:
     """Write a cache entry atomically; None when the folder cannot be written."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
+        atomic_files.write_bytes(path, data)
     except OSError:
         return None
     return path
@@ -140,11 +136,7 @@ def store(d: _derive.Derivation, desc: RobotDescription) -> Path | None:
     """Write ``d`` to the cache (atomically); None when the folder cannot be written."""
     path = path_of(desc)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(to_json(d), f)
-        os.replace(tmp, path)
+        atomic_files.write_text(path, json.dumps(to_json(d)))
     except OSError:
         return None
     return path
