@@ -102,7 +102,7 @@ def sweep(
                       workers=workers)
     rows: list[Row] = []
 
-    def take(new: list[Row]) -> None:
+    def add_rows(new: list[Row]) -> None:
         rows.extend(new)
         if progress is not None:
             progress(len(new))
@@ -112,17 +112,17 @@ def sweep(
     try:
         if backend == "ray":
             out.backend = "ray"
-            backends.run_ray(spec, indices, take, workers=workers, address=address)
-        elif batch and _run_batched(scenario, robot, plan, spec, indices, law, take,
+            backends.run_ray(spec, indices, add_rows, workers=workers, address=address)
+        elif batch and _run_batched(scenario, robot, plan, spec, indices, law, add_rows,
                                     nthread=nthread, progress=progress,
-                                    take_uncounted=rows.extend):
+                                    add_rows_already_counted=rows.extend):
             out.backend, out.workers = "batched", 1
         elif workers == 1 or n == 1:
             out.backend, out.workers = "serial", 1
-            backends.run_serial(spec, indices, take)
+            backends.run_serial(spec, indices, add_rows)
         else:
             out.backend = "pool"
-            backends.run_pool(spec, indices, take, workers=workers)
+            backends.run_pool(spec, indices, add_rows, workers=workers)
     except KeyboardInterrupt:
         out.interrupted = True
     out.wall_time = time.perf_counter() - start
@@ -136,20 +136,20 @@ BATCH_CHUNK = 50
 
 def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
                  spec: episodes.Spec, indices: list[int], law: str | None,
-                 take: Callable[[list[Row]], None], *, nthread: int,
+                 on_rows: Callable[[list[Row]], None], *, nthread: int,
                  progress: Progress | None,
-                 take_uncounted: Callable[[list[Row]], None]) -> bool:
+                 add_rows_already_counted: Callable[[list[Row]], None]) -> bool:
     """Run the sweep batched if a batched law applies; whether it did."""
     from sim.sweep import ex2_batch
 
     if ex2_batch.applies(scenario, plan.keys, defaults=plan.defaults, law=law):
         # Progress follows the batch's steps: its rows come at the end, all at once.
-        def keep(new: list[Row]) -> None:
+        def collect(new: list[Row]) -> None:
             rows.extend(new)
 
         rows: list[Row] = []
-        _ex2_batched(robot, spec, indices, keep, nthread=nthread, progress=progress)
-        take_uncounted(rows)
+        _ex2_batched(robot, spec, indices, collect, nthread=nthread, progress=progress)
+        add_rows_already_counted(rows)
         return True
     batched = backends.batched_module()
     if batched is None or not batched.supports(scenario, law):
@@ -160,7 +160,7 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
         chunk = indices[start:start + BATCH_CHUNK]
         drawn = [episodes.draw_feasible(spec, i, lambda sc: runner.prepare(sc, law=law))
                  for i in chunk]
-        take([d for d in drawn if isinstance(d, Row)])
+        on_rows([d for d in drawn if isinstance(d, Row)])
         ok = [(i, d) for i, d in zip(chunk, drawn, strict=True) if not isinstance(d, Row)]
         if not ok:
             continue
@@ -170,12 +170,12 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
             checks = list(exp.checks(traj))
             if sc.design == "own":
                 checks = [c for c in checks if c.kind != "design"]
-            take([episodes.row_of(i, redraws, values, checks, dict(exp.metrics(traj)))])
+            on_rows([episodes.row_of(i, redraws, values, checks, dict(exp.metrics(traj)))])
     return True
 
 
 def _ex2_batched(robot: Any, spec: episodes.Spec, indices: list[int],
-                 take: Callable[[list[Row]], None], *, nthread: int,
+                 on_rows: Callable[[list[Row]], None], *, nthread: int,
                  progress: Progress | None) -> None:
     """Exercise 2's batched path (sim.sweep.ex2_batch): draws here, one batch, the rows."""
     from sim.exercises.ex2 import Experiment
@@ -199,4 +199,4 @@ def _ex2_batched(robot: Any, spec: episodes.Spec, indices: list[int],
                                     progress=steps)
         for (i, (_, exp, redraws, values)), summary in zip(ok, run.summaries, strict=True):
             rows.append(episodes.row_of(i, redraws, values, exp.checks_from(summary), {}))
-    take(rows)
+    on_rows(rows)
