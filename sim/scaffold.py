@@ -25,8 +25,11 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from sim import resources
 from sim.errors import ScenarioError
+from sim.scenario import load
 
 
 def _refuse_existing(targets: Iterable[Path]) -> None:
@@ -143,9 +146,7 @@ _GENERAL = {
 
 def scenario_of(exercise: str) -> Path | None:
     """The first built-in scenario of ``exercise`` that expects no failure (by name), or None."""
-    import yaml
-
-    from sim import exercises
+    from sim import exercises  # mujoco, which the exercises import: not for testbed examples
 
     record = exercises.get(exercise)
     for path in sorted(resources.scenarios().glob("*.yaml")):
@@ -167,8 +168,7 @@ def law_text(exercise: str, scenario: str | Path | None = None) -> str:
     Raises:
         ScenarioError: unknown exercise, no scenario for it, or a scenario of another one.
     """
-    from sim import exercises, runner
-    from sim.scenario import load
+    from sim import exercises, runner  # mujoco, which both import: not for testbed examples
 
     names = [e.name for e in exercises.all_exercises()]
     if exercise not in names:
