@@ -38,13 +38,13 @@ __all__ = ["SETUP_KEYS", "Law", "LawError"]
 
 #: The keys of every law's ``setup`` and what each holds, beside the exercise's own sections.
 SETUP_KEYS: Mapping[str, str] = {
-    "model": "the robot's name (a scenario's model:)",
+    "model": "the robot's name",
     "params": "every exam symbol of the robot, defaults filled",
     "controller": "the scenario's controller section, defaults filled",
     "initial": "{q, qdot}: the robot's joints' state the run starts from",
-    "timestep": "the physics timestep [s]",
-    "control_period": "the time between two calls of the law [s]",
-    "duration": "the run's duration [s]",
+    "timestep": "[s] MuJoCo's timestep",
+    "control_period": "[s] the law is called once per control period",
+    "duration": "[s] how long the run lasts",
 }
 
 

@@ -29,6 +29,7 @@ import yaml
 
 from sim import resources
 from sim.errors import ScenarioError
+from sim.law import SETUP_KEYS
 from sim.scenario import load
 
 
@@ -136,12 +137,8 @@ def _section_lines(key: str, values: Any, schema: type | None, indent: str) -> l
     return lines
 
 
-_GENERAL = {
-    "model": "the robot's name",
-    "timestep": "[s] MuJoCo's timestep",
-    "control_period": "[s] the law is called once per control period",
-    "duration": "[s] how long the run lasts",
-}
+# The setup's keys of one value, each shown with its meaning (the others are sections).
+_GENERAL = {k: SETUP_KEYS[k] for k in ("model", "timestep", "control_period", "duration")}
 
 
 def scenario_of(exercise: str) -> Path | None:
