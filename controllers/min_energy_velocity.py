@@ -65,6 +65,8 @@ class MinEnergyVelocity:
         if len(pdot_d) != 2:
             raise ValueError(f"expected pdot_d of 2 numbers, got {len(pdot_d)}")
         self.pinv = WeightedPseudoinverse(model, site, sigma_min=sigma_min, damping=damping)
+        self._update = self.pinv.update  # bound once: the step calls it
+        self._rows = self.pinv.rows  # the update's named floats, filled in place
         self.site_id = self.pinv.site_id
         self.pdot_d = (float(pdot_d[0]), float(pdot_d[1]))  # [m/s]
         self.kp = float(kp)  # [1/s]
@@ -88,26 +90,34 @@ class MinEnergyVelocity:
         self.p0 = (float(x[0]), float(x[1]))
         self.t0 = float(data.time)
 
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
-        """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
+    def _task(self, model: mujoco.MjModel, data: mujoco.MjData
+              ) -> tuple[float, float, float, float]:
+        """The eq. (2) block of laws [i] and [ii]: v = p'_d + kp (p_d(t) - p), and P.
+
+        Updates the pseudoinverse's rows (J, J_M#) at the current state (after
+        mj_step1) and sets ``error``.
+
+        Returns:
+            The task velocity v (2,) [m/s] and P's x, y [m].
+        """
         if data is not self._data:
             self.bind(data)
-        _, _, _, _, _, _, u0, u1, u2, w0, w1, w2, ia, ib, id_ = self.pinv.update(model, data)
-        # Task velocity v = p'_d + kp (p_d(t) - p), eq. (2).
+        self._update(model, data)  # J and J_M# in self._rows (WeightedPseudoinverse)
         t = data.time - self.t0
         px, py, _ = self._ee.tolist()
         (ox, oy), (vx, vy), kp = self.p0, self.pdot_d, self.kp
         e0 = ox + vx * t - px
         e1 = oy + vy * t - py
         self.error = (e0, e1)
-        v0 = vx + kp * e0
-        v1 = vy + kp * e1
-        # J_M# v = M^-1 J^T y with y = (J M^-1 J^T)^-1 v.
-        y0 = ia * v0 + ib * v1
-        y1 = ib * v0 + id_ * v1
-        self.qdot_r = self.qdot_task = r = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1,
-                                            u2 * y0 + w2 * y1)
-        return r
+        return vx + kp * e0, vy + kp * e1, px, py
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+        """q'_r^[i] (3,) at the current state (after mj_step1); also kept in ``qdot_r``."""
+        v0, v1, _, _ = self._task(model, data)
+        r = self._rows
+        self.qdot_r = self.qdot_task = q = (r.wx0 * v0 + r.wy0 * v1, r.wx1 * v0 + r.wy1 * v1,
+                                            r.wx2 * v0 + r.wy2 * v1)  # J_M# v
+        return q
 
 
 def option_source(setup: Mapping[str, Any] | None, section: str) -> Mapping[str, Any]:

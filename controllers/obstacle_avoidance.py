@@ -132,8 +132,10 @@ class ObstacleAvoidance(MinEnergyVelocity):
             link_of[g - self._lo] = k
         self._half_rows = tuple(half_rows)
         self._link_of = tuple(link_of)
-        # The step's clearance is unrolled when the rows are the three links in order.
+        # The step's clearance is unrolled when the rows are the three links in order;
+        # it clamps each rod's s to [-h, h] with these bounds (h0, h1, h2, -h0, -h1, -h2).
         self._unrolled = self._link_of == (0, 1, 2)
+        self._clamps = (*half_rows, *(-h for h in half_rows)) if self._unrolled else ()
         self._coef = _gradient_coefficients(model, self.body_ids, self.geom_ids, self.site_id)
         self.H = math.inf  # [m]
         self.grad: tuple[float, ...] = (0.0,) * model.nv  # (3,)
@@ -218,21 +220,21 @@ class ObstacleAvoidance(MinEnergyVelocity):
         if not self._unrolled:
             return self._closest(self._gpos.tolist(), self._gaxis.tolist())[0]
         cx, cy = self.center
-        h0, h1, h2 = self._half_rows
+        h0, h1, h2, n0, n1, n2 = self._clamps
         x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
         zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
         s = (cx - x0) * zx0 + (cy - y0) * zy0
-        s = h0 if s > h0 else -h0 if s < -h0 else s
+        s = h0 if s > h0 else n0 if s < n0 else s
         dx = x0 + s * zx0 - cx
         dy = y0 + s * zy0 - cy
         d0 = dx * dx + dy * dy  # squared distances [m^2]
         s = (cx - x1) * zx1 + (cy - y1) * zy1
-        s = h1 if s > h1 else -h1 if s < -h1 else s
+        s = h1 if s > h1 else n1 if s < n1 else s
         dx = x1 + s * zx1 - cx
         dy = y1 + s * zy1 - cy
         d1 = dx * dx + dy * dy
         s = (cx - x2) * zx2 + (cy - y2) * zy2
-        s = h2 if s > h2 else -h2 if s < -h2 else s
+        s = h2 if s > h2 else n2 if s < n2 else s
         dx = x2 + s * zx2 - cx
         dy = y2 + s * zy2 - cy
         d2 = dx * dx + dy * dy
@@ -269,37 +271,35 @@ class ObstacleAvoidance(MinEnergyVelocity):
 
         Sets ``qdot_task``, ``H``, ``grad``, ``closest``, ``link`` and ``used_fd`` too.
         """
-        if data is not self._data:
-            self.bind(data)
-        (a0, a1, a2, b0, b1, b2, u0, u1, u2, w0, w1, w2,
-         ia, ib, id_) = self.pinv.update(model, data)
-        # Task velocity v = p'_d + kp (p_d(t) - p), eq. (2).
-        t = data.time - self.t0
-        px, py, _ = self._ee.tolist()
-        (ox, oy), (vx, vy), kp = self.p0, self.pdot_d, self.kp
-        e0 = ox + vx * t - px
-        e1 = oy + vy * t - py
-        self.error = (e0, e1)
-        v0 = vx + kp * e0
-        v1 = vy + kp * e1
+        # Task velocity v, eq. (2) (law [i]'s block; J and J_M# updated in rows).
+        v0, v1, px, py = self._task(model, data)
+        # J's rows, each read once (an attribute read per statement: a tuple display
+        # of them would build and unpack a tuple).
+        rows = self._rows
+        jx0 = rows.jx0
+        jx1 = rows.jx1
+        jx2 = rows.jx2
+        jy0 = rows.jy0
+        jy1 = rows.jy1
+        jy2 = rows.jy2
         # Clearance (7) and its closest point a.
         cx, cy = self.center
         if self._unrolled:
             # _closest unrolled for rows 0, 1, 2: the same operations in the same order
             # (the same bits), without the loop's per-row overhead.
-            h0, h1, h2 = self._half_rows
+            h0, h1, h2, n0, n1, n2 = self._clamps
             x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
             zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
             s = (cx - x0) * zx0 + (cy - y0) * zy0
-            s = h0 if s > h0 else -h0 if s < -h0 else s
+            s = h0 if s > h0 else n0 if s < n0 else s
             ax = x0 + s * zx0
             ay = y0 + s * zy0
             s = (cx - x1) * zx1 + (cy - y1) * zy1
-            s = h1 if s > h1 else -h1 if s < -h1 else s
+            s = h1 if s > h1 else n1 if s < n1 else s
             p1x = x1 + s * zx1
             p1y = y1 + s * zy1
             s = (cx - x2) * zx2 + (cy - y2) * zy2
-            s = h2 if s > h2 else -h2 if s < -h2 else s
+            s = h2 if s > h2 else n2 if s < n2 else s
             p2x = x2 + s * zx2
             p2y = y2 + s * zy2
             dx = ax - cx
@@ -349,23 +349,24 @@ class ObstacleAvoidance(MinEnergyVelocity):
             ny /= norm
             m0, m1, m2, r0, r1, r2 = self._coef[link]
             w = (ax - px) * ny - (ay - py) * nx  # (z x (a - P)) . n [m]
-            self.grad = g0, g1, g2 = (m0 * (a0 * nx + b0 * ny) + r0 * w,
-                                      m1 * (a1 * nx + b1 * ny) + r1 * w,
-                                      m2 * (a2 * nx + b2 * ny) + r2 * w)
+            self.grad = g0, g1, g2 = (m0 * (jx0 * nx + jy0 * ny) + r0 * w,
+                                      m1 * (jx1 * nx + jy1 * ny) + r1 * w,
+                                      m2 * (jx2 * nx + jy2 * ny) + r2 * w)
             self.used_fd = False
-        # Eq. (6), both applications of J_M# fused: with y = (J M^-1 J^T)^-1 v and
-        # z = y - alpha (J M^-1 J^T)^-1 J grad, J_M# v = M^-1 J^T y and
-        # q'_r^[ii] = alpha grad + M^-1 J^T z.
-        y0 = ia * v0 + ib * v1
-        y1 = ib * v0 + id_ * v1
-        self.qdot_task = (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
+        # Eq. (6): q'_r^[ii] = alpha grad + J_M# (v - alpha J grad), and its task part
+        # J_M# v.
+        wx0 = rows.wx0
+        wx1 = rows.wx1
+        wx2 = rows.wx2
+        wy0 = rows.wy0
+        wy1 = rows.wy1
+        wy2 = rows.wy2
+        self.qdot_task = (wx0 * v0 + wy0 * v1, wx1 * v0 + wy1 * v1, wx2 * v0 + wy2 * v1)
         al = self.alpha
-        s0 = al * (a0 * g0 + a1 * g1 + a2 * g2)  # alpha J grad (2,) [m/s]
-        s1 = al * (b0 * g0 + b1 * g1 + b2 * g2)
-        z0 = y0 - ia * s0 - ib * s1
-        z1 = y1 - ib * s0 - id_ * s1
-        self.qdot_r = r = (al * g0 + u0 * z0 + w0 * z1, al * g1 + u1 * z0 + w1 * z1,
-                           al * g2 + u2 * z0 + w2 * z1)
+        u0 = v0 - al * (jx0 * g0 + jx1 * g1 + jx2 * g2)  # v - alpha J grad (2,) [m/s]
+        u1 = v1 - al * (jy0 * g0 + jy1 * g1 + jy2 * g2)
+        self.qdot_r = r = (al * g0 + wx0 * u0 + wy0 * u1, al * g1 + wx1 * u0 + wy1 * u1,
+                           al * g2 + wx2 * u0 + wy2 * u1)
         return r
 
 

@@ -12,6 +12,7 @@ counts it: the command stays bounded near a singularity, never dividing by ~0.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -21,17 +22,35 @@ import numpy as np
 _jac_site = mujoco.mj_jacSite
 _solve_m = mujoco.mj_solveM
 
-# What ``update`` returns, 15 floats: J row-major (x row, y row), M^-1 J^T as the rows
-# M^-1 J_x^T, M^-1 J_y^T, and the entries (0, 0), (0, 1), (1, 1) of (J M^-1 J^T)^-1.
-Rows = tuple[float, float, float, float, float, float, float, float, float, float, float,
-             float, float, float, float]
+@dataclass(slots=True)
+class Rows:
+    """J and J_M# = M^-1 J^T (J M^-1 J^T)^-1 of one state, eq. (2), as named floats.
+
+    One object per WeightedPseudoinverse, filled in place by each ``update``: a law
+    reads the fields it needs by name, as plain floats (the per-step path makes no
+    object and no numpy call for them). Units: J's hinge columns [m/rad], its slide
+    column [1]; J_M#'s hinge rows [rad/m], its slide row [1].
+    """
+
+    jx0: float = 0.0  # J row x (dp_x/dq_i), i = 0, 1, 2
+    jx1: float = 0.0
+    jx2: float = 0.0
+    jy0: float = 0.0  # J row y (dp_y/dq_i)
+    jy1: float = 0.0
+    jy2: float = 0.0
+    wx0: float = 0.0  # J_M# column x: the joint velocity of a unit p'_x, least energy
+    wx1: float = 0.0
+    wx2: float = 0.0
+    wy0: float = 0.0  # J_M# column y
+    wy1: float = 0.0
+    wy2: float = 0.0
 
 
 class WeightedPseudoinverse:
     """J_M#(q) of a site's planar (x, y) Jacobian, eq. (2), for a robot of 3 dofs.
 
     Call ``update`` once per control step (after mj_step1), then ``apply`` as often as
-    needed at that state (or use the floats ``update`` returns directly).
+    needed at that state, or read the named floats of ``rows`` directly.
 
     Args:
         model: the compiled model (nv = 3).
@@ -57,24 +76,24 @@ class WeightedPseudoinverse:
         self._flat = self._buf.reshape(-1).data  # (15,) the same memory, flat
         self.damped = False  # whether the last update used the damped solve
         self.n_damped = 0  # number of damped updates since construction
-        self.rows: Rows = (0.0,) * 15  # the last update's floats (see ``update``)
+        self.rows = Rows()  # the last update's floats, filled in place (see ``update``)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> Rows:
-        """Compute J, M^-1 J^T and (J M^-1 J^T)^-1 at the current state.
+        """Compute J, M^-1 J^T, (J M^-1 J^T)^-1 and J_M# at the current state.
 
         Returns:
-            15 plain floats (``Rows``): J row x (3,), J row y (3,), M^-1 J_x^T (3,),
-            M^-1 J_y^T (3,), and the entries (0, 0), (0, 1), (1, 1) of the symmetric
-            (J M^-1 J^T)^-1, for callers that fuse their algebra with J_M# (eq. (6));
-            also kept in ``rows``.
+            ``rows`` (the same object at every call), its fields set: J (rows x and y)
+            and J_M# (columns x and y), for callers that fuse their algebra with J_M#
+            (eq. (6)).
         """
         _jac_site(model, data, self.jacp, None, self.site_id)
         _solve_m(model, data, self.X, self.J)
-        a0, a1, a2, b0, b1, b2, _, _, _, u0, u1, u2, w0, w1, w2 = self._flat.tolist()
+        jx0, jx1, jx2, jy0, jy1, jy2, _, _, _, mx0, mx1, mx2, my0, my1, my2 = \
+            self._flat.tolist()
         # A = J M^-1 J^T (2x2, symmetric positive semi-definite).
-        a: float = a0 * u0 + a1 * u1 + a2 * u2
-        b: float = a0 * w0 + a1 * w1 + a2 * w2
-        d: float = b0 * w0 + b1 * w1 + b2 * w2
+        a: float = jx0 * mx0 + jx1 * mx1 + jx2 * mx2
+        b: float = jx0 * my0 + jx1 * my1 + jx2 * my2
+        d: float = jy0 * my0 + jy1 * my1 + jy2 * my2
         det = a * d - b * b
         # Smallest eigenvalue (= singular value) of the SPD A below s, without the sqrt:
         # (a + d)/2 - sqrt(((a - d)/2)^2 + b^2) < s  <=>  a + d < 2 s  or
@@ -89,21 +108,34 @@ class WeightedPseudoinverse:
         else:
             self.damped = False
         inv = 1.0 / det
-        self.rows = rows = (a0, a1, a2, b0, b1, b2, u0, u1, u2, w0, w1, w2,
-                            d * inv, -b * inv, a * inv)
-        return rows
+        ixx = d * inv  # (J M^-1 J^T)^-1, symmetric
+        ixy = -b * inv
+        iyy = a * inv
+        r = self.rows
+        r.jx0 = jx0
+        r.jx1 = jx1
+        r.jx2 = jx2
+        r.jy0 = jy0
+        r.jy1 = jy1
+        r.jy2 = jy2
+        # J_M# = M^-1 J^T (J M^-1 J^T)^-1: row i of M^-1 J^T times the 2x2 inverse.
+        r.wx0 = mx0 * ixx + my0 * ixy
+        r.wy0 = mx0 * ixy + my0 * iyy
+        r.wx1 = mx1 * ixx + my1 * ixy
+        r.wy1 = mx1 * ixy + my1 * iyy
+        r.wx2 = mx2 * ixx + my2 * ixy
+        r.wy2 = mx2 * ixy + my2 * iyy
+        return r
 
     def apply(self, v0: float, v1: float) -> tuple[float, float, float]:
         """J_M# v for a task velocity v = (v0, v1) [m/s]; returns (3,) [rad/s, m/s, rad/s]."""
-        _, _, _, _, _, _, u0, u1, u2, w0, w1, w2, ia, ib, id_ = self.rows
-        y0 = ia * v0 + ib * v1
-        y1 = ib * v0 + id_ * v1
-        return (u0 * y0 + w0 * y1, u1 * y0 + w1 * y1, u2 * y0 + w2 * y1)
+        r = self.rows
+        return (r.wx0 * v0 + r.wy0 * v1, r.wx1 * v0 + r.wy1 * v1, r.wx2 * v0 + r.wy2 * v1)
 
     def matrix(self) -> np.ndarray:
         """J_M# (3, 2) at the last update (not on the per-step path)."""
-        ia, ib, id_ = self.rows[12:]
-        return self.X.T @ np.array([[ia, ib], [ib, id_]])
+        r = self.rows
+        return np.array([[r.wx0, r.wy0], [r.wx1, r.wy1], [r.wx2, r.wy2]])
 
 
 # No damping by default; either default mutated alone is equivalent (the other keeps it off).

@@ -189,6 +189,36 @@ def test_fast_path_matches_numpy_reference_at_random_states():
             d.time = 0.0
 
 
+def test_named_rows_are_J_and_J_M_sharp_of_the_reference():
+    # Each field of Rows by name against numpy: J (mj_jacSite) and J_M# (the reference
+    # weighted_pseudoinverse, a dense solve and inverse), so a swapped field fails.
+    rng = np.random.default_rng(22)
+    robot = build("rpr")
+    m = robot.model
+    w = WeightedPseudoinverse(m, sigma_min=1e-4, damping=1e-3)
+    checked = 0
+    for _ in range(30):
+        q, _ = random_state(rng, robot)
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        r = w.update(m, d)
+        assert r is w.rows
+        M = full_mass_matrix(m, d)
+        jacp = np.zeros((3, 3))
+        mujoco.mj_jacSite(m, d, jacp, None, m.site("ee").id)
+        J = jacp[:2]
+        JM, damped = weighted_pseudoinverse(M, J, sigma_min=1e-4, damping=1e-3)
+        assert damped == w.damped
+        got = {"J": [[r.jx0, r.jx1, r.jx2], [r.jy0, r.jy1, r.jy2]],
+               "J_M#": [[r.wx0, r.wy0], [r.wx1, r.wy1], [r.wx2, r.wy2]]}
+        for name, ref in (("J", J), ("J_M#", JM)):
+            scale = np.abs(ref).max()
+            np.testing.assert_allclose(got[name], ref, rtol=0, atol=1e-12 * scale, err_msg=name)
+        checked += not damped
+    assert checked > 20
+
+
 def test_null_space_term_leaves_the_task_velocity_J_qdot_r_ii_equal_pdot_d():
     rng = np.random.default_rng(21)
     robot = build("rpr")
