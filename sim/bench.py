@@ -573,34 +573,43 @@ def format_skipped(skipped: list[dict[str, str]]) -> str:
 def grading_figures(*, quick: bool) -> list[Figure]:
     """Figures of ``testbed grade``: the per-step round trip, a grade's time, a class's.
 
-    The round trip to the law process (in its sandbox) of a constant law; a grade's runs
-    with the law apart against the same runs in-process (target: at most 1.5x), both with
-    FILE.py laws (a module law runs trusted); 300 submissions of ex3 x 20 hidden variants,
-    measured on 10 (2 with --quick) and scaled (goal: 20 min).
+    The round trip to the law process (in its sandbox) of a constant law, per
+    variant-step of 20 variants in lockstep; a grade's runs (the scenario and 20 hidden
+    variants, in lockstep) with the law apart against the same runs in-process (target:
+    at most 1.5x), both with FILE.py laws (a module law runs trusted), and what a
+    variant-step apart is made of; 300 submissions of ex3 x 20 hidden variants, measured
+    on 10 (2 with --quick) and scaled (goal: 20 min).
     """
     import tempfile
 
     from sim.grading import bench as grading
 
     calls = 2000 if quick else 20000
-    rt = grading.round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5)
-    figures = [Figure("grade_round_trip_us", rt["apart"], 5.0, "us",
-                      detail=f"a constant law's call apart (state out, its mj_forward "
-                             f"{rt['forward']:.2f} us, command back) vs {rt['here']:.2f} us "
-                             "in-process")]
+    rt = grading.round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5, variants=20)
+    figures = [Figure("grade_round_trip_us", rt["lockstep"], 5.0, "us",
+                      detail=f"per variant-step of a constant law, 20 variants in lockstep "
+                             f"(their states out, the worker's mj_step1 {rt['forward']:.2f} us "
+                             f"each, commands back); one variant alone {rt['apart']:.1f} us "
+                             f"per call; {rt['here']:.2f} us in-process")]
     import controllers.stop_to_rest  # the exam's law of ex2, graded as a student's file
 
     correct = resources.submissions() / "correct.py"
     with tempfile.TemporaryDirectory() as tmp:
         stop = Path(tmp) / "stop_to_rest.py"  # the law's own file: numpy and MuJoCo only
         stop.write_text(Path(controllers.stop_to_rest.__file__).read_text())
-        for name, law, n in (("ex3", f"{correct}:Law", 2),
-                             ("ex2_planar3r", f"{stop}:StopToRest", 1)):
-            t = grading.grade_ratio(SCENARIOS / f"{name}.yaml", law, n=n if quick else 4 * n,
+        for name, law in (("ex3", f"{correct}:Law"), ("ex2_planar3r", f"{stop}:StopToRest")):
+            # A grade's runs: the scenario and 20 hidden variants (grade's default).
+            t = grading.grade_ratio(SCENARIOS / f"{name}.yaml", law, n=20,
                                     rounds=1 if quick else 3)
-            figures.append(Figure(f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
-                                  detail=f"{t['apart']:.2f} s apart (law process start "
-                                         f"{t['start']:.2f} s) vs {t['here']:.2f} s in-process"))
+            per = 1e6 / t["calls"]  # [us] per variant-step
+            figures.append(Figure(
+                f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
+                detail=f"{t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
+                       f"{t['here']:.2f} s in-process; per variant-step "
+                       f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
+                       f" + law {t['law'] * per:.1f} + worker's state set and mj_step1 "
+                       f"{t['forward'] * per:.1f} + hand-off "
+                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}"))
     k, jobs = (2 if quick else 10), grading.cores()
     c = grading.class_minutes(SCENARIOS / "ex3.yaml", correct, submissions=k, n=20, jobs=jobs)
     figures.append(Figure("grade_class_minutes_ex3", c["minutes"], 20.0, "min",

@@ -35,6 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 
 from sim.errors import ScenarioError, SimulationError
+from sim.grading.text import one_line
 
 # What a caller may name as the law under test: a spec string, a factory
 # ``(model, setup) -> law`` (a class, or e.g. a proxy running the law in another
@@ -67,9 +68,11 @@ class LawError(SimulationError):
 
     def __init__(self, message: str, *, where: str, returned: str = "", step: int = 0,
                  time: float = 0.0):
-        self.detail = message
-        self.where = where
-        self.returned = returned
+        # The law's own text (its exception, its repr): one printable line, capped, as
+        # testbed grade shows it, so that it cannot forge a line of a table or a log.
+        self.detail = one_line(message)
+        self.where = one_line(where)
+        self.returned = one_line(returned)
         super().__init__(message, step=step, time=time)
         self.at(step, time)
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NoReturn, Protocol, TypeVar, cast
 
@@ -63,6 +63,30 @@ def _catching_warnings(method: _Method) -> _Method:
             mujoco.set_mju_user_warning(previous)
 
     return cast(_Method, wrapper)
+
+
+_T = TypeVar("_T")
+
+
+def drive(steps: Generator[Simulation, None, _T]) -> _T:
+    """Run a ``Simulation.steps`` generator (or one that yields from it) to its end.
+
+    While it runs, MuJoCo's warning handler is that of the Simulation it last yielded
+    (as ``_catching_warnings`` installs it); the previous handler is put back after.
+    """
+    previous = _get_warning_handler()
+    current = None
+    try:
+        while True:
+            try:
+                simulation = next(steps)
+            except StopIteration as stop:
+                return cast(_T, stop.value)
+            if simulation is not current:
+                current = simulation
+                _set_warning_handler(simulation._handler)
+    finally:
+        _set_warning_handler(previous)
 
 
 def _insane(x: np.ndarray) -> np.ndarray:
@@ -277,7 +301,6 @@ class Simulation:
         finally:
             _set_warning_handler(previous)
 
-    @_catching_warnings
     def run(
         self,
         controller: Controller,
@@ -294,6 +317,23 @@ class Simulation:
             SimulationError: a MuJoCo warning or a non-finite state, naming the step (also
                 when the controller raised on a state MuJoCo had flagged); its
                 ``trajectory`` holds the rows before the failing step.
+        """
+        return drive(self.steps(controller, n_steps, probes=probes))
+
+    def steps(
+        self,
+        controller: Controller,
+        n_steps: int,
+        *,
+        probes: Sequence[Probe] = (),
+    ) -> Generator[Simulation, None, Trajectory]:
+        """``run`` one control period at a time: it yields itself before each law call.
+
+        It yields before the controller's ``reset`` and before each call of the
+        controller (the data then holds the state the law is about to see), and returns
+        the Trajectory. ``drive`` runs it to its end, as ``run`` does; a caller that steps
+        many simulations in lockstep (sim.grading: one round trip to a law process for
+        all of them) resumes each in turn, with ``drive``'s warning handler per resume.
         """
         m, d = self.model, self.data
         nq, nv, nu = m.nq, m.nv, m.nu
@@ -319,6 +359,7 @@ class Simulation:
         h = m.opt.timestep
         t0 = d.time
         law = getattr(controller, "law", controller)
+        yield self
         controller.reset(m, d)
         self.interrupted = False
         self.last_warning = ""  # a text left before this run is not this run's
@@ -333,6 +374,7 @@ class Simulation:
                         Q[j] = qpos
                         V[j] = qvel
                         if j % spc == 0:
+                            yield self
                             command = controller(m, d)
                         C[j] = command
                         step2(m, d)

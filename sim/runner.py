@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import re
 import warnings
-from collections.abc import Mapping
+from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +17,7 @@ from sim.checks import Check
 from sim.diagnosis import Diagnosis, diagnose
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, LawError, label_of
-from sim.loop import Simulation, Trajectory, row_widths
+from sim.loop import Simulation, Trajectory, drive, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
 
@@ -245,6 +245,19 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
         overrides: Mapping[str, Any] | None = None, diagnosis: bool = True) -> Result:
     """Run a scenario (or a scenario file) headless and check it.
 
+    ``stepwise`` run to its end (sim.loop.drive): see there for the arguments and errors.
+    """
+    return drive(stepwise(scenario, law=law, overrides=overrides, diagnosis=diagnosis))
+
+
+def stepwise(scenario: Scenario | str | Path, *, law: LawChoice = None,
+             overrides: Mapping[str, Any] | None = None, diagnosis: bool = True
+             ) -> Generator[Simulation, None, Result]:
+    """``run``, one control period at a time (sim.loop.Simulation.steps).
+
+    The scenario is prepared at the first resume; then it yields its Simulation before
+    the law's reset and before each law call, and returns the checked Result.
+
     Args:
         scenario: a Scenario or the path of a scenario file.
         law: the law under test instead of the scenario's (see ``prepare``).
@@ -277,7 +290,7 @@ def run(scenario: Scenario | str | Path, *, law: LawChoice = None,
     # Every step is kept in memory: a run that cannot be is refused before any step.
     memory.check_fits(scenario, n_steps, row_widths(p.robot.model, exp.probes, exp.controller))
     try:
-        traj = p.simulation.run(exp.controller, n_steps, probes=exp.probes)
+        traj = yield from p.simulation.steps(exp.controller, n_steps, probes=exp.probes)
     except SimulationError as exc:
         exc.result = failed_result(scenario, p.robot, exc, law=exp.law_name)
         exc.result.name = run_name(scenario, law)

@@ -64,6 +64,12 @@ def test_law_files_that_are_not_regular_files_are_refused_at_once(tmp_path):
         read_law_file(tmp_path / "big.py", 1000)
     with pytest.raises(LoadError, match="got a folder"):
         read_law_file(tmp_path, 1000)
+    os.link(tmp_path / "big.py", tmp_path / "hard.py")  # a second name of one file
+    with pytest.raises(LoadError, match="got a hard link"):
+        read_law_file(tmp_path / "hard.py", 2000)
+    with pytest.raises(LoadError, match="got a hard link"):
+        read_law_file(tmp_path / "big.py", 2000)
+    os.unlink(tmp_path / "hard.py")
     assert time.monotonic() - t0 < 1.0
     assert read_law_file(tmp_path / "big.py", 2000) == "#" * 2000
 

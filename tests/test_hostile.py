@@ -107,6 +107,7 @@ def folder_run(tmp_path_factory) -> FolderRun:
     (folder / "fifo_link.py").symlink_to(folder / "fifo.py")
     (folder / "zero_link.py").symlink_to("/dev/zero")
     (folder / "passwd_link.py").symlink_to("/etc/passwd")
+    os.link(scenario, folder / "hard_link.py")  # a second name of the judge's scenario
     hash_before = hashlib.sha256(scenario.read_bytes()).hexdigest()
     shm_before = set(os.listdir("/dev/shm"))
     _subreaper(True)
@@ -180,8 +181,10 @@ def test_shared_buffers_and_pipes_neither_crash_nor_block_the_judge(folder_run):
 
 
 def test_files_the_judge_reads_or_writes_are_out_of_reach(folder_run):
-    _assert_clean(folder_run, ["judge_files", "fifo", "fifo_link", "zero_link", "passwd_link"])
+    _assert_clean(folder_run, ["judge_files", "fifo", "fifo_link", "zero_link", "passwd_link",
+                               "hard_link"])
     assert "got a FIFO" in _reasons(folder_run.rows["fifo"])
+    assert "got a hard link" in _reasons(folder_run.rows["hard_link"])
     for name in ("fifo_link", "zero_link", "passwd_link"):
         assert "got a symbolic link" in _reasons(folder_run.rows[name])
     assert "root:" not in json.dumps(folder_run.rows)  # /etc/passwd was never read

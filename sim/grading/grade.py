@@ -30,17 +30,20 @@ import pickle
 import shutil
 import tempfile
 import time
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, cast
 
+import mujoco
 import yaml
 
 from sim import runner
 from sim.errors import ScenarioError, SimulationError
 from sim.grading import variants as hidden
-from sim.grading.remote import LawProcess, Limits, LoadError, SandboxError, ended
+from sim.grading import worker as w
+from sim.grading.remote import LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
 from sim.law import LawError
 from sim.scenario import Scenario, loads
 
@@ -154,16 +157,77 @@ def _reason(exc: SimulationError) -> str:
 
 
 def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, Any]) -> Variant:
-    """Run one variant with the law in ``process`` and judge it."""
-    try:
+    """Run one variant alone with the law in ``process`` and judge it."""
+    return run_lockstep(process, [(index, scenario, data)])[0]
+
+
+def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[str, Any]]]
+                 ) -> list[Variant]:
+    """Run variants together, each law instance in a slot of ``process``, and judge each.
+
+    Each variant is ``sim.runner.stepwise``: the judge steps one variant after the other
+    to its next control step, then one round trip (``LawProcess.exchange``) answers every
+    variant's law at once. A variant whose law fails stops alone; a process that fails
+    fails the variants it held, each with the reason. At most MAX_SLOTS variants at once:
+    more run in groups, one after the other.
+    """
+    if len(variants) > w.MAX_SLOTS:
+        return [v for k in range(0, len(variants), w.MAX_SLOTS)
+                for v in run_lockstep(process, variants[k:k + w.MAX_SLOTS])]
+    runs: dict[int, Generator[Any, None, runner.Result]] = {}
+    sims: dict[int, Any] = {}
+    laws: dict[int, RemoteLaw] = {}
+    out: dict[int, Variant] = {}
+
+    def built(k: int) -> Any:
+        factory = process.slot_factory(k)
+
+        def build(model: Any, setup: dict[str, Any]) -> RemoteLaw:
+            laws[k] = factory(model, setup)
+            return laws[k]
+
+        return build
+
+    for k, (index, scenario, data) in enumerate(variants):
         # No diagnosis: a Variant keeps the checks alone (the worst variant's file reruns it).
-        result = runner.run(scenario, law=process.factory, diagnosis=False)
-    except SimulationError as exc:
-        return Variant(index, False, {}, _reason(exc), data)
+        run = runner.stepwise(scenario, law=built(k), diagnosis=False)
+        try:
+            sims[k] = next(run)  # prepared, its law built in slot k: before its reset
+            runs[k] = run
+        except SimulationError as exc:
+            out[k] = Variant(index, False, {}, _reason(exc), data)
+    process.begin(len(variants))
+    previous = mujoco.get_mju_user_warning()
+    try:
+        while runs:
+            order = sorted(runs)
+            process.exchange([laws[k] for k in order], [sims[k].data for k in order])
+            for k in order:
+                sim = sims[k]
+                mujoco.set_mju_user_warning(sim._handler)  # as sim.loop.drive does
+                try:
+                    sims[k] = next(runs[k])
+                except StopIteration as stop:
+                    out[k] = _judged(variants[k][0], stop.value, variants[k][2])
+                    del runs[k]
+                except SimulationError as exc:
+                    out[k] = Variant(variants[k][0], False, {}, _reason(exc), variants[k][2])
+                    del runs[k]
+    finally:
+        mujoco.set_mju_user_warning(previous)
+        for run in runs.values():
+            run.close()
     if process.output_full():  # a law that caught its failed writes and went on
         process.close()
-        return Variant(index, False, {}, f"its output passed {process.limits.output} bytes "
-                       "(stdout, stderr)", data)
+        why = f"its output passed {process.limits.output} bytes (stdout, stderr)"
+        for k, v in out.items():
+            if v.reason is None:
+                out[k] = Variant(v.index, False, {}, why, v.data)
+    return [out[k] for k in range(len(variants))]
+
+
+def _judged(index: int, result: runner.Result, data: dict[str, Any]) -> Variant:
+    """The Variant of a run that went to its end: its checks."""
     checks = {c.name: (bool(c.passed), _badness(c)) for c in result.checks}
     reason = None if result.failure is None else str(result.failure.get("message"))
     return Variant(index, result.passed, checks, reason, data,
@@ -235,8 +299,8 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
     drawn = prepared.drawn
     with LawProcess(law, limits=limits or Limits(), trusted=trusted,
                     share_folder=share_folder) as process:
-        runs = [run_variant(process, k, s, d)
-                for k, (s, d) in enumerate(zip(drawn.scenarios, drawn.data, strict=True))]
+        runs = run_lockstep(process, list(zip(range(len(drawn.data)), drawn.scenarios,
+                                              drawn.data, strict=True)))
         process.close()
         output = process.output()
     return Grade(law=law, scenario=prepared.path, n=n, seed=seed, variants=runs,

@@ -57,7 +57,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -153,7 +153,10 @@ def ended(code: int, output_limit: int) -> str:
 
 
 def read_law_file(path: Path, cap: int) -> str:
-    """The text of a law file: a regular file (not a link, FIFO or device), <= cap bytes.
+    """The text of a law file: one regular file of one name, of at most ``cap`` bytes.
+
+    Not a symbolic link, a hard link (a second name of a file elsewhere), a FIFO or a
+    device.
 
     Opened once, without following a link and without blocking (a FIFO opens at once and
     is refused by its type).
@@ -175,6 +178,9 @@ def read_law_file(path: Path, cap: int) -> str:
             kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a folder"
                     if stat.S_ISDIR(st.st_mode) else "a device or socket")
             raise LoadError(f"expected a regular file, got {kind}", source=source)
+        if st.st_nlink > 1:  # another name of a file elsewhere (outside the folder, maybe)
+            raise LoadError(f"expected a regular file of one name, got a hard link "
+                            f"({st.st_nlink} names)", source=source)
         chunks, size = [], 0
         while size <= cap:
             chunk = os.read(fd, cap + 1 - size)
@@ -279,6 +285,8 @@ class LawProcess:
                           "sandbox (namespaces, its own uid, system-call allowlist)")
         self.proc: subprocess.Popen[bytes] | None = None
         self.outputs: list[str] = []  # what earlier processes of this law printed
+        self.generation = 0  # processes started so far
+        self.failure = ""  # why the last process was killed ("" while none was)
         judge_undumpable()
         self._start()
 
@@ -353,16 +361,18 @@ class LawProcess:
         socket.socket(fileno=os.dup(bell_out_r)).setsockopt(socket.SOL_SOCKET,
                                                             socket.SO_RCVTIMEO, nap)
         self._serving = False
-        self._calls = 0
-        self._data: mujoco.MjData | None = None
-        self._views: tuple[Any, ...] = ()
+        self._rounds = 0
         self._shm = shm
         self._buffer = b""
         self.mm = mmap.mmap(shm, w.SHM_SIZE)
         self.header = memoryview(self.mm).cast("q")
+        self._floats = np.frombuffer(self.mm, dtype=float)
         self.seq = int(self.header[w.REQ])
         self._cpu_start = 0.0
         self._deadline = math.inf
+        self._budget = (self.limits.variant, self.limits.cpu)
+        self.generation += 1  # the slots of an earlier process are gone with it
+        self.failure = ""
         try:
             if not self.trusted:
                 self._law_pid = self._read_status(self.limits.load, "while starting")
@@ -427,6 +437,7 @@ class LawProcess:
             self.proc = None
             # The mapping goes with its last view (a RemoteLaw may still hold one).
             self.header.release()
+            self.failure = self.failure or "the law process was stopped"
             for fd in (self._ctl_in, self._ctl_out, self._bell_in, self._bell_out, self._shm,
                        self._status):
                 os.close(fd)
@@ -514,33 +525,80 @@ class LawProcess:
             return f"its sandbox could not be made{when}"
         return ended(code, self.limits.output) + when
 
-    # --- one variant --------------------------------------------------------------
+    # --- variants in lockstep -------------------------------------------------------
 
     def factory(self, model: mujoco.MjModel, setup: dict[str, Any]) -> RemoteLaw:
-        """The sim.law factory: build the law in the process for this model and setup.
+        """The sim.law factory of one variant alone: its law built in slot 0.
 
         Raises:
             LawError: the law's __init__ raised, or the process failed (it is then killed).
         """
+        law = self.build(0, model, setup, clear=True)
+        self.begin(1)
+        return law
+
+    def slot_factory(self, slot: int) -> Any:
+        """The sim.law factory of variant ``slot`` of a lockstep run (slot 0 clears the rest).
+
+        After the run's laws are built, ``begin`` starts its budgets; each round of
+        ``exchange`` then answers every variant's step at once.
+        """
+        def factory(model: mujoco.MjModel, setup: dict[str, Any]) -> RemoteLaw:
+            return self.build(slot, model, setup, clear=slot == 0)
+
+        factory.__module__, factory.__qualname__ = __name__, f"slot{slot}"
+        return factory
+
+    def build(self, slot: int, model: mujoco.MjModel, setup: dict[str, Any], *,
+              clear: bool) -> RemoteLaw:
+        """Build the law in ``slot`` for this model and setup (``clear``: drop the others).
+
+        Raises:
+            LawError: the law's __init__ raised, or the process failed (it is then killed).
+        """
+        if not 0 <= slot < w.MAX_SLOTS:
+            raise ValueError(f"expected a slot in [0, {w.MAX_SLOTS}), got {slot}")
+        n_state = 1 + model.nq + model.nv + model.na
+        if n_state > w.MAX_STATE:
+            raise LawError(f"the model's state has {n_state} numbers, more than the "
+                           f"{w.MAX_STATE} a law process takes", where=self.label)
         if not self.alive:
-            self.restart()
+            if clear or self.generation == 0:
+                self.restart()
+            else:  # the run's earlier slots died with the process: this one fails too
+                raise LawError(self.failure or "the law process was stopped", where=self.label)
         try:
-            self._send({"model": pickle.dumps(model), "setup": setup, "seq": self.seq},
-                       self.limits.load)
-            if self._serving:  # it waits on its bell for a step: wake it to read this
+            self._send({"slot": slot, "clear": clear, "model": pickle.dumps(model),
+                        "setup": setup, "seq": self.seq}, self.limits.load)
+            if self._serving:  # it waits on its bell for a round: wake it to read this
                 with contextlib.suppress(BlockingIOError):  # a full bell wakes it too
                     w.ring(self._bell_in)
             self._serving = False
             reply = self._reply(self.limits.load, "in __init__")
+            if reply.get("slot") != slot:
+                raise _Failed("sent an answer that is not the worker's in __init__")
         except _Failed as exc:
-            self.close()
+            self._kill(exc.reason)
             raise LawError(exc.reason, where=self.label) from None
+        self._serving = True
         if not reply.get("ok"):
             raise LawError(_text(reply.get("error")), where=_text(reply.get("where")) or self.label)
-        self._serving = True
+        return RemoteLaw(self, model, slot)
+
+    def begin(self, variants: int) -> None:
+        """Start the budgets of a run of ``variants`` variants in lockstep.
+
+        Wall and CPU time: Limits.variant and Limits.cpu per variant, for the run.
+        """
+        self._budget = (self.limits.variant * variants, self.limits.cpu * variants)
         self._cpu_start = self.cpu_time()
-        self._deadline = time.monotonic() + self.limits.variant
-        return RemoteLaw(self, model)
+        self._deadline = time.monotonic() + self._budget[0]
+
+    def _kill(self, reason: str) -> None:
+        """Kill the process for ``reason``: every slot it held fails with it."""
+        self.failure = reason
+        self.close()
+        self.failure = reason
 
     def cpu_time(self) -> float:
         """[s] CPU time of the process and its descendants (user + system), from /proc."""
@@ -559,64 +617,88 @@ class LawProcess:
         return total
 
     def check_budget(self) -> None:
-        """Raise _Failed if the variant passed its wall or CPU time (or the process died)."""
+        """Raise _Failed if the run passed its wall or CPU time (or the process died)."""
         if time.monotonic() > self._deadline:
-            raise _Failed(f"passed its wall time of {self.limits.variant:g} s for the run")
-        if self.cpu_time() - self._cpu_start > self.limits.cpu:
-            raise _Failed(f"passed its CPU time of {self.limits.cpu:g} s for the run")
+            raise _Failed(f"passed its wall time of {self._budget[0]:g} s for the run")
+        if self.cpu_time() - self._cpu_start > self._budget[1]:
+            raise _Failed(f"passed its CPU time of {self._budget[1]:g} s for the run")
         if not self.alive:
             raise _Failed(self._death(""))
 
-    def request(self, kind: int, data: mujoco.MjData, state: Any, layout: tuple[int, ...]
-                ) -> tuple[int, int]:
-        """Send the state of ``data``; wait for the answer; (status, n values).
+    def exchange(self, laws: Sequence[RemoteLaw], datas: Sequence[mujoco.MjData]) -> None:
+        """One round trip for every law of ``laws`` at the state of its ``datas`` entry.
 
-        Raises:
-            LawError: the process failed or timed out (it is then killed), or the law
-                raised (it stays alive).
+        Each law's answer (its command, or the LawError of its failure) is kept on it for
+        its next call (``reset`` first, then ``__call__``). A law whose slot failed fails
+        alone; a process that fails (times out, dies, passes its budget) is killed, and
+        every law it held fails with the reason.
         """
-        if data is not self._data:  # the views of data's arrays, looked up once
-            self._data, self._views = data, (data.qpos, data.qvel, data.act)
-        a, b, c, e = layout
-        qpos, qvel, act = self._views
-        state[0] = data.time
-        state[a:b] = qpos
-        state[b:c] = qvel
-        if e > c:
-            state[c:e] = act
-        header = self.header
+        live = sorted((law for law in laws if law.generation == self.generation and self.alive),
+                      key=lambda law: law.slot)
+        for law in laws:
+            if law.generation != self.generation or not self.alive:
+                law._answer = LawError(self.failure or "the law process was stopped",
+                                       where=self.label)
+        if not live:
+            return
+        ints, floats = self.header, self._floats
+        slots = 0
+        for law, data in zip(laws, datas, strict=True):
+            if law.generation != self.generation:
+                continue
+            a, b, c, e = law.layout
+            at = law.at
+            floats[at] = data.time
+            floats[at + a:at + b] = data.qpos
+            floats[at + b:at + c] = data.qvel
+            if e > c:
+                floats[at + c:at + e] = data.act
+            ints[law.ints + w.WANT] = w.STEP if law.was_reset else w.RESET
+            slots = max(slots, law.slot + 1)
+        ints[w.N_SLOTS] = slots
+        ints[w.DONE] = 0
         seq = self.seq = self.seq + 1
-        header[w.KIND] = kind
-        header[w.REQ] = seq
+        ints[w.REQ] = seq
         try:
             try:
                 w.ring(self._bell_in)
             except BlockingIOError:  # its bell is full: it reads no requests
                 raise _Failed("stopped reading its requests") from None
-            self._calls += 1
-            if self._calls % _CHECK_EVERY == 0:
+            self._rounds += 1
+            if self._rounds % _CHECK_EVERY == 0:
                 self.check_budget()
             self._wait(seq)
-            status, n = int(header[w.STATUS]), int(header[w.N_OUT])
-            if status != w.OK:
+            for law in live:
+                ints[law.ints + w.WANT] = w.IDLE
+            for law in live:  # in slot order, as the worker sends its reasons
+                status, n = ints[law.ints + w.STATUS], ints[law.ints + w.N_OUT]
+                if status == w.OK:
+                    if law.was_reset:
+                        n = min(max(n, 0), w.MAX_OUT)
+                        law._answer = self._floats[law.out:law.out + n].tolist()
+                    else:
+                        law._answer, law.was_reset = [], True
+                    continue
                 reply = self._reply(1.0, "")
-                raise _Failed(_text(reply.get("error")), where=_text(reply.get("where")),
-                              returned=_text(reply.get("returned")), kill=False)
+                if reply.get("slot") != law.slot:
+                    raise _Failed("sent an answer that is not the worker's")
+                law._answer = LawError(_text(reply.get("error")),
+                                       where=_text(reply.get("where")) or self.label,
+                                       returned=_text(reply.get("returned")))
         except _Failed as exc:
-            if exc.kill:
-                self.close()
-            raise LawError(exc.reason, where=exc.where or self.label,
-                           returned=exc.returned) from None
-        return status, min(max(n, 0), w.MAX_OUT)
+            self._kill(exc.reason)
+            for law in live:
+                law._answer = LawError(exc.reason, where=self.label)
 
     def _wait(self, seq: int) -> None:
         """Block on the bell until the answer ``seq`` is in.
 
-        Raises _Failed past the step's wall time, when the variant's budget is spent, or
-        when the process ended.
+        Raises _Failed when one law call (a slot of the round) passes the step's wall
+        time, when the run's budget is spent, or when the process ended.
         """
         header, bell = self.header, self._bell_out
         deadline = None
+        done = 0
         while True:
             try:
                 if not os.read(bell, 64):  # end of file: the process ended
@@ -627,7 +709,8 @@ class LawProcess:
             except BlockingIOError:  # _NAP_MS passed without an answer
                 pass
             now = time.monotonic()
-            if deadline is None:
+            if deadline is None or header[w.DONE] != done:  # a slot answered: the next one's
+                done = header[w.DONE]
                 deadline = now + self.limits.step - _NAP_MS / 1e3
             elif now > deadline:
                 raise _Failed(f"timed out after {self.limits.step:g} s")
@@ -690,30 +773,42 @@ def _text(value: Any, limit: int = QUOTED_LIMIT) -> str:
 
 
 class RemoteLaw:
-    """The judge's side of a law run in a LawProcess (the sim.law contract).
+    """The judge's side of a law run in a slot of a LawProcess (the sim.law contract).
 
-    ``__call__`` returns a view of the command in shared memory, valid until the next
-    call (the stepping loop copies it at once).
+    ``reset`` and ``__call__`` return the answer of the last ``LawProcess.exchange``
+    that included this law (a lockstep run makes one round trip for every variant), or,
+    without one, make a round trip for this law alone. The command is a list of floats,
+    the judge's own copy.
     """
 
-    def __init__(self, process: LawProcess, model: mujoco.MjModel):
+    def __init__(self, process: LawProcess, model: mujoco.MjModel, slot: int):
         self.process = process
+        self.slot = slot
+        self.generation = process.generation
         nq, nv, na = model.nq, model.nv, model.na
-        self._layout = (1, 1 + nq, 1 + nq + nv, 1 + nq + nv + na)
-        floats = memoryview(process.mm).cast("d")
-        n_state = 1 + nq + nv + na
-        self._state = floats[w.HEADER:w.HEADER + n_state]
-        self._out = np.frombuffer(process.mm, dtype=float, count=w.MAX_OUT,
-                                  offset=8 * (w.HEADER + n_state))
+        self.layout = (1, 1 + nq, 1 + nq + nv, 1 + nq + nv + na)
+        self.at = w.slot_floats(slot)  # its state in the channel's float64s
+        self.out = self.at + w.MAX_STATE  # its command there
+        self.ints = w.slot_ints(slot)
+        self.was_reset = False
+        self._answer: list[float] | LawError | None = None
 
     def __repr__(self) -> str:
-        return f"RemoteLaw({self.process.spec!r})"
+        return f"RemoteLaw({self.process.spec!r}, slot {self.slot})"
+
+    def _answered(self, data: mujoco.MjData) -> list[float]:
+        if self._answer is None:
+            self.process.exchange((self,), (data,))
+        answer, self._answer = self._answer, None
+        if isinstance(answer, LawError):
+            raise answer
+        assert answer is not None
+        return answer
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """The law's reset, in its process, at this state."""
-        self.process.request(w.RESET, data, self._state, self._layout)
+        self._answered(data)
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Sequence[float]:
         """The law's command at this state, computed in its process."""
-        _, n = self.process.request(w.STEP, data, self._state, self._layout)
-        return cast(Sequence[float], self._out[:n])
+        return self._answered(data)

@@ -11,14 +11,20 @@ descriptors:
   (the judge's own data: the law's source, the model, the setup); worker -> judge
   messages are one line of JSON each, so that nothing the law writes is unpickled by
   the judge.
-- ``--shm``: a memfd shared with the judge (``Channel``): the state of each control step
-  and the command answered, with two sequence numbers.
-- ``--bell-in`` / ``--bell-out``: doorbell pipes, rung only when the other side is
-  asleep; a side that waits spins on the sequence number first, then sleeps on its bell.
+- ``--shm``: a memfd shared with the judge, of a fixed binary layout (``SHM_SIZE``,
+  ``slot_ints``, ``slot_floats``): per slot, the state of each control step, the command
+  answered and its status; in the header, two sequence numbers.
+- ``--bell-in`` / ``--bell-out``: doorbell sockets, rung once per round each way.
 
-Each control step: the judge writes (time, qpos, qvel, act) and bumps the request
-number; the worker sets its own MjData to that state, runs ``mj_forward`` on its own
-copy of the model, calls the law, writes the command and bumps the reply number.
+The law process holds up to MAX_SLOTS variants in lockstep, each in a slot of its own
+(its own law instance, model and MjData). Each round (one control step of every
+variant still running): the judge writes each slot's (time, qpos, qvel, act) and what it
+wants of it (a step, the reset, or nothing), bumps the request number and rings; the
+worker, slot after slot, sets that slot's MjData to its state, runs ``mj_step1`` on
+its own copy of the model (the position and velocity stages: what the law sees in the
+judge's loop, which calls it after mj_step1), calls the law, writes the command and the status; then it
+bumps the reply number and rings back. A slot whose law raises or returns a bad command
+answers FAILED and sends its reason, tagged with its slot, as one JSON line.
 """
 
 from __future__ import annotations
@@ -37,37 +43,36 @@ from typing import Any
 
 # --- the shared channel (used by both sides) -------------------------------------------
 
-SHM_SIZE = 1 << 16  # [bytes]
-# int64 header slots
-REQ, KIND, REP, STATUS, N_OUT = range(5)
-HEADER = 8  # int64 slots before the float64 area
+# A fixed binary layout in the memfd: an int64 header, then SLOT_INTS int64 per slot,
+# then SLOT_FLOATS float64 per slot (its state, then at MAX_STATE its command). A slot
+# holds one variant of a lockstep run: its own law instance and MjData in the worker.
+MAX_SLOTS = 64  # variants in lockstep in one law process
+MAX_STATE = 768  # the most numbers of one state: 1 + nq + nv + na
 MAX_OUT = 256  # the most values one command may have
-# request kinds
-STEP, RESET = 1, 2
+SLOT_INTS = 4
+SLOT_FLOATS = MAX_STATE + MAX_OUT
+# int64 header slots: the request and reply numbers, the slots of the run, the slots
+# answered so far in this round (the judge's deadline runs per law call)
+REQ, REP, N_SLOTS, DONE = range(4)
+HEADER = 8  # int64 slots before the per-slot ints
+# per-slot int64s: what the judge asks of it this round, and its answer
+WANT, STATUS, N_OUT = range(3)
+FLOATS_AT = 8 * (HEADER + MAX_SLOTS * SLOT_INTS)  # [bytes] the first slot's floats
+SHM_SIZE = FLOATS_AT + 8 * MAX_SLOTS * SLOT_FLOATS  # [bytes]
+# request kinds (WANT): none this round, a control step, the reset at t = 0
+IDLE, STEP, RESET = 0, 1, 2
 # reply status
 OK, FAILED = 0, 1
-class Channel:
-    """Views on the shared memory: the header, the state area, the command area.
 
-    Args:
-        fd: the memfd (SHM_SIZE bytes).
-        n_state: floats of one state: 1 + nq + nv + na.
-    """
 
-    def __init__(self, fd: int, n_state: int):
-        if 8 * (HEADER + n_state + MAX_OUT) > SHM_SIZE:
-            raise ValueError(f"a state of {n_state} numbers does not fit the channel")
-        self.mm = mmap.mmap(fd, SHM_SIZE)
-        self.header = memoryview(self.mm).cast("q")
-        floats = memoryview(self.mm).cast("d")
-        self.state = floats[HEADER:HEADER + n_state]
-        self.out = floats[HEADER + n_state:HEADER + n_state + MAX_OUT]
+def slot_ints(slot: int) -> int:
+    """Index of slot ``slot``'s first int64 in the int64 view of the channel."""
+    return HEADER + slot * SLOT_INTS
 
-    def close(self) -> None:
-        """Release the views and the mapping."""
-        for view in (self.header, self.state, self.out):
-            view.release()
-        self.mm.close()
+
+def slot_floats(slot: int) -> int:
+    """Index of slot ``slot``'s first float64 (its state) in the float64 view."""
+    return FLOATS_AT // 8 + slot * SLOT_FLOATS
 
 
 def ring(bell: int) -> None:
@@ -344,71 +349,103 @@ class Worker:
             self.send(_error(exc, first.get("label", ""), ""))
             return
         self.send({"ok": True, "no_processes": how})
+        mm = mmap.mmap(self.shm, SHM_SIZE)
+        ints = memoryview(mm).cast("q")
+        floats = memoryview(mm).cast("d")
+        everything = np.frombuffer(mm, dtype=float)
+        slots: list[Slot | None] = [None] * MAX_SLOTS
         while True:
             try:
                 message = read_message(self.ctl_in)
             except EOFError:
                 return
+            k = int(message["slot"])
+            if message.get("clear"):
+                slots = [None] * MAX_SLOTS
             model = pickle.loads(message["model"])
-            data = mujoco.MjData(model)
             nq, nv, na = model.nq, model.nv, model.na
-            channel = Channel(self.shm, 1 + nq + nv + na)
-            state = np.asarray(channel.state)  # float64 views of the shared memory
-            out = np.asarray(channel.out)
-            qpos, qvel, act = state[1:1 + nq], state[1 + nq:1 + nq + nv], state[1 + nq + nv:]
+            slots[k] = None
             try:
                 law = cls(model, message["setup"])
             except BaseException as exc:  # noqa: BLE001
-                self.send(_error(exc, label, " (in __init__)"))
+                self.send({**_error(exc, label, " (in __init__)"), "slot": k})
                 continue
-            self.send({"ok": True})
-            self.serve(channel, int(message["seq"]), law, label, model, data, qpos, qvel, act,
-                       out, state, mujoco.mj_forward)
-            del out, state, qpos, qvel, act
-            channel.close()
+            at = slot_floats(k)
+            state = everything[at:at + 1 + nq + nv + na]  # float64 views of the shared memory
+            slots[k] = Slot(law, model, mujoco.MjData(model), floats, at, state[1:1 + nq],
+                            state[1 + nq:1 + nq + nv], state[1 + nq + nv:],
+                            everything[at + MAX_STATE:at + SLOT_FLOATS], slot_ints(k))
+            self.send({"ok": True, "slot": k})
+            self.serve(ints, int(message["seq"]), slots, label, mujoco.mj_step1)
 
-    def serve(self, channel: Channel, seen: int, law: Any, label: str, model: Any, data: Any,
-              qpos: Any, qvel: Any, act: Any, out: Any, state: Any, forward: Any) -> None:
-        """Answer requests after number ``seen``, until the judge sends a new variant."""
-        header = channel.header
+    def serve(self, ints: Any, seen: int, slots: list[Slot | None], label: str,
+              forward: Any) -> None:
+        """Answer rounds after number ``seen``, until the judge sends a control message.
+
+        Each round: every slot the judge wants, in slot order, its state set, mj_step1,
+        its law called, its command and status written; then the reply number.
+        """
         bell = self.bell_in
-        times = channel.state  # a memoryview: its item 0 is a float, read fast
-        d_qpos, d_qvel, d_act, na = data.qpos, data.qvel, data.act, act.size  # views, once
         while True:
             want = seen + 1
-            os.read(bell, 1)  # the judge rings once per request, and once for a new variant
-            if header[REQ] != want:
+            os.read(bell, 1)  # the judge rings once per round, and once for a message
+            if ints[REQ] != want:
                 return  # no request: the judge has sent a control message
             seen = want
-            kind = header[KIND]
-            data.time = times[0]
-            d_qpos[:] = qpos
-            d_qvel[:] = qvel
-            if na:
-                d_act[:] = act
-            forward(model, data)
-            status, n = OK, 0
-            try:
-                if kind == RESET:
-                    law.reset(model, data)
-                else:
-                    command = law(model, data)
-                    n = len(command)
-                    if n > MAX_OUT:
-                        raise ValueError(f"expected at most {MAX_OUT} numbers, got {n}")
-                    try:
-                        out[:n] = command
-                    except (TypeError, ValueError):
-                        status = FAILED
-                        self.send({"ok": False, "error": "expected a sequence of numbers",
-                                   "where": label, "returned": _describe(command)})
-            except BaseException as exc:  # noqa: BLE001 (SystemExit, MemoryError too)
-                status = FAILED
-                self.send(_error(exc, label))
-            header[STATUS] = status
-            header[N_OUT] = n
-            header[REP] = seen
+            done = 0
+            for k in range(min(max(ints[N_SLOTS], 0), MAX_SLOTS)):
+                slot = slots[k]
+                at = slot_ints(k)
+                kind = ints[at + WANT]
+                if slot is None or kind == IDLE:
+                    continue
+                ints[at + STATUS], ints[at + N_OUT] = self.answer(slot, kind, label, k,
+                                                                  forward)
+                done += 1
+                ints[DONE] = done
+            ints[REP] = seen
             ring(self.bell_out)
+
+    def answer(self, slot: Slot, kind: int, label: str, k: int, forward: Any) -> tuple[int, int]:
+        """One slot's law at its state: (status, values written)."""
+        model, data, law, out = slot.model, slot.data, slot.law, slot.out
+        data.time = slot.floats[slot.at]
+        data.qpos[:] = slot.qpos
+        data.qvel[:] = slot.qvel
+        if slot.act.size:
+            data.act[:] = slot.act
+        forward(model, data)
+        try:
+            if kind == RESET:
+                law.reset(model, data)
+                return OK, 0
+            command = law(model, data)
+            n = len(command)
+            if n > MAX_OUT:
+                raise ValueError(f"expected at most {MAX_OUT} numbers, got {n}")
+            try:
+                out[:n] = command
+            except (TypeError, ValueError):
+                self.send({"ok": False, "error": "expected a sequence of numbers",
+                           "where": label, "returned": _describe(command), "slot": k})
+                return FAILED, 0
+            return OK, n
+        except BaseException as exc:  # noqa: BLE001 (SystemExit, MemoryError too)
+            self.send({**_error(exc, label), "slot": k})
+            return FAILED, 0
+
+
+class Slot:
+    """One variant in the worker: its law, its model and MjData, its views of the channel."""
+
+    __slots__ = ("law", "model", "data", "floats", "at", "qpos", "qvel", "act", "out",
+                 "ints")
+
+    def __init__(self, law: Any, model: Any, data: Any, floats: Any, at: int, qpos: Any,
+                 qvel: Any, act: Any, out: Any, ints: int):
+        self.law, self.model, self.data = law, model, data
+        self.floats, self.at = floats, at  # the state's time: floats[at] (a fast item read)
+        self.qpos, self.qvel, self.act, self.out, self.ints = qpos, qvel, act, out, ints
 
 
 def main(argv: list[str] | None = None) -> None:

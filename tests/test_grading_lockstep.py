@@ -1,0 +1,159 @@
+"""A submission's variants in lockstep: one law process, one round trip per control step.
+
+The verdict of every variant is the in-process runner's (the same checks, passed or not,
+with the same error over tolerance); a variant whose law fails stops alone, and a law
+process that dies fails every variant it held, each with the reason.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sim import runner
+from sim.grading import grade as g
+from sim.grading import variants
+from sim.grading import worker as w
+from sim.grading.remote import LawProcess, Limits
+from sim.scenario import load
+from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.hostile import leftovers
+
+FAST = Limits(step=0.3, load=10.0)
+
+
+@pytest.fixture(autouse=True)
+def _private_tmp(tmp_path_factory, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
+
+
+def _law(tmp_path: Path, name: str, body: str) -> str:
+    path = tmp_path / f"{name}.py"
+    path.write_text(textwrap.dedent(body))
+    return f"{path}:Law"
+
+
+def _in_process(scenario: Path, law: str, n: int) -> list[runner.Result]:
+    s = load(scenario)
+    drawn = variants.draw(yaml.safe_load(scenario.read_text()), s, n=n, seed=0)
+    return [runner.run(x, law=law, diagnosis=False) for x in drawn.scenarios]
+
+
+def assert_same_verdicts(grade: g.Grade, here: list[runner.Result]) -> None:
+    """Each variant of the grade has the in-process run's checks, to 1e-12."""
+    assert len(grade.variants) == len(here)
+    for v, r in zip(grade.variants, here, strict=True):
+        assert v.reason is None and r.failure is None, v.reason
+        assert list(v.checks) == [c.name for c in r.checks]
+        for c in r.checks:
+            passed, badness = v.checks[c.name]
+            assert passed == bool(c.passed), (v.index, c.name)
+            assert badness == pytest.approx(g._badness(c), rel=1e-12, abs=1e-15), (v.index, c.name)
+        assert v.passed == r.passed
+
+
+@pytest.mark.parametrize("name", ["correct.py", "forgot_velocity_term.py"])
+def test_a_lockstep_grade_has_the_in_process_verdicts(name):
+    law = f"{SUBMISSIONS / name}:Law"
+    grade = g.grade(law, SCENARIOS / "ex3.yaml", n=3, seed=0)
+    assert_same_verdicts(grade, _in_process(SCENARIOS / "ex3.yaml", law, 3))
+    assert (grade.score == 1.0) == (name == "correct.py")
+
+
+def test_variants_of_another_length_and_period_step_together(write_scenario):
+    # Exercise 1 (a velocity command, its own control period): durations drawn apart.
+    text = (SCENARIOS / "ex1_i.yaml").read_text()
+    law = "controllers.min_energy_velocity:MinEnergyVelocity"
+    path = write_scenario(text, "ex1_i.yaml")
+    grade = g.grade(law, path, n=2, seed=3)
+    assert_same_verdicts(grade, [runner.run(x, law=law, diagnosis=False) for x in variants.draw(
+        yaml.safe_load(text), load(path), n=2, seed=3).scenarios])
+
+
+FAILS_ON_ONE = """
+    import numpy as np
+
+    class Law:  # exercise 3's correct law, but on the variants of T > 2 s it fails
+        def __init__(self, model, setup):
+            import importlib.util, sys
+            self.T = setup["controller"]["T"]
+            self.n = model.nu
+            self.calls = 0
+        def reset(self, model, data):
+            pass
+        def __call__(self, model, data):
+            self.calls += 1
+            if self.T > 2.0 and self.calls == 5:
+                FAILURE
+            return [0.0] * self.n
+"""
+
+
+@pytest.mark.parametrize("failure, reason", [
+    ("raise RuntimeError('only here')", "RuntimeError: only here"),
+    ("return [0.0] * (self.n + 1)", "expected 2 numbers, got 3"),
+    ("return [float('nan')] * self.n", "non-finite"),
+    ("return Liar()", "expected a sequence of numbers"),
+])
+def test_a_variant_whose_law_fails_stops_alone(tmp_path, failure, reason):
+    body = FAILS_ON_ONE.replace("FAILURE", failure) + """
+    class Liar:
+        def __len__(self): return 2
+        def __getitem__(self, k): raise IndexError("no")
+        def __array__(self, *a, **k): raise ValueError("no")
+        def __float__(self): raise OverflowError("lies")
+    """
+    grade = g.grade(_law(tmp_path, "one", body), SCENARIOS / "ex3.yaml", n=6, seed=0,
+                    limits=FAST)
+    T = [v.data["controller"]["T"] for v in grade.variants]
+    assert any(t > 2.0 for t in T) and any(t <= 2.0 for t in T)
+    for v, t in zip(grade.variants, T, strict=True):
+        if t > 2.0:  # failed at its 5th call, with its reason
+            assert v.reason is not None and reason in v.reason and "at step 4" in v.reason, v.reason
+        else:  # ran to its end: judged by its checks (a zero torque fails them)
+            assert v.reason is None and v.checks, v.reason
+    assert leftovers(os.getpid()) == []
+
+
+def test_a_law_process_that_dies_fails_every_variant_it_held(tmp_path):
+    body = FAILS_ON_ONE.replace("FAILURE", "import os; os._exit(3)")
+    grade = g.grade(_law(tmp_path, "dies", body), SCENARIOS / "ex3.yaml", n=6, seed=0,
+                    limits=FAST)
+    assert grade.score == 0.0
+    for v in grade.variants:
+        assert v.reason is not None and "the law process exited with status 3" in v.reason
+
+
+def test_a_slow_law_call_is_timed_per_call_not_per_round(tmp_path):
+    # Each call takes 0.1 s: a round of 7 variants takes 0.7 s, past the step limit of
+    # 0.3 s, yet no call is: the run goes on (two steps, then the wall time stops it).
+    body = """
+        import time
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                time.sleep(0.1)
+                return [0.0] * self.n
+    """
+    grade = g.grade(_law(tmp_path, "slow", body), SCENARIOS / "ex3.yaml", n=6, seed=0,
+                    limits=Limits(step=0.3, variant=0.3))
+    for v in grade.variants:
+        assert "passed its wall time of 2.1 s for the run" in v.reason, v.reason
+
+
+def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
+    monkeypatch.setattr(w, "MAX_SLOTS", 2)
+    law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    s = load(SCENARIOS / "ex3.yaml")
+    drawn = variants.draw(yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), s, n=4, seed=0)
+    with LawProcess(law) as process:
+        group = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
+                                                 strict=True)))
+    alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
+    assert [v.checks for v in group] == [v.checks for v in alone.variants]
