@@ -607,7 +607,7 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                 detail=f"{t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
                        f"{t['here']:.2f} s in-process; per variant-step "
                        f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
-                       f" + law {t['law'] * per:.1f} + worker's state set and mj_step1 "
+                       f" + law {t['law'] * per:.1f} + state copies and the worker's mj_step1 "
                        f"{t['forward'] * per:.1f} + hand-off "
                        f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}"))
     k, jobs = (2 if quick else 10), grading.cores()

@@ -15,11 +15,13 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numpy as np
 import yaml
 
 from sim import runner
 from sim.grading import grade as g
 from sim.grading import variants
+from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
 
@@ -103,9 +105,11 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     Apart: as ``testbed grade`` runs them, in lockstep in one law process in its sandbox,
     started once (its start is timed too, as ``start``). What the time per variant is
     made of: ``law`` [s], the law's own calls in-process (so ``here - law`` is the
-    judge's stepping, recording and checks), and ``forward`` [s], the worker's state set
-    and mj_step1 before every call; ``apart - here - forward`` is the hand-off (the state out, the
-    commands back, the two processes waking each other).
+    judge's stepping, recording and checks), and ``forward`` [s], the state's copies
+    (mj_getState, mj_setState) and the worker's mj_step1 before every call;
+    ``apart - here - forward`` is the rest of the hand-off (the slots' status and
+    commands, the rounds' bookkeeping, the two processes waking each other) and the
+    law's calls running slower in another process than in-process.
     """
     from sim.bench import interleaved
 
@@ -131,9 +135,10 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
 
 
 def _law_and_forward(scenarios: list[Any], law: str) -> tuple[float, float, int]:
-    """[s] the law's calls in-process over these runs, [s] the worker's work per call, calls.
+    """[s] the law's calls in-process over these runs, [s] the state's work per call, calls.
 
-    The worker's work: the state set into its own MjData, and mj_step1.
+    The state's work: the judge's mj_getState, the worker's mj_setState into its own
+    MjData, and its mj_step1.
     """
     from sim.law import load_class
 
@@ -145,6 +150,7 @@ def _law_and_forward(scenarios: list[Any], law: str) -> tuple[float, float, int]
         def __init__(self, model: mujoco.MjModel, setup: dict[str, Any]):
             self.law = cls(model, setup)
             self.scratch = mujoco.MjData(model)
+            self.state = np.zeros(mujoco.mj_stateSize(model, w.STATE))
 
         def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
             self.law.reset(model, data)
@@ -153,10 +159,9 @@ def _law_and_forward(scenarios: list[Any], law: str) -> tuple[float, float, int]
             t0 = time.perf_counter()
             command = self.law(model, data)
             t1 = time.perf_counter()
-            scratch = self.scratch  # what the worker does before each call
-            scratch.time = data.time
-            scratch.qpos[:] = data.qpos
-            scratch.qvel[:] = data.qvel
+            scratch = self.scratch  # what the judge and the worker do for each call
+            mujoco.mj_getState(model, data, self.state, w.STATE)
+            mujoco.mj_setState(model, scratch, self.state, w.STATE)
             mujoco.mj_step1(model, scratch)
             spent[0] += t1 - t0
             spent[1] += time.perf_counter() - t1

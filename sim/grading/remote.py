@@ -558,7 +558,7 @@ class LawProcess:
         """
         if not 0 <= slot < w.MAX_SLOTS:
             raise ValueError(f"expected a slot in [0, {w.MAX_SLOTS}), got {slot}")
-        n_state = 1 + model.nq + model.nv + model.na
+        n_state = mujoco.mj_stateSize(model, w.STATE)  # 1 + nq + nv + na
         if n_state > w.MAX_STATE:
             raise LawError(f"the model's state has {n_state} numbers, more than the "
                            f"{w.MAX_STATE} a law process takes", where=self.label)
@@ -633,28 +633,22 @@ class LawProcess:
         alone; a process that fails (times out, dies, passes its budget) is killed, and
         every law it held fails with the reason.
         """
-        live = sorted((law for law in laws if law.generation == self.generation and self.alive),
-                      key=lambda law: law.slot)
-        for law in laws:
-            if law.generation != self.generation or not self.alive:
-                law._answer = LawError(self.failure or "the law process was stopped",
-                                       where=self.label)
-        if not live:
-            return
-        ints, floats = self.header, self._floats
+        generation = self.generation if self.proc is not None else -1  # -1: none alive
+        live = []
+        ints, get_state = self.header, mujoco.mj_getState
         slots = 0
         for law, data in zip(laws, datas, strict=True):
-            if law.generation != self.generation:
+            if law.generation != generation:  # its process is gone
+                law._answer = LawError(self.failure or "the law process was stopped",
+                                       where=self.label)
                 continue
-            a, b, c, e = law.layout
-            at = law.at
-            floats[at] = data.time
-            floats[at + a:at + b] = data.qpos
-            floats[at + b:at + c] = data.qvel
-            if e > c:
-                floats[at + c:at + e] = data.act
+            get_state(law.model, data, law.state, w.STATE)  # time, qpos, qvel, act
             ints[law.ints + w.WANT] = w.STEP if law.was_reset else w.RESET
             slots = max(slots, law.slot + 1)
+            live.append(law)
+        if not live:
+            return
+        live.sort(key=_slot)
         ints[w.N_SLOTS] = slots
         ints[w.DONE] = 0
         seq = self.seq = self.seq + 1
@@ -733,6 +727,10 @@ class LawProcess:
         return done + live if self.proc is not None else done
 
 
+def _slot(law: RemoteLaw) -> int:
+    return law.slot
+
+
 def _socketpair() -> tuple[int, int]:
     """Two connected stream sockets, as plain file descriptors (judge end, worker end)."""
     a, b = socket.socketpair()
@@ -785,10 +783,10 @@ class RemoteLaw:
         self.process = process
         self.slot = slot
         self.generation = process.generation
-        nq, nv, na = model.nq, model.nv, model.na
-        self.layout = (1, 1 + nq, 1 + nq + nv, 1 + nq + nv + na)
-        self.at = w.slot_floats(slot)  # its state in the channel's float64s
-        self.out = self.at + w.MAX_STATE  # its command there
+        self.model = model
+        at = w.slot_floats(slot)  # its state in the channel's float64s
+        self.state = process._floats[at:at + mujoco.mj_stateSize(model, w.STATE)]
+        self.out = at + w.MAX_STATE  # its command there
         self.ints = w.slot_ints(slot)
         self.was_reset = False
         self._answer: list[float] | LawError | None = None

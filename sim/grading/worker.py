@@ -59,6 +59,9 @@ HEADER = 8  # int64 slots before the per-slot ints
 WANT, STATUS, N_OUT = range(3)
 FLOATS_AT = 8 * (HEADER + MAX_SLOTS * SLOT_INTS)  # [bytes] the first slot's floats
 SHM_SIZE = FLOATS_AT + 8 * MAX_SLOTS * SLOT_FLOATS  # [bytes]
+# A slot's state: (time, qpos, qvel, act), mj_getState's and mj_setState's order for
+# mjSTATE_TIME | mjSTATE_QPOS | mjSTATE_QVEL | mjSTATE_ACT (values of mujoco.mjtState).
+STATE = 1 | 2 | 4 | 8
 # request kinds (WANT): none this round, a control step, the reset at t = 0
 IDLE, STEP, RESET = 0, 1, 2
 # reply status
@@ -73,6 +76,9 @@ def slot_ints(slot: int) -> int:
 def slot_floats(slot: int) -> int:
     """Index of slot ``slot``'s first float64 (its state) in the float64 view."""
     return FLOATS_AT // 8 + slot * SLOT_FLOATS
+
+
+set_state: Any = None  # mujoco.mj_setState, once the worker has imported MuJoCo
 
 
 def ring(bell: int) -> None:
@@ -349,9 +355,10 @@ class Worker:
             self.send(_error(exc, first.get("label", ""), ""))
             return
         self.send({"ok": True, "no_processes": how})
+        global set_state
+        set_state = mujoco.mj_setState
         mm = mmap.mmap(self.shm, SHM_SIZE)
         ints = memoryview(mm).cast("q")
-        floats = memoryview(mm).cast("d")
         everything = np.frombuffer(mm, dtype=float)
         slots: list[Slot | None] = [None] * MAX_SLOTS
         while True:
@@ -371,10 +378,9 @@ class Worker:
                 self.send({**_error(exc, label, " (in __init__)"), "slot": k})
                 continue
             at = slot_floats(k)
-            state = everything[at:at + 1 + nq + nv + na]  # float64 views of the shared memory
-            slots[k] = Slot(law, model, mujoco.MjData(model), floats, at, state[1:1 + nq],
-                            state[1 + nq:1 + nq + nv], state[1 + nq + nv:],
-                            everything[at + MAX_STATE:at + SLOT_FLOATS], slot_ints(k))
+            # float64 views of the shared memory: the state (mj_setState's order), the command
+            slots[k] = Slot(law, model, mujoco.MjData(model), everything[at:at + 1 + nq + nv + na],
+                            everything[at + MAX_STATE:at + SLOT_FLOATS])
             self.send({"ok": True, "slot": k})
             self.serve(ints, int(message["seq"]), slots, label, mujoco.mj_step1)
 
@@ -409,11 +415,7 @@ class Worker:
     def answer(self, slot: Slot, kind: int, label: str, k: int, forward: Any) -> tuple[int, int]:
         """One slot's law at its state: (status, values written)."""
         model, data, law, out = slot.model, slot.data, slot.law, slot.out
-        data.time = slot.floats[slot.at]
-        data.qpos[:] = slot.qpos
-        data.qvel[:] = slot.qvel
-        if slot.act.size:
-            data.act[:] = slot.act
+        set_state(model, data, slot.state, STATE)
         forward(model, data)
         try:
             if kind == RESET:
@@ -438,14 +440,10 @@ class Worker:
 class Slot:
     """One variant in the worker: its law, its model and MjData, its views of the channel."""
 
-    __slots__ = ("law", "model", "data", "floats", "at", "qpos", "qvel", "act", "out",
-                 "ints")
+    __slots__ = ("law", "model", "data", "state", "out")
 
-    def __init__(self, law: Any, model: Any, data: Any, floats: Any, at: int, qpos: Any,
-                 qvel: Any, act: Any, out: Any, ints: int):
-        self.law, self.model, self.data = law, model, data
-        self.floats, self.at = floats, at  # the state's time: floats[at] (a fast item read)
-        self.qpos, self.qvel, self.act, self.out, self.ints = qpos, qvel, act, out, ints
+    def __init__(self, law: Any, model: Any, data: Any, state: Any, out: Any):
+        self.law, self.model, self.data, self.state, self.out = law, model, data, state, out
 
 
 def main(argv: list[str] | None = None) -> None:
