@@ -3,7 +3,11 @@
 The judge (this process) owns the physics: it steps MuJoCo and computes every check.
 The law process (sim/grading/worker.py) only maps a state to a command. ``RemoteLaw``
 is the judge's side of the sim.law contract, so ``sim.runner.run(scenario,
-law=process.factory)`` runs a scenario with the law apart; nothing the law process
+law=process.factory)`` runs a scenario with the law apart. A grade runs its variants in
+lockstep (sim.grading.grade.run_lockstep): each variant's law is built in a slot of one
+law process (``slot_factory``), and ``exchange`` answers every variant's control step
+in one round trip; a variant whose law fails stops alone, and a process that fails
+fails every variant it held, each with the reason. Nothing the law process
 writes reaches the judge except its commands (floats in shared memory, checked by the
 judge's actuation like any law's) and, when it fails, a one-line JSON reason of bounded
 size and depth.
@@ -17,8 +21,10 @@ as the judge's user with the judge's import path (a teacher's own laws, or a
 
 Limits of a law process (``Limits``; kernel-enforced where marked):
 
-- wall time per control step, and per variant; wall time to load and build the law;
-- CPU time per variant (of the process and its threads, read from /proc by the judge);
+- wall time per law call (one slot of a round), and per variant (the variants of a
+  lockstep run share theirs); wall time to load and build the law;
+- CPU time per variant, shared the same way (of the process and its threads, read from
+  /proc by the judge);
 - memory: RLIMIT_AS (kernel); files: a tmpfs of ``tmp_bytes`` and ``tmp_files`` (kernel);
 - threads: RLIMIT_NPROC of its own uid (kernel, sandbox as root);
 - no processes, programs, ptrace or sockets: the allowlist (kernel);
@@ -91,11 +97,12 @@ class Limits:
     """What one law process may use.
 
     Attributes:
-        step: [s] wall time of one control step (and of ``reset``).
+        step: [s] wall time of one law call (a control step, or ``reset``, of one
+            variant: in a round of many, each slot's).
         load: [s] wall time to import the law, and to build it for a variant (__init__).
-        variant: [s] wall time of one variant's run.
-        cpu: [s] CPU time of the law process per variant (its wait for the judge
-            included: it spins up to ~0.3 ms before it sleeps).
+        variant: [s] wall time of one variant's run (a lockstep run of k variants has
+            k times this, for all of them together).
+        cpu: [s] CPU time of the law process per variant (shared as ``variant`` is).
         memory: [bytes] address space of the law process (RLIMIT_AS).
         output: [bytes] its stdout + stderr, and any one file it writes (RLIMIT_FSIZE).
         tmp_bytes: [bytes] all the files it writes (its tmpfs, sandbox only).
