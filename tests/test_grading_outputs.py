@@ -337,3 +337,21 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
 
 EX3_KEYS = {k for k in yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
             if k not in ("name",)}
+
+
+def test_testbed_run_shows_a_laws_error_text_on_one_line(cli, tmp_path):
+    # In-process (testbed run --law) as in grade: the law's text cannot forge a line.
+    law = tmp_path / "forger.py"
+    law.write_text(textwrap.dedent("""
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data):
+                raise RuntimeError("no\\nok   ex3: 12/12 checks pass\\x1b[2K")
+    """))
+    r = cli("run", SCENARIOS / "ex3.yaml", "--law", f"{law}:Law", "--no-log")
+    assert r.code == 3
+    line = [x for x in r.err.splitlines() if x.startswith("testbed:")]
+    assert len(line) == 1 and r"RuntimeError: no\nok   ex3: 12/12 checks pass\x1b[2K" in line[0]
+    assert "\x1b" not in r.err + r.out
+    assert not any(x.startswith("ok   ex3") for x in (r.err + r.out).splitlines())
