@@ -33,6 +33,7 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 
 from sim.errors import SimulationError
+from sim.grading.text import one_line
 
 __all__ = ["SETUP_KEYS", "Law", "LawError"]
 
@@ -76,9 +77,11 @@ class LawError(SimulationError):
 
     def __init__(self, message: str, *, where: str, returned: str = "", step: int = 0,
                  time: float = 0.0):
-        self.detail = message
-        self.where = where
-        self.returned = returned
+        # The law's own text (its exception, its repr): one printable line, capped, as
+        # testbed grade shows it, so that it cannot forge a line of a table or a log.
+        self.detail = one_line(message)
+        self.where = one_line(where)
+        self.returned = one_line(returned)
         super().__init__(message, step=step, time=time)
         self.at(step, time)
 

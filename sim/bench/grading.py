@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numpy as np
 import yaml
 
 import controllers.stop_to_rest
@@ -22,13 +23,15 @@ from sim import resources, runner
 from sim.bench.timing import Figure, interleaved
 from sim.grading import grade as g
 from sim.grading import variants
+from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits
+from sim.law_loading import load_class
 from sim.scenario import load
 
 SCENARIOS = resources.scenarios()
 
 # A law that costs nothing: its round trip is the hand-off, the state copies and the
-# law process's own mj_forward.
+# law process's own mj_step1.
 _CONSTANT = """
     class Law:
         def __init__(self, model, setup):
@@ -42,23 +45,37 @@ _CONSTANT = """
 """
 
 
-def round_trip(scenario_file: Path, *, n_calls: int, rounds: int) -> dict[str, float]:
-    """[us] per call of a constant law: apart (RemoteLaw), in-process, and mj_forward."""
+def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int = 20
+               ) -> dict[str, float]:
+    """[us] per call of a constant law: apart, alone and in lockstep; in-process; mj_step1.
+
+    ``apart``: one variant, one round trip per call (RemoteLaw alone). ``lockstep``: per
+    variant-step of ``variants`` variants in one law process, one round trip for all of
+    them per step (LawProcess.exchange); of that, ``forward`` is the worker's mj_step1
+    of each variant (measured here). ``here``: the law called in-process.
+    """
     prepared = runner.prepare(load(scenario_file))
     m = prepared.robot.model
     d = mujoco.MjData(m)
     d.qpos[:] = prepared.experiment.q0
     mujoco.mj_forward(m, d)
     setup = prepared.experiment.setup
+    datas = [d] * variants
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "constant.py"
         path.write_text(textwrap.dedent(_CONSTANT))
         namespace: dict[str, Any] = {}
         exec(compile(path.read_text(), str(path), "exec"), namespace)  # noqa: S102 (the bench's own law)
         here = namespace["Law"](m, setup)
-        with LawProcess(f"{path}:Law") as process:
-            apart = process.factory(m, setup)
+        with LawProcess(f"{path}:Law") as alone, LawProcess(f"{path}:Law") as many:
+            apart = alone.factory(m, setup)
             apart.reset(m, d)
+            laws = [many.build(k, m, setup, clear=k == 0) for k in range(variants)]
+            many.begin(variants)
+            many.exchange(laws, datas)  # the resets
+            for law in laws:
+                law.reset(m, d)
+            lockstep_calls = max(1, n_calls // variants)
 
             def calls(law: Any) -> Any:
                 def go() -> None:
@@ -66,40 +83,93 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int) -> dict[str, f
                         law(m, d)
                 return go
 
+            def rounds_of_all() -> None:
+                exchange = many.exchange
+                for _ in range(lockstep_calls):
+                    exchange(laws, datas)
+                for law in laws:  # the answers of the last round, taken
+                    law(m, d)
+
             def forwards() -> None:
                 for _ in range(n_calls):
-                    mujoco.mj_forward(m, d)
+                    mujoco.mj_step1(m, d)
 
-            t = interleaved({"apart": calls(apart), "here": calls(here), "forward": forwards},
-                            rounds)
-    return {k: v / n_calls * 1e6 for k, v in t.items()}
+            t = interleaved({"apart": calls(apart), "here": calls(here), "forward": forwards,
+                             "lockstep": rounds_of_all}, rounds)
+    per = {k: v / n_calls * 1e6 for k, v in t.items()}
+    per["lockstep"] = t["lockstep"] / (lockstep_calls * variants) * 1e6
+    return per
 
 
 def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[str, float]:
     """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
 
     ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
-    Apart: one law process in its sandbox, started once (its start is timed too, as
-    ``start``).
+    Apart: as ``testbed grade`` runs them, in lockstep in one law process in its sandbox,
+    started once (its start is timed too, as ``start``). What the time per variant is
+    made of: ``law`` [s], the law's own calls in-process (so ``here - law`` is the
+    judge's stepping, recording and checks), and ``forward`` [s], the state's copies
+    (mj_getState, mj_setState) and the worker's mj_step1 before every call;
+    ``apart - here - forward`` is the rest of the hand-off (the slots' status and
+    commands, the rounds' bookkeeping, the two processes waking each other) and the
+    law's calls running slower in another process than in-process.
     """
     scenario = load(scenario_file)
     data = yaml.safe_load(Path(scenario_file).read_text(encoding="utf-8"))
     drawn = variants.draw(data, scenario, n=n, seed=0)
+    group = list(zip(range(len(drawn.data)), drawn.scenarios, drawn.data, strict=True))
 
     def here() -> None:
         for s in drawn.scenarios:
-            runner.run(s, law=law)
+            runner.run(s, law=law, diagnosis=False)
 
     def apart() -> None:
         t0 = time.perf_counter()
         with LawProcess(law) as process:
             timings["start"] = time.perf_counter() - t0
-            for s in drawn.scenarios:
-                runner.run(s, law=process.factory)
+            g.run_lockstep(process, group)
 
     timings: dict[str, float] = {}
     t = interleaved({"here": here, "apart": apart}, rounds)
-    return {**t, **timings}
+    law_time, forward_time, calls = _law_and_forward(drawn.scenarios, law)
+    return {**t, **timings, "law": law_time, "forward": forward_time, "calls": calls}
+
+
+def _law_and_forward(scenarios: list[Any], law: str) -> tuple[float, float, int]:
+    """[s] the law's calls in-process over these runs, [s] the state's work per call, calls.
+
+    The state's work: the judge's mj_getState, the worker's mj_setState into its own
+    MjData, and its mj_step1.
+    """
+    cls = load_class(law, base=Path.cwd())
+    spent = [0.0, 0.0]
+    calls = [0]
+
+    class Timed:
+        def __init__(self, model: mujoco.MjModel, setup: dict[str, Any]):
+            self.law = cls(model, setup)
+            self.scratch = mujoco.MjData(model)
+            self.state = np.zeros(mujoco.mj_stateSize(model, w.STATE))
+
+        def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+            self.law.reset(model, data)
+
+        def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> Any:
+            t0 = time.perf_counter()
+            command = self.law(model, data)
+            t1 = time.perf_counter()
+            scratch = self.scratch  # what the judge and the worker do for each call
+            mujoco.mj_getState(model, data, self.state, w.STATE)
+            mujoco.mj_setState(model, scratch, self.state, w.STATE)
+            mujoco.mj_step1(model, scratch)
+            spent[0] += t1 - t0
+            spent[1] += time.perf_counter() - t1
+            calls[0] += 1
+            return command
+
+    for s in scenarios:
+        runner.run(s, law=Timed, diagnosis=False)
+    return spent[0], spent[1], calls[0]
 
 
 def class_minutes(scenario_file: Path, law_file: Path, *, submissions: int, n: int,
@@ -131,29 +201,37 @@ def cores() -> int:
 def grading_figures(*, quick: bool) -> list[Figure]:
     """Figures of ``testbed grade``: the per-step round trip, a grade's time, a class's.
 
-    The round trip to the law process (in its sandbox) of a constant law; a grade's runs
-    with the law apart against the same runs in-process (target: at most 1.5x), both with
-    FILE.py laws (a module law runs trusted); 300 submissions of ex3 x 20 hidden variants,
-    measured on 10 (2 with --quick) and scaled (goal: 20 min).
+    The round trip to the law process (in its sandbox) of a constant law, per
+    variant-step of 20 variants in lockstep; a grade's runs (the scenario and 20 hidden
+    variants, in lockstep) with the law apart against the same runs in-process (target:
+    at most 1.5x), both with FILE.py laws (a module law runs trusted), and what a
+    variant-step apart is made of; 300 submissions of ex3 x 20 hidden variants, measured
+    on 10 (2 with --quick) and scaled (goal: 20 min).
     """
     calls = 2000 if quick else 20000
-    rt = round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5)
-    figures = [Figure("grade_round_trip_us", rt["apart"], 5.0, "us",
-                      detail=f"a constant law's call apart (state out, its mj_forward "
-                             f"{rt['forward']:.2f} us, command back) vs {rt['here']:.2f} us "
-                             "in-process")]
+    rt = round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5, variants=20)
+    figures = [Figure("grade_round_trip_us", rt["lockstep"], 5.0, "us",
+                      detail=f"per variant-step of a constant law, 20 variants in lockstep "
+                             f"(their states out, the worker's mj_step1 {rt['forward']:.2f} us "
+                             f"each, commands back); one variant alone {rt['apart']:.1f} us "
+                             f"per call; {rt['here']:.2f} us in-process")]
     # The exam's law of ex2 (controllers.stop_to_rest), graded as a student's file.
     correct = resources.submissions() / "correct.py"
     with tempfile.TemporaryDirectory() as tmp:
         stop = Path(tmp) / "stop_to_rest.py"  # the law's own file: numpy and MuJoCo only
         stop.write_text(Path(controllers.stop_to_rest.__file__).read_text())
-        for name, law, n in (("ex3", f"{correct}:Law", 2),
-                             ("ex2_planar3r", f"{stop}:StopToRest", 1)):
-            t = grade_ratio(SCENARIOS / f"{name}.yaml", law, n=n if quick else 4 * n,
-                                    rounds=1 if quick else 3)
-            figures.append(Figure(f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
-                                  detail=f"{t['apart']:.2f} s apart (law process start "
-                                         f"{t['start']:.2f} s) vs {t['here']:.2f} s in-process"))
+        for name, law in (("ex3", f"{correct}:Law"), ("ex2_planar3r", f"{stop}:StopToRest")):
+            # A grade's runs: the scenario and 20 hidden variants (grade's default).
+            t = grade_ratio(SCENARIOS / f"{name}.yaml", law, n=20, rounds=1 if quick else 3)
+            per = 1e6 / t["calls"]  # [us] per variant-step
+            figures.append(Figure(
+                f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
+                detail=f"{t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
+                       f"{t['here']:.2f} s in-process; per variant-step "
+                       f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
+                       f" + law {t['law'] * per:.1f} + state copies and the worker's mj_step1 "
+                       f"{t['forward'] * per:.1f} + hand-off "
+                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}"))
     k, jobs = (2 if quick else 10), cores()
     c = class_minutes(SCENARIOS / "ex3.yaml", correct, submissions=k, n=20, jobs=jobs)
     figures.append(Figure("grade_class_minutes_ex3", c["minutes"], 20.0, "min",
