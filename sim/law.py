@@ -33,7 +33,7 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 
 from sim.errors import SimulationError
-from sim.grading.text import one_line
+from sim.untrusted_text import one_line
 
 __all__ = ["SETUP_KEYS", "Law", "LawError"]
 

@@ -18,7 +18,7 @@ import yaml
 
 from sim.grading import outputs, variants
 from sim.grading.grade import Grade, Variant
-from sim.grading.text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
+from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
 from sim.scenario import load
 from tests.conftest import SCENARIOS, SUBMISSIONS
 

@@ -29,7 +29,7 @@ from typing import Any
 from sim.errors import ScenarioError
 from sim.grading.grade import COMPLETED, Grade, Variant
 from sim.grading.outputs import worst_variant
-from sim.grading.text import one_line
+from sim.untrusted_text import one_line
 
 POINT_KINDS = ("requirement", "design")  # the checks that judge the law
 DIGITS = 6  # points are rounded to this many decimals (the score is their sum)

@@ -12,7 +12,7 @@ not write again, and nothing else. Each worst-variant file is a scenario file (i
 relative paths rewritten for its folder) that starts with the command that reruns it,
 pasted from the folder where ``testbed grade`` ran.
 
-Every law-supplied string reaches these outputs through sim.grading.text.
+Every law-supplied string reaches these outputs through sim.untrusted_text.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import yaml
 
 from sim import atomic_files
 from sim.grading.grade import COMPLETED, Grade, Variant
-from sim.grading.text import one_line
+from sim.untrusted_text import one_line
 
 RESULTS_SUFFIX = ".json"
 WORST_GLOB = "worst-*.yaml"
@@ -72,7 +72,7 @@ def rerun_command(scenario_file: str | Path, law: str) -> str:
 
     Paths stay as given (relative to the folder where ``testbed grade`` ran), so the
     command works pasted there. A law spec that is not printable is shown escaped
-    (sim.grading.text): the command is then for reading, not for pasting.
+    (sim.untrusted_text): the command is then for reading, not for pasting.
     """
     parts = ["testbed", "run", str(scenario_file), "--law", law]
     return one_line(" ".join(shlex.quote(p) for p in parts))

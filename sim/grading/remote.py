@@ -71,7 +71,7 @@ import numpy as np
 from sim.errors import ScenarioError
 from sim.grading import sandbox as sb
 from sim.grading import worker as w
-from sim.grading.text import QUOTED_LIMIT, quote
+from sim.untrusted_text import QUOTED_LIMIT, quote
 from sim.law import LawError
 from sim.law_loading import split_spec
 
