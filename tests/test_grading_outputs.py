@@ -18,8 +18,8 @@ import yaml
 
 from sim.grading import outputs, variants
 from sim.grading.grade import Grade, Variant
-from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
 from sim.scenario import load
+from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
 from tests.conftest import SCENARIOS, SUBMISSIONS
 
 CORRECT = SUBMISSIONS / "correct.py"

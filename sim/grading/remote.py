@@ -71,9 +71,9 @@ import numpy as np
 from sim.errors import ScenarioError
 from sim.grading import sandbox as sb
 from sim.grading import worker as w
-from sim.untrusted_text import QUOTED_LIMIT, quote
 from sim.law import LawError
 from sim.law_loading import split_spec
+from sim.untrusted_text import QUOTED_LIMIT, quote
 
 WORKER = Path(w.__file__).resolve()
 SANDBOX = Path(sb.__file__).resolve()
