@@ -140,7 +140,7 @@ def test_a_flipped_null_space_term_is_caught(monkeypatch):
     sc = load(SCENARIOS / "ex1_avoid_ii.yaml").with_overrides({"duration": 0.05})
     ref = runner.run(sc).trajectory
     assert_same(batched.trajectories([sc])[0], ref)
-    monkeypatch.setattr("sim.batched.ex1.BatchedObstacleAvoidance", Flipped)
+    monkeypatch.setattr("sim.exercises.ex1.batched.BatchedObstacleAvoidance", Flipped)
     with pytest.raises(AssertionError, match="Mismatched elements"):
         assert_same(batched.trajectories([sc])[0], ref)
 
@@ -155,13 +155,13 @@ def test_a_flipped_F_is_caught(monkeypatch):
 
     sc = load(SCENARIOS / "ex3.yaml").with_overrides({"duration": 0.02, "controller.T": 0.02})
     ref = runner.run(sc).trajectory
-    monkeypatch.setattr("sim.batched.ex3.BatchedConstrainedInverseDynamics", Flipped)
+    monkeypatch.setattr("sim.exercises.ex3.batched.BatchedConstrainedInverseDynamics", Flipped)
     with pytest.raises(AssertionError, match="Mismatched elements"):
         assert_same(batched.trajectories([sc])[0], ref)
 
 
 def test_a_wrong_normal_force_is_caught(monkeypatch):
-    from sim.batched import ex3
+    from sim.exercises.ex3 import batched as ex3
 
     sc = load(SCENARIOS / "ex3.yaml").with_overrides({"duration": 0.02, "controller.T": 0.02})
     ref = runner.run(sc).trajectory

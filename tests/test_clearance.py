@@ -10,7 +10,7 @@ import numpy as np
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from sim.analytic import clearance as cl
 from sim.analytic import rpr
-from sim.exercises.ex1 import Obstacle
+from sim.exercises.ex1.exercise import Obstacle
 from sim.model import build
 from sim.params import RPRParams
 

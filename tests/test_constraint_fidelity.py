@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from sim.analytic.pr_segment import PathCubic, PRSegment
-from sim.exercises.ex3 import LineViolation, NormalForce
+from sim.exercises.ex3.exercise import LineViolation, NormalForce
 from sim.loop import Simulation
 from sim.model import build
 

@@ -16,7 +16,7 @@ import pytest
 from sim import diagnosis, runner
 from sim.diagnosis import Reference, Term, fit, read_coefficient
 from sim.errors import SimulationError
-from sim.exercises import ex3
+from sim.exercises.ex3 import exercise as ex3
 from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 
 LAWS = ROOT / "tests" / "laws"

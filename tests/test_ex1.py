@@ -22,7 +22,7 @@ from sim import runner
 from sim.analytic import clearance as cl
 from sim.analytic import min_energy, rpr
 from sim.errors import ScenarioError
-from sim.exercises.ex1 import Obstacle
+from sim.exercises.ex1.exercise import Obstacle
 from sim.model import build, full_mass_matrix
 from sim.params import RPRParams
 from sim.scenario import load, parse

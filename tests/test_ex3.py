@@ -19,7 +19,7 @@ from controllers.constrained_inverse_dynamics import ConstrainedInverseDynamics,
 from sim import runner
 from sim.analytic.pr_segment import PathCubic, PRSegment, Q2Cubic
 from sim.errors import ScenarioError, SimulationError
-from sim.exercises.ex3 import LineViolation, NormalForce, mujoco_ik
+from sim.exercises.ex3.exercise import LineViolation, NormalForce, mujoco_ik
 from sim.model import build
 from sim.params import PRSegmentParams
 from sim.scenario import load

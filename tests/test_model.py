@@ -8,7 +8,7 @@ import pytest
 
 from sim import robots
 from sim.errors import ScenarioError
-from sim.exercises.ex1 import Obstacle
+from sim.exercises.ex1.exercise import Obstacle
 from sim.model import MJCF_DIR, build, full_mass_matrix
 
 ROBOTS = sorted(robots.names())

@@ -113,7 +113,7 @@ _BOOM = '''\
 from typing import Literal
 
 from sim.exercises import ControllerType, Exercise, register
-from sim.exercises.ex2 import EXERCISE as EX2, Experiment, StopToRestConfig
+from sim.exercises.ex2.exercise import EXERCISE as EX2, Experiment, StopToRestConfig
 
 WHERE = "{where}"
 
@@ -194,7 +194,7 @@ def test_an_exception_in_a_plugins_variants_exits_2_naming_them(cli, boom, tmp_p
 
 
 def test_a_builtin_exercises_bug_is_not_blamed_on_a_plugin(monkeypatch):
-    from sim.exercises import ex2
+    from sim.exercises.ex2 import exercise as ex2
 
     def broken(self, traj):
         raise ZeroDivisionError("a bug of the testbed")

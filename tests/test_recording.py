@@ -275,7 +275,7 @@ def test_qpos_labels_name_every_joint():
 
 @pytest.fixture()
 def ex2_file(tmp_path):
-    pytest.importorskip("sim.exercises.ex2")
+    pytest.importorskip("sim.exercises.ex2.exercise")
     path = tmp_path / "short_stop.yaml"
     path.write_text("model: planar3r\ninitial: {q: [0.3, -0.5, 0.8], qdot: [0.5, -0.4, 0.6]}\n"
                     "controller: {type: stop_to_rest, T: 0.2}\nduration: 0.3\ntimestep: 1.0e-3\n")

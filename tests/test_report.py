@@ -22,7 +22,7 @@ from sim.loop import Trajectory  # noqa: E402
 from sim.scenario import parse  # noqa: E402
 from tests.conftest import SCENARIOS  # noqa: E402
 
-pytest.importorskip("sim.exercises.ex2")
+pytest.importorskip("sim.exercises.ex2.exercise")
 
 STOP_3R = """\
 name: stop_3r

@@ -33,10 +33,10 @@ from mujoco import batch as mjbatch
 
 from controllers.velocity_loop import _dense_addresses
 from sim.envs.base import TestbedEnv
-from sim.envs.pr_segment import PRSegmentEnv
-from sim.envs.rpr_velocity import RPRVelocityEnv
-from sim.envs.stop_to_rest import StopToRestEnv
 from sim.errors import SimulationError
+from sim.exercises.ex1.env import RPRVelocityEnv
+from sim.exercises.ex2.env import StopToRestEnv
+from sim.exercises.ex3.env import PRSegmentEnv
 
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
@@ -251,7 +251,7 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
     """testbed/PRSegment-v0, N at a time (see PRSegmentEnv).
 
     lambda: efc_force lives in the arena and cannot be bound, so lambda is read from
-    qfrc_constraint of the last physics step (sim.exercises.ex3.lambda_weights): the
+    qfrc_constraint of the last physics step (sim.exercises.ex3.exercise.lambda_weights): the
     vector env refuses a model where another constraint than the equality can act on
     the sliders q1 and s (a limit on q1, say).
     """

@@ -35,7 +35,7 @@ from sim.diagnosis import Reference
 from sim.errors import ScenarioError
 
 ENTRY_POINT_GROUP = "testbed.exercises"
-_BUILTIN = ("sim.exercises.ex1", "sim.exercises.ex2", "sim.exercises.ex3")
+_BUILTIN = ("sim.exercises.ex1.exercise", "sim.exercises.ex2.exercise", "sim.exercises.ex3.exercise")
 
 
 @runtime_checkable

@@ -28,10 +28,10 @@ _EXPORTS = {
     "SweepResult": "sim.sweep.results",
     "Worst": "sim.sweep.results",
     "format_table": "sim.sweep.results",
-    "draw_episodes": "sim.sweep.ex2_batch",
-    "run_batched": "sim.sweep.ex2_batch",
-    "episode_scenario": "sim.sweep.ex2_batch",
-    "_check_batch": "sim.sweep.ex2_batch",
+    "draw_episodes": "sim.exercises.ex2.sweep",
+    "run_batched": "sim.exercises.ex2.sweep",
+    "episode_scenario": "sim.exercises.ex2.sweep",
+    "_check_batch": "sim.exercises.ex2.sweep",
 }
 __all__ = sorted(k for k in _EXPORTS if not k.startswith("_"))
 

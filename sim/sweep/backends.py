@@ -37,8 +37,8 @@ OnRows = Callable[[list[Row]], None]
 CHUNKS_PER_WORKER = 4
 # Modules the pool's server imports before forking its workers (MuJoCo, the runner, the
 # exercises, sympy through the symbolic checks).
-PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.exercises.ex1",
-           "sim.exercises.ex2", "sim.exercises.ex3", "sim.grading.variants"]
+PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.exercises.ex1.exercise",
+           "sim.exercises.ex2.exercise", "sim.exercises.ex3.exercise", "sim.grading.variants"]
 
 
 def chunks(indices: list[int], workers: int) -> list[list[int]]:

@@ -30,7 +30,7 @@ DEFAULT_N = 1000
 
 def episodes_of(scenario: Scenario, robot: Any | None = None) -> distributions.Plan:
     """The plan of the scenario's sweep (section, legacy qdot_max, or the exercise's defaults)."""
-    from sim.sweep.ex2_batch import legacy_entries
+    from sim.exercises.ex2.sweep import legacy_entries
 
     robot = robot if robot is not None else runner.build_robot(scenario)
     return distributions.plan(scenario, legacy_entries(scenario, robot))
@@ -140,7 +140,7 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
                  progress: Progress | None,
                  take_uncounted: Callable[[list[Row]], None]) -> bool:
     """Run the sweep batched if a batched law applies; whether it did."""
-    from sim.sweep import ex2_batch
+    from sim.exercises.ex2 import sweep as ex2_batch
 
     if ex2_batch.applies(scenario, plan.keys, defaults=plan.defaults, law=law):
         # Progress follows the batch's steps: its rows come at the end, all at once.
@@ -177,9 +177,9 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
 def _ex2_batched(robot: Any, spec: episodes.Spec, indices: list[int],
                  take: Callable[[list[Row]], None], *, nthread: int,
                  progress: Progress | None) -> None:
-    """Exercise 2's batched path (sim.sweep.ex2_batch): draws here, one batch, the rows."""
-    from sim.exercises.ex2 import Experiment
-    from sim.sweep import ex2_batch
+    """Exercise 2's batched path (sim.exercises.ex2.sweep): draws here, one batch, the rows."""
+    from sim.exercises.ex2 import sweep as ex2_batch
+    from sim.exercises.ex2.exercise import Experiment
 
     drawn = [episodes.draw_feasible(spec, i, lambda sc: Experiment(sc, robot)) for i in indices]
     infeasible = [d for d in drawn if isinstance(d, Row)]

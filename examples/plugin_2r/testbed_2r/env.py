@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.envs.stop_to_rest import StopToRestEnv
+from sim.exercises.ex2.env import StopToRestEnv
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "tracking.yaml"
 

@@ -6,7 +6,7 @@ across episodes as (nsim, nv) arrays (controllers.stop_to_rest.BatchedStopToRest
 batched step is mj_step followed by the velocity stage at the new state, so the law
 sees what the one-at-a-time loop's controller sees after mj_step1. That loop
 (sim.runner / sim.loop) stays the reference: tests check the same trajectories to 1e-9.
-The checks are the exercise's own (sim.exercises.ex2.Experiment.checks_from), fed with
+The checks are the exercise's own (sim.exercises.ex2.exercise.Experiment.checks_from), fed with
 per-episode summaries accumulated during the run, so no trajectory is stored.
 
 It applies when every episode shares the model, the duration and A_max: the drawn keys
@@ -27,7 +27,7 @@ from mujoco import batch as mjbatch
 
 from controllers.stop_to_rest import BatchedStopToRest
 from sim.errors import ScenarioError, SimulationError
-from sim.exercises.ex2 import Experiment, Summary
+from sim.exercises.ex2.exercise import Experiment, Summary
 from sim.model import Robot
 from sim.scenario import Initial, Scenario
 

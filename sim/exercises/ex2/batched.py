@@ -31,7 +31,7 @@ class Episodes:
     """The episodes of one batch and their law.
 
     Args:
-        experiments: one sim.exercises.ex2.Experiment per episode.
+        experiments: one sim.exercises.ex2.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
     """

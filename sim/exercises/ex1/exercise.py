@@ -566,7 +566,7 @@ EXERCISE = Exercise(
     variants="sim.grading.variants:draw_ex1",
     answers="ex1",
     environments={"testbed/RPRVelocity-v0": Environment(
-        "sim.envs.rpr_velocity:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
-    batched="sim.batched.ex1",
+        "sim.exercises.ex1.env:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
+    batched="sim.exercises.ex1.batched",
     diagnosis={"min_energy_velocity": REFERENCE_I, "min_energy_velocity_avoid": REFERENCE_II},
 )

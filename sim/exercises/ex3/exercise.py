@@ -631,7 +631,7 @@ EXERCISE = Exercise(
     variants="sim.grading.variants:draw_ex3",
     answers="ex3",
     environments={"testbed/PRSegment-v0": Environment(
-        "sim.envs.pr_segment:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
-    batched="sim.batched.ex3",
+        "sim.exercises.ex3.env:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
+    batched="sim.exercises.ex3.batched",
     diagnosis={"constrained_inverse_dynamics": REFERENCE},
 )

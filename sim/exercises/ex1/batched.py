@@ -4,7 +4,7 @@ The laws are controllers.min_energy_velocity.BatchedMinEnergyVelocity and
 controllers.obstacle_avoidance.BatchedObstacleAvoidance, built from each episode's own
 law (its p'_d, gains, obstacle); the torques come from
 controllers.velocity_loop.BatchedVelocityLoop. The recorded signals are the loop's
-diagnostic probes (sim.exercises.ex1.DIAGNOSTICS), read from the batched law's
+diagnostic probes (sim.exercises.ex1.exercise.DIAGNOSTICS), read from the batched law's
 attributes of the same names.
 """
 
@@ -20,7 +20,7 @@ from controllers.min_energy_velocity import BatchedMinEnergyVelocity
 from controllers.obstacle_avoidance import BatchedObstacleAvoidance
 from controllers.velocity_loop import BatchedVelocityLoop
 from sim.batched import Signal
-from sim.exercises.ex1 import DIAGNOSTICS
+from sim.exercises.ex1.exercise import DIAGNOSTICS
 
 
 def supports(scenario: Any) -> bool:
@@ -37,7 +37,7 @@ class Episodes:
     """The episodes of one batch: the law, its velocity loop, and the signals.
 
     Args:
-        experiments: one sim.exercises.ex1.Experiment per episode.
+        experiments: one sim.exercises.ex1.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
     """

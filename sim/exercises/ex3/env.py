@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from sim.envs.base import TestbedEnv
-from sim.exercises.ex3 import LambdaWeights, NormalForce, lambda_weights
+from sim.exercises.ex3.exercise import LambdaWeights, NormalForce, lambda_weights
 
 
 class PRSegmentEnv(TestbedEnv):
@@ -27,7 +27,7 @@ class PRSegmentEnv(TestbedEnv):
 
     lambda is read from qfrc_constraint after the step (lambda_weights) where the
     equality is the only constraint on the dofs q1 and s, as in the exam's model; else
-    from the equality's rows of efc_force after each mj_step2 (sim.exercises.ex3's
+    from the equality's rows of efc_force after each mj_step2 (sim.exercises.ex3.exercise's
     NormalForce), which mj_step1 rebuilds.
 
     Args:

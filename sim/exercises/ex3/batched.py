@@ -1,7 +1,7 @@
 """Exercise 3 batched: law (25) across episodes and the loop's three signals.
 
 The law is controllers.constrained_inverse_dynamics.BatchedConstrainedInverseDynamics,
-built from each episode's own law. The signals are those of sim.exercises.ex3's probes:
+built from each episode's own law. The signals are those of sim.exercises.ex3.exercise's probes:
 
 - ``p`` and ``line_violation``: site ee of the state the step starts from (the batch's
   site_xpos before the step);
@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers.constrained_inverse_dynamics import BatchedConstrainedInverseDynamics
 from sim.batched import Signal
-from sim.exercises.ex3 import lambda_weights
+from sim.exercises.ex3.exercise import lambda_weights
 
 
 def supports(scenario: Any) -> bool:
@@ -41,7 +41,7 @@ class Episodes:
     """The episodes of one batch, their law and the signals of ex3's probes.
 
     Args:
-        experiments: one sim.exercises.ex3.Experiment per episode.
+        experiments: one sim.exercises.ex3.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
     """

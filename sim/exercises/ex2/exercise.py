@@ -392,7 +392,7 @@ EXERCISE = Exercise(
     variants="sim.grading.variants:draw_ex2",
     answers="ex2",
     environments={"testbed/StopToRest-v0": Environment(
-        "sim.envs.stop_to_rest:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
-    batched="sim.batched.ex2",
+        "sim.exercises.ex2.env:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
+    batched="sim.exercises.ex2.batched",
     diagnosis={"stop_to_rest": REFERENCE},
 )
