@@ -61,7 +61,7 @@ class ControllerConfig(_Schema):
 
 
 class Sweep(_Schema):
-    """The draws of ``testbed sweep``: a distribution per dotted key (sim.sweep.distributions).
+    """The draws of ``testbed sweep``: a distribution per dotted key (sim.distributions).
 
     ``params.B.1: {uniform: [0.8, 1.2]}`` and the like; the forms are checked here, the
     keys against the scenario when a sweep starts.
@@ -76,7 +76,7 @@ class Sweep(_Schema):
 
     @model_validator(mode="after")
     def _forms(self) -> Sweep:
-        from sim.sweep.distributions import check_form
+        from sim.distributions import check_form
 
         for key, spec in (self.model_extra or {}).items():
             check_form(key, spec)

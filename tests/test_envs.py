@@ -69,7 +69,7 @@ def test_normalized_action_maps_affinely_onto_the_physical_bounds(env_id):
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
 def test_command_map_is_the_affine_map_of_the_clipped_action(n):
     """Every size (2 and 3 unrolled) against numpy, on bounds that are not symmetric."""
-    from sim.envs.base import command_map
+    from sim.environment import command_map
 
     rng = np.random.default_rng(n)
     lo = -rng.uniform(1, 5, n)
@@ -184,7 +184,7 @@ Q1_LIMITED = {"params": {"joint_range": {"q1": [1.0, 2.0]}}, "duration": 1.0, "t
 
 def test_pr_segment_lambda_with_a_limit_on_q1_is_still_the_normal_force():
     """With a limit on q1 qfrc_constraint mixes in its force: lambda comes from efc rows."""
-    from sim.envs.base import load_scenario
+    from sim.environment import load_scenario
 
     scenario = load_scenario(SCENARIOS / "ex3.yaml", "", Q1_LIMITED)
     reference = runner.run(scenario).trajectory

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import yaml
 
-from sim import runner
+from sim import distributions, runner
 from sim.errors import ScenarioError
 from sim.grading import variants
 from sim.scenario import load, parse
-from sim.sweep import distributions, episodes, maps, results
+from sim.sweep import episodes, maps, results
 from sim.sweep.run import sweep
 from tests.conftest import EX1_SWEEP, SCENARIOS
 

@@ -32,7 +32,7 @@ from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 
 from controllers.velocity_loop import _dense_addresses
-from sim.envs.base import TestbedEnv
+from sim.environment import TestbedEnv
 from sim.errors import SimulationError
 from sim.exercises.ex1.env import RPRVelocityEnv
 from sim.exercises.ex2.env import StopToRestEnv

@@ -20,8 +20,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from sim import plugins
+from sim.distributions import Plan, full_mapping, set_key
 from sim.errors import ScenarioError, SimulationError
-from sim.sweep.distributions import Plan, full_mapping, set_key
 
 # Draws of one episode before its row says infeasible.
 MAX_DRAWS = 100
@@ -101,7 +101,7 @@ class Spec:
 
     Attributes:
         data: the scenario's mapping (as its file holds it, defaults not filled).
-        full: the same with every default filled (sim.sweep.distributions.full_mapping).
+        full: the same with every default filled (sim.distributions.full_mapping).
         source: the scenario file (for messages).
         plan: the draws.
         seed: the sweep's seed.

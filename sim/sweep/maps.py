@@ -85,7 +85,7 @@ def chosen_check(result: SweepResult, name: str | None) -> Worst | None:
 
 def nominal_value(result: SweepResult, key: str) -> Any:
     """The scenario's own value of ``key`` (None if it has none)."""
-    from sim.sweep.distributions import full_mapping, get_key
+    from sim.distributions import full_mapping, get_key
 
     if key in result.nominal:
         return result.nominal[key]

@@ -2,7 +2,7 @@
 
 The steps: validate the scenario and build its robot once (bad input exits 2 before any
 episode), check that the law loads and that the scenario itself sets up, make the plan
-of the draws (sim.sweep.distributions), pick the backend (sim.sweep.backends), and
+of the draws (sim.distributions), pick the backend (sim.sweep.backends), and
 collect the rows as they finish. Ctrl-C ends the sweep with the rows finished so far
 (``interrupted``).
 """
@@ -14,10 +14,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from sim import runner
+from sim import distributions, runner
 from sim.errors import ScenarioError
 from sim.scenario import Scenario, load
-from sim.sweep import backends, distributions, episodes
+from sim.sweep import backends, episodes
 from sim.sweep.episodes import Row
 from sim.sweep.results import SweepResult
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from controllers.velocity_loop import VelocityLoop
-from sim.envs.base import TestbedEnv
+from sim.environment import TestbedEnv
 
 
 class _ActionVelocity:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.envs.base import TestbedEnv
+from sim.environment import TestbedEnv
 
 
 class StopToRestEnv(TestbedEnv):

@@ -83,7 +83,8 @@ def draw_episodes(
     Raises:
         ScenarioError: a bad section, or an episode with no feasible draw.
     """
-    from sim.sweep import distributions, episodes
+    from sim import distributions
+    from sim.sweep import episodes
 
     plan = distributions.plan(scenario, legacy_entries(scenario, robot))
     spec = episodes.make_spec(scenario, plan, seed=seed, law=None)
@@ -108,7 +109,7 @@ def legacy_entries(scenario: Scenario, robot: Robot) -> dict[str, Any]:
     Raises:
         ScenarioError: a qdot_max of the wrong length.
     """
-    from sim.sweep.distributions import Uniform
+    from sim.distributions import Uniform
 
     if scenario.sweep is None or scenario.sweep.qdot_max is None:
         return {}

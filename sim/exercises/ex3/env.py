@@ -7,7 +7,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim.envs.base import TestbedEnv
+from sim.environment import TestbedEnv
 from sim.exercises.ex3.exercise import LambdaWeights, NormalForce, lambda_weights
 
 
