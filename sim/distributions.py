@@ -194,7 +194,7 @@ class Plan:
         keys: the drawn dotted keys, in the section's order (the results' columns).
         random: key -> distribution of the random keys.
         grids: key -> grid, in the section's order.
-        defaults: draw the exercise's defaults first (sim.grading.variants), then the keys.
+        defaults: draw the exercise's defaults first (sim.exercises.draws.defaults), then the keys.
         nominal: key -> the scenario's own value (the exam's point of a map).
     """
 

@@ -20,6 +20,7 @@ from sim.law import LawChoice, LawError, label_of
 from sim.loop import Simulation, Trajectory, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
+from sim.table import format_table
 
 
 @dataclass
@@ -89,8 +90,6 @@ class Result:
 
     def table(self) -> str:
         """The checks as the aligned text table ``testbed run`` prints (sim.table)."""
-        from sim.table import format_table
-
         return format_table(self)
 
     def to_dataframe(self) -> Any:
@@ -337,7 +336,7 @@ def answer_checks(scenario: Scenario, *, simulated: Mapping[str, Any] | None = N
         ScenarioError: an unknown quantity, or an expression that does not parse or uses
             unknown symbols, naming ``answers.<name>`` after the scenario file.
     """
-    from sim.symbolic.answers import check_answers, data_from_scenario
+    from sim.symbolic.answers import check_answers, data_from_scenario  # sympy, on first answers
 
     try:
         problem, data = data_from_scenario(scenario)

@@ -14,7 +14,9 @@ import yaml
 
 from sim import distributions, runner
 from sim.errors import ScenarioError
-from sim.grading import variants
+from sim.exercises import draws
+from sim.exercises.ex2 import variants as ex2_variants
+from sim.exercises.ex3 import variants as ex3_variants
 from sim.scenario import load, parse
 from sim.sweep import episodes, maps, results
 from sim.sweep.run import sweep
@@ -137,13 +139,13 @@ def test_without_a_section_the_exercise_defaults_are_grades_variants():
     row = res.rows[1]
     # The default draw is testbed grade's: the same function, fed the episode's generator.
     data = episodes.make_spec(sc, distributions.plan(sc), seed=7, law=None).data
-    want = variants.sweep_defaults(sc)(data, sc, np.random.default_rng([7, 1]))
+    want = draws.defaults(sc)(data, sc, np.random.default_rng([7, 1]))
     assert row.redraws == 0
     assert row.values["params.L"] == want["params"]["L"]
     assert row.values["params.B.1"] == want["params"]["B"][1]
     assert row.values["controller.T"] == want["controller"]["T"]
-    assert variants.sweep_defaults(load(SCENARIOS / "ex2_rpr.yaml")) is variants.draw_ex2
-    assert variants.sweep_defaults(sc) is variants.draw_ex3
+    assert draws.defaults(load(SCENARIOS / "ex2_rpr.yaml")) is ex2_variants.draw
+    assert draws.defaults(sc) is ex3_variants.draw
 
 
 def test_choice_and_normal_draw_their_values():

@@ -13,13 +13,16 @@ An exercise brings a control problem to the loop. Its record names:
   law is told which term its commands differ by; the Experiment may also offer the
   report its reference curves (``reference_curves(traj)``, sim.curves);
 - where it has them: the hidden variants of ``testbed grade`` (and the default draws of
-  a sweep), its problem in sim.symbolic.answers, its gymnasium environments, its
-  batched form (sim.batched).
+  a sweep), its problem for a scenario's ``answers:`` (sim.symbolic.answers.Answers),
+  its gymnasium environments, its batched form (sim.batched).
 
-The built-in exercises are sim/exercises/ex1.py, ex2.py and ex3.py (each ends with its
-``EXERCISE`` record). A new one is registered with :func:`register`, from a plug-in
-(sim.plugins: a scenario's ``plugins: [file.py]`` or an entry point in the group
-``testbed.exercises``). Nothing outside an exercise's module branches on its name.
+Each built-in exercise is a package of its own, sim/exercises/ex1/, ex2/ and ex3/, laid
+out as a plug-in is: ``exercise.py`` (its config, sections, experiment, checks and
+``EXERCISE`` record), ``variants.py``, ``answers.py``, ``batched.py`` and ``env.py``.
+A new one is registered with :func:`register`, from a plug-in (sim.plugins: a
+scenario's ``plugins: [file.py]`` or an entry point in the group ``testbed.exercises``).
+The record is the only index: nothing outside an exercise's package names it, branches
+on its name or keeps a table keyed by it.
 """
 
 from __future__ import annotations
@@ -27,15 +30,21 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from sim import plugins
 from sim.diagnosis import Reference
 from sim.errors import ScenarioError
 
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
+    from sim.symbolic.answers import Answers
+
 ENTRY_POINT_GROUP = "testbed.exercises"
-_BUILTIN = ("sim.exercises.ex1.exercise", "sim.exercises.ex2.exercise", "sim.exercises.ex3.exercise")
+BUILTIN = ("sim.exercises.ex1", "sim.exercises.ex2", "sim.exercises.ex3")
 
 
 @runtime_checkable
@@ -134,9 +143,10 @@ class Exercise:
         sections: top-level scenario key -> its annotation (a schema or ``Schema | None``;
             absent keys are None).
         variants: the hidden variants of ``testbed grade`` and the default draws of a
-            sweep: ``(data, scenario, rng) -> data`` (sim.grading.variants), or
+            sweep: ``(data, scenario, rng) -> data`` (sim.exercises.draws.Draw), or
             "module:function"; None: the exercise has none.
-        answers: the name of its problem in sim.symbolic.answers, or None.
+        answers: its problem for a scenario's ``answers:`` (sim.symbolic.answers.Answers),
+            or "module:NAME" (imported when first used: sympy); None: it has none.
         environments: gymnasium id -> Environment.
         batched: the module of its batched form (many episodes in one mujoco.batch,
             the exam's laws across episodes: sim.batched), or None: it has none.
@@ -152,7 +162,7 @@ class Exercise:
     experiment: type[Any] | str
     sections: Mapping[str, Any] = field(default_factory=dict)
     variants: Callable[..., Any] | str | None = None
-    answers: str | None = None
+    answers: Answers | str | None = None
     environments: Mapping[str, Environment] = field(default_factory=dict)
     batched: str | None = None
     diagnosis: Mapping[str, Reference] = field(default_factory=dict)
@@ -160,15 +170,15 @@ class Exercise:
 
     def experiment_class(self) -> type[Any]:
         """The Experiment class (imported on first use when given as a string)."""
-        from sim.plugins import attribute
-
-        return attribute(self.experiment)
+        return plugins.attribute(self.experiment)
 
     def variants_function(self) -> Callable[..., Any] | None:
         """The variants function, or None."""
-        from sim.plugins import attribute
+        return None if self.variants is None else plugins.attribute(self.variants)
 
-        return None if self.variants is None else attribute(self.variants)
+    def answers_problem(self) -> Answers | None:
+        """Its problem for a scenario's ``answers:``, or None."""
+        return None if self.answers is None else plugins.attribute(self.answers)
 
 
 _REGISTRY: dict[str, Exercise] = {}
@@ -240,7 +250,7 @@ def find(controller_type: Any) -> Exercise | None:
 def exam_exercises() -> tuple[str, ...]:
     """The names of the exam's own exercises (the built-in ones, not a plug-in's)."""
     _load()
-    return tuple(importlib.import_module(m).EXERCISE.name for m in _BUILTIN)
+    return tuple(importlib.import_module(m).EXERCISE.name for m in BUILTIN)
 
 
 def controller_types() -> tuple[str, ...]:
@@ -248,7 +258,7 @@ def controller_types() -> tuple[str, ...]:
     return tuple(t for e in all_exercises() for t in e.controllers)
 
 
-def of(scenario: Any) -> Exercise:
+def of(scenario: Scenario) -> Exercise:
     """The exercise of a validated scenario."""
     exercise = find(scenario.controller.type)
     if exercise is None:  # a scenario validated before its exercise was unregistered
@@ -265,7 +275,7 @@ def builtin_law(controller_type: str) -> str:
     return exercise.controllers[controller_type].law
 
 
-def create(scenario: Any, robot: Any, *, law: Any = None) -> Any:
+def create(scenario: Scenario, robot: Robot, *, law: Any = None) -> Any:
     """The Experiment for ``scenario`` on the compiled ``robot``.
 
     ``law`` (a sim.law.LawChoice) is the law under test, overriding the scenario's.
@@ -279,11 +289,9 @@ def _load() -> None:
     if _loaded:
         return
     _loaded = True
-    for module in _BUILTIN:
+    for module in BUILTIN:
         exercise = importlib.import_module(module).EXERCISE
         _REGISTRY.setdefault(exercise.name, exercise)
-    from sim import plugins
-
     for exercise in plugins.entry_point_objects(ENTRY_POINT_GROUP, Exercise):
         if all(find(t) is None for t in exercise.controllers):
             _REGISTRY.setdefault(exercise.name, exercise)

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any
 
+from sim import exercises
 from sim.errors import ScenarioError
 from sim.sweep.episodes import Row, Spec, run_chunk
 
@@ -36,9 +37,9 @@ OnRows = Callable[[list[Row]], None]
 # per-task cost (pickling the spec, Ray's scheduling) small against an episode.
 CHUNKS_PER_WORKER = 4
 # Modules the pool's server imports before forking its workers (MuJoCo, the runner, the
-# exercises, sympy through the symbolic checks).
-PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.exercises.ex1.exercise",
-           "sim.exercises.ex2.exercise", "sim.exercises.ex3.exercise", "sim.grading.variants"]
+# exercises: the registry's built-in ones, sympy through the symbolic checks).
+PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.grading.variants",
+           *exercises.BUILTIN]
 
 
 def chunks(indices: list[int], workers: int) -> list[list[int]]:

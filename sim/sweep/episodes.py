@@ -19,9 +19,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sim import plugins
+from sim import plugins, runner
 from sim.distributions import Plan, full_mapping, set_key
 from sim.errors import ScenarioError, SimulationError
+from sim.exercises import draws
+from sim.scenario import parse
 
 # Draws of one episode before its row says infeasible.
 MAX_DRAWS = 100
@@ -153,14 +155,12 @@ def draw(spec: Spec, index: int, rng: np.random.Generator, base: Any) -> tuple[d
 
     ``base`` is the scenario (validated), for the exercise's default draws.
     """
-    from sim.grading import variants
-
     data = copy.deepcopy(spec.data)
     values: dict[str, Any] = {}
     if spec.plan.defaults:
         # A plug-in's variants raising is bad input naming its file and line (exit 2).
         with plugins.guard(base.exercise, "variants", source=base.source):
-            drawn = variants.sweep_defaults(base)(data, base, rng)
+            drawn = draws.defaults(base)(data, base, rng)
         values.update(_changed(data, drawn))
         data = drawn
     fixed = spec.plan.grid_point(index)
@@ -182,8 +182,6 @@ def draw_feasible(spec: Spec, index: int, accept: Callable[[Any], Any]
         (scenario, what accept returned, draws refused, drawn values), or the
         INFEASIBLE row when no draw was taken.
     """
-    from sim.scenario import parse
-
     base = parse({**spec.data}, source=spec.source)
     rng = np.random.default_rng([spec.seed, index])
     tries = 1 if spec.plan.deterministic else MAX_DRAWS
@@ -207,8 +205,6 @@ def run_episode(spec: Spec, index: int) -> Row:
     set-up the exercise refuses (ScenarioError before any step) is drawn again. A law or
     a simulation that fails makes a row with status ERROR and the reason.
     """
-    from sim import runner
-
     failure: list[SimulationError] = []
 
     def accept(scenario: Any) -> Any:

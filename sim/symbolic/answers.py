@@ -1,6 +1,6 @@
 """A student's answers, checked against the derived quantities (or against a run).
 
-``check_answers("ex2", {"q_f": "q0 + T*qdot0/3", "qddot_0": "-2*qdot0/T"}, data)`` returns
+``check_answers(problem, {"q_f": "q0 + T*qdot0/3", "qddot_0": "-2*qdot0/T"}, data)`` returns
 one sim.checks.Check per answer, named ``answers.<name>``:
 
 - an expression (a string, or nested lists of strings for a vector or matrix) is parsed
@@ -16,18 +16,11 @@ named there is compared with that value instead, numerically, within ``simulated
 (or the digits given, if coarser): for a law of another design, whose run the exam's
 derivation does not describe.
 
-Problems, their symbols and quantities (``QUANTITIES``):
-
-| problem | symbols | quantities | data keys |
-|---|---|---|---|
-| ex1 (RPR) | q1 q2 q3 l1 l2 l3 m1 m2 m3 mp Ip | p J M qdot_r | params, q, pdot_d |
-| ex2 (per joint) | q0 qdot0 T t A_max | q_f qddot_0 q_d u k | q0, qdot0, T, A_max (for k), t (for q_d, u) |
-| ex3 (PR on AB) | q1 q2 qdot1 qdot2 L d2 m1 m2 I2 g0 xA yA xB yB T | p J M c g h A F q0 |  |
-|  |  | vdot_d_0 tau_0 | params, T, timing, q, qdot |
-
-In ex2, k is evaluated at the worst joint i* = argmax |qdot0_i| / A_max_i. In ex3, q
-defaults to q0 of the inverse kinematics at A and qdot to rest; tau_0 and vdot_d_0
-follow ``timing`` ("path_cubic" or "q2_cubic", default path_cubic).
+Each exercise states its problem (its record's ``answers``, an :class:`Answers`: the
+quantities an answer may name, how to build the :class:`Problem`, and the data of a
+scenario), beside its experiment: sim/exercises/ex1/answers.py (the RPR), ex2/answers.py
+(per joint), ex3/answers.py (the PR on AB). A robot of the derivation's descriptions
+gets its derived quantities from :func:`robot_problem`.
 
 Raises ScenarioError (exit 2) naming ``answers.<name>`` for an unknown quantity, an
 expression that does not parse or uses a symbol the problem does not have, or a value
@@ -41,7 +34,7 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -49,6 +42,11 @@ from sympy.parsing.sympy_parser import parse_expr, standard_transformations
 
 from sim.checks import Check
 from sim.errors import ScenarioError
+from sim.symbolic import Functions, derive, functions
+from sim.symbolic.printed import simplify_difference
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 NUMERIC_TOL = 1e-9  # [same unit as the quantity] expression answers vs derived, at the data
 
@@ -70,21 +68,48 @@ class Problem:
     values: Callable[[Mapping[str, Any], str], dict[sp.Symbol, Any]]  # (data, quantity)
 
 
-def _motion_time(data: Mapping[str, Any]) -> float:
+@dataclass(frozen=True)
+class Answers:
+    """What an exercise's record names for its scenarios' ``answers:`` (sim.exercises).
+
+    Attributes:
+        quantities: the names an answer may use.
+        problem: () -> its Problem (built when a scenario has answers: sympy, derivations).
+        data: scenario -> the values the answers are evaluated at.
+    """
+
+    quantities: tuple[str, ...]
+    problem: Callable[[], Problem]
+    data: Callable[[Any], dict[str, Any]]
+
+
+State = Callable[[Mapping[str, Any]], tuple[np.ndarray, np.ndarray, Any]]  # data -> q, qdot, params
+
+
+def motion_time(data: Mapping[str, Any]) -> float:
     """The controller's motion time T [s] from the data (no default: it is the scenario's)."""
     if data.get("T") is None:
         raise ScenarioError("expected the motion time T in the data of the answers", key="answers")
     return float(data["T"])
 
 
-def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
-    from sim.symbolic import derive, functions
+def robot_problem(model: str, names: tuple[str, ...], *, timed: bool = False,
+                  default_q: Callable[[Functions, Any], np.ndarray] | None = None,
+                  extra: Callable[[State, Functions], dict[str, Known]] | None = None) -> Problem:
+    """The problem of robot ``model`` of the derivation (sim.symbolic): its quantities ``names``.
 
+    Args:
+        model: the robot's description.
+        names: derived quantities (of the Derivation) an answer may name.
+        timed: the motion time T is a symbol of the problem too.
+        default_q: (functions, params) -> q where the data give none (default: zeros).
+        extra: (state, functions) -> further quantities (``expr`` None: numbers only).
+    """
     d = derive(model)
     fns = functions(model)
     s = d.symbols
     table = {x.name: x for x in (*s.q, *s.qdot, *s.params)}
-    if model == "pr_segment":
+    if timed:
         table["T"] = s.T
 
     def state(data: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -92,7 +117,7 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
         if "q" in data and data["q"] is not None:
             q = np.asarray(data["q"], float)
         else:
-            q = fns.q0(params) if model == "pr_segment" else np.zeros(len(s.q))
+            q = default_q(fns, params) if default_q is not None else np.zeros(len(s.q))
         qdot = np.asarray(data.get("qdot") if data.get("qdot") is not None else np.zeros(len(s.q)), float)
         return q, qdot, params
 
@@ -102,7 +127,7 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
         out.update(zip(s.qdot, qdot, strict=True))
         out.update({table[k]: v for k, v in fns.values(params).items()})
         if "T" in table and data.get("T") is not None:
-            out[table["T"]] = _motion_time(data)
+            out[table["T"]] = motion_time(data)
         return out
 
     def generic(name: str) -> Known:
@@ -110,79 +135,15 @@ def _robot_problem(model: str, names: tuple[str, ...]) -> Problem:
 
         def value(data: Mapping[str, Any]) -> np.ndarray:
             q, qdot, params = state(data)
-            args = {"q": q, "qdot": qdot, "T": _motion_time(data) if "T" in f.inputs else 0.0}
+            args = {"q": q, "qdot": qdot, "T": motion_time(data) if "T" in f.inputs else 0.0}
             return np.asarray(f(*(args[k] for k in f.inputs), params), float)
 
         return Known(d[name], value)
 
     quantities = {n: generic(n) for n in names}
-    if model == "rpr":
-        def qdot_r(data: Mapping[str, Any]) -> np.ndarray:
-            q, _, params = state(data)
-            Jv, Mv = fns.J(q, params), fns.M(q, params)
-            Minv = np.linalg.inv(Mv)
-            return Minv @ Jv.T @ np.linalg.solve(Jv @ Minv @ Jv.T, np.asarray(data["pdot_d"], float))
-
-        quantities["qdot_r"] = Known(None, qdot_r)  # numbers only
-    if model == "pr_segment":
-        def timed(base: str, at_zero: bool) -> Known:
-            def value(data: Mapping[str, Any]) -> np.ndarray:
-                name = f"{base}_{data.get('timing', 'path_cubic')}"
-                f = fns[name]
-                T = _motion_time(data)
-                return np.asarray(f(0.0, T, data.get("params")) if at_zero else f(T, data.get("params")))
-
-            return Known(None, value)
-
-        quantities["tau_0"] = timed("tau_0", at_zero=False)
-        quantities["vdot_d_0"] = timed("vdot_d", at_zero=True)
+    if extra is not None:
+        quantities.update(extra(state, fns))
     return Problem(table, quantities, values)
-
-
-def _ex2() -> Problem:
-    from sim.symbolic import stop_to_rest as ex2
-
-    d = ex2.derive()
-
-    def values(data: Mapping[str, Any], name: str) -> dict[sp.Symbol, Any]:
-        """Per joint (vectors); for k, the worst joint's qdot0 and A_max (scalars)."""
-        out: dict[sp.Symbol, Any] = {ex2.q0: np.asarray(data["q0"], float),
-                                     ex2.qdot0: np.asarray(data["qdot0"], float),
-                                     ex2.T: float(data["T"]), ex2.t: float(data.get("t", 0.0)),
-                                     ex2.A_max: np.nan}
-        if name == "k":
-            if data.get("A_max") is None:
-                raise ScenarioError("k needs the controller's A_max", key="answers.k")
-            A = np.asarray(data["A_max"], float)
-            i = int(np.argmax(np.abs(out[ex2.qdot0]) / A))  # i*
-            out[ex2.A_max], out[ex2.qdot0], out[ex2.q0] = float(A[i]), float(out[ex2.qdot0][i]), 0.0
-        return out
-
-    def at(name: str) -> Known:
-        expr = d[name]
-
-        def value(data: Mapping[str, Any]) -> np.ndarray:
-            v = values(data, name)
-            f = sp.lambdify(list(v), expr, modules=["numpy"])
-            shape = np.shape(v[ex2.q0])
-            return np.asarray(f(*v.values()), float) * np.ones(shape)
-
-        return Known(expr, value)
-
-    return Problem(dict(ex2.SYMBOLS), {n: at(n) for n in ("q_f", "qddot_0", "q_d", "u", "k")}, values)
-
-
-_PROBLEMS: dict[str, Callable[[], Problem]] = {
-    "ex1": lambda: _robot_problem("rpr", ("p", "J", "M")),
-    "ex2": _ex2,
-    "ex3": lambda: _robot_problem("pr_segment", ("p", "J", "M", "c", "g", "h", "A", "F", "q0")),
-}
-QUANTITIES: dict[str, tuple[str, ...]] = {
-    "ex1": ("p", "J", "M", "qdot_r"),
-    "ex2": ("q_f", "qddot_0", "q_d", "u", "k"),
-    "ex3": ("p", "J", "M", "c", "g", "h", "A", "F", "q0", "vdot_d_0", "tau_0"),
-}
-"""The quantities an answer may name, per problem."""
 
 
 def _digits_tol(x: Any) -> float:
@@ -247,32 +208,29 @@ def _numeric(expr: Any, values: dict[sp.Symbol, Any]) -> np.ndarray:
     return np.asarray(f(*values.values()), dtype=float)
 
 
-def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, Any], *,
+def check_answers(problem: Answers, answers: Mapping[str, Any], data: Mapping[str, Any], *,
                   simulated: Mapping[str, Any] | None = None, simulated_tol: float = 1e-6) -> list[Check]:
     """One Check per answer: symbolic and numeric against the derivation, or against a run.
 
     Args:
-        problem: "ex1", "ex2" or "ex3" (see the module's table).
+        problem: the exercise's Answers (its record's ``answers_problem()``).
         answers: quantity name -> expression (str, nested lists of str) or number(s).
-        data: the scenario's values (module table).
+        data: the scenario's values (``problem.data(scenario)``).
         simulated: quantity name -> value from a run; those answers are compared with it.
         simulated_tol: absolute tolerance against ``simulated`` values.
 
     Raises:
-        ScenarioError: unknown problem or quantity, unparsable expression, unknown symbol,
+        ScenarioError: unknown quantity, unparsable expression, unknown symbol,
             a value of the wrong shape or type (key ``answers.<name>``).
     """
-    if problem not in _PROBLEMS:
-        raise ScenarioError(f"unknown problem {problem!r}; expected one of {', '.join(_PROBLEMS)}",
-                            key="answers")
-    p = _PROBLEMS[problem]()
+    p = problem.problem()
     simulated = dict(simulated or {})
     checks = []
     for name, answer in answers.items():
         key = f"answers.{name}"
-        if name not in QUANTITIES[problem]:
+        if name not in problem.quantities:
             raise ScenarioError(f"unknown quantity {name!r}; expected one of "
-                                f"{', '.join(QUANTITIES[problem])}", key=key)
+                                f"{', '.join(problem.quantities)}", key=key)
         known = p.quantities[name]
         leaves = _leaves(answer) if isinstance(answer, (list, tuple)) else [answer]
         if not leaves or not (all(isinstance(x, str) for x in leaves) or all(map(_is_number, leaves))):
@@ -293,8 +251,6 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
                 got = got * np.ones(reference.shape)
             symbolic_ok, note = True, ""
             if not against_run and known.expr is not None:
-                from sim.symbolic.printed import simplify_difference
-
                 derived = _matrix(known.expr)
                 given = _matrix(expr)
                 if given.shape != derived.shape and given.rows * given.cols == derived.rows * derived.cols:
@@ -335,19 +291,10 @@ def check_answers(problem: str, answers: Mapping[str, Any], data: Mapping[str, A
     return checks
 
 
-def data_from_scenario(scenario: Any) -> tuple[str, dict[str, Any]]:
-    """(problem, data) of a validated scenario (sim.scenario.Scenario), for check_answers."""
-    ctrl = scenario.controller
-    kind = scenario.exercise.answers  # the exercise's problem here (sim.exercises)
-    if kind is None:
-        raise ScenarioError(f"no answers can be checked for controller {ctrl.type!r}", key="answers")
-    q = scenario.initial.q
-    qdot = scenario.initial.qdot
-    if kind == "ex1":
-        return kind, {"params": scenario.params, "q": q,
-                      "pdot_d": task.pdot_d if (task := scenario.section("task")) else (0.0, 0.0)}
-    if kind == "ex2":
-        n = len(q) if q is not None else 0
-        return kind, {"q0": q, "qdot0": qdot if qdot is not None else [0.0] * n, "T": ctrl.T,
-                      "A_max": getattr(ctrl, "A_max", None)}
-    return kind, {"params": scenario.params, "T": ctrl.T, "timing": ctrl.timing, "q": q, "qdot": qdot}
+def data_from_scenario(scenario: Scenario) -> tuple[Answers, dict[str, Any]]:
+    """(problem, data) of a validated scenario, for check_answers: its exercise's."""
+    problem = scenario.exercise.answers_problem()  # the exercise's (sim.exercises)
+    if problem is None:
+        raise ScenarioError(f"no answers can be checked for controller {scenario.controller.type!r}",
+                            key="answers")
+    return problem, problem.data(scenario)

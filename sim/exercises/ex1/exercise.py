@@ -563,8 +563,8 @@ EXERCISE = Exercise(
     },
     experiment=Experiment,
     sections={"task": Task | None, "obstacle": Obstacle | None},
-    variants="sim.grading.variants:draw_ex1",
-    answers="ex1",
+    variants="sim.exercises.ex1.variants:draw",
+    answers="sim.exercises.ex1.answers:ANSWERS",
     environments={"testbed/RPRVelocity-v0": Environment(
         "sim.exercises.ex1.env:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
     batched="sim.exercises.ex1.batched",

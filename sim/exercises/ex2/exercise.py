@@ -389,8 +389,8 @@ EXERCISE = Exercise(
     controllers={"stop_to_rest": ControllerType(StopToRestConfig,
                                                 "controllers.stop_to_rest:StopToRest")},
     experiment=Experiment,
-    variants="sim.grading.variants:draw_ex2",
-    answers="ex2",
+    variants="sim.exercises.ex2.variants:draw",
+    answers="sim.exercises.ex2.answers:ANSWERS",
     environments={"testbed/StopToRest-v0": Environment(
         "sim.exercises.ex2.env:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
     batched="sim.exercises.ex2.batched",

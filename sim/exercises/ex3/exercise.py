@@ -628,8 +628,8 @@ EXERCISE = Exercise(
         ConstrainedInverseDynamicsConfig,
         "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics")},
     experiment=Experiment,
-    variants="sim.grading.variants:draw_ex3",
-    answers="ex3",
+    variants="sim.exercises.ex3.variants:draw",
+    answers="sim.exercises.ex3.answers:ANSWERS",
     environments={"testbed/PRSegment-v0": Environment(
         "sim.exercises.ex3.env:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
     batched="sim.exercises.ex3.batched",
