@@ -13,6 +13,7 @@ import argparse
 import time
 
 from sim import resources, runner, sweep
+from sim.exercises.ex2.sweep import draw_episodes, episode_scenario
 from sim.model import build
 from sim.scenario import load
 
@@ -39,10 +40,10 @@ def main() -> None:
 
     if args.reference:
         robot = build(scenario.model, scenario.robot_params, timestep=scenario.timestep)
-        q0, qdot0, _, _ = sweep.draw_episodes(scenario, robot, args.reference, seed=0)
+        q0, qdot0, _, _ = draw_episodes(scenario, robot, args.reference, seed=0)
         start = time.perf_counter()
         for e in range(args.reference):
-            runner.run(sweep.episode_scenario(scenario, q0[e], qdot0[e]))
+            runner.run(episode_scenario(scenario, q0[e], qdot0[e]))
         per = (time.perf_counter() - start) / args.reference
         print(f"reference loop: {per:.2f} s per episode, ~{per * args.n:.0f} s for {args.n}")
 

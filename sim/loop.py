@@ -34,11 +34,14 @@ from sim.law import LawError, non_finite
 _step1, _step2 = mujoco.mj_step1, mujoco.mj_step2
 _get_warning_handler, _set_warning_handler = mujoco.get_mju_user_warning, mujoco.set_mju_user_warning
 
-# Steps between two reads of the warning counters during run(); a failure is then
-# located at its exact step from the recorded arrays.
-_CHECK_EVERY = 100
+# What every stepping loop shares (this one and sim.batched's):
+# steps between two reads of the warning counters; a failure is then located at its
+# exact step from the recorded arrays.
+CHECK_EVERY = 100
 # MuJoCo's own bound on a sane qacc/qvel/qpos magnitude (mjMAXVAL).
-_MAXVAL = 1e10
+MAXVAL = 1e10
+# Called with the episodes just finished (a fraction while a batch steps).
+Progress = Callable[[float], None]
 
 
 _Method = TypeVar("_Method", bound=Callable[..., Any])
@@ -65,9 +68,9 @@ def _catching_warnings(method: _Method) -> _Method:
     return cast(_Method, wrapper)
 
 
-def _insane(x: np.ndarray) -> np.ndarray:
-    """Rows of ``x`` with a non-finite entry or one beyond mjMAXVAL."""
-    return (np.abs(np.nan_to_num(x, nan=np.inf)) > _MAXVAL).any(axis=1)
+def insane(x: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` with a non-finite entry or one beyond mjMAXVAL: the bad-row test."""
+    return (np.abs(np.nan_to_num(x, nan=np.inf)) > MAXVAL).any(axis=1)
 
 
 class Controller(Protocol):
@@ -326,7 +329,7 @@ class Simulation:
         command: Sequence[float] = ()
         try:
             while k < n_steps:
-                end = min(k + _CHECK_EVERY, n_steps)
+                end = min(k + CHECK_EVERY, n_steps)
                 j = k
                 try:
                     for j in range(k, end):
@@ -382,7 +385,7 @@ class Simulation:
         if np.isfinite(rows).all():
             return
         k = start + int(np.argmax(~np.isfinite(rows).all(axis=1)))
-        if _insane(traj.qacc[start:k]).any():
+        if insane(traj.qacc[start:k]).any():
             return
         raise non_finite(law, traj.command[k].tolist()).at(k, t0 + k * self.model.opt.timestep)
 
@@ -413,7 +416,7 @@ class Simulation:
             return
         # Locate the first bad step in the recorded rows of the chunk.
         rows = slice(start, end)
-        bad = _insane(traj.qacc[rows]) | _insane(traj.ctrl[rows])
+        bad = insane(traj.qacc[rows]) | insane(traj.ctrl[rows])
         if not bad.any() and failed_at is not None:
             self._fail(step=failed_at, qacc=d.qacc, qpos=d.qpos, qvel=d.qvel)
         k = start + int(np.argmax(bad)) if bad.any() else end - 1

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from sim import runner, sweep
+from sim import runner
 from sim.errors import ScenarioError
+from sim.exercises.ex2.sweep import draw_episodes
 from sim.model import build
 from sim.scenario import parse
 from tests.conftest import SCENARIOS
@@ -85,7 +86,7 @@ def test_sweep_draws_unlimited_hinges_over_a_turn_and_keeps_the_prismatic_range(
     data = yaml.safe_load((SCENARIOS / "ex2_rpr.yaml").read_text())
     sc = parse(data, source="ex2_rpr.yaml")
     robot = runner.build_robot(sc)
-    q0, _, exps, _ = sweep.draw_episodes(sc, robot, 300, seed=5)
+    q0, _, exps, _ = draw_episodes(sc, robot, 300, seed=5)
     assert (np.abs(q0[:, [0, 2]]) <= math.pi).all()
     assert np.abs(q0[:, [0, 2]]).max() > 3.0  # the whole turn is drawn
     # Unlimited hinges never reject a draw; every path keeps q2 in [0, l2].

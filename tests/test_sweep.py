@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from sim import runner, sweep
+from sim import batched, runner, sweep
 from sim.errors import ScenarioError
+from sim.exercises.ex2.sweep import draw_episodes, episode_scenario
 from sim.model import build
 from sim.scenario import load
 from tests.conftest import SCENARIOS
@@ -32,19 +33,18 @@ def _robot(sc):
 def test_batched_trajectories_match_the_reference_loop(name, T, duration):
     sc = _short(name, T=T, duration=duration)
     robot = _robot(sc)
-    q0, qdot0, exps, _ = sweep.draw_episodes(sc, robot, 4, seed=5)
-    run = sweep.run_batched(robot, exps, nthread=2, record=True)
-    assert run.q is not None and run.qdot is not None and run.qacc is not None
-    assert run.ctrl is not None
+    q0, qdot0, exps, _ = draw_episodes(sc, robot, 4, seed=5)
+    trajectories = batched.run_experiments(exps, nthread=2)
+    summaries = batched.summaries(exps, nthread=2)  # the summaries-only mode
     for e in range(4):
-        ref = runner.run(sweep.episode_scenario(sc, q0[e], qdot0[e]))
-        tr = ref.trajectory
-        np.testing.assert_allclose(run.q[e], tr.q, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(run.qdot[e], tr.qdot, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(run.qacc[e], tr.qacc, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(run.ctrl[e], tr.ctrl, rtol=0, atol=1e-9)
+        ref = runner.run(episode_scenario(sc, q0[e], qdot0[e]))
+        tr, run = ref.trajectory, trajectories[e]
+        np.testing.assert_allclose(run.q, tr.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.qdot, tr.qdot, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.qacc, tr.qacc, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.ctrl, tr.ctrl, rtol=0, atol=1e-9)
         # The summaries, hence the checks, are those of the reference run.
-        want, got = exps[e].summarize(tr), run.summaries[e]
+        want, got = exps[e].summarize(tr), summaries[e]
         np.testing.assert_allclose(got.q_T, want.q_T, rtol=0, atol=1e-9)
         np.testing.assert_allclose(got.qdot_T, want.qdot_T, rtol=0, atol=1e-9)
         np.testing.assert_allclose(got.qacc_0, want.qacc_0, rtol=0, atol=1e-9)
@@ -64,11 +64,11 @@ def test_batched_trajectories_match_the_reference_loop(name, T, duration):
 def test_draws_are_seeded_and_within_the_bounds():
     sc = load(SCENARIOS / "ex2_rpr.yaml")
     robot = _robot(sc)
-    q0, qdot0, exps, _ = sweep.draw_episodes(sc, robot, 200, seed=11)
-    q0b, qdot0b, _, _ = sweep.draw_episodes(sc, robot, 200, seed=11)
+    q0, qdot0, exps, _ = draw_episodes(sc, robot, 200, seed=11)
+    q0b, qdot0b, _, _ = draw_episodes(sc, robot, 200, seed=11)
     np.testing.assert_array_equal(q0, q0b)
     np.testing.assert_array_equal(qdot0, qdot0b)
-    q0c, _, _, _ = sweep.draw_episodes(sc, robot, 200, seed=12)
+    q0c, _, _, _ = draw_episodes(sc, robot, 200, seed=12)
     assert np.abs(q0 - q0c).max() > 0.1
     vmax = np.array(sc.sweep.qdot_max)
     assert (np.abs(qdot0) <= vmax).all()
@@ -102,7 +102,7 @@ def test_sweep_reports_worst_errors_and_is_deterministic():
     # The worst episode's error is that episode's own check, run one at a time.
     e = worst["q_f"].episode
     q0, qdot0 = _q0_qdot0(a.rows[e], 3)
-    ref = runner.run(sweep.episode_scenario(sc, q0, qdot0))
+    ref = runner.run(episode_scenario(sc, q0, qdot0))
     assert {c.name: c for c in ref.checks}["q_f"].error == pytest.approx(worst["q_f"].error,
                                                                         abs=1e-12)
     # One at a time (--no-batch), the same rows' checks to 1e-9.
@@ -160,6 +160,31 @@ def test_batch_check_reads_the_warning_counter_not_lastinfo():
     b.forward()
     ctrl[1, 0] = np.nan
     b.step(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+    rows = np.zeros((3, 1, m.nu))  # one step's commands, accelerations, controls: all sane
+    ends = np.array([1, 1, 1])
     with pytest.raises(SimulationError, match="episode 1: warning") as info:
-        sweep._check_batch(b, qpos, qvel, step=1, h=m.opt.timestep)
+        batched._check_chunk(b, qpos, qvel, rows, rows, rows, ends, 0, 1, m.opt.timestep,
+                             first_row=0)
     assert info.value.warning == "BADCTRL"
+
+
+def test_summaries_only_mode_keeps_memory_bounded_in_the_number_of_steps():
+    # 1000 x 25,000 steps scaled down: 40 episodes, 500 and then 2,000 steps. The
+    # summaries-only mode keeps CHECK_EVERY steps of commands, not the trajectories
+    # (which would take 40 x 2,001 x 15 floats = 9.6 MB here).
+    import tracemalloc
+
+    peaks = {}
+    for duration in (0.5, 2.0):
+        sc = _short("ex2_planar3r.yaml", T=0.3, duration=duration)
+        _, _, exps, _ = draw_episodes(sc, _robot(sc), 40, seed=1)
+        tracemalloc.start()
+        try:
+            got = batched.summaries(exps, nthread=2)
+            peaks[duration] = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert len(got) == 40 and all(np.isfinite(s.q_T).all() for s in got)
+    trajectories = 40 * (int(2.0 / 1e-3) + 1) * 15 * 8  # [bytes] q, qdot, ctrl, qacc, command
+    assert peaks[2.0] < trajectories / 10, peaks
+    assert peaks[2.0] - peaks[0.5] < 64 * 1024, peaks  # [bytes] four times the steps, no more memory

@@ -183,6 +183,7 @@ def test_a_batched_law_plugs_in_through_sim_batched(monkeypatch):
 
     fake = types.ModuleType("sim.batched")
     fake.supports = lambda scenario, law: True
+    fake.summarizes = lambda scenario, keys, *, defaults, law: False  # no summaries-only mode
     fake.trajectories = trajectories
     monkeypatch.setitem(sys.modules, "sim.batched", fake)
     import sim

@@ -26,19 +26,34 @@ paths to 1e-9.
   own end (``Batch.step(ids=...)`` steps the others).
 - ``run_experiments(experiments, *, nthread=0)``: the same from built
   ``Experiment`` objects (sim.exercises), for a caller that keeps them for the checks.
+- ``summaries(experiments, *, nthread=0, progress=None)``: the summaries-only mode, for
+  a sweep of many long episodes (1000 x 25,000 steps): no trajectory is kept, only what
+  the checks need (the exercise's ``Summaries``, fed after every step; the Experiment's
+  ``checks_from(summary)`` gives the checks). Its memory does not grow with the number
+  of steps: the commands, accelerations and controls of the last ``CHECK_EVERY`` steps
+  only, to place a failure at its step. ``summarizes(scenario, keys, ...)`` tells
+  whether a sweep drawing ``keys`` can use it (the exercise's batched form decides).
 
 Each batched step is mj_step followed by the velocity stage at the new state, so that
 the law sees what the loop's law sees after mj_step1. MuJoCo's autoreset is disabled
 in every model (sim.model.build, checked here as in sim.loop.Simulation); the warning
 counters and the finiteness of the state and of the commands are read every
-``_CHECK_EVERY`` steps, and a failure raises SimulationError naming the episode.
+``CHECK_EVERY`` steps (sim.loop's, as its bound on a sane value and its test of a bad
+row), and a failure raises SimulationError naming the episode.
+
+An exercise's batched form (the module its record names, e.g.
+sim/exercises/ex1/batched.py) has ``supports(scenario)``, ``group_key(experiment)`` and
+``Episodes(experiments, batch, model)``; for the summaries-only mode also
+``summarizes(scenario, keys, *, defaults)`` and ``Summaries(experiments, batch, model)``
+(``step(j, command)`` after step j, ``result()``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,13 +64,10 @@ from mujoco import batch as mjbatch
 from sim import exercises, memory
 from sim.errors import ScenarioError, SimulationError
 from sim.law import LawChoice, label_of
-from sim.loop import Trajectory, row_widths
+from sim.loop import CHECK_EVERY, Progress, Trajectory, insane, row_widths
+from sim.runner import build_robot
 from sim.scenario import Scenario, load
 
-# Batched steps between two reads of the warning counters and the finiteness checks.
-_CHECK_EVERY = 100
-# MuJoCo's bound on a sane qacc (mjMAXVAL), to place a failure at its step.
-_MAXVAL = 1e10
 _NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 
@@ -138,8 +150,6 @@ def trajectories(scenarios: Sequence[Scenario | str], law: LawChoice = None, *,
     for sc in scs:
         key = _model_key(sc)
         if key not in robots:
-            from sim.runner import build_robot
-
             robots[key] = build_robot(sc)
         experiments.append(exercises.create(sc, robots[key], law=law))
     return run_experiments(experiments, nthread=nthread)
@@ -167,6 +177,59 @@ def run_experiments(experiments: Sequence[Any], *, nthread: int = 0) -> list[Tra
     The experiments' laws must be the exam's (the batched forms are built from them).
     Experiments that cannot share a batch run in batches of their own.
     """
+    out: list[Any] = [None] * len(experiments)
+    for members in _groups(experiments):
+        with _named_episode(members):
+            trajs = _run_group([experiments[i] for i in members], nthread=nthread)
+        for i, tr in zip(members, trajs, strict=True):
+            out[i] = tr
+    return out
+
+
+def summarizes(scenario: Scenario, keys: Sequence[str], *, defaults: bool,
+               law: LawChoice = None) -> bool:
+    """Whether a sweep of ``scenario`` drawing ``keys`` can run in the summaries-only mode.
+
+    The law must have a batched form (``supports``), the scenario no ``answers:`` (they
+    are checked apart), and the exercise's batched form must summarize a run and take
+    these draws (``summarizes``: the episodes then share the scenario's model, so one
+    compiled robot serves them all).
+    """
+    if not supports(scenario, law) or scenario.answers:
+        return False
+    module = _module(scenario.controller.type)
+    return hasattr(module, "Summaries") and bool(
+        module.summarizes(scenario, tuple(keys), defaults=defaults))
+
+
+def summaries(experiments: Sequence[Any], *, nthread: int = 0,
+              progress: Progress | None = None) -> list[Any]:
+    """The exercise's Summary of each built Experiment, the episodes stepped together.
+
+    No trajectory is kept: the exercise's ``Summaries`` reads the batch after every step,
+    and the memory is that of the batch and of ``CHECK_EVERY`` steps of commands.
+
+    Args:
+        experiments: the episodes (the exam's law; their exercise's batched form has
+            ``Summaries``).
+        nthread: threads of each batch (0: all CPUs).
+        progress: called with the episodes just finished, a fraction while they step.
+
+    Raises:
+        SimulationError: a MuJoCo warning or a non-finite value in some episode.
+    """
+    out: list[Any] = [None] * len(experiments)
+    for members in _groups(experiments):
+        with _named_episode(members):
+            got = _run_group([experiments[i] for i in members], nthread=nthread,
+                             summaries=True, progress=progress)
+        for i, s in zip(members, got, strict=True):
+            out[i] = s
+    return out
+
+
+def _groups(experiments: Sequence[Any]) -> list[list[int]]:
+    """The indices of the experiments that can share a batch, group by group."""
     groups: dict[tuple[Any, ...], list[int]] = {}
     for i, exp in enumerate(experiments):
         sc = exp.scenario
@@ -177,23 +240,28 @@ def run_experiments(experiments: Sequence[Any], *, nthread: int = 0) -> list[Tra
         key = (mod.__name__, mod.group_key(exp), _layout(exp.robot.model), sc.timestep,
                sc.integrator, sc.steps_per_control)
         groups.setdefault(key, []).append(i)
-    out: list[Trajectory | None] = [None] * len(experiments)
-    for members in groups.values():
-        try:
-            trajs = _run_group([experiments[i] for i in members], nthread=nthread)
-        except SimulationError as exc:
-            # Name the episode by its index among the caller's experiments.
-            local = getattr(exc, "episode", 0)
-            exc.episode = members[local]  # type: ignore[attr-defined]
-            exc.args = (str(exc).replace(f"episode {local}:", f"episode {members[local]}:", 1),)
-            raise
-        for i, tr in zip(members, trajs, strict=True):
-            out[i] = tr
-    return [tr for tr in out if tr is not None]
+    return list(groups.values())
 
 
-def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
-    """Step one batch of compatible experiments; the loop's Trajectory of each."""
+@contextlib.contextmanager
+def _named_episode(members: list[int]) -> Iterator[None]:
+    """A SimulationError of a group names the episode by its index among the caller's."""
+    try:
+        yield
+    except SimulationError as exc:
+        local = getattr(exc, "episode", 0)
+        exc.episode = members[local]  # type: ignore[attr-defined]
+        exc.args = (str(exc).replace(f"episode {local}:", f"episode {members[local]}:", 1),)
+        raise
+
+
+def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = False,
+               progress: Progress | None = None) -> list[Any]:
+    """Step one batch of compatible experiments: the loop's Trajectory of each, or its Summary.
+
+    With ``summaries``, nothing is recorded beyond the last ``CHECK_EVERY`` steps (to
+    place a failure); the exercise's Summaries reads the batch after each step.
+    """
     first = experiments[0]
     sc = first.scenario
     models = [e.robot.model for e in experiments]
@@ -205,8 +273,9 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     ends = np.array([int(round(e.duration / e.scenario.timestep)) for e in experiments])
     n_steps = int(ends.max())
     spc = sc.steps_per_control
-    widths = row_widths(m, first.probes, first.controller)
-    memory.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
+    if not summaries:
+        widths = row_widths(m, first.probes, first.controller)
+        memory.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
 
     b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
     if any(model is not m for model in models):
@@ -217,7 +286,8 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     qvel[:] = np.array([e.qdot0 for e in experiments])
     b.forward()  # as Simulation.reset: mj_forward at t = 0
     _check_initial(b, experiments)
-    episodes = _module(sc.controller.type).Episodes(experiments, b, m)
+    module = _module(sc.controller.type)
+    episodes = module.Episodes(experiments, b, m)
     names = [p.name for p in first.probes]
     if [s.name for s in episodes.signals] != names:
         raise AssertionError(f"batched signals {[s.name for s in episodes.signals]} are not the "
@@ -225,14 +295,18 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     episodes.reset()
 
     nq, nv, nu, nc = m.nq, m.nv, m.nu, episodes.command_size
-    Q = np.empty((nsim, n_steps + 1, nq))
-    V = np.empty((nsim, n_steps + 1, nv))
-    U = np.empty((nsim, n_steps, nu))
-    A = np.empty((nsim, n_steps, nv))
-    C = np.empty((nsim, n_steps, nc))
-    S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
-    before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
-    after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
+    # Recorded rows: every step's, or (summaries) the last CHECK_EVERY steps' only.
+    rows = CHECK_EVERY if summaries else n_steps
+    U = np.empty((nsim, rows, nu))
+    A = np.empty((nsim, rows, nv))
+    C = np.empty((nsim, rows, nc))
+    summary = module.Summaries(experiments, b, m) if summaries else None
+    if summary is None:
+        Q = np.empty((nsim, n_steps + 1, nq))
+        V = np.empty((nsim, n_steps + 1, nv))
+        S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
+        before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
+        after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
     step = b.step
     command = np.zeros((nsim, nc))
     start = 0
@@ -240,29 +314,40 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     changes = set(ends.tolist())
     ids: np.ndarray | None = None
     for j in range(n_steps):
+        r = j - start if summary is not None else j  # the step's recorded row
         if j in changes:
             active = np.flatnonzero(ends > j)
             ids = None if len(active) == nsim else active
-        Q[:, j] = qpos
-        V[:, j] = qvel
+        if summary is None:
+            Q[:, j] = qpos
+            V[:, j] = qvel
         if j % spc == 0:
             with np.errstate(all="ignore"):  # a diverging episode: _check_chunk names it
                 command = episodes.control()  # writes ctrl
-        C[:, j] = command
-        for read, out, shape in before:
-            out[:, j] = read().reshape(shape)
+        C[:, r] = command
+        if summary is None:
+            for read, out, shape in before:
+                out[:, j] = read().reshape(shape)
         step(ids=ids, stage=_VEL)
-        U[:, j] = ctrl
-        A[:, j] = qacc
-        for read, out, shape in after:
-            out[:, j] = read().reshape(shape)
-        if j + 1 - start == _CHECK_EVERY or j + 1 == n_steps:
-            _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h)
+        U[:, r] = ctrl
+        A[:, r] = qacc
+        if summary is None:
+            for read, out, shape in after:
+                out[:, j] = read().reshape(shape)
+        else:
+            summary.step(j, command)
+        if j + 1 - start == CHECK_EVERY or j + 1 == n_steps:
+            first_row = 0 if summary is not None else start
+            _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h, first_row=first_row)
+            if progress is not None:
+                progress(nsim * (j + 1 - start) / n_steps)
             start = j + 1
-        if j + 1 in changes:  # the final state of the episodes ending here
+        if summary is None and j + 1 in changes:  # the final state of the episodes ending here
             done = ends == j + 1
             Q[done, j + 1] = qpos[done]
             V[done, j + 1] = qvel[done]
+    if summary is not None:
+        return list(summary.result())
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
     trajs = []
     for e in range(nsim):
@@ -287,29 +372,30 @@ def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
 
 
 def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
-                 U: np.ndarray, ends: np.ndarray, start: int, end: int, h: float) -> None:
+                 U: np.ndarray, ends: np.ndarray, start: int, end: int, h: float, *,
+                 first_row: int) -> None:
     """Raise SimulationError for the first episode with a warning or a non-finite value.
 
-    Steps [start, end) were taken since the last check; the failing step is the first
-    recorded row with a non-finite command or an insane acceleration or control (as
-    sim.loop places it), else ``end``.
+    Steps [start, end) were taken since the last check, recorded in rows
+    [first_row, first_row + end - start) of C, A and U; the failing step is the first
+    with a non-finite command or an insane acceleration or control (sim.loop.insane, as
+    the loop places it), else ``end``.
     """
+    rows = slice(first_row, first_row + end - start)
     if not b.warning[:, :, 1].any() and np.isfinite(qpos.sum() + qvel.sum()) \
-            and np.isfinite(C[:, start:end].sum()):
+            and np.isfinite(C[:, rows].sum()):
         return
     # The commands of an episode past its end (computed, never applied) do not count.
     ran = (start + np.arange(end - start))[None, :] < ends[:, None]  # (nsim, end - start)
-    commands = np.where(ran[:, :, None], C[:, start:end], 0.0)
+    commands = np.where(ran[:, :, None], C[:, rows], 0.0)
     warned = b.warning[:, :, 1].any(axis=1)
     bad = (warned | ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
            | ~np.isfinite(commands).all(axis=(1, 2)))
     if not bad.any():
         return
     e = int(np.argmax(bad))
-    rows = ~np.isfinite(commands[e]).all(axis=1) \
-        | (np.abs(np.nan_to_num(A[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1) \
-        | (np.abs(np.nan_to_num(U[e, start:end], nan=np.inf)) > _MAXVAL).any(axis=1)
-    step = start + int(np.argmax(rows)) if rows.any() else end
+    bad_rows = ~np.isfinite(commands[e]).all(axis=1) | insane(A[e, rows]) | insane(U[e, rows])
+    step = start + int(np.argmax(bad_rows)) if bad_rows.any() else end
     names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
              for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
     what = "a non-finite command" if not np.isfinite(commands[e]).all() else \

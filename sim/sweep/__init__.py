@@ -2,11 +2,9 @@
 
 Where each part lives:
 
-- ``distributions``: the ``sweep:`` section (uniform, choice, grid, normal per dotted
-  key, ``params.B.1`` for an item of a vector), and the plan of the draws;
 - ``episodes``: one episode, drawn from (seed, index), run, made a row;
-- ``backends``: where the episodes run (this process, a process pool, Ray, batched);
-- ``ex2_batch``: exercise 2's batched path on ``mujoco.batch``;
+- ``backends``: where the episodes run (this process, a process pool, Ray, batched:
+  sim.batched, its summaries-only mode where the exercise's batched form allows);
 - ``run``: ``sweep()``, which ties them together;
 - ``results``: the rows, the worst error and pass rate per check, the table file;
 - ``maps``: the robustness map over two swept keys, and the sweep's HTML page;
@@ -28,10 +26,6 @@ _EXPORTS = {
     "SweepResult": "sim.sweep.results",
     "Worst": "sim.sweep.results",
     "format_table": "sim.sweep.results",
-    "draw_episodes": "sim.exercises.ex2.sweep",
-    "run_batched": "sim.exercises.ex2.sweep",
-    "episode_scenario": "sim.exercises.ex2.sweep",
-    "_check_batch": "sim.exercises.ex2.sweep",
 }
 __all__ = sorted(k for k in _EXPORTS if not k.startswith("_"))
 

@@ -9,31 +9,56 @@ collect the rows as they finish. Ctrl-C ends the sweep with the rows finished so
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
 from typing import Any
 
-from sim import distributions, runner
+from sim import distributions, exercises, runner
+from sim import law as laws
+from sim.distributions import Uniform
 from sim.errors import ScenarioError
+from sim.loop import Progress
+from sim.model import Robot
 from sim.scenario import Scenario, load
 from sim.sweep import backends, episodes
 from sim.sweep.episodes import Row
 from sim.sweep.results import SweepResult
 
-# Called with the number of episodes just finished (a fraction on the batched path).
-Progress = Callable[[float], None]
 BACKENDS = ("local", "ray")
 # Episodes of a sweep without --n and without grids.
 DEFAULT_N = 1000
 
 
-def episodes_of(scenario: Scenario, robot: Any | None = None) -> distributions.Plan:
+def episodes_of(scenario: Scenario, robot: Robot | None = None) -> distributions.Plan:
     """The plan of the scenario's sweep (section, legacy qdot_max, or the exercise's defaults)."""
-    from sim.exercises.ex2.sweep import legacy_entries
-
     robot = robot if robot is not None else runner.build_robot(scenario)
     return distributions.plan(scenario, legacy_entries(scenario, robot))
+
+
+def legacy_entries(scenario: Scenario, robot: Robot) -> dict[str, Any]:
+    """``sweep.qdot_max`` as distributions of the initial state.
+
+    q0_i uniform in joint i's range ([-pi, pi] for an unlimited hinge), qdot0_i uniform
+    in [-qdot_max_i, qdot_max_i].
+
+    Raises:
+        ScenarioError: a qdot_max of the wrong length.
+    """
+    if scenario.sweep is None or scenario.sweep.qdot_max is None:
+        return {}
+    vmax = scenario.sweep.qdot_max
+    if len(vmax) != robot.n:
+        raise ScenarioError(f"expected {robot.n} numbers, got {len(vmax)}",
+                            source=scenario.source, key="sweep.qdot_max")
+    out: dict[str, Any] = {}
+    for i in range(robot.n):
+        lo, hi = robot.joint_range(i) or (-math.pi, math.pi)
+        out[f"initial.q.{i}"] = Uniform(float(lo), float(hi))
+    for i, v in enumerate(vmax):
+        out[f"initial.qdot.{i}"] = Uniform(-float(v), float(v))
+    return out
 
 
 def sweep(
@@ -90,9 +115,6 @@ def sweep(
     workers = workers if workers is not None else os.cpu_count() or 1
     if workers < 1:
         raise ScenarioError(f"expected at least 1 worker, got {workers}", key="--workers")
-    from sim import exercises
-    from sim import law as laws
-
     # The law loads (exit 2 before any episode, not a row per episode).
     laws.resolve(law, scenario_law=scenario.controller.law,
                  builtin=exercises.builtin_law(scenario.controller.type), source=src)
@@ -134,26 +156,22 @@ def sweep(
 BATCH_CHUNK = 50
 
 
-def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
+def _run_batched(scenario: Scenario, robot: Robot, plan: distributions.Plan,
                  spec: episodes.Spec, indices: list[int], law: str | None,
                  take: Callable[[list[Row]], None], *, nthread: int,
                  progress: Progress | None,
                  take_uncounted: Callable[[list[Row]], None]) -> bool:
     """Run the sweep batched if a batched law applies; whether it did."""
-    from sim.exercises.ex2 import sweep as ex2_batch
-
-    if ex2_batch.applies(scenario, plan.keys, defaults=plan.defaults, law=law):
-        # Progress follows the batch's steps: its rows come at the end, all at once.
-        def keep(new: list[Row]) -> None:
-            rows.extend(new)
-
-        rows: list[Row] = []
-        _ex2_batched(robot, spec, indices, keep, nthread=nthread, progress=progress)
-        take_uncounted(rows)
-        return True
     batched = backends.batched_module()
     if batched is None or not batched.supports(scenario, law):
         return False
+    if batched.summarizes(scenario, plan.keys, defaults=plan.defaults, law=law):
+        # Progress follows the batch's steps: its rows come at the end, all at once.
+        rows: list[Row] = []
+        _summarized(batched, robot, spec, indices, rows.extend, nthread=nthread,
+                    progress=progress)
+        take_uncounted(rows)
+        return True
     # Chunks bound the recorded trajectories in memory (about 2 MB per exercise 3
     # episode) and let the progress bar move.
     for start in range(0, len(indices), BATCH_CHUNK):
@@ -174,29 +192,23 @@ def _run_batched(scenario: Scenario, robot: Any, plan: distributions.Plan,
     return True
 
 
-def _ex2_batched(robot: Any, spec: episodes.Spec, indices: list[int],
-                 take: Callable[[list[Row]], None], *, nthread: int,
-                 progress: Progress | None) -> None:
-    """Exercise 2's batched path (sim.exercises.ex2.sweep): draws here, one batch, the rows."""
-    from sim.exercises.ex2 import sweep as ex2_batch
-    from sim.exercises.ex2.exercise import Experiment
+def _summarized(batched: Any, robot: Robot, spec: episodes.Spec, indices: list[int],
+                take: Callable[[list[Row]], None], *, nthread: int,
+                progress: Progress | None) -> None:
+    """The summaries-only batched path (sim.batched.summaries): every episode in one batch.
 
-    drawn = [episodes.draw_feasible(spec, i, lambda sc: Experiment(sc, robot)) for i in indices]
-    infeasible = [d for d in drawn if isinstance(d, Row)]
+    The draws leave the model as it is (sim.batched.summarizes), so the episodes' experiments
+    share the compiled ``robot``; each row's checks come from its Summary.
+    """
+    drawn = [episodes.draw_feasible(spec, i, lambda sc: exercises.create(sc, robot))
+             for i in indices]
+    rows = [d for d in drawn if isinstance(d, Row)]
     ok = [(i, d) for i, d in zip(indices, drawn, strict=True) if not isinstance(d, Row)]
-    n_ok = len(ok)
-    seen = [0.0]
-
-    def steps(done: int, total: int) -> None:
-        if progress is not None:
-            now = n_ok * done / total
-            progress(now - seen[0])
-            seen[0] = now
-
-    rows = list(infeasible)
     if ok:
-        run = ex2_batch.run_batched(robot, [d[1] for _, d in ok], nthread=nthread,
-                                    progress=steps)
-        for (i, (_, exp, redraws, values)), summary in zip(ok, run.summaries, strict=True):
-            rows.append(episodes.row_of(i, redraws, values, exp.checks_from(summary), {}))
+        found = batched.summaries([d[1] for _, d in ok], nthread=nthread, progress=progress)
+        for (i, (sc, exp, redraws, values)), summary in zip(ok, found, strict=True):
+            checks = list(exp.checks_from(summary))
+            if sc.design == "own":
+                checks = [c for c in checks if c.kind != "design"]
+            rows.append(episodes.row_of(i, redraws, values, checks, {}))
     take(rows)

@@ -2,7 +2,8 @@
 
 Each episode's T (T' = k T with ``scale_time``) and qdot0 are those its own law takes
 at reset; the command is the torque, written into ctrl. The exercise records no
-signals.
+signals. ``Summaries`` accumulates the checks' Summary of each episode step by step, for
+sim.batched's summaries-only mode (a sweep of many long episodes keeps no trajectory).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 
 from controllers.stop_to_rest import BatchedStopToRest
 from sim.batched import Signal
+from sim.exercises.ex2.exercise import Summary
+from sim.scenario import Scenario
 
 
 def supports(scenario: Any) -> bool:
@@ -63,3 +66,97 @@ class Episodes:
         self.law(self._time, self._M, self._bias, self._tau)
         self._ctrl[:] = self._tau
         return self._tau
+
+
+def summarizes(scenario: Scenario, keys: tuple[str, ...], *, defaults: bool) -> bool:
+    """A sweep drawing ``keys`` can run summaries-only: the draws leave the model as it is.
+
+    The initial state and T only (no default draws, which vary the robot), at a control
+    period of one timestep: the episodes share the scenario's compiled robot.
+    """
+    return (scenario.steps_per_control == 1 and not defaults
+            and all(k.startswith("initial.") or k == "controller.T" for k in keys))
+
+
+class Summaries:
+    """The checks' Summary of every episode, accumulated step by step (no trajectory kept).
+
+    The summaries-only mode of sim.batched (``summaries``) calls ``step`` after each
+    batched step; ``result()`` gives what Experiment.summarize gives from a recorded run.
+
+    Args:
+        experiments: one sim.exercises.ex2.exercise.Experiment per episode.
+        batch: the persistent mujoco.batch.Batch they run in.
+        model: the batch's model.
+    """
+
+    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
+        nsim, nv = len(experiments), model.nv
+        self._qpos, self._qvel, self._qacc = batch.bind("qpos"), batch.bind("qvel"), batch.bind("qacc")
+        self.q0 = np.array([e.q0 for e in experiments])  # (nsim, nv)
+        self.qdot0 = np.array([e.qdot0 for e in experiments])  # (nsim, nv)
+        self.i_T = np.array([e.i_T for e in experiments])  # (nsim,)
+        limits = [e.A_max for e in experiments]
+        if any(a is None for a in limits) and not all(a is None for a in limits):
+            raise ValueError("episodes with and without A_max cannot share a batch's summaries")
+        # (nsim, nv) 1 / A_max_i [s^2/rad], None without A_max
+        self._inv_A = None if limits[0] is None else 1.0 / np.array(limits, float)
+        self._first_rest = int(self.i_T.min())
+        self.q_T = np.zeros((nsim, nv))
+        self.qdot_T = np.zeros((nsim, nv))
+        self.qacc_0 = np.zeros((nsim, nv))
+        self.drift = np.zeros(nsim)
+        self.peak = np.full(nsim, -np.inf)
+        self.peak_joint = np.full(nsim, -1)
+        # Coordination: distance of q - q0 from the line along qdot0; tau's jumps and peak.
+        self._u = self.qdot0 / np.linalg.norm(self.qdot0, axis=1, keepdims=True)  # (nsim, nv)
+        self.coord = np.zeros(nsim)
+        self.jump = np.zeros(nsim)
+        self.tau_peak = np.zeros(nsim)
+        self._tau_prev = np.zeros((nsim, nv))
+        self._dq = np.zeros((nsim, nv))
+        self._dev = np.zeros(nsim)
+        self._tmp = np.zeros(nsim)
+        self._arange = np.arange(nsim)
+
+    def step(self, j: int, tau: np.ndarray) -> None:
+        """After step ``j``: qpos/qvel hold state row j + 1, qacc the step's, tau its command."""
+        qpos, qvel, qacc, dq, tmp = self._qpos, self._qvel, self._qacc, self._dq, self._tmp
+        np.maximum(self.tau_peak, np.abs(tau).max(axis=1), out=self.tau_peak)
+        if j:
+            np.subtract(tau, self._tau_prev, out=dq)
+            np.maximum(self.jump, np.abs(dq).max(axis=1), out=self.jump)
+        self._tau_prev[:] = tau
+        np.subtract(qpos, self.q0, out=dq)
+        np.einsum("ij,ij->i", dq, self._u, out=tmp)
+        dq -= tmp[:, None] * self._u
+        np.maximum(self.coord, np.sqrt(np.einsum("ij,ij->i", dq, dq)), out=self.coord)
+        if j == 0:
+            self.qacc_0[:] = qacc
+        if self._inv_A is not None:
+            ratio = np.abs(qacc) * self._inv_A  # (nsim, nv)
+            joint = ratio.argmax(axis=1)
+            r = ratio[self._arange, joint]
+            better = r > self.peak
+            self.peak[better] = r[better]
+            self.peak_joint[better] = joint[better]
+        row = j + 1
+        if row >= self._first_rest:
+            arrive = self.i_T == row
+            if arrive.any():
+                self.q_T[arrive] = qpos[arrive]
+                self.qdot_T[arrive] = qvel[arrive]
+            np.abs(qpos - self.q_T, out=dq).max(axis=1, out=self._dev)
+            self._dev[self.i_T > row] = 0.0
+            np.maximum(self.drift, self._dev, out=self.drift)
+
+    def result(self) -> list[Summary]:
+        """One Summary per episode."""
+        with_A = self._inv_A is not None
+        return [Summary(q_T=self.q_T[e].copy(), qdot_T=self.qdot_T[e].copy(),
+                        qdot_start=self.qdot0[e].copy(), qacc_0=self.qacc_0[e].copy(),
+                        drift=float(self.drift[e]),
+                        peak_ratio=float(self.peak[e]) if with_A else float("nan"),
+                        peak_joint=int(self.peak_joint[e]), coordination=float(self.coord[e]),
+                        tau_jump=float(self.jump[e]), tau_peak=float(self.tau_peak[e]))
+                for e in range(len(self.drift))]
