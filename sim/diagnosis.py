@@ -23,10 +23,13 @@ from __future__ import annotations
 import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 # States the fit uses at most: evenly spaced control steps (the fit is a few columns; 400
 # states pin each coefficient to rounding, and a long run costs no more than a short one).
@@ -318,14 +321,12 @@ def diagnosis_rows(traj: Any, steps_per_control: int, max_states: int = MAX_STAT
     return rows
 
 
-def diagnose(experiment: Any, traj: Any, scenario: Any) -> Diagnosis:
+def diagnose(experiment: Any, traj: Any, scenario: Scenario) -> Diagnosis:
     """The diagnosis of a failing (or stopped) run of ``experiment``.
 
     Uses the states recorded before the run stopped, if it did.
     """
-    from sim import exercises
-
-    exercise = exercises.of(scenario)
+    exercise = scenario.exercise
     ref = exercise.diagnosis.get(scenario.controller.type)
     if ref is None or not hasattr(experiment, "terms"):
         return Diagnosis("", None, (), f"exercise {exercise.name} declares no terms of its "

@@ -26,11 +26,14 @@ import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sim.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 # Names of the section that are not scenario keys.
 RESERVED = ("qdot_max", "defaults")
@@ -224,14 +227,14 @@ class Plan:
         return out
 
 
-def full_mapping(scenario: Any) -> dict[str, Any]:
+def full_mapping(scenario: Scenario) -> dict[str, Any]:
     """The scenario as a mapping with every default filled, params included."""
     data = scenario.model_dump(mode="json", exclude={"source", "sweep"})
     data["params"] = scenario.robot_params.model_dump(mode="json")
     return data
 
 
-def plan(scenario: Any, extra: Mapping[str, Any] | None = None) -> Plan:
+def plan(scenario: Scenario, extra: Mapping[str, Any] | None = None) -> Plan:
     """The Plan of ``scenario``'s sweep section (plus ``extra`` entries, e.g. from qdot_max).
 
     Without a section, or with ``defaults: true``, the exercise's default draws are used.

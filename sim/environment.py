@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from sim import resources, runner
+from sim.render import offscreen_gl
 from sim.scenario import Scenario, load, parse
 
 SCENARIOS = resources.scenarios()
@@ -325,8 +326,6 @@ class TestbedEnv(gym.Env, abc.ABC):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from sim.render import offscreen_gl
-
             offscreen_gl()
             _check_gl_backend()
             try:

@@ -11,10 +11,13 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from sim.errors import ScenarioError
 from sim.loop import trajectory_bytes
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 MEMINFO = Path("/proc/meminfo")
 # The finest timestep of the shipped scenarios [s]: a run too long at this step is too
@@ -56,7 +59,7 @@ def format_bytes(n: float) -> str:
     raise AssertionError("unreachable")
 
 
-def check_fits(scenario: Any, n_steps: int, widths: Mapping[str, int] | Sequence[int], *,
+def check_fits(scenario: Scenario, n_steps: int, widths: Mapping[str, int] | Sequence[int], *,
                available: int | None = None) -> int:
     """Raise ScenarioError if the run's trajectory needs more than the memory available.
 

@@ -75,8 +75,8 @@ def render_scenario(scenario_file: str | Path, out: str | Path) -> Path:
     import matplotlib.image
     import mujoco
 
-    from sim.model import build
-    from sim.scenario import load
+    from sim.model import build  # mujoco, imported once MUJOCO_GL is set
+    from sim.scenario import load  # mujoco, through the robots' records
 
     s = load(scenario_file)
     robot = build(s.robot, s.robot_params, obstacle=s.section("obstacle"), timestep=s.timestep)

@@ -25,8 +25,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from sim import resources
+from sim import exercises, resources
 from sim.errors import ScenarioError
+from sim.scenario import load
 
 
 def _refuse_existing(targets: Iterable[Path]) -> None:
@@ -145,8 +146,6 @@ def scenario_of(exercise: str) -> Path | None:
     """The first built-in scenario of ``exercise`` that expects no failure (by name), or None."""
     import yaml
 
-    from sim import exercises
-
     record = exercises.get(exercise)
     for path in sorted(resources.scenarios().glob("*.yaml")):
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -167,8 +166,7 @@ def law_text(exercise: str, scenario: str | Path | None = None) -> str:
     Raises:
         ScenarioError: unknown exercise, no scenario for it, or a scenario of another one.
     """
-    from sim import exercises, runner
-    from sim.scenario import load
+    from sim import runner  # mujoco, which `testbed examples` does not need
 
     names = [e.name for e in exercises.all_exercises()]
     if exercise not in names:

@@ -18,102 +18,35 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 import yaml
 from pydantic import (
     BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     create_model,
     field_validator,
-    model_validator,
 )
 
+from sim import exercises, plugins, robots
 from sim.errors import ScenarioError
-from sim.params import Positive, PosVecN, VecN
+from sim.params import Positive
+from sim.robots import RobotDefinition
+from sim.schema import (  # the leaf types, also sim.scenario's public names
+    ControllerConfig,
+    ExpectFail,
+    Frozen,
+    Grading,
+    Initial,
+    MjcfModel,
+    Section,
+    Sweep,
+)
+
+if TYPE_CHECKING:
+    from sim.exercises import Exercise
+
+__all__ = ["ControllerConfig", "ExpectFail", "Grading", "Initial", "MjcfModel", "Scenario",
+           "Section", "Sweep", "apply_overrides", "load", "loads", "parse", "schema"]
 
 
-class _Schema(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Section(_Schema):
-    """Base of a scenario section (an exercise's own too).
-
-    Unknown keys are refused, and a validated section is immutable.
-    """
-
-
-class Initial(_Schema):
-    """Initial state; lengths are checked against the model when it is built."""
-
-    q: VecN | None = None  # [rad | m] None: the robot's home (exercise 3: derived from A)
-    qdot: VecN | None = None  # [rad/s | m/s] None: at rest
-
-
-class ControllerConfig(_Schema):
-    """Keys every controller section has.
-
-    An exercise's config subclasses it and adds ``type: Literal["<its type>"]``
-    (sim.exercises.ControllerType).
-    """
-
-    # The law under test: "FILE.py:Class" (FILE relative to the scenario file) or
-    # "package.module:Class" (sim.law); None: the exam's law of this type (controllers/).
-    law: str | None = None
-
-
-class Sweep(_Schema):
-    """The draws of ``testbed sweep``: a distribution per dotted key (sim.distributions).
-
-    ``params.B.1: {uniform: [0.8, 1.2]}`` and the like; the forms are checked here, the
-    keys against the scenario when a sweep starts.
-    """
-
-    model_config = ConfigDict(extra="allow", frozen=True)
-
-    # [rad/s | m/s] per joint: q0 uniform in the joint ranges, qdot0_i uniform in
-    # [-qdot_max_i, qdot_max_i] (exercise 2)
-    qdot_max: PosVecN | None = None
-    defaults: bool = False  # draw the exercise's defaults (testbed grade's variants) first
-
-    @model_validator(mode="after")
-    def _forms(self) -> Sweep:
-        from sim.distributions import check_form
-
-        for key, spec in (self.model_extra or {}).items():
-            check_form(key, spec)
-        return self
-
-
-class MjcfModel(_Schema):
-    """A robot from a plain MJCF file: ``model: {mjcf: robot.xml, plane: xz}``."""
-
-    mjcf: str  # the file, relative to the scenario file
-    plane: Literal["xy", "xz"]  # world plane of the exam's (x, y)
-    name: str | None = None  # default: the file's stem
-
-
-class Grading(_Schema):
-    """How ``testbed grade --gradescope`` turns checks into points (a rubric).
-
-    Each requirement or design check carries ``weights[name]`` points (default 1), shared
-    between the scenario and the hidden variants in proportion to their number; model
-    facts and answers carry none. The names are checked against the run's checks when
-    the points are computed (sim.grading.gradescope).
-    """
-
-    weights: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] = Field(
-        default_factory=dict)  # check name -> points
-    # Gradescope visibility of the total score, which counts the hidden variants too:
-    # "after_published" hides it (and with it every test) until the grades are published.
-    visibility: Literal["visible", "after_published"] = "visible"
-
-
-class ExpectFail(_Schema):
-    """The checks a scenario that runs a printed formula must fail, and no others."""
-
-    fail: tuple[str, ...] = Field(min_length=1)  # check names
-
-
-class Scenario(_Schema):
+class Scenario(Frozen):
     """One validated scenario file.
 
     The keys below are common to every exercise; ``controller`` and the exercise's own
@@ -156,8 +89,6 @@ class Scenario(_Schema):
     @field_validator("model")
     @classmethod
     def _known_model(cls, value: Any) -> Any:
-        from sim import robots
-
         if isinstance(value, str) and value not in robots.names():
             raise ValueError(f"unknown model {value!r}; expected one of "
                              f"{', '.join(robots.names())}, or {{mjcf: FILE.xml, plane: xy | xz}}")
@@ -200,10 +131,8 @@ class Scenario(_Schema):
         return self.expect.fail if isinstance(self.expect, ExpectFail) else ()
 
     @property
-    def robot(self) -> Any:
+    def robot(self) -> RobotDefinition:
         """The robot's record (sim.robots.RobotDefinition)."""
-        from sim import robots
-
         return robots.resolve(self.model, source=self.source)
 
     @property
@@ -212,15 +141,13 @@ class Scenario(_Schema):
         return self.model if isinstance(self.model, str) else self.robot.name
 
     @property
-    def robot_params(self) -> Any:
+    def robot_params(self) -> Any:  # the robot's own subclass of sim.params.RobotParams
         """The validated parameter set of ``model`` (an instance from sim.params)."""
         return self.robot.validate_params(self.params)
 
     @property
-    def exercise(self) -> Any:
+    def exercise(self) -> Exercise:
         """The exercise's record (sim.exercises.Exercise)."""
-        from sim import exercises
-
         return exercises.of(self)
 
     def section(self, name: str) -> Any:
@@ -258,8 +185,6 @@ def schema(exercise: Any = None) -> type[Scenario]:
     Assembled from its record: its controller configs and its sections. None: every
     exercise's at once (the schema that names an unknown controller type).
     """
-    from sim import exercises
-
     key = (None if exercise is None else exercise.name, exercises.generation())
     cls = _SCHEMAS.get(key)
     if cls is not None:
@@ -280,8 +205,6 @@ def schema(exercise: Any = None) -> type[Scenario]:
 
 def _message(err: dict[str, Any]) -> tuple[str, str]:
     """(key path, plain message) of one pydantic error."""
-    from sim import exercises
-
     types = exercises.controller_types()
     loc = [str(x) for x in err["loc"] if str(x) not in types]
     loc = [x for x in loc if x not in ("str", "MjcfModel")] if loc[:1] == ["model"] else loc
@@ -315,8 +238,6 @@ def _suggest(key: str, allowed: list[str]) -> str:
 
 def _allowed_keys(loc: tuple[Any, ...], data: Any, cls: type[Scenario]) -> list[str]:
     """Keys the schema accepts at the parent of ``loc``, for 'did you mean'."""
-    from sim import exercises, robots
-
     types = exercises.controller_types()
     schema: Any = cls
     node = data
@@ -341,16 +262,12 @@ def _allowed_keys(loc: tuple[Any, ...], data: Any, cls: type[Scenario]) -> list[
 
 
 def _controller_class(kind: Any) -> Any:
-    from sim import exercises
-
     exercise = exercises.find(kind)
     return None if exercise is None else exercise.controllers[kind].config
 
 
 def _owner_message(key: str, exercise: Any) -> str | None:
     """'a section of exercise X' when an unknown top-level key is another exercise's."""
-    from sim import exercises
-
     for other in exercises.all_exercises():
         if key in other.sections and other is not exercise:
             here = f" of exercise {exercise.name}" if exercise is not None else ""
@@ -380,8 +297,6 @@ def parse(data: Any, *, source: str = "<scenario>") -> Scenario:
     The scenario's plug-in files (``plugins``) are imported first; the schema is then the
     one of the exercise owning ``controller.type`` (sim.exercises).
     """
-    from sim import exercises, plugins, robots
-
     if not isinstance(data, dict):
         raise ScenarioError(f"expected a mapping of keys at the top level, got {type(data).__name__}",
                             source=source)

@@ -12,13 +12,13 @@ from typing import TYPE_CHECKING
 
 import gymnasium
 
+from sim import exercises
+
 if TYPE_CHECKING:
     from sim.exercises import Environment
 
 def environments() -> dict[str, Environment]:
     """Gymnasium id -> sim.exercises.Environment, from every registered exercise."""
-    from sim import exercises
-
     return {env_id: env for e in exercises.all_exercises() for env_id, env in e.environments.items()}
 
 

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sim import exercises, law
 from sim.errors import ScenarioError
 
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
-def initial_state(scenario: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
+
+def initial_state(scenario: Scenario, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """The scenario's initial (q, qdot) of the robot's joints, checked against the model.
 
     ``initial.q`` left out is the robot's ``home`` (its RobotDefinition's, else the
@@ -36,7 +41,7 @@ def initial_state(scenario: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
     return q, qdot
 
 
-def home(robot: Any) -> tuple[float, ...] | None:
+def home(robot: Robot) -> tuple[float, ...] | None:
     """The robot's home configuration of its joints, or None when it has none.
 
     Its RobotDefinition's ``home``, else the qpos of the robot's joints in the model's
@@ -55,7 +60,7 @@ def home(robot: Any) -> tuple[float, ...] | None:
     return tuple(float(qpos[m.joint(name).qposadr[0]]) for name in robot.joints)
 
 
-def check_in_range(q: np.ndarray, robot: Any, *, source: str | None, key: str | None) -> None:
+def check_in_range(q: np.ndarray, robot: Robot, *, source: str | None, key: str | None) -> None:
     """Raise ScenarioError if some q[i] lies outside robot joint i's range."""
     for i, qi in enumerate(q):
         rng = robot.joint_range(i)
@@ -65,7 +70,7 @@ def check_in_range(q: np.ndarray, robot: Any, *, source: str | None, key: str | 
                 f" got {qi:.6g}", source=source, key=key)
 
 
-def make_setup(scenario: Any, robot: Any, q0: Any, qdot0: Any) -> dict[str, Any]:
+def make_setup(scenario: Scenario, robot: Robot, q0: Any, qdot0: Any) -> dict[str, Any]:
     """The ``setup`` a law is built with (sim.law): the scenario's data as plain values.
 
     Keys: ``model`` (the robot's name), ``params`` (every exam symbol, defaults filled),
@@ -90,7 +95,7 @@ def make_setup(scenario: Any, robot: Any, q0: Any, qdot0: Any) -> dict[str, Any]
     }
 
 
-def law_under_test(scenario: Any, robot: Any, choice: Any, setup: dict[str, Any]
+def law_under_test(scenario: Scenario, robot: Robot, choice: Any, setup: dict[str, Any]
                    ) -> tuple[Any, str]:
     """The law instance of the run and its name.
 
@@ -101,8 +106,6 @@ def law_under_test(scenario: Any, robot: Any, choice: Any, setup: dict[str, Any]
         ScenarioError: the law cannot be loaded (exit 2).
         sim.law.LawError: the law raised in its constructor (exit 3).
     """
-    from sim import exercises, law
-
     factory, name = law.resolve(choice, scenario_law=scenario.controller.law,
                                 builtin=exercises.builtin_law(scenario.controller.type),
                                 source=scenario.source)

@@ -43,6 +43,7 @@ from sim.grading import variants as hidden
 from sim.grading.remote import LawProcess, Limits, LoadError, SandboxError, ended
 from sim.law import LawError
 from sim.scenario import Scenario, loads
+from sim.sweep import backends
 
 COMPLETED = "completed"  # the pseudo-check: the run went to its end within the limits
 
@@ -404,8 +405,6 @@ def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limi
     del isolate
     prepared = prepare(scenario, n=n, seed=seed)  # bad input, before any law runs
     if backend == "ray":
-        from sim.sweep import backends
-
         ray = backends.ray_module()
         path = str(Path(scenario).resolve())  # a Ray worker may run in another folder
         text = Path(scenario).read_bytes()

@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from sim import plugins
 from sim.errors import ScenarioError
+from sim.params import MjcfParams
 
 Plane = Literal["xy", "xz"]
 
@@ -150,8 +152,6 @@ def _load() -> None:
     for module in _BUILTIN:
         robot = importlib.import_module(module).ROBOT
         _REGISTRY.setdefault(robot.name, robot)
-    from sim import plugins
-
     for robot in plugins.entry_point_objects(ENTRY_POINT_GROUP, RobotDefinition):
         _REGISTRY.setdefault(robot.name, robot)
 
@@ -170,8 +170,6 @@ def from_mjcf(path: str | Path, *, plane: Plane, name: str | None = None,
         ScenarioError: the file cannot be read or MuJoCo rejects it (key ``model.mjcf``).
     """
     import mujoco
-
-    from sim.params import MjcfParams
 
     path = Path(path)
     try:

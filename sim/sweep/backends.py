@@ -139,7 +139,7 @@ def run_ray(spec: Spec, indices: list[int], on_rows: OnRows, *, workers: int,
 def batched_module() -> Any:
     """sim.batched (vectorized laws across episodes) where it exists, else None."""
     try:
-        from sim import batched
+        from sim import batched  # mujoco.batch, which a MuJoCo build may lack
     except ImportError:
         return None
     return batched

@@ -15,7 +15,7 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from sim.distributions import Plan, full_mapping, set_key
 from sim.errors import ScenarioError, SimulationError
 from sim.exercises import draws
 from sim.scenario import parse
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 # Draws of one episode before its row says infeasible.
 MAX_DRAWS = 100
@@ -118,7 +121,7 @@ class Spec:
     law: str | None = None
 
 
-def make_spec(scenario: Any, plan: Plan, *, seed: int, law: str | None) -> Spec:
+def make_spec(scenario: Scenario, plan: Plan, *, seed: int, law: str | None) -> Spec:
     """The Spec of a sweep of ``scenario``."""
     data = scenario.model_dump(mode="json", exclude={"source", "sweep"}, exclude_defaults=True)
     data["name"] = scenario.name
@@ -207,7 +210,7 @@ def run_episode(spec: Spec, index: int) -> Row:
     """
     failure: list[SimulationError] = []
 
-    def accept(scenario: Any) -> Any:
+    def accept(scenario: Scenario) -> Any:
         try:
             # No diagnosis: a sweep keeps the checks of many episodes, not advice on one.
             return runner.run(scenario, law=spec.law, diagnosis=False)

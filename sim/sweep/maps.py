@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from sim.distributions import full_mapping, get_key
 from sim.errors import ScenarioError
+from sim.report import _Doc
 from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
 from sim.sweep.results import SweepResult, Worst, check_columns, check_row
 
@@ -85,8 +87,6 @@ def chosen_check(result: SweepResult, name: str | None) -> Worst | None:
 
 def nominal_value(result: SweepResult, key: str) -> Any:
     """The scenario's own value of ``key`` (None if it has none)."""
-    from sim.distributions import full_mapping, get_key
-
     if key in result.nominal:
         return result.nominal[key]
     try:
@@ -236,8 +236,6 @@ def write_page(result: SweepResult, path: Path, *, map_png: Path | None, note: s
 
     ``hover``: the map's points (draw_map's), each given its hover text on the page.
     """
-    from sim.report import _Doc
-
     doc = _Doc()
     n = len(result.rows)
     doc.h(1, f"Sweep of {result.scenario.name}")

@@ -22,11 +22,14 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -155,7 +158,7 @@ class SweepResult:
         table: the results table's file, once written.
     """
 
-    scenario: Any
+    scenario: Scenario
     seed: int
     n: int
     rows: list[Row]

@@ -11,7 +11,7 @@ attributes of the same names.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -22,8 +22,11 @@ from controllers.velocity_loop import BatchedVelocityLoop
 from sim.batched import Signal
 from sim.exercises.ex1.exercise import DIAGNOSTICS
 
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
-def supports(scenario: Any) -> bool:
+
+def supports(scenario: Scenario) -> bool:
     """Every scenario of exercise 1 has a batched form."""
     return True
 

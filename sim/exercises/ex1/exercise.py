@@ -35,7 +35,7 @@ Design (eq. (6), the exam's choice of law [ii]):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import mujoco
 import numpy as np
@@ -51,7 +51,11 @@ from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
 from sim.params import NonNegative, Positive, Vec2
-from sim.scenario import ControllerConfig, Section
+from sim.schema import ControllerConfig, Section
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -207,7 +211,7 @@ class RunSummary:
 class Experiment:
     """Exercise 1 on the RPR: law [i] or [ii], the velocity loop, and the checks."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "rpr":

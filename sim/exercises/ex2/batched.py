@@ -20,7 +20,7 @@ from sim.exercises.ex2.exercise import Summary
 from sim.scenario import Scenario
 
 
-def supports(scenario: Any) -> bool:
+def supports(scenario: Scenario) -> bool:
     """Every scenario of exercise 2 has a batched form."""
     return True
 

@@ -34,7 +34,7 @@ computes without storing trajectories, so both paths share these checks.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -49,7 +49,11 @@ from sim.exercises.common import check_in_range, initial_state, law_under_test, 
 from sim.law import Torque
 from sim.loop import Trajectory
 from sim.params import Positive, PosVecN
-from sim.scenario import ControllerConfig
+from sim.schema import ControllerConfig
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -156,7 +160,7 @@ class Units(NamedTuple):
 class Experiment:
     """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         q0, qdot0 = initial_state(scenario, robot)

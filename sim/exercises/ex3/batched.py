@@ -17,7 +17,7 @@ built from each episode's own law. The signals are those of sim.exercises.ex3.ex
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -26,8 +26,11 @@ from controllers.constrained_inverse_dynamics import BatchedConstrainedInverseDy
 from sim.batched import Signal
 from sim.exercises.ex3.exercise import lambda_weights
 
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
-def supports(scenario: Any) -> bool:
+
+def supports(scenario: Scenario) -> bool:
     """No joint ranges: qfrc_constraint is then the connect's force alone."""
     return not scenario.robot_params.joint_range
 

@@ -41,7 +41,7 @@ Design (the exam's cubic timing law and (26)):
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -56,7 +56,11 @@ from sim.exercises.common import law_under_test, make_setup
 from sim.law import Torque
 from sim.loop import Trajectory
 from sim.params import Positive
-from sim.scenario import ControllerConfig
+from sim.schema import ControllerConfig
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -313,7 +317,7 @@ def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *,
 class Experiment:
     """Exercise 3: rest-to-rest from A to B with zero contact force, law (25)."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "pr_segment":
