@@ -81,10 +81,10 @@ def test_bad_answers_are_bad_input_naming_the_key(answers, message):
 
 def test_data_from_the_scenarios():
     problem, data = data_from_scenario(load(SCENARIOS / "ex3.yaml"))
-    assert problem == "ex3"
+    assert problem is PROBLEM["ex3"]
     assert check_answers(problem, {"tau_0": [185.78, 28.65]}, data)[0].passed
     problem, data = data_from_scenario(load(SCENARIOS / "ex2_planar3r.yaml"))
-    assert problem == "ex2"
+    assert problem is PROBLEM["ex2"]
     assert check_answers(problem, {"q_f": "q0 + T*qdot0/3"}, data)[0].passed
 
 

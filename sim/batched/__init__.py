@@ -14,7 +14,7 @@ paths to 1e-9.
         trajectories = batched.trajectories(scenarios)
 
 - ``supports(scenario, law=None)``: a batched form exists for the scenario's exercise
-  (its record's ``batched`` module: ``sim/batched/ex1.py``, ``ex2.py``, ``ex3.py``) and
+  (its record's ``batched`` module, e.g. ``sim/exercises/ex1/batched.py``) and
   the law is the exam's (None, the scenario's own ``controller.law`` naming it, or its
   spec or class); a user's law has none.
 - ``trajectories(scenarios, law=None, *, nthread=0)``: every episode stepped together.
@@ -95,7 +95,7 @@ def _module(controller_type: str) -> Any:
 
     An exercise's record names it (sim.exercises.Exercise.batched): a module with
     ``supports(scenario)``, ``group_key(experiment)`` and ``Episodes(experiments,
-    batch, model)``, as sim/batched/ex1.py.
+    batch, model)``, as sim/exercises/ex1/batched.py.
     """
     exercise = exercises.find(controller_type)
     if exercise is None or exercise.batched is None:
