@@ -13,7 +13,7 @@ Two ways in, both with no edit to the package:
 
 Example (examples/plugin_2r/ is a complete plug-in package)::
 
-    from sim import exercises, robots
+    from sim import registry, robots
     robots.register(robots.RobotDefinition(name="my_arm", ...))
 """
 

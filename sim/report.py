@@ -40,7 +40,7 @@ from typing import Any
 import mujoco
 import rerun
 
-from sim import atomic_files, exercises
+from sim import atomic_files, registry
 from sim.checks import format_value
 from sim.document import Document
 from sim.errata import ERRATA
@@ -71,7 +71,7 @@ def shows_exam_errata(scenario: Scenario | None) -> bool:
     if scenario is None or not scenario.errata:
         return False
     try:
-        if exercises.of(scenario).name not in exercises.exam_exercises():
+        if registry.of(scenario).name not in registry.exam_exercises():
             return False
         params = scenario.robot_params
         return bool(params == type(params)())
@@ -104,11 +104,11 @@ def _title(runs: list[Run]) -> tuple[str, str]:
     for r in runs:
         if r.scenario is not None:
             try:
-                e = exercises.of(r.scenario)
+                e = registry.of(r.scenario)
             except TestbedError:
                 continue
             present.setdefault(e.name, e)
-    exam = set(exercises.exam_exercises())
+    exam = set(registry.exam_exercises())
     if present and set(present) <= exam:
         title = "Testbed report: the exam's controllers in MuJoCo, analytic vs simulated"
     elif present:

@@ -17,7 +17,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim import exercises, runner
+from sim import registry, runner
 from sim.errors import TestbedError
 from sim.loop import Trajectory
 from sim.model import build
@@ -170,8 +170,8 @@ def reference_curves(run: Run) -> list[Any]:
     if s is None or tr is None or tr.n_steps == 0:
         return []
     try:
-        exp = exercises.create(s, runner.build_robot(s),
-                               law=exercises.builtin_law(s.controller.type))
+        exp = registry.create(s, runner.build_robot(s),
+                               law=registry.builtin_law(s.controller.type))
     except TestbedError:
         return []
     make = getattr(exp, "reference_curves", None)

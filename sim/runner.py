@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sim import exercises, memory_budget, plugins
+from sim import memory_budget, plugins, registry
 from sim.checks import Check
 from sim.diagnosis import Diagnosis, diagnose
 from sim.errors import ScenarioError, SimulationError
@@ -21,6 +21,7 @@ from sim.law_loading import LawChoice, label_of
 from sim.loop import Simulation, Trajectory, drive, row_widths
 from sim.model import Robot, build
 from sim.scenario import Scenario, load
+from sim.table import format_table
 
 
 @dataclass
@@ -90,8 +91,6 @@ class Result:
 
     def table(self) -> str:
         """The checks as the aligned text table ``testbed run`` prints (sim.table)."""
-        from sim.table import format_table
-
         return format_table(self)
 
     def to_dataframe(self) -> Any:
@@ -209,7 +208,7 @@ def prepare(scenario: Scenario, *, law: LawChoice = None) -> Prepared:
     if scenario.answers:
         answer_checks(scenario)  # an unknown name or a bad expression: exit 2 before any step
     with plugins.guard(scenario.exercise, "set-up", source=src):
-        experiment = exercises.create(scenario, robot, law=law)
+        experiment = registry.create(scenario, robot, law=law)
     simulation = Simulation(robot.model, steps_per_control=scenario.steps_per_control)
     try:
         simulation.reset(experiment.q0, experiment.qdot0)
@@ -351,7 +350,7 @@ def answer_checks(scenario: Scenario, *, simulated: Mapping[str, Any] | None = N
         ScenarioError: an unknown quantity, or an expression that does not parse or uses
             unknown symbols, naming ``answers.<name>`` after the scenario file.
     """
-    from sim.symbolic.answers import check_answers, data_from_scenario
+    from sim.symbolic.answers import check_answers, data_from_scenario  # sympy, on first answers
 
     try:
         problem, data = data_from_scenario(scenario)
@@ -367,4 +366,4 @@ def law_label(scenario: Scenario, law: LawChoice) -> str:
         return law
     if law is not None:
         return label_of(law)
-    return scenario.controller.law or exercises.builtin_law(scenario.controller.type)
+    return scenario.controller.law or registry.builtin_law(scenario.controller.type)

@@ -143,9 +143,9 @@ _GENERAL = {k: SETUP_KEYS[k] for k in ("model", "timestep", "control_period", "d
 
 def scenario_of(exercise: str) -> Path | None:
     """The first built-in scenario of ``exercise`` that expects no failure (by name), or None."""
-    from sim import exercises  # mujoco, which the exercises import: not for testbed examples
+    from sim import registry  # mujoco, which the exercises import: not for testbed examples
 
-    record = exercises.get(exercise)
+    record = registry.get(exercise)
     for path in sorted(resources.scenarios().glob("*.yaml")):
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
         ctype = (data.get("controller") or {}).get("type") if isinstance(data, dict) else None
@@ -165,13 +165,13 @@ def law_text(exercise: str, scenario: str | Path | None = None) -> str:
     Raises:
         ScenarioError: unknown exercise, no scenario for it, or a scenario of another one.
     """
-    from sim import exercises, runner  # mujoco, which both import: not for testbed examples
+    from sim import registry, runner  # mujoco, which both import: not for testbed examples
 
-    names = [e.name for e in exercises.all_exercises()]
+    names = [e.name for e in registry.all_exercises()]
     if exercise not in names:
         raise ScenarioError(f"unknown exercise {exercise!r}; expected one of {', '.join(names)}",
                             key="EXERCISE")
-    record = exercises.get(exercise)
+    record = registry.get(exercise)
     path = Path(scenario) if scenario is not None else scenario_of(exercise)
     if path is None:
         raise ScenarioError(f"expected --scenario FILE: exercise {exercise!r} has no built-in "

@@ -75,7 +75,7 @@ def fields_table(cls: type) -> str:
 
 def schema_page() -> str:
     """The scenario schema: the top-level keys, each robot's params, each exercise's keys."""
-    from sim import exercises, robots
+    from sim import registry, robots
     from sim.scenario import Initial, Scenario
 
     parts = ["## Top-level keys", "", fields_table(Scenario), "",
@@ -86,7 +86,7 @@ def schema_page() -> str:
         parts += [f"### `model: {name}`", "", (robot.doc or (robot.params.__doc__ or "")).strip(),
                   "", fields_table(robot.params), ""]
     parts += ["## `controller` and sections: the exercises", ""]
-    for ex in exercises.all_exercises():
+    for ex in registry.all_exercises():
         parts += [f"### Exercise `{ex.name}`", "", ex.title, ""]
         for ctype, entry in ex.controllers.items():
             parts += [f"#### `controller.type: {ctype}`", "",

@@ -11,7 +11,7 @@ import numpy as np
 import yaml
 from mujoco import batch as mjbatch
 
-from sim import batched, exercises, resources, runner
+from sim import batched, registry, resources, runner
 from sim.bench.timing import Figure, interleaved
 from sim.grading import variants
 from sim.model import build
@@ -118,7 +118,7 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     """
     scenario = load(scenario_file)
     drawn = variants.draw(yaml.safe_load(scenario_file.read_text()), scenario, n=n - 1, seed=0)
-    experiments = [exercises.create(sc, runner.build_robot(sc)) for sc in drawn.scenarios]
+    experiments = [registry.create(sc, runner.build_robot(sc)) for sc in drawn.scenarios]
     trajs = batched.run_experiments(experiments, nthread=nthread)  # warm-up; ctrl to replay
     models = [e.robot.model for e in experiments]
     ends = np.array([tr.n_steps for tr in trajs])

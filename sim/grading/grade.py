@@ -46,6 +46,7 @@ from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
 from sim.law import LawError
 from sim.scenario import Scenario, loads
+from sim.sweep import backends
 
 COMPLETED = "completed"  # the pseudo-check: the run went to its end within the limits
 
@@ -468,8 +469,6 @@ def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limi
     del isolate
     prepared = prepare(scenario, n=n, seed=seed)  # bad input, before any law runs
     if backend == "ray":
-        from sim.sweep import backends
-
         ray = backends.ray_module()
         path = str(Path(scenario).resolve())  # a Ray worker may run in another folder
         text = Path(scenario).read_bytes()

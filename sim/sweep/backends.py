@@ -28,6 +28,7 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any
 
+from sim import registry
 from sim.errors import ScenarioError
 from sim.sweep.episodes import Row, Spec, run_chunk
 
@@ -36,9 +37,9 @@ OnRows = Callable[[list[Row]], None]
 # per-task cost (pickling the spec, Ray's scheduling) small against an episode.
 CHUNKS_PER_WORKER = 4
 # Modules the pool's server imports before forking its workers (MuJoCo, the runner, the
-# exercises, sympy through the symbolic checks).
-PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.exercises.ex1",
-           "sim.exercises.ex2", "sim.exercises.ex3", "sim.grading.variants"]
+# exercises: the registry's built-in ones, sympy through the symbolic checks).
+PRELOAD = ["mujoco", "sim.runner", "sim.sweep.episodes", "sim.grading.variants",
+           *registry.BUILTIN]
 
 
 def chunks(indices: list[int], workers: int) -> list[list[int]]:
@@ -138,7 +139,7 @@ def run_ray(spec: Spec, indices: list[int], on_rows: OnRows, *, workers: int,
 def batched_module() -> Any:
     """sim.batched (vectorized laws across episodes) where it exists, else None."""
     try:
-        from sim import batched
+        from sim import batched  # mujoco.batch, which a MuJoCo build may lack
     except ImportError:
         return None
     return batched

@@ -15,13 +15,17 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from sim import plugins
+from sim import draws, plugins, runner
+from sim.distributions import Plan, full_mapping, set_key
 from sim.errors import ScenarioError, SimulationError
-from sim.sweep.distributions import Plan, full_mapping, set_key
+from sim.scenario import parse
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 # Draws of one episode before its row says infeasible.
 MAX_DRAWS = 100
@@ -101,7 +105,7 @@ class Spec:
 
     Attributes:
         data: the scenario's mapping (as its file holds it, defaults not filled).
-        full: the same with every default filled (sim.sweep.distributions.full_mapping).
+        full: the same with every default filled (sim.distributions.full_mapping).
         source: the scenario file (for messages).
         plan: the draws.
         seed: the sweep's seed.
@@ -116,7 +120,7 @@ class Spec:
     law: str | None = None
 
 
-def make_spec(scenario: Any, plan: Plan, *, seed: int, law: str | None) -> Spec:
+def make_spec(scenario: Scenario, plan: Plan, *, seed: int, law: str | None) -> Spec:
     """The Spec of a sweep of ``scenario``."""
     data = scenario.model_dump(mode="json", exclude={"source", "sweep"}, exclude_defaults=True)
     data["name"] = scenario.name
@@ -153,14 +157,12 @@ def draw(spec: Spec, index: int, rng: np.random.Generator, base: Any) -> tuple[d
 
     ``base`` is the scenario (validated), for the exercise's default draws.
     """
-    from sim.grading import variants
-
     data = copy.deepcopy(spec.data)
     values: dict[str, Any] = {}
     if spec.plan.defaults:
         # A plug-in's variants raising is bad input naming its file and line (exit 2).
         with plugins.guard(base.exercise, "variants", source=base.source):
-            drawn = variants.sweep_defaults(base)(data, base, rng)
+            drawn = draws.defaults(base)(data, base, rng)
         values.update(_changed(data, drawn))
         data = drawn
     fixed = spec.plan.grid_point(index)
@@ -182,8 +184,6 @@ def draw_feasible(spec: Spec, index: int, accept: Callable[[Any], Any]
         (scenario, what accept returned, draws refused, drawn values), or the
         INFEASIBLE row when no draw was taken.
     """
-    from sim.scenario import parse
-
     base = parse({**spec.data}, source=spec.source)
     rng = np.random.default_rng([spec.seed, index])
     tries = 1 if spec.plan.deterministic else MAX_DRAWS
@@ -207,11 +207,9 @@ def run_episode(spec: Spec, index: int) -> Row:
     set-up the exercise refuses (ScenarioError before any step) is drawn again. A law or
     a simulation that fails makes a row with status ERROR and the reason.
     """
-    from sim import runner
-
     failure: list[SimulationError] = []
 
-    def accept(scenario: Any) -> Any:
+    def accept(scenario: Scenario) -> Any:
         try:
             # No diagnosis: a sweep keeps the checks of many episodes, not advice on one.
             return runner.run(scenario, law=spec.law, diagnosis=False)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sim import atomic_files
+from sim.distributions import full_mapping, get_key
 from sim.document import Document
 from sim.errors import ScenarioError
 from sim.sweep.episodes import ERROR, FAILED, INFEASIBLE, PASSED, Row
@@ -86,8 +87,6 @@ def chosen_check(result: SweepResult, name: str | None) -> Worst | None:
 
 def nominal_value(result: SweepResult, key: str) -> Any:
     """The scenario's own value of ``key`` (None if it has none)."""
-    from sim.sweep.distributions import full_mapping, get_key
-
     if key in result.nominal:
         return result.nominal[key]
     try:

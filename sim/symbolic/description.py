@@ -23,7 +23,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from sim import robots
 from sim.errors import ScenarioError
+from sim.plugins import attribute
 
 
 @dataclass(frozen=True)
@@ -165,8 +167,6 @@ class RobotDescription:
         Raises:
             ScenarioError: a key that is neither a symbol nor a field (key ``params.<k>``).
         """
-        from sim import robots
-
         if self.name not in robots.names():  # a robot without a parameter set: symbols only
             given = dict(params or {})
             missing = [p.name for p in self.params if p.name not in given]
@@ -274,11 +274,8 @@ def description(name: str) -> RobotDescription:
     Raises:
         ScenarioError: unknown robot, or a robot with no description (key ``model``).
     """
-    from sim import robots
-
     if name in robots.names():
         desc = robots.get(name).description
-        from sim.plugins import attribute
 
         desc = attribute(desc)  # "module:NAME" is imported on first use
         if isinstance(desc, RobotDescription):

@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from sim import symbolic
 from sim.checks import Check, not_above
+from sim.model import build
 
 # Rounding of two computations of the same quantity: ~1e-13 at the exam's data.
 TOL_MODEL = 1e-9
@@ -33,8 +35,6 @@ def model_checks(name: str, params: Any = None, *, n: int = 20, seed: int = 0,
     """
     import mujoco
 
-    from sim import symbolic
-    from sim.model import build
 
     desc = symbolic.description(name)
     fns = symbolic.functions(desc)

@@ -33,9 +33,13 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from sim.analytic.pr_segment import PRSegment
+from sim.params import PRSegmentParams, RPRParams
 from sim.symbolic import cache as disk_cache
+from sim.symbolic import derive, functions
 from sim.symbolic import rest_plan_derivation as ex2
 from sim.symbolic.derive import reduce_trig
+from sim.symbolic.description import DESCRIPTIONS, description
 
 # --- the exam's data, as given in the text of the exam ------------------------------------
 
@@ -48,8 +52,6 @@ T_EX3 = 2.0  # [s]
 
 def p_obs_exact() -> tuple[float, float]:
     """P_obs = (0.1 + l1 sqrt 2, -0.1) [m] with the exam's l1."""
-    from sim.params import RPRParams
-
     return (0.1 + RPRParams().l1 * math.sqrt(2.0), -0.1)
 
 
@@ -247,7 +249,6 @@ def _numeric(key: str, exercise: int, title: str, errata: tuple[str, ...], print
 
 
 def _exercise1() -> list[Fact]:
-    from sim.symbolic import derive, functions
 
     d = derive("rpr")
     s = d.symbols.table
@@ -303,7 +304,6 @@ def _exercise1() -> list[Fact]:
 
     # Numbers at the exam's data.
     fns = functions("rpr")
-    from sim.params import RPRParams
 
     p = RPRParams()
     qb = np.array(Q_BAR)
@@ -348,8 +348,6 @@ def _exercise1() -> list[Fact]:
 
 
 def _lambdified_jacobian(model: str, point: str) -> Callable[..., np.ndarray]:
-    from sim.symbolic import derive
-    from sim.symbolic.description import description
 
     d = derive(model)
     J = d[point].jacobian(d.symbols.q)
@@ -416,8 +414,6 @@ def _exercise2() -> list[Fact]:
 
 
 def _exercise3() -> list[Fact]:
-    from sim.params import PRSegmentParams
-    from sim.symbolic import derive, functions
 
     d = derive("pr_segment")
     s = d.symbols.table
@@ -524,9 +520,6 @@ def _kkt_facts(d: Any, M: sp.Matrix, c: sp.Matrix, g: sp.Matrix, A: sp.Matrix, A
     The comparison is at ``n_points`` random states on the constraint (qdot = F v), torques
     and parameters; its exact simplification takes minutes.
     """
-    from sim.analytic.pr_segment import PRSegment  # only to place random states on the line
-    from sim.params import PRSegmentParams
-
     s = d.symbols
     tau, qdot, vd = sp.Matrix(s.tau), sp.Matrix(s.qdot), s.vdot
     v = (D * qdot)[0]
@@ -572,7 +565,6 @@ def _kkt_facts(d: Any, M: sp.Matrix, c: sp.Matrix, g: sp.Matrix, A: sp.Matrix, A
 
 
 def _values(model: str, params: Any) -> list[float]:
-    from sim.symbolic.description import description
 
     desc = description(model)
     v = desc.values(params)
@@ -619,7 +611,6 @@ def facts_key() -> str:
     """
     import platform
 
-    from sim.symbolic.description import DESCRIPTIONS
 
     root = Path(__file__).resolve().parent.parent
     files = [*sorted((root / "symbolic").glob("*.py")), root / "params.py",

@@ -13,7 +13,9 @@ from typing import Any
 
 import sympy as sp
 
+from sim import errata
 from sim.symbolic import cache, derive
+from sim.symbolic.printed import errata_facts, facts_key
 
 
 def render(model: str, fmt: str = "text") -> str:
@@ -85,14 +87,11 @@ def errata_section(fig_dir: Path) -> list[tuple[str, str, Path]]:
     """
     from importlib.metadata import version
 
-    from sim.errata import ERRATA
-    from sim.symbolic.printed import errata_facts, facts_key
-
     evidence = errata_facts()
     common = [facts_key(), version("matplotlib")]
     folder = cache.cache_dir().parent / "formulas"
     out = []
-    for erratum in ERRATA:
+    for erratum in errata.ERRATA:
         for fact in evidence.get(erratum.id, []):
             slug = "".join(ch if ch.isalnum() else "_" for ch in fact.key)
             path = fig_dir / f"erratum_{erratum.id}_{slug}.png"

@@ -41,7 +41,7 @@ Design (the exam's cubic timing law and (26)):
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -56,7 +56,11 @@ from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import law_under_test, make_setup
 from sim.loop import Trajectory
 from sim.params import Positive
-from sim.scenario import ControllerConfig
+from sim.schema import ControllerConfig
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -313,7 +317,7 @@ def mujoco_ik(model: mujoco.MjModel, target: np.ndarray, *,
 class Experiment:
     """Exercise 3: rest-to-rest from A to B with zero contact force, law (25)."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "pr_segment":
@@ -628,10 +632,10 @@ EXERCISE = Exercise(
         ConstrainedInverseDynamicsConfig,
         "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics")},
     experiment=Experiment,
-    variants="sim.grading.variants:draw_ex3",
-    answers="ex3",
+    variants="sim.exercises.ex3.variants:draw",
+    answers="sim.exercises.ex3.answers:ANSWERS",
     environments={"testbed/PRSegment-v0": Environment(
-        "sim.envs.pr_segment:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
-    batched="sim.batched.ex3",
+        "sim.exercises.ex3.env:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
+    batched="sim.exercises.ex3.batched",
     diagnosis={"constrained_inverse_dynamics": REFERENCE},
 )

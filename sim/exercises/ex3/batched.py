@@ -1,7 +1,7 @@
 """Exercise 3 batched: law (25) across episodes and the loop's three signals.
 
 The law is controllers.constrained_inverse_dynamics.BatchedConstrainedInverseDynamics,
-built from each episode's own law. The signals are those of sim.exercises.ex3's probes:
+built from each episode's own law. The signals are those of sim.exercises.ex3.exercise's probes:
 
 - ``p`` and ``line_violation``: site ee of the state the step starts from (the batch's
   site_xpos before the step);
@@ -17,17 +17,20 @@ built from each episode's own law. The signals are those of sim.exercises.ex3's 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
 from controllers.constrained_inverse_dynamics import BatchedConstrainedInverseDynamics
 from sim.batched import Signal
-from sim.exercises.ex3 import lambda_weights
+from sim.exercises.ex3.exercise import lambda_weights
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 
-def supports(scenario: Any) -> bool:
+def supports(scenario: Scenario) -> bool:
     """No joint ranges: qfrc_constraint is then the connect's force alone."""
     return not scenario.robot_params.joint_range
 
@@ -41,7 +44,7 @@ class Episodes:
     """The episodes of one batch, their law and the signals of ex3's probes.
 
     Args:
-        experiments: one sim.exercises.ex3.Experiment per episode.
+        experiments: one sim.exercises.ex3.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
     """

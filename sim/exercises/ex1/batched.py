@@ -4,14 +4,14 @@ The laws are controllers.min_energy_velocity.BatchedMinEnergyVelocity and
 controllers.obstacle_avoidance.BatchedObstacleAvoidance, built from each episode's own
 law (its p'_d, gains, obstacle); the torques come from
 sim.actuation.BatchedVelocityLoop. The recorded signals are the loop's
-diagnostic probes (sim.exercises.ex1.DIAGNOSTICS), read from the batched law's
+diagnostic probes (sim.exercises.ex1.exercise.DIAGNOSTICS), read from the batched law's
 attributes of the same names.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -20,10 +20,13 @@ from controllers.min_energy_velocity import BatchedMinEnergyVelocity
 from controllers.obstacle_avoidance import BatchedObstacleAvoidance
 from sim.actuation import BatchedVelocityLoop
 from sim.batched import Signal
-from sim.exercises.ex1 import DIAGNOSTICS
+from sim.exercises.ex1.exercise import DIAGNOSTICS
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 
-def supports(scenario: Any) -> bool:
+def supports(scenario: Scenario) -> bool:
     """Every scenario of exercise 1 has a batched form."""
     return True
 
@@ -37,7 +40,7 @@ class Episodes:
     """The episodes of one batch: the law, its velocity loop, and the signals.
 
     Args:
-        experiments: one sim.exercises.ex1.Experiment per episode.
+        experiments: one sim.exercises.ex1.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
     """

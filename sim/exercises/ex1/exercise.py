@@ -35,7 +35,7 @@ Design (eq. (6), the exam's choice of law [ii]):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import mujoco
 import numpy as np
@@ -51,7 +51,11 @@ from sim.exercises.common import initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
 from sim.params import NonNegative, Positive, Vec2
 from sim.robots.rpr import LINK_GEOMS
-from sim.scenario import ControllerConfig, Section
+from sim.schema import ControllerConfig, Section
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -207,7 +211,7 @@ class RunSummary:
 class Experiment:
     """Exercise 1 on the RPR: law [i] or [ii], the velocity loop, and the checks."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         if robot.name != "rpr":
@@ -563,10 +567,10 @@ EXERCISE = Exercise(
     },
     experiment=Experiment,
     sections={"task": Task | None, "obstacle": Obstacle | None},
-    variants="sim.grading.variants:draw_ex1",
-    answers="ex1",
+    variants="sim.exercises.ex1.variants:draw",
+    answers="sim.exercises.ex1.answers:ANSWERS",
     environments={"testbed/RPRVelocity-v0": Environment(
-        "sim.envs.rpr_velocity:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
-    batched="sim.batched.ex1",
+        "sim.exercises.ex1.env:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
+    batched="sim.exercises.ex1.batched",
     diagnosis={"min_energy_velocity": REFERENCE_I, "min_energy_velocity_avoid": REFERENCE_II},
 )

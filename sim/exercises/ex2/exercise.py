@@ -34,7 +34,7 @@ computes without storing trajectories, so both paths share these checks.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -49,7 +49,11 @@ from sim.exercises import ControllerType, Environment, Exercise
 from sim.exercises.common import check_in_range, initial_state, law_under_test, make_setup
 from sim.loop import Trajectory
 from sim.params import Positive, PosVecN
-from sim.scenario import ControllerConfig
+from sim.schema import ControllerConfig
+
+if TYPE_CHECKING:
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 # --- Scenario sections of this exercise ---------------------------------------
 
@@ -156,7 +160,7 @@ class Units(NamedTuple):
 class Experiment:
     """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
 
-    def __init__(self, scenario: Any, robot: Any, *, law: Any = None):
+    def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
         cfg = scenario.controller
         src = scenario.source
         q0, qdot0 = initial_state(scenario, robot)
@@ -389,10 +393,10 @@ EXERCISE = Exercise(
     controllers={"stop_to_rest": ControllerType(StopToRestConfig,
                                                 "controllers.stop_to_rest:StopToRest")},
     experiment=Experiment,
-    variants="sim.grading.variants:draw_ex2",
-    answers="ex2",
+    variants="sim.exercises.ex2.variants:draw",
+    answers="sim.exercises.ex2.answers:ANSWERS",
     environments={"testbed/StopToRest-v0": Environment(
-        "sim.envs.stop_to_rest:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
-    batched="sim.batched.ex2",
+        "sim.exercises.ex2.env:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
+    batched="sim.exercises.ex2.batched",
     diagnosis={"stop_to_rest": REFERENCE},
 )

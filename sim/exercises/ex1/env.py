@@ -10,7 +10,7 @@ import numpy as np
 
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from sim.actuation import VelocityLoop
-from sim.envs.base import TestbedEnv
+from sim.environment import TestbedEnv
 
 
 class _ActionVelocity:
