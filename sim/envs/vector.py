@@ -141,7 +141,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._on_reset(ids)
 
     def _scaled(self, obs: np.ndarray) -> np.ndarray:
-        return obs if self._inv is None else obs * self._inv
+        """The observations returned: a new array (a kind may observe into its buffer)."""
+        return obs.copy() if self._inv is None else obs * self._inv
 
     def to_command(self, actions: Any) -> np.ndarray:
         """(N, na) physical commands of the actions (clipped), as the single env's.
@@ -349,23 +350,35 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
         self._pdot = np.array(self.proto._pdot)  # (2,) p'_d [m/s]
         self._p0 = np.zeros((n, 2))
-        self._err = np.zeros((n, 2))  # (N, 2) p_d - p [m]
-        self._h = np.zeros(n)
+        # (N, no) the observation, filled in place by _observe; its columns as live views.
+        self._obs = obs = np.zeros((n, 11))
+        self._err = obs[:, 8:10]  # (N, 2) p_d - p [m]
+        self._h = obs[:, 10]  # (N,) H_obs [m]
         rods = self.proto._rods
-        if rods is not None:
+        if rods is None:
+            self._h[:] = self.proto._h_far
+        else:
             rows = [k for k, h in enumerate(rods._half_rows) if h > 0.0]
             geoms = rods._lo + np.array(rows)  # the link geoms
             k = len(rows)
-            self._rod_half = np.array([rods._half_rows[r] for r in rows])  # (k,) [m]
-            contiguous = rows == list(range(rows[0], rows[-1] + 1))
-            # Basic slicing gives live views; an index array (geoms apart) copies each step.
-            self._rod_cols: slice | np.ndarray = (
-                slice(int(geoms[0]), int(geoms[-1]) + 1) if contiguous else geoms)
-            self._rod_c = np.array(rods.center)  # (2,) P_obs [m]
-            self._rod_D = np.zeros((n, k, 2))  # (N, k, 2) scratch: P_obs - x, then a - P_obs
-            self._rod_Z = np.zeros((n, k, 2))  # (N, k, 2) x, y of each rod's z axis
-            self._rod_s = np.zeros((n, k))  # (N, k) s, then squared distances [m^2]
-            self._rod_E = np.zeros((n, k, 2))  # (N, k, 2) s z
+            self._rod_half = np.array([rods._half_rows[r] for r in rows])[:, None]  # (k, 1) [m]
+            self._rod_c = (float(rods.center[0]), float(rods.center[1]))  # P_obs [m]
+            # Component-major (k, N) rows, gathered by two takes each step: ufuncs on
+            # contiguous rows of N run several times faster than on (N, k) strided views.
+            # Rows of each episode's flat geom_xpos (ngeom x 3) and geom_xmat (ngeom x 9),
+            # as live (3 ngeom, N) and (9 ngeom, N) views: x, y of each rod's centre, and
+            # z_x, z_y of its z axis (the matrix's column 2).
+            self._xpos_t = self.geom_xpos.reshape(n, -1).T
+            self._xmat_t = self.geom_xmat.reshape(n, -1).T
+            self._pos_rows = np.concatenate([3 * geoms, 3 * geoms + 1])
+            self._axis_rows = np.concatenate([9 * geoms + 2, 9 * geoms + 5])
+            self._rod_g = np.zeros((4, k, n))  # (4, k, N) x, y, z_x, z_y [m, m, -, -]
+            self._rod_pos = self._rod_g[0:2].reshape(2 * k, n)  # views of its rows
+            self._rod_axis = self._rod_g[2:4].reshape(2 * k, n)
+            self._rod_dx = np.zeros((k, n))  # (k, N) scratch [m]: P_obs - x
+            self._rod_dy = np.zeros((k, n))  # the y component of the same
+            self._rod_s = np.zeros((k, n))  # (k, N) s [m], then the y part of a - P_obs
+            self._rod_t = np.zeros((k, n))  # (k, N) scratch, then |a - P_obs|^2 [m^2]
 
     def _on_reset(self, ids: np.ndarray) -> None:
         self._p0[ids] = self._pxy[ids]
@@ -378,36 +391,55 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         np.einsum("nij,nj->ni", self._M9.reshape(-1, 3, 3), e, out=self._tau)
         np.add(self._tau, self.bias, out=self.ctrl)
 
-    def _clearance(self) -> np.ndarray:
-        """(N,) H_obs: ObstacleAvoidance.clearance's operations, one array op each over (N, k).
+    def _clearance(self, out: np.ndarray) -> np.ndarray:
+        """(N,) H_obs into ``out``: ObstacleAvoidance.clearance's operations over (k, N).
 
         For each rod (centre x, unit axis z in the plane, half-length h):
-        s = clip((P_obs - x) . z, -h, h), a = x + s z, and H_obs = min |a - P_obs| - r.
+        s = clip((P_obs - x) . z, -h, h), a = x + s z, and H_obs = min |a - P_obs| - r;
+        one ufunc per operation on each component's (k, N) rows, the min pairwise over
+        the k rods.
         """
         rods = self.proto._rods
         if rods is None:
-            return np.full(self.num_envs, self.proto._h_far)
-        cols = self._rod_cols
-        D, Z, s, E = self._rod_D, self._rod_Z, self._rod_s, self._rod_E
-        np.subtract(self._rod_c, self.geom_xpos[:, cols, 0:2], out=D)  # P_obs - x
-        np.take(self.geom_xmat[:, cols], (2, 5), axis=2, out=Z)  # z (x, y)
-        np.einsum("nkj,nkj->nk", D, Z, out=s)  # (P_obs - x) . z
-        np.clip(s, -self._rod_half, self._rod_half, out=s)
-        np.multiply(s[:, :, None], Z, out=E)
-        E -= D  # x + s z - P_obs = a - P_obs
-        np.einsum("nkj,nkj->nk", E, E, out=s)  # |a - P_obs|^2
-        out = s.min(axis=1)
+            return out  # filled with the single env's far value at construction
+        np.take(self._xpos_t, self._pos_rows, axis=0, out=self._rod_pos)
+        np.take(self._xmat_t, self._axis_rows, axis=0, out=self._rod_axis)
+        x, y, zx, zy = self._rod_g
+        cx, cy = self._rod_c
+        dx, dy, s, t = self._rod_dx, self._rod_dy, self._rod_s, self._rod_t
+        np.subtract(cx, x, out=dx)  # P_obs - x
+        np.subtract(cy, y, out=dy)
+        np.multiply(dx, zx, out=s)  # (P_obs - x) . z
+        np.multiply(dy, zy, out=t)
+        s += t
+        h = self._rod_half
+        np.minimum(s, h, out=s)  # clip to [-h, h]
+        np.maximum(s, -h, out=s)
+        np.multiply(s, zx, out=t)  # a - P_obs = x + s z - P_obs = s z - (P_obs - x)
+        t -= dx
+        np.multiply(s, zy, out=s)
+        s -= dy
+        t *= t  # |a - P_obs|^2
+        s *= s
+        t += s
+        np.copyto(out, t[0])
+        for j in range(1, len(t)):  # over the rods (k = 3), not the episodes
+            np.minimum(out, t[j], out=out)
         np.sqrt(out, out=out)
         out -= rods.radius
         return out
 
     def _observe(self) -> np.ndarray:
-        p, e = self._pxy, self._err
+        obs, e = self._obs, self._err
+        np.copyto(obs[:, 0:3], self.qpos)
+        np.copyto(obs[:, 3:6], self.qvel)
+        p = obs[:, 6:8]
+        np.copyto(p, self._pxy)
         np.multiply(self.time[:, None], self._pdot, out=e)  # p_d - p = p(0) + p'_d t - p
         e += self._p0
         e -= p
-        self._h = h = self._clearance()
-        return np.concatenate((self.qpos, self.qvel, p, e, h[:, None]), axis=1)
+        self._clearance(self._h)
+        return obs
 
     def _reward(self, obs: np.ndarray) -> np.ndarray:
         r = np.hypot(self._err[:, 0], self._err[:, 1])
