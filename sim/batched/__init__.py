@@ -225,12 +225,13 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
     episodes.reset()
 
     nq, nv, nu, nc = m.nq, m.nv, m.nu, episodes.command_size
-    Q = np.empty((nsim, n_steps + 1, nq))
-    V = np.empty((nsim, n_steps + 1, nv))
-    U = np.empty((nsim, n_steps, nu))
-    A = np.empty((nsim, n_steps, nv))
-    C = np.empty((nsim, n_steps, nc))
-    S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
+    # Time-major columns: each step writes one contiguous (nsim, ...) block of each.
+    Q = np.empty((n_steps + 1, nsim, nq))
+    V = np.empty((n_steps + 1, nsim, nv))
+    U = np.empty((n_steps, nsim, nu))
+    A = np.empty((n_steps, nsim, nv))
+    C = np.empty((n_steps, nsim, nc))
+    S = {s.name: np.empty((n_steps, nsim, *s.shape)) for s in episodes.signals}
     before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
     after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
     step = b.step
@@ -243,33 +244,37 @@ def _run_group(experiments: Sequence[Any], *, nthread: int) -> list[Trajectory]:
         if j in changes:
             active = np.flatnonzero(ends > j)
             ids = None if len(active) == nsim else active
-        Q[:, j] = qpos
-        V[:, j] = qvel
+        Q[j] = qpos
+        V[j] = qvel
         if j % spc == 0:
             with np.errstate(all="ignore"):  # a diverging episode: _check_chunk names it
                 command = episodes.control()  # writes ctrl
-        C[:, j] = command
+        C[j] = command
         for read, out, shape in before:
-            out[:, j] = read().reshape(shape)
+            out[j] = read().reshape(shape)
         step(ids=ids, stage=_VEL)
-        U[:, j] = ctrl
-        A[:, j] = qacc
+        U[j] = ctrl
+        A[j] = qacc
         for read, out, shape in after:
-            out[:, j] = read().reshape(shape)
+            out[j] = read().reshape(shape)
         if j + 1 - start == _CHECK_EVERY or j + 1 == n_steps:
-            _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h)
+            # Episode-major views of the time-major columns, as _check_chunk reads them.
+            _check_chunk(b, qpos, qvel, C.transpose(1, 0, 2), A.transpose(1, 0, 2),
+                         U.transpose(1, 0, 2), ends, start, j + 1, h)
             start = j + 1
         if j + 1 in changes:  # the final state of the episodes ending here
             done = ends == j + 1
-            Q[done, j + 1] = qpos[done]
-            V[done, j + 1] = qvel[done]
+            Q[j + 1, done] = qpos[done]
+            V[j + 1, done] = qvel[done]
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
     trajs = []
     for e in range(nsim):
         n = int(ends[e])
-        trajs.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[e, :n + 1],
-                                qdot=V[e, :n + 1], ctrl=U[e, :n], qacc=A[e, :n],
-                                command=C[e, :n], signals={k: v[e, :n] for k, v in S.items()}))
+        # Each episode's rows as contiguous arrays, as the one-at-a-time loop records them.
+        trajs.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[:n + 1, e].copy(),
+                                qdot=V[:n + 1, e].copy(), ctrl=U[:n, e].copy(),
+                                qacc=A[:n, e].copy(), command=C[:n, e].copy(),
+                                signals={k: v[:n, e].copy() for k, v in S.items()}))
     return trajs
 
 
