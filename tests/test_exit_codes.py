@@ -41,15 +41,38 @@ BAD = [
 
 @pytest.mark.parametrize(("args", "text"), BAD, ids=[" ".join(map(str, a[0][:1] + a[0][2:]))
                                                      for a in BAD])
-def test_a_bad_argument_is_one_line_status_2_no_traceback(tmp_path, args, text):
+def test_a_bad_argument_is_one_line_status_2_no_traceback(tmp_path, capsys, monkeypatch, args, text):
+    # In-process (sim.cli.main, as the console script calls it): the check is the exit
+    # status and the output; the subprocess cases below keep the real entry point.
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as exc:  # argparse's refusals exit, as the console script's would
+        code = exc.code
+    r = capsys.readouterr()
+    _assert_one_line_refusal(code, r.out, r.err, text, tmp_path)
+
+
+# The entry point itself, in its own process: a refusal by argparse at the top level and
+# in a subcommand, and one by the library (a TestbedError), each without a traceback.
+SUBPROCESS = [BAD[0], BAD[8], BAD[-1]]
+
+
+@pytest.mark.parametrize(("args", "text"), SUBPROCESS,
+                         ids=[" ".join(map(str, a[0][:1] + a[0][2:])) for a in SUBPROCESS])
+def test_a_bad_argument_of_the_console_script_is_one_line_status_2(tmp_path, args, text):
     r = run_subprocess(*args, cwd=tmp_path)
-    assert r.code == errors.EXIT_BAD_INPUT
-    assert r.out == ""
-    lines = r.err.splitlines()
-    assert len(lines) == 1, r.err
-    assert "Traceback" not in r.err
+    _assert_one_line_refusal(r.code, r.out, r.err, text, tmp_path)
+
+
+def _assert_one_line_refusal(code, out, err, text, folder):
+    assert code == errors.EXIT_BAD_INPUT
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
     assert text in lines[0]
-    assert not list(tmp_path.iterdir()), "a refused command wrote files"
+    assert not list(folder.iterdir()), "a refused command wrote files"
 
 
 def test_every_command_is_covered_by_the_table_and_the_bad_argument_cases():
