@@ -2,6 +2,10 @@
 
 import sys
 
-from sim.cli import main
+try:
+    from sim.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the command is still being imported
+    print("testbed: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

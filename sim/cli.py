@@ -20,7 +20,6 @@ from typing import Any, NoReturn
 
 from sim import errors
 from sim.errors import ScenarioError, SimulationError, TestbedError
-from sim.table import format_table
 
 # Exit statuses of every command: (command, status, meaning), in the order shown. The
 # epilog of ``testbed --help`` and the README's table are written from it; a new command
@@ -144,6 +143,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.as_dict()))
     else:
+        from sim.table import format_table  # the checks and the diagnosis: numpy, mujoco
+
         print(format_table(result))
     if not args.no_log:
         path = Path(args.log) if args.log else Path(args.logs) / f"{result.name}.rrd"
@@ -470,11 +471,13 @@ def cmd_new_plugin(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    debug = args.debug
-    func: Callable[[argparse.Namespace], int] = args.func
+    # Ctrl-C is the user's at any moment, while the subcommands' modules are imported too
+    # (the parser imports them): exit 130 with one line, never a traceback.
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
     try:
+        args = build_parser().parse_args(argv)
+        debug = args.debug
+        func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except TestbedError as exc:
         if debug:
