@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -20,6 +21,7 @@ if not os.environ.get("DISPLAY"):
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "sim" / "resources" / "scenarios"
 SUBMISSIONS = ROOT / "sim" / "resources" / "submissions"
+PLUGIN = ROOT / "examples" / "plugin_2r"  # the example plug-in package's folder
 
 
 def _ex1_sweep() -> dict:
@@ -159,3 +161,24 @@ def _one_worker_computes_the_facts(folder: Path):
         printed.compute_facts = original
 
     return restore
+
+
+@contextlib.contextmanager
+def plugin_registered(monkeypatch: pytest.MonkeyPatch):
+    """The example plug-in's robot and exercise registered in this process, as its entry
+    points would register them; yields its Exercise, and undoes it all after."""
+    from sim import exercises, robots
+
+    monkeypatch.syspath_prepend(str(PLUGIN))
+    from testbed_2r.exercise import EXERCISE
+    from testbed_2r.robot import ROBOT
+
+    robots.register(ROBOT)
+    exercises.register(EXERCISE)
+    try:
+        yield EXERCISE
+    finally:
+        exercises.unregister(EXERCISE.name)
+        robots.unregister(ROBOT.name)
+        for name in [m for m in sys.modules if m.startswith("testbed_2r")]:
+            del sys.modules[name]

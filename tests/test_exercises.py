@@ -8,7 +8,6 @@ its record alone, so a new one is tested by being registered.
 
 from __future__ import annotations
 
-import sys
 import warnings
 from pathlib import Path
 
@@ -18,12 +17,11 @@ import pytest
 import yaml
 from gymnasium.utils.env_checker import check_env
 
-from sim import batched, exercises, resources, robots, runner
+from sim import batched, exercises, resources, runner
 from sim.grading import variants
 from sim.scenario import Scenario, load
+from tests.conftest import plugin_registered
 
-ROOT = Path(__file__).resolve().parents[1]
-PLUGIN = ROOT / "examples" / "plugin_2r"
 PLUGIN_PARAM = "plugin_2r"  # the example plug-in, registered in this process
 
 
@@ -33,18 +31,10 @@ def exercise(request, monkeypatch):
     if request.param != PLUGIN_PARAM:
         yield exercises.get(request.param)
         return
-    monkeypatch.syspath_prepend(str(PLUGIN))
-    import testbed_2r  # noqa: F401 (registers its gymnasium environment)
-    from testbed_2r.exercise import EXERCISE
-    from testbed_2r.robot import ROBOT
+    with plugin_registered(monkeypatch) as exercise:
+        import testbed_2r  # noqa: F401 (registers its gymnasium environment)
 
-    robots.register(ROBOT)
-    exercises.register(EXERCISE)
-    yield EXERCISE
-    exercises.unregister(EXERCISE.name)
-    robots.unregister(ROBOT.name)
-    for name in [m for m in sys.modules if m.startswith("testbed_2r")]:
-        del sys.modules[name]
+        yield exercise
 
 
 def _scenario_files(exercise: exercises.Exercise) -> list[Path]:

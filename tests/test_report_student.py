@@ -10,7 +10,6 @@ comes from the exercises present.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -21,13 +20,12 @@ import yaml
 matplotlib.use("Agg")
 import matplotlib.image  # noqa: E402
 
-from sim import exercises, report, report_figures, robots  # noqa: E402
+from sim import report, report_figures  # noqa: E402
 from sim.curves import Curve, constant  # noqa: E402
 from sim.scenario import load  # noqa: E402
-from tests.conftest import ROOT, SCENARIOS  # noqa: E402
+from tests.conftest import PLUGIN, ROOT, SCENARIOS, plugin_registered  # noqa: E402
 
 LAWS = ROOT / "tests" / "laws"
-PLUGIN = ROOT / "examples" / "plugin_2r"
 
 
 def short_ex3(folder: Path, name: str = "ex3_short", **params) -> Path:
@@ -176,17 +174,8 @@ def test_errata_count_only_for_the_exams_exercises_on_the_exams_data(tmp_path):
 
 @pytest.fixture
 def plugin(monkeypatch):
-    monkeypatch.syspath_prepend(str(PLUGIN))
-    from testbed_2r.exercise import EXERCISE
-    from testbed_2r.robot import ROBOT
-
-    robots.register(ROBOT)
-    exercises.register(EXERCISE)
-    yield EXERCISE
-    exercises.unregister(EXERCISE.name)
-    robots.unregister(ROBOT.name)
-    for mod in [m for m in sys.modules if m.startswith("testbed_2r")]:
-        monkeypatch.delitem(sys.modules, mod)
+    with plugin_registered(monkeypatch) as exercise:
+        yield exercise
 
 
 def test_a_plugin_exercise_is_titled_by_its_own_record_without_errata(plugin, tmp_path):
