@@ -185,7 +185,8 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
     m = robot.model
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
     params = s.robot_params
-    has_ab = hasattr(params, "A") and hasattr(params, "B")
+    A, B = getattr(params, "A", None), getattr(params, "B", None)  # any robot with a segment AB
+    has_ab = A is not None and B is not None
     obstacle, task = s.section("obstacle"), s.section("task")
     if site < 0 or not (obstacle is not None or has_ab or task is not None):
         return None
@@ -220,8 +221,8 @@ def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
         c, r = obstacle.center, obstacle.radius
         ax.fill(c[0] + r * np.cos(a), c[1] + r * np.sin(a), color="tab:red", alpha=0.4,
                 label="obstacle")
-    if has_ab:
-        (xa, ya), (xb, yb) = params.A, params.B
+    if A is not None and B is not None:
+        (xa, ya), (xb, yb) = A, B
         ax.plot([xa, xb], [ya, yb], "-", color="tab:red", lw=1, label="segment AB")
         ax.annotate("A", (xa, ya))
         ax.annotate("B", (xb, yb))

@@ -13,7 +13,7 @@ import copy
 import difflib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, Union
 
 import yaml
 from pydantic import (
@@ -26,7 +26,7 @@ from pydantic import (
 
 from sim import plugins, registry, robots
 from sim.errors import ScenarioError
-from sim.params import Positive
+from sim.params import Positive, RobotParams
 from sim.robots import RobotDefinition
 from sim.schema import (  # the leaf types, also sim.scenario's public names
     ControllerConfig,
@@ -41,6 +41,9 @@ from sim.schema import (  # the leaf types, also sim.scenario's public names
 
 if TYPE_CHECKING:
     from sim.registry import Exercise
+
+P = TypeVar("P", bound=RobotParams)
+C = TypeVar("C", bound=ControllerConfig)
 
 __all__ = ["ControllerConfig", "ExpectFail", "Grading", "Initial", "MjcfModel", "Scenario",
            "Section", "Sweep", "apply_overrides", "load", "loads", "parse", "schema"]
@@ -74,7 +77,7 @@ class Scenario(Frozen):
     model: str | MjcfModel
     params: dict[str, Any] = Field(default_factory=dict)  # validated per model below
     initial: Initial = Initial()
-    controller: Any  # the exercise's config (sim.exercises), by controller.type
+    controller: ControllerConfig  # the exercise's config (its subclass), by controller.type
     sweep: Sweep | None = None  # bounds of the random initial states of ``testbed sweep``
     grading: Grading | None = None  # the points of ``testbed grade --gradescope``
     duration: Positive  # [s]
@@ -141,9 +144,34 @@ class Scenario(Frozen):
         return self.model if isinstance(self.model, str) else self.robot.name
 
     @property
-    def robot_params(self) -> Any:  # the robot's own subclass of sim.params.RobotParams
-        """The validated parameter set of ``model`` (an instance from sim.params)."""
+    def robot_params(self) -> RobotParams:
+        """The validated parameter set of ``model`` (the robot's own RobotParams subclass)."""
         return self.robot.validate_params(self.params)
+
+    def config_as(self, kind: type[C]) -> C:
+        """``controller``, which an exercise reads as its own config class.
+
+        Raises:
+            ScenarioError: the controller section is of another exercise's class.
+        """
+        if not isinstance(self.controller, kind):
+            raise ScenarioError(f"{self.source}: controller: expected a {kind.__name__}, got "
+                                f"type {self.controller.type!r}")
+        return self.controller
+
+    def params_as(self, kind: type[P]) -> P:
+        """:attr:`robot_params`, which an exercise made for one robot reads as its class.
+
+        Raises:
+            ScenarioError: the scenario's robot has another parameter set (``model`` is
+                named), e.g. an exercise of the PR run on another robot.
+        """
+        params = self.robot_params
+        if not isinstance(params, kind):
+            raise ScenarioError(f"{self.source}: model: expected a robot whose parameters are "
+                                f"{kind.__name__}, got {self.robot_name} "
+                                f"({type(params).__name__})")
+        return params
 
     @property
     def exercise(self) -> Exercise:

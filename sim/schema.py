@@ -44,6 +44,7 @@ class ControllerConfig(Frozen):
     (sim.exercises.ControllerType).
     """
 
+    type: str  # the exercise's controller type: each config narrows it to its Literal
     # The law under test: "FILE.py:Class" (FILE relative to the scenario file) or
     # "package.module:Class" (sim.law); None: the exam's law of this type (controllers/).
     law: str | None = None

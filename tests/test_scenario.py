@@ -125,3 +125,19 @@ def test_yaml_nan_and_inf_are_rejected(write_scenario):
         load(path)
     assert "params.g0: Input should be a finite number" in str(info.value)
     assert "controller.T: Input should be a finite number" in str(info.value)
+
+
+def test_an_exercise_reads_its_own_config_and_params_typed():
+    from sim.exercises.ex2.exercise import StopToRestConfig
+    from sim.exercises.ex3.exercise import ConstrainedInverseDynamicsConfig
+    from sim.params import Planar3RParams, PRSegmentParams
+
+    s = parse(BASE, source="s.yaml")
+    assert s.config_as(StopToRestConfig).T == 1.5
+    assert s.params_as(Planar3RParams).l == (0.5, 0.4, 0.3)
+    with pytest.raises(ScenarioError, match=r"s\.yaml: controller: expected a "
+                                            r"ConstrainedInverseDynamicsConfig, got type 'stop_to_rest'"):
+        s.config_as(ConstrainedInverseDynamicsConfig)
+    with pytest.raises(ScenarioError, match=r"s\.yaml: model: expected a robot whose parameters "
+                                            r"are PRSegmentParams, got planar3r \(Planar3RParams\)"):
+        s.params_as(PRSegmentParams)

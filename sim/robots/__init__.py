@@ -24,7 +24,7 @@ from typing import Any, Literal
 
 from sim import plugins
 from sim.errors import ScenarioError
-from sim.params import MjcfParams
+from sim.params import MjcfParams, RobotParams
 
 Plane = Literal["xy", "xz"]
 
@@ -67,7 +67,7 @@ class RobotDefinition:
     """
 
     name: str
-    params: type[Any]
+    params: type[RobotParams]
     spec: Callable[[Any], Any]
     joints: tuple[str, ...]
     actuators: tuple[str, ...]
@@ -91,7 +91,7 @@ class RobotDefinition:
         """Free-camera angles [deg] for stills of the robot."""
         return dict(self.camera) if self.camera is not None else dict(PLANE_CAMERAS[self.plane])
 
-    def validate_params(self, params: Any) -> Any:
+    def validate_params(self, params: Any) -> RobotParams:
         """``params`` (a mapping, an instance or None) as the validated parameter set."""
         if params is None:
             return self.params()

@@ -37,7 +37,7 @@ from sim.analytic.pr_segment import PRSegment
 from sim.params import PRSegmentParams, RPRParams
 from sim.symbolic import cache as disk_cache
 from sim.symbolic import derive, functions
-from sim.symbolic import rest_plan_derivation as ex2
+from sim.symbolic import rest_plan_derivation as plan
 from sim.symbolic.derive import reduce_trig
 from sim.symbolic.description import DESCRIPTIONS, description
 
@@ -390,8 +390,8 @@ def _gradient_fact(a: sp.Matrix, q: Sequence[sp.Symbol]) -> Fact:
 
 
 def _exercise2() -> list[Fact]:
-    d = ex2.derive()
-    q0, qd0, T, t, A = ex2.q0, ex2.qdot0, ex2.T, ex2.t, ex2.A_max
+    d = plan.derive()
+    q0, qd0, T, t, A = plan.q0, plan.qdot0, plan.T, plan.t, plan.A_max
     out = [
         _symbolic("12", 2, "coefficients (a, b, c, d) of the cubic (12) under (11)", ("E5",),
                   sp.Matrix([qd0 / 3, -qd0, qd0, q0]), d["coefficients"], solve_for=[T], gens=[qd0]),

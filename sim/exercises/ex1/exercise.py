@@ -212,7 +212,7 @@ class Experiment:
     """Exercise 1 on the RPR: law [i] or [ii], the velocity loop, and the checks."""
 
     def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
-        cfg = scenario.controller
+        cfg = scenario.config_as(MinEnergyVelocityConfig)
         src = scenario.source
         if robot.name != "rpr":
             raise ScenarioError(f"expected model rpr for controller {cfg.type}, got {robot.name}",
@@ -256,10 +256,10 @@ class Experiment:
         out: dict[str, Any] = {"J": J, "M": M,
                                "qdot_r_i": min_energy.least_energy_command(M, J, self.pdot_d)}
         if self.obstacle is not None:
-            cfg = self.scenario.controller
             center = np.array(self.obstacle.center)
             out["H_obs"] = clearance.rpr_clearance(p, q, center, self.obstacle.radius).value
             if self.avoid:
+                cfg = self.scenario.config_as(MinEnergyVelocityAvoidConfig)
                 grad, _, _ = clearance.rpr_gradient(p, q, center, self.obstacle.radius,
                                                     switch_tol=cfg.switch_tol,
                                                     fd_step=cfg.fd_step)
@@ -355,7 +355,7 @@ class Experiment:
         r = self.summarize(traj)
         t = traj.t[rows] - traj.t[0]
         p_d = r.p[0] + np.outer(t, self.pdot_d)
-        return self.pdot_d + self.scenario.controller.kp * (p_d - r.p[rows])
+        return self.pdot_d + self.scenario.config_as(MinEnergyVelocityConfig).kp * (p_d - r.p[rows])
 
     def terms(self, traj: Trajectory, rows: np.ndarray) -> dict[str, np.ndarray]:
         """The terms of (2) or (6) (REFERENCE_I, REFERENCE_II) at ``rows``, (len(rows), 3).
@@ -367,7 +367,7 @@ class Experiment:
         """
         p = self.params
         v = self.task_velocity(traj, rows)
-        cfg = self.scenario.controller
+        cfg = self.scenario.config_as(MinEnergyVelocityAvoidConfig) if self.avoid else None
         names = ["JM_pinv_pdot", "J_pinv_pdot"] + (["nullspace_grad_H"] if self.avoid else [])
         out = {k: np.empty((len(rows), self.robot.n)) for k in names}
         for j, k in enumerate(rows):
@@ -376,7 +376,7 @@ class Experiment:
             out["JM_pinv_pdot"][j] = min_energy.least_energy_command(M, J, v[j])
             out["J_pinv_pdot"][j] = np.linalg.pinv(J) @ v[j]
             if self.avoid:
-                assert self.obstacle is not None  # law [ii] has one (checked at set-up)
+                assert self.obstacle is not None and cfg is not None  # law [ii] has both
                 grad, _, _ = clearance.rpr_gradient(
                     p, q, np.array(self.obstacle.center), self.obstacle.radius,
                     switch_tol=cfg.switch_tol, fd_step=cfg.fd_step)

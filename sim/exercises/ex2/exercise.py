@@ -161,7 +161,7 @@ class Experiment:
     """Exercise 2 on any robot of the testbed (planar3r with gravity, rpr with g = 0)."""
 
     def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
-        cfg = scenario.controller
+        cfg = scenario.config_as(StopToRestConfig)
         src = scenario.source
         q0, qdot0 = initial_state(scenario, robot)
         n = robot.n

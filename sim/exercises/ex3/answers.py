@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sim.exercises.ex3.exercise import ConstrainedInverseDynamicsConfig
 from sim.symbolic.answers import Answers, Known, Problem, motion_time, robot_problem
 
 if TYPE_CHECKING:
@@ -38,7 +39,7 @@ def problem() -> Problem:
 
 def data(scenario: Scenario) -> dict[str, Any]:
     """The scenario's values the answers are evaluated at."""
-    ctrl = scenario.controller
+    ctrl = scenario.config_as(ConstrainedInverseDynamicsConfig)
     return {"params": scenario.params, "T": ctrl.T, "timing": ctrl.timing,
             "q": scenario.initial.q, "qdot": scenario.initial.qdot}
 

@@ -318,7 +318,7 @@ class Experiment:
     """Exercise 3: rest-to-rest from A to B with zero contact force, law (25)."""
 
     def __init__(self, scenario: Scenario, robot: Robot, *, law: Any = None):
-        cfg = scenario.controller
+        cfg = scenario.config_as(ConstrainedInverseDynamicsConfig)
         src = scenario.source
         if robot.name != "pr_segment":
             raise ScenarioError(f"expected model pr_segment for {cfg.type}, got {robot.name}",
