@@ -24,7 +24,7 @@ import importlib
 import importlib.util
 import sys
 import traceback
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from importlib.metadata import entry_points
 from pathlib import Path
 from types import ModuleType
@@ -34,37 +34,51 @@ from sim.errors import ScenarioError, TestbedError
 
 T = TypeVar("T")
 
+_PLUGIN = "testbed_plugin"  # the module prefix of plug-in files
 _FILES: dict[Path, ModuleType] = {}
+_SOURCES: dict[Path, bytes] = {}  # the bytes each plug-in file ran, as read once
 
 
 def import_file(path: Path, *, source: str | None, key: str, prefix: str,
-                reuse: bool = False) -> ModuleType:
+                reuse: bool = False, text: bytes | None = None) -> ModuleType:
     """Import a Python file as a module of its own (kept in sys.modules for pickling).
 
-    ``reuse``: return the module of an earlier import of the same file instead of
-    running it again (plug-ins register once; a law file is read afresh each time).
+    The file is read once and those bytes are what runs (kept for plug-ins, see
+    :func:`sources`). ``text``: run these bytes as the file instead of reading it (a
+    plug-in sent to a Ray worker with the scenario). ``reuse``: return the module of an
+    earlier import of the same file instead of running it again (plug-ins register once;
+    a law file is read afresh each time).
 
     Raises:
         ScenarioError: no such file, or it raised while importing (its line is named).
     """
-    if not path.is_file():
-        raise ScenarioError(f"no such file {str(path)!r}", source=source, key=key)
     resolved = path.resolve()
     module_name = f"{prefix}_{abs(hash(str(resolved))):x}"
     if reuse and module_name in sys.modules:
         return sys.modules[module_name]
-    module_spec = importlib.util.spec_from_file_location(module_name, path)
-    if module_spec is None or module_spec.loader is None:
+    if text is None:
+        if not path.is_file():
+            raise ScenarioError(f"no such file {str(path)!r}", source=source, key=key)
+        try:
+            text = path.read_bytes()
+        except OSError as exc:
+            raise ScenarioError(f"cannot read {str(path)!r}: {exc.strerror}", source=source,
+                                key=key) from None
+    module_spec = importlib.util.spec_from_loader(module_name, loader=None, origin=str(path))
+    if module_spec is None:
         raise ScenarioError(f"cannot import {str(path)!r}", source=source, key=key)
     module = importlib.util.module_from_spec(module_spec)
+    module.__file__ = str(path)
     sys.modules[module_name] = module  # dataclasses and pickling look modules up
     try:
-        module_spec.loader.exec_module(module)
+        exec(compile(text, str(path), "exec"), module.__dict__)  # noqa: S102 (the file's own code)
     except Exception as exc:
         sys.modules.pop(module_name, None)
         where = traceback.extract_tb(exc.__traceback__)[-1]
         raise ScenarioError(f"cannot import {str(path)!r}: {type(exc).__name__}: {exc} "
                             f"(line {where.lineno})", source=source, key=key) from None
+    if prefix == _PLUGIN:
+        _SOURCES[resolved] = text
     return module
 
 
@@ -137,21 +151,45 @@ def attribute(target: Any) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
-def load_files(files: Iterable[str], *, source: str) -> None:
+def _paths(files: Iterable[str], source: str) -> list[Path]:
+    """The plug-in files a scenario names, relative to its folder."""
+    base = Path(source).parent if source and not source.startswith("<") else Path.cwd()
+    return [Path(name) if Path(name).is_absolute() else base / name for name in files]
+
+
+def load_files(files: Iterable[str], *, source: str,
+               texts: Mapping[str, bytes] | None = None) -> None:
     """Import the plug-in files a scenario names (relative to its folder), once each.
+
+    ``texts``: the files' bytes as read once elsewhere (:func:`sources`), run instead of
+    reading the files again.
 
     Raises:
         ScenarioError: a file is missing or fails to import (key ``plugins.<i>``).
     """
-    base = Path(source).parent if source and not source.startswith("<") else Path.cwd()
-    for i, name in enumerate(files):
-        path = Path(name)
-        if not path.is_absolute():
-            path = base / path
+    for i, path in enumerate(_paths(files, source)):
         resolved = path.resolve()
         if resolved not in _FILES:
+            text = None if texts is None else texts.get(str(resolved))
+            if texts is not None and text is None:
+                raise ScenarioError(f"plug-in {str(path)!r} was not read before the run",
+                                    source=source, key=f"plugins.{i}")
             _FILES[resolved] = import_file(path, source=source, key=f"plugins.{i}",
-                                           prefix="testbed_plugin", reuse=True)
+                                           prefix=_PLUGIN, reuse=True, text=text)
+
+
+def sources(files: Iterable[str], *, source: str) -> dict[str, bytes]:
+    """The bytes that each plug-in file of a scenario ran here, by resolved path.
+
+    What :func:`load_files` takes as ``texts`` in another process (a Ray worker), so that
+    it runs the plug-ins as they were read here, and never reads them again.
+    """
+    out = {}
+    for path in _paths(files, source):
+        resolved = path.resolve()
+        if resolved in _SOURCES:
+            out[str(resolved)] = _SOURCES[resolved]
+    return out
 
 
 def entry_point_objects(group: str, kind: type[T]) -> list[T]:

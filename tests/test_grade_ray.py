@@ -20,9 +20,34 @@ def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
     assert [r["law"] for r in remote] == laws
     for a, b in zip(local, remote, strict=True):
         ga, gb = a["grade"], b["grade"]
-        assert [v.passed for v in ga.variants] == [v.passed for v in gb.variants]
+        assert [v.passed for v in ga.variants] == [v.passed for v in gb.variants], (
+            a["law"], [v.reason for v in gb.variants], [v.failed_checks for v in gb.variants])
         assert [v.failed_checks for v in ga.variants] == [v.failed_checks for v in gb.variants]
         assert [v.data for v in ga.variants] == [v.data for v in gb.variants]
     # The wrong law fails the scenario where the right one passes it, on either backend.
     scores = {r["law"].split("/")[-1]: r["grade"].score for r in remote}
     assert scores["forgot_velocity_term.py:Law"] < scores["correct.py:Law"]
+
+
+def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatch):
+    """The plug-in a scenario names is read once, by the caller: a Ray task runs those
+    bytes, so a file changed (or gone) after the scenario was read changes nothing."""
+    pytest.importorskip("ray")
+    import yaml
+
+    plug = tmp_path / "plug.py"
+    plug.write_text("READ_ONCE = True\n")
+    data = {**yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), "plugins": ["plug.py"]}
+    scenario = tmp_path / "exam.yaml"
+    scenario.write_text(yaml.safe_dump(data))
+    prepare = g.prepare
+
+    def then_tampered(*args, **kwargs):
+        prepared = prepare(*args, **kwargs)
+        plug.write_text("raise RuntimeError('read again')\n")
+        return prepared
+
+    monkeypatch.setattr(g, "prepare", then_tampered)
+    law = f"{SUBMISSIONS / 'correct.py'}:Law"
+    [row] = g.grade_many([law], scenario, n=0, seed=0, limits=Limits(), jobs=1, backend="ray")
+    assert row["grade"].score == 1.0

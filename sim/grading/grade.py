@@ -39,7 +39,7 @@ from typing import Any, cast
 import mujoco
 import yaml
 
-from sim import runner
+from sim import plugins, runner
 from sim.errors import ScenarioError, SimulationError
 from sim.grading import variants as hidden
 from sim.grading import worker as w
@@ -342,11 +342,17 @@ def _grade_one(args: tuple[str, Prepared, Limits, bool]) -> dict[str, Any]:
     return {"law": law, "grade": g}
 
 
-def _ray_grade_one(args: tuple[str, str, str, int, int, Limits, bool]) -> dict[str, Any]:
-    """A Ray task: the scenario's text (read once by the caller) parsed, then graded."""
-    law, path, text, n, seed, limits, trusted = args
-    scenario = loads(text, source=path)
+def _ray_grade_one(args: tuple[str, str, str, dict[str, bytes], int, int, Limits, bool]
+                   ) -> dict[str, Any]:
+    """A Ray task: the scenario and its plug-ins, as the caller read them once, graded.
+
+    No file of the scenario is read again here: its text and its plug-ins' come with the
+    task.
+    """
+    law, path, text, plugin_texts, n, seed, limits, trusted = args
     data = yaml.safe_load(text)
+    plugins.load_files(data.get("plugins", ()), source=path, texts=plugin_texts)
+    scenario = loads(text, source=path)
     drawn = hidden.draw(data, scenario, n=n, seed=seed)
     sha = hashlib.sha256(text.encode()).hexdigest()
     return _grade_one((law, Prepared(path, sha, scenario, data, drawn, n, seed), limits, trusted))
@@ -457,7 +463,7 @@ def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limi
     The scenario is read once, here, before any law runs. ``backend="ray"`` runs one task
     per law on the Ray cluster at ``address``, or on a local Ray of ``jobs`` CPUs
     (sim.sweep.backends); each task judges as a local judge process does (the law in its
-    sandbox), from the scenario's text sent with it (its plug-ins are imported there).
+    sandbox), from the scenario's text and its plug-ins' sent with it, as read here.
 
     Returns per law ``{"law", "grade"}``, or ``{"law", "error"}`` for a law that cannot be
     loaded.
@@ -474,7 +480,8 @@ def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limi
         text = Path(scenario).read_bytes()
         if hashlib.sha256(text).hexdigest() != prepared.sha256:
             raise ScenarioError("the file changed while it was read", source=str(scenario))
-        work = [(_absolute_law(law), path, text.decode(), n, seed, limits, trusted)
+        plugin_texts = plugins.sources(prepared.scenario.plugins, source=prepared.path)
+        work = [(_absolute_law(law), path, text.decode(), plugin_texts, n, seed, limits, trusted)
                 for law in laws]
         started = backends.start_ray(address=address, workers=max(1, jobs))
         try:
