@@ -107,7 +107,8 @@ class Experiment:
                 raise ScenarioError(f"expected {n} numbers, got {len(getattr(ref, key))}",
                                     source=src, key=f"reference.{key}")
         self.scenario, self.robot, self.reference = scenario, robot, ref
-        self.kp, self.kd = float(scenario.controller.kp), float(scenario.controller.kd)
+        cfg = scenario.config_as(ComputedTorqueConfig)
+        self.kp, self.kd = float(cfg.kp), float(cfg.kd)
         self.q0, self.qdot0 = q0, qdot0
         self.duration = float(scenario.duration)
         self.setup = make_setup(scenario, robot, q0, qdot0)
