@@ -22,7 +22,8 @@ An exercise brings a control problem to the loop. Its record names:
 
 Each built-in exercise is a package of its own, sim/exercises/ex1/, ex2/ and ex3/, laid
 out as a plug-in is: ``exercise.py`` (its config, sections, experiment, checks and
-``EXERCISE`` record), ``variants.py``, ``answers.py``, ``batched.py`` and ``env.py``.
+``EXERCISE`` record), ``variants.py``, ``answers.py``, ``batched.py``, ``env.py`` and
+``vector_env.py``.
 A new one is registered with :func:`register`, from a plug-in (sim.plugins: a
 scenario's ``plugins: [file.py]`` or an entry point in the group ``testbed.exercises``).
 The record is the only index: nothing outside an exercise's package names it, branches

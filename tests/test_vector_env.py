@@ -124,3 +124,28 @@ def test_pr_segment_vector_env_refuses_a_limit_on_q1():
     with pytest.raises(ValueError, match="qfrc_constraint: a limit acts on dof 0"):
         gym.make_vec("testbed/PRSegment-v0", num_envs=2, vectorization_mode="vector_entry_point",
                      **Q1_LIMITED)
+
+
+def test_each_vector_env_lives_in_its_exercise_package_and_sim_envs_names_none():
+    """#23: the record's vector_entry_point reaches the class; nothing in sim/envs names it."""
+    from pathlib import Path
+
+    from sim import registry
+
+    envs_dir = Path(__file__).resolve().parents[1] / "sim" / "envs"
+    source = "\n".join(p.read_text(encoding="utf-8") for p in sorted(envs_dir.glob("*.py")))
+    found = 0
+    for exercise in registry.all_exercises():
+        for env_id, env in exercise.environments.items():
+            if env.vector_entry_point is None:
+                continue
+            module, cls = env.vector_entry_point.split(":")
+            package = env.entry_point.split(":")[0].rsplit(".", 1)[0]
+            assert module.startswith(package + "."), (env_id, module, package)
+            venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+            assert type(venv).__name__ == cls and isinstance(venv, TestbedVectorEnv)
+            venv.close()
+            single = env.entry_point.split(":")[1]
+            assert cls not in source and single not in source, (env_id, cls)
+            found += 1
+    assert found >= 3

@@ -570,7 +570,7 @@ EXERCISE = Exercise(
     variants="sim.exercises.ex1.variants:draw",
     answers="sim.exercises.ex1.answers:ANSWERS",
     environments={"testbed/RPRVelocity-v0": Environment(
-        "sim.exercises.ex1.env:RPRVelocityEnv", "sim.envs.vector:RPRVelocityVectorEnv")},
+        "sim.exercises.ex1.env:RPRVelocityEnv", "sim.exercises.ex1.vector_env:RPRVelocityVectorEnv")},
     batched="sim.exercises.ex1.batched",
     diagnosis={"min_energy_velocity": REFERENCE_I, "min_energy_velocity_avoid": REFERENCE_II},
 )

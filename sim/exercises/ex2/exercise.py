@@ -396,7 +396,7 @@ EXERCISE = Exercise(
     variants="sim.exercises.ex2.variants:draw",
     answers="sim.exercises.ex2.answers:ANSWERS",
     environments={"testbed/StopToRest-v0": Environment(
-        "sim.exercises.ex2.env:StopToRestEnv", "sim.envs.vector:StopToRestVectorEnv")},
+        "sim.exercises.ex2.env:StopToRestEnv", "sim.exercises.ex2.vector_env:StopToRestVectorEnv")},
     batched="sim.exercises.ex2.batched",
     diagnosis={"stop_to_rest": REFERENCE},
 )

@@ -635,7 +635,7 @@ EXERCISE = Exercise(
     variants="sim.exercises.ex3.variants:draw",
     answers="sim.exercises.ex3.answers:ANSWERS",
     environments={"testbed/PRSegment-v0": Environment(
-        "sim.exercises.ex3.env:PRSegmentEnv", "sim.envs.vector:PRSegmentVectorEnv")},
+        "sim.exercises.ex3.env:PRSegmentEnv", "sim.exercises.ex3.vector_env:PRSegmentVectorEnv")},
     batched="sim.exercises.ex3.batched",
     diagnosis={"constrained_inverse_dynamics": REFERENCE},
 )
