@@ -43,6 +43,15 @@ NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 class TestbedVectorEnv(gym.vector.VectorEnv):
     """N episodes of a testbed environment, stepped together by mujoco.batch.
 
+    The step is a fixed sequence of array operations over the N episodes, each into a
+    buffer allocated here or into the one fresh array it returns; no Python loop runs
+    over the episodes, and an autoreset to the scenario's state (no random start) is one
+    assignment for all the episodes that ended. A numpy call on these small arrays costs
+    about as much as the arithmetic of all N episodes, so the step is written to make
+    few of them: the bounds are one clip into the returned observation, compared with
+    the observation byte for byte; "any" of a mask or of the warning counters is a byte
+    comparison with zeros (a third of ndarray.any's cost).
+
     Args:
         num_envs: number of episodes N.
         nthread: threads of the batch (0: all CPUs).
@@ -64,50 +73,60 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self.single_observation_space = proto.observation_space
         self.action_space = batch_space(proto.action_space, n)
         self.observation_space = batch_space(proto.observation_space, n)
+        self._a_shape = self.action_space.shape
         self.model = m = proto.model
         self.spc = proto.sim.steps_per_control
         self.batch = b = mjbatch.Batch(m, nsim=n, nthread=nthread, persistent=True)
         self.qpos, self.qvel, self.ctrl, self.time = (b.bind("qpos"), b.bind("qvel"),
                                                       b.bind("ctrl"), b.bind("time"))
-        self._bind()
+        self.state = b.state  # (N, nstate) the integration state of each episode
+        self._u = np.zeros((n, *proto.action_space.shape))  # (N, na) physical commands
+        # Where step writes the physical command: the controls (a kind may take it first).
+        self._command_out = self.ctrl
+
+        def rows(v: Any) -> np.ndarray:  # (N, k) copies of a (k,) constant: no broadcasting
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), (n, len(v))))
+
+        na = len(proto.command_low)
+        self._normalized = proto.action_mode == "normalized"
         mid = (proto.command_low + proto.command_high) / 2
-        self._mid = mid if mid.any() else None
-        self._half = (proto.command_high - proto.command_low) / 2
-        self._o_lo = np.array(proto._o_lo)
-        self._o_hi = np.array(proto._o_hi)
-        self._inv = None if proto._inv_unit is None else np.array(proto._inv_unit)
+        self._mid = rows(mid) if mid.any() else None  # None: symmetric bounds, mid = 0
+        self._half = rows((proto.command_high - proto.command_low) / 2)
+        self._a_lo = rows(-np.ones(na)) if self._normalized else rows(proto.command_low)
+        self._a_hi = rows(np.ones(na)) if self._normalized else rows(proto.command_high)
+        self._a64 = np.zeros((n, na))  # (N, na) the actions as float64, clipped
+        self._o_lo = rows(proto._o_lo)  # (N, no) the observation's bounds
+        self._o_hi = rows(proto._o_hi)
+        self._inv = None if proto._inv_unit is None else rows(proto._inv_unit)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self._autoreset = np.zeros(n, dtype=bool)
+        self._any_done = False  # whether _autoreset has an episode
+        self._no_episode = bytes(n)  # an (N,) bool mask of no episode, as bytes
+        self._no_warning = bytes(b.warning.nbytes)
         self._all = np.ones(n, dtype=bool)
         self._all.flags.writeable = False  # the `_time` mask of every info
         self._options: dict[str, Any] = {}
         self._t_end = proto._t_end
-        self._u = np.zeros((n, *proto.action_space.shape))  # (N, na) physical commands
-        self.state = b.state  # (N, nstate) the integration state of each episode
+        self._bind()
 
     # --- what each kind defines ----------------------------------------------------
 
     def _bind(self) -> None:
-        """Bind the batch's derived fields the kind reads."""
+        """Bind the batch's derived fields the kind reads, and allocate its buffers."""
 
     def _observe(self) -> np.ndarray:
-        """(N, no) physical observations of the current states."""
+        """(N, no) physical observations of the current states (may be a buffer of the kind)."""
         raise NotImplementedError
 
-    def _reward(self, obs: np.ndarray) -> np.ndarray:
-        """(N,) rewards of the step just taken."""
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) rewards and (N,) goals reached of the step just taken, new arrays each."""
         raise NotImplementedError
-
-    def _terminated(self, obs: np.ndarray) -> np.ndarray:
-        """(N,) goal reached."""
-        return np.zeros(self.num_envs, dtype=bool)
 
     def _on_reset(self, ids: np.ndarray) -> None:
         """Per-episode state of the kind at the start of episodes ``ids``."""
 
-    def _apply(self, command: np.ndarray) -> None:
-        """Write the (N, na) physical commands as controls."""
-        self.ctrl[:] = command
+    def _apply(self) -> None:
+        """Turn the physical commands (written into ``_command_out``) into controls."""
 
     def _advance(self, ids: np.ndarray | None) -> None:
         """One control period of the episodes ``ids`` (None: all)."""
@@ -123,6 +142,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._options = options or {}
         self._reset_ids(np.arange(self.num_envs))
         self._autoreset[:] = False
+        self._any_done = False
         obs = self._observe()
         return self._scaled(obs), {"time": self.time.copy(), "_time": self._all}
 
@@ -130,11 +150,16 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         proto = self.proto
         b = self.batch
         b.reset(ids=ids, stage=NONE)
-        for i in ids.tolist():
-            proto.np_random = self._rngs[i]  # the draw of episode i, with its own generator
+        if self._options.get("randomize"):
+            for i in ids.tolist():
+                proto.np_random = self._rngs[i]  # the draw of episode i, with its own generator
+                q, qdot = proto.initial_state(self._options)
+                self.qpos[i] = q
+                self.qvel[i] = qdot
+        else:  # the same state for every episode: no draw, one assignment
             q, qdot = proto.initial_state(self._options)
-            self.qpos[i] = q
-            self.qvel[i] = qdot
+            self.qpos[ids] = q
+            self.qvel[ids] = qdot
         b.forward(ids=ids)  # as Simulation.reset: mj_forward at t = 0
         self._on_reset(ids)
 
@@ -145,75 +170,94 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     def to_command(self, actions: Any) -> np.ndarray:
         """(N, na) physical commands of the actions (clipped), as the single env's.
 
-        The same operations as TestbedEnv.to_command, in float64: mid + half * clip(a),
-        as ufuncs into one buffer (a float32 action is cast exactly by the first).
+        The same operations as TestbedEnv.to_command, in float64: mid + half * clip(a).
+        """
+        return self._command(actions, self._u)
+
+    def _command(self, actions: Any, out: np.ndarray) -> np.ndarray:
+        """The physical commands of ``actions`` into ``out``: ufuncs on (N, na) rows.
+
+        A float32 action is cast exactly by the copy.
         """
         a = actions if type(actions) is np.ndarray else np.asarray(actions, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"expected actions of shape {self.action_space.shape}, got {a.shape}")
-        # One reduction; a NaN or an inf makes the sum one (so may a float32 overflow: then
-        # look element by element).
-        if not math.isfinite(a.sum()) and not np.isfinite(a).all():
+        if a.shape != self._a_shape:
+            raise ValueError(f"expected actions of shape {self._a_shape}, got {a.shape}")
+        # One reduction; a NaN or an inf makes the sum of squares one (so may a finite
+        # float32 beyond 1.8e19: then look element by element).
+        if not math.isfinite(np.vdot(a, a)) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
-        u = self._u
-        if self.proto.action_mode == "normalized":
-            np.maximum(a, -1.0, out=u)
-            np.minimum(u, 1.0, out=u)
-            np.multiply(self._half, u, out=u)
-            if self._mid is not None:  # None: symmetric bounds, mid = 0 (as the single env)
-                np.add(self._mid, u, out=u)
-        else:
-            np.maximum(a, self.proto.command_low, out=u)
-            np.minimum(u, self.proto.command_high, out=u)
-        return u
+        x = self._a64
+        np.copyto(x, a)
+        np.maximum(x, self._a_lo, out=x)
+        if not self._normalized:
+            return np.minimum(x, self._a_hi, out=out)
+        np.minimum(x, self._a_hi, out=x)
+        np.multiply(self._half, x, out=out)
+        if self._mid is not None:
+            np.add(self._mid, out, out=out)
+        return out
 
     def step(self, actions: Any):
         """Step every episode; those that ended in the last step are reset instead."""
-        command = self.to_command(actions)
-        done = self._autoreset
-        stepping = None if not done.any() else np.flatnonzero(~done)
-        self._apply(command)
-        if stepping is None or len(stepping):
-            self._advance(stepping)
-        self._check()
-        if stepping is not None:
+        self._command(actions, self._command_out)
+        self._apply()
+        any_done = self._any_done
+        if any_done:  # NEXT_STEP: the episodes that ended are reset, not stepped
+            done = self._autoreset
+            stepping = np.flatnonzero(~done)
+            if len(stepping):
+                self._advance(stepping)
+            self._check()
             self._reset_ids(np.flatnonzero(done))
+        else:
+            self._advance(None)
+            self._check()
         obs = self._observe()
-        reward = self._reward(obs)
-        terminated = self._terminated(obs)
+        reward, terminated = self._outcome(obs)
         truncated = self.time >= self._t_end
         info: dict[str, Any] = {"time": self.time.copy(), "_time": self._all}
-        if not ((obs >= self._o_lo).all() and (obs <= self._o_hi).all()):
-            out = ((obs < self._o_lo) | (obs > self._o_hi)).any(axis=1) & ~done
+        # The bounds: the returned observation is the clipped one (fmax and fmin: a NaN
+        # would come out as the bound, and so differ); equal bytes, none left its bounds.
+        ret = np.fmax(obs, self._o_lo)
+        np.fmin(ret, self._o_hi, out=ret)
+        if ret.tobytes() != obs.tobytes():
+            inside: np.ndarray = (obs >= self._o_lo) & (obs <= self._o_hi)
+            out = ~inside.all(axis=1)
+            if any_done:
+                out &= ~self._autoreset
             self._failures(obs, out, info)
             reward[out] = -self.proto.failure_penalty
             terminated |= out
             truncated &= ~out
-            obs = np.clip(obs, self._o_lo, self._o_hi)
-        if stepping is not None:
+        if any_done:
+            done = self._autoreset
             reward[done] = 0.0
             terminated[done] = False
             truncated[done] = False
-        self._autoreset = terminated | truncated
-        return self._scaled(obs), reward, terminated, truncated, info
+        self._autoreset = ended = terminated | truncated
+        self._any_done = ended.tobytes() != self._no_episode
+        if self._inv is not None:
+            np.multiply(ret, self._inv, out=ret)
+        return ret, reward, terminated, truncated, info
 
     def _failures(self, obs: np.ndarray, out: np.ndarray, info: dict[str, Any]) -> None:
         names = self.proto.obs_names
         failure = np.full(self.num_envs, "", dtype=object)
         for i in np.flatnonzero(out).tolist():
-            j = int(np.argmax((obs[i] < self._o_lo) | (obs[i] > self._o_hi)))
-            side = f"< {self._o_lo[j]:g}" if obs[i, j] < self._o_lo[j] else f"> {self._o_hi[j]:g}"
+            lo, hi = self._o_lo[i], self._o_hi[i]
+            j = int(np.argmax(~((obs[i] >= lo) & (obs[i] <= hi))))
+            side = f"< {lo[j]:g}" if obs[i, j] < lo[j] else f"> {hi[j]:g}"
             failure[i] = (f"observation {names[j]} = {obs[i, j]:.6g} {side} left its bound at "
                           f"t = {self.time[i]:.6g} s (speed or workspace limit)")
         info["failure"], info["_failure"] = failure, out.copy()
-        info["observation"], info["_observation"] = self._scaled(obs.copy()), out.copy()
+        info["observation"], info["_observation"] = self._scaled(obs), out.copy()
 
     def _check(self) -> None:
         b = self.batch
         # MuJoCo's checks in each mj_step (qpos, qvel, qacc finite and within mjMAXVAL)
         # raise a warning counter at any divergence, as the single env's loop reads them.
-        if not b.warning.any():
-            return  # the common case in one reduction
+        if b.warning.tobytes() == self._no_warning:
+            return  # the common case: no counter raised
         # (N, nwarn, 2): mjWarningStat's lastinfo, number; a warning raises the number.
         warned = b.warning[:, :, 1].any(axis=1)
         bad = warned | ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)

@@ -12,130 +12,132 @@ from sim.exercises.ex1.env import RPRVelocityEnv
 class RPRVelocityVectorEnv(TestbedVectorEnv):
     """testbed/RPRVelocity-v0, N at a time (see RPRVelocityEnv).
 
-    The velocity loop tau = M kv (q'_r - q') + c + g runs on the batch's M (the six
-    entries of the serial chain's lower triangle, gathered into the full 3 x 3) and
-    qfrc_bias, as VelocityLoop does; the clearance H_obs of the rods is eq. (7) on the
-    batch's geom frames, in the operations of ObstacleAvoidance.clearance.
+    The velocity loop tau = M kv (q'_r - q') + c + g runs on the batch's M (the serial
+    chain's lower triangle) and qfrc_bias, as VelocityLoop does: the products of every
+    stored entry of M with every e_j in one (nM, 3, N) array, of which one matrix
+    product sums those of M[i, j] e_j into tau_i. Component-major (..., N) arrays:
+    a ufunc runs its inner loop over the N episodes, not over 2 or 3 components. The
+    clearance H_obs of the rods is eq. (7) on the batch's geom frames, as
+    ObstacleAvoidance.clearance, in complex numbers of the plane (see _clearance).
     """
 
     env_class = RPRVelocityEnv
     proto: RPRVelocityEnv
 
     def _bind(self) -> None:
-        b, m, n = self.batch, self.model, self.num_envs
+        b, m, n, p = self.batch, self.model, self.num_envs, self.proto
         adr = _dense_addresses(m) if m.nv == 3 else None
         if adr is None:
             raise ValueError("the RPRVelocity vector env expects 3 dofs of a serial chain")
-        # data.M indices of M[i, j], row by row, from the lower triangle's (M00, M10, M11,
-        # M20, M21, M22).
-        self._m9 = np.array([adr[k] for k in (0, 1, 3, 1, 2, 4, 3, 4, 5)])
+        self._command_out = self._u  # q'_r, which _apply turns into torques
+        # (3, nM x 3): kv where the product of data.M's entry k and e_j (row 3 k + j)
+        # is a term M[i, j] e_j of tau_i (adr: the lower triangle's (M00, M10, M11, M20,
+        # M21, M22); M is symmetric).
         self.M, self.bias = b.bind("M"), b.bind("qfrc_bias")
-        self._M9 = np.zeros((n, 9))  # (N, 9) M row by row
-        self._e = np.zeros((n, 3))  # (N, 3) kv (q'_r - q')
-        self._tau = np.zeros((n, 3))  # (N, 3) M kv (q'_r - q')
+        n_m = self.M.shape[1]
+        lower = [(0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2)]
+        self._sum = np.zeros((3, 3 * n_m))
+        for k, (i, j) in zip(adr, lower, strict=True):
+            self._sum[i, 3 * k + j] = self._sum[j, 3 * k + i] = p.command.kv
+        self._m_t = self.M.T[:, None, :]  # (nM, 1, N) live
+        self._dv = np.zeros((1, 3, n))  # (1, 3, N) q'_r - q'
+        self._prod = np.zeros((n_m, 3, n))  # (nM, 3, N) M_k e_j
+        self._prod_rows = self._prod.reshape(3 * n_m, n)
+        self._tau = np.zeros((3, n))  # (3, N) M kv (q'_r - q')
         self.site_xpos = b.bind("site_xpos")
-        self._pxy = self.site_xpos[:, self.proto._site, 0:2]  # (N, 2) p, live
-        self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
-        self._pdot = np.array(self.proto._pdot)  # (2,) p'_d [m/s]
-        self._p0 = np.zeros((n, 2))
-        # (N, no) the observation, filled in place by _observe; its columns as live views.
-        self._obs = obs = np.zeros((n, 11))
-        self._err = obs[:, 8:10]  # (N, 2) p_d - p [m]
-        self._h = obs[:, 10]  # (N,) H_obs [m]
-        rods = self.proto._rods
+        self._pxy = self.site_xpos[:, p._site, 0:2]  # (N, 2) p, live
+        # (N, 14): the observation (q, qdot, p, p_d - p, H_obs), then t and p(0).
+        self._buf = buf = np.zeros((n, 14))
+        self._obs = buf[:, 0:11]
+        self._p, self._err, self._h = buf[:, 6:8], buf[:, 8:10], buf[:, 10]
+        self._p0 = buf[:, 12:14]
+        self._qv = buf[:, 0:6]
+        self._t = buf[:, 11]
+        # q and qdot: adjacent in the state rows (mjSTATE_QPOS, then mjSTATE_QVEL).
+        size = self.state.itemsize
+        q = (self.qpos.ctypes.data - self.state.ctypes.data) // size
+        if (self.qvel.ctypes.data - self.qpos.ctypes.data) // size != 3:
+            raise ValueError("the RPRVelocity vector env expects nq = 3")
+        self._state_qv = self.state[:, q:q + 6]
+        # p_d - p = p(0) + p'_d t - p: one product over columns 6-13 (p, the error and
+        # H_obs, finite, weighted 0; t; p(0)).
+        vx, vy = p._pdot
+        self._err_w = np.zeros((8, 2))
+        self._err_w[0, 0] = self._err_w[1, 1] = -1.0  # - p
+        self._err_w[5] = (vx, vy)  # p'_d t
+        self._err_w[6, 0] = self._err_w[7, 1] = 1.0  # p(0)
+        rods = p._rods
         if rods is None:
-            self._h[:] = self.proto._h_far
-        else:
-            rows = [k for k, h in enumerate(rods._half_rows) if h > 0.0]
-            geoms = rods._lo + np.array(rows)  # the link geoms
-            k = len(rows)
-            self._rod_half = np.array([rods._half_rows[r] for r in rows])[:, None]  # (k, 1) [m]
-            self._rod_c = (float(rods.center[0]), float(rods.center[1]))  # P_obs [m]
-            # Component-major (k, N) rows, gathered by two takes each step: ufuncs on
-            # contiguous rows of N run several times faster than on (N, k) strided views.
-            # Rows of each episode's flat geom_xpos (ngeom x 3) and geom_xmat (ngeom x 9),
-            # as live (3 ngeom, N) and (9 ngeom, N) views: x, y of each rod's centre, and
-            # z_x, z_y of its z axis (the matrix's column 2).
-            self._xpos_t = self.geom_xpos.reshape(n, -1).T
-            self._xmat_t = self.geom_xmat.reshape(n, -1).T
-            self._pos_rows = np.concatenate([3 * geoms, 3 * geoms + 1])
-            self._axis_rows = np.concatenate([9 * geoms + 2, 9 * geoms + 5])
-            self._rod_g = np.zeros((4, k, n))  # (4, k, N) x, y, z_x, z_y [m, m, -, -]
-            self._rod_pos = self._rod_g[0:2].reshape(2 * k, n)  # views of its rows
-            self._rod_axis = self._rod_g[2:4].reshape(2 * k, n)
-            self._rod_dx = np.zeros((k, n))  # (k, N) scratch [m]: P_obs - x
-            self._rod_dy = np.zeros((k, n))  # the y component of the same
-            self._rod_s = np.zeros((k, n))  # (k, N) s [m], then the y part of a - P_obs
-            self._rod_t = np.zeros((k, n))  # (k, N) scratch, then |a - P_obs|^2 [m^2]
+            self._rods = False
+            return
+        self._rods = True
+        rows = [k for k, h in enumerate(rods._half_rows) if h > 0.0]
+        lo, k = rods._lo + rows[0], len(rows)  # the link geoms: lo, ..., lo + k - 1
+        if rows != list(range(rows[0], rows[0] + k)):
+            raise ValueError("the RPRVelocity vector env expects the links' geoms in a row")
+        half = np.array([rods._half_rows[r] for r in rows])  # (k,) half-lengths [m]
+        self._rod_half = np.ascontiguousarray(np.broadcast_to(half, (n, k)))
+        self._radius = float(rods.radius)
+        self._center = complex(float(rods.center[0]), float(rods.center[1]))  # P_obs [m]
+        # Each rod's centre x + i y, copied from the batch's geom_xpos, and its z axis
+        # (the frame's column 2) as z_y + i z_x = i conj(z), from geom_xmat: into
+        # buffers of their own (a complex view of geom_xpos would be misaligned).
+        self.geom_xpos, self.geom_xmat = b.bind("geom_xpos"), b.bind("geom_xmat")
+        self._pos_src = self.geom_xpos[:, lo:lo + k, 0:2]  # (N, k, 2) x, y
+        self._axis_src = self.geom_xmat[:, lo:lo + k, 5:1:-3]  # (N, k, 2) z_y, z_x
+        self._pos = np.zeros((n, k, 2))
+        self._axis = np.zeros((n, k, 2))
+        self._rod_x = self._pos.view(complex)[..., 0]  # (N, k) x + i y [m]
+        self._w = np.zeros((n, k), complex)  # (N, k) scratch
+        self._dist = np.zeros((n, k))  # (N, k) scratch [m]
 
     def _on_reset(self, ids: np.ndarray) -> None:
         self._p0[ids] = self._pxy[ids]
 
-    def _apply(self, command: np.ndarray) -> None:
-        e = self._e
-        np.subtract(command, self.qvel, out=e)
-        np.multiply(e, self.proto.command.kv, out=e)
-        np.take(self.M, self._m9, axis=1, out=self._M9)
-        np.einsum("nij,nj->ni", self._M9.reshape(-1, 3, 3), e, out=self._tau)
-        np.add(self._tau, self.bias, out=self.ctrl)
+    def _apply(self) -> None:
+        np.subtract(self._u.T, self.qvel.T, out=self._dv[0])
+        np.multiply(self._m_t, self._dv, out=self._prod)
+        np.matmul(self._sum, self._prod_rows, out=self._tau)
+        np.add(self._tau.T, self.bias, out=self.ctrl)
 
-    def _clearance(self, out: np.ndarray) -> np.ndarray:
-        """(N,) H_obs into ``out``: ObstacleAvoidance.clearance's operations over (k, N).
+    def _clearance(self, out: np.ndarray) -> None:
+        """(N,) H_obs into ``out``: ObstacleAvoidance.clearance over (N, k) arrays.
 
-        For each rod (centre x, unit axis z in the plane, half-length h):
-        s = clip((P_obs - x) . z, -h, h), a = x + s z, and H_obs = min |a - P_obs| - r;
-        one ufunc per operation on each component's (k, N) rows, the min pairwise over
-        the k rods.
+        For each rod (centre x, unit axis z in the plane, half-length h), in complex
+        numbers: w = (P_obs - x) i conj(z) = -e + i t, with t the projection of P_obs - x
+        on z and e the distance off the axis. The rod's point nearest P_obs is at
+        s = clip(t, -h, h) along z, so |a - P_obs| = hypot(|t| - h if |t| > h else 0,
+        e), and H_obs = min over the rods - r.
         """
-        rods = self.proto._rods
-        if rods is None:
-            return out  # filled with the single env's far value at construction
-        np.take(self._xpos_t, self._pos_rows, axis=0, out=self._rod_pos)
-        np.take(self._xmat_t, self._axis_rows, axis=0, out=self._rod_axis)
-        x, y, zx, zy = self._rod_g
-        cx, cy = self._rod_c
-        dx, dy, s, t = self._rod_dx, self._rod_dy, self._rod_s, self._rod_t
-        np.subtract(cx, x, out=dx)  # P_obs - x
-        np.subtract(cy, y, out=dy)
-        np.multiply(dx, zx, out=s)  # (P_obs - x) . z
-        np.multiply(dy, zy, out=t)
-        s += t
-        h = self._rod_half
-        np.minimum(s, h, out=s)  # clip to [-h, h]
-        np.maximum(s, -h, out=s)
-        np.multiply(s, zx, out=t)  # a - P_obs = x + s z - P_obs = s z - (P_obs - x)
-        t -= dx
-        np.multiply(s, zy, out=s)
-        s -= dy
-        t *= t  # |a - P_obs|^2
-        s *= s
-        t += s
-        np.copyto(out, t[0])
-        for j in range(1, len(t)):  # over the rods (k = 3), not the episodes
-            np.minimum(out, t[j], out=out)
-        np.sqrt(out, out=out)
-        out -= rods.radius
-        return out
+        if not self._rods:
+            out[:] = self.proto._h_far  # the single env's value without an obstacle
+            return
+        w, dist = self._w, self._dist
+        np.copyto(self._pos, self._pos_src)
+        np.copyto(self._axis, self._axis_src)
+        np.subtract(self._center, self._rod_x, out=w)
+        np.multiply(w, self._axis.view(complex)[..., 0], out=w)
+        np.abs(w.imag, out=dist)  # |t|
+        dist -= self._rod_half
+        np.maximum(dist, 0.0, out=dist)  # |t| - h beyond the rod's end, else 0
+        np.hypot(dist, w.real, out=dist)
+        np.minimum.reduce(dist, axis=1, out=out)
+        out -= self._radius
 
     def _observe(self) -> np.ndarray:
-        obs, e = self._obs, self._err
-        np.copyto(obs[:, 0:3], self.qpos)
-        np.copyto(obs[:, 3:6], self.qvel)
-        p = obs[:, 6:8]
-        np.copyto(p, self._pxy)
-        np.multiply(self.time[:, None], self._pdot, out=e)  # p_d - p = p(0) + p'_d t - p
-        e += self._p0
-        e -= p
+        buf = self._buf
+        np.copyto(self._qv, self._state_qv)
+        np.copyto(self._t, self.time)
+        np.copyto(self._p, self._pxy)
+        np.matmul(buf[:, 6:14], self._err_w, out=self._err)
         self._clearance(self._h)
-        return obs
+        return self._obs
 
-    def _reward(self, obs: np.ndarray) -> np.ndarray:
-        r = np.hypot(self._err[:, 0], self._err[:, 1])
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        err = self._err
+        r = np.hypot(err[:, 0], err[:, 1])
         hit = self._h <= 0.0
-        if hit.any():
+        if hit.tobytes() != self._no_episode:
             r[hit] += self.proto.collision_penalty
         np.negative(r, out=r)
-        return r
-
-    def _terminated(self, obs: np.ndarray) -> np.ndarray:
-        return self._h <= 0.0
+        return r, hit

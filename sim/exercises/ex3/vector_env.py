@@ -36,10 +36,22 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         self.qfrc_constraint = b.bind("qfrc_constraint")
         self.site_xpos = b.bind("site_xpos")
         self._p = self.site_xpos[:, p._site]  # (N, 3) P, live
-        self._q2, self._v2 = self.qpos[:, 0:2], self.qvel[:, 0:2]  # (N, 2) q, qdot, live
-        self._lam = np.zeros(n)
-        self._s_now = np.zeros(n)  # s at the current state [m]
-        self._s_prev = np.zeros(n)  # s before the last step [m]
+        # The state's columns of q1, q2, q1', q2' (the robot's joints lead qpos and qvel).
+        size = self.state.itemsize
+        q = (self.qpos.ctypes.data - self.state.ctypes.data) // size
+        v = (self.qvel.ctypes.data - self.state.ctypes.data) // size
+        self._columns = np.array([q, q + 1, v, v + 1])
+        # (N, 8): the observation (q (2), qdot (2), s, lambda), then s before the step
+        # and |lambda|, so that the reward is one product with its weights below.
+        self._buf = buf = np.zeros((n, 8))
+        self._obs = buf[:, 0:6]
+        self._qv = buf[:, 0:4]
+        self._v = buf[:, 2:4]  # (N, 2) qdot
+        self._s_now, self._lam = buf[:, 4], buf[:, 5]  # (N,) s [m], lambda [N]
+        self._s_prev, self._lam_abs = buf[:, 6], buf[:, 7]
+        # reward = (s - s_prev) - force_penalty |lambda| dt, over columns 4..7.
+        self._reward_w = np.array([1.0, 0.0, -1.0, -p.force_penalty * p.dt])
+        self._d = np.zeros(n)  # (N,) |s - |AB|| [m]
 
     def _s(self, out: np.ndarray) -> np.ndarray:
         """(N,) s = (P - A) . u, into ``out``."""
@@ -48,12 +60,11 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         return out
 
     def _on_reset(self, ids: np.ndarray) -> None:
+        # lambda of no step yet: 0 as in the single env (qfrc_constraint holds reset's).
         self._lam[ids] = 0.0
-        self._s_now[ids] = self._s(np.empty(self.num_envs))[ids]
 
     def _advance(self, ids: np.ndarray | None) -> None:
-        # s before the step; _observe refills the other buffer with s after it.
-        self._s_prev, self._s_now = self._s_now, self._s_prev
+        np.copyto(self._s_prev, self._s_now)  # s before the step
         self.batch.step(ids=ids, nstep=self.spc, stage=self.stage)
         if ids is None:
             np.matmul(self.qfrc_constraint, self._w, out=self._lam)
@@ -61,23 +72,17 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
             self._lam[ids] = (self.qfrc_constraint @ self._w)[ids]
 
     def _observe(self) -> np.ndarray:
-        s = self._s(self._s_now)
-        return np.concatenate((self._q2, self._v2, s[:, None], self._lam[:, None]), axis=1)
+        np.take(self.state, self._columns, axis=1, out=self._qv)
+        self._s(self._s_now)
+        return self._obs
 
-    def _reward(self, obs: np.ndarray) -> np.ndarray:
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = self.proto
-        penalty = np.abs(self._lam)
-        penalty *= p.force_penalty
-        penalty *= p.dt
-        r = np.subtract(self._s_now, self._s_prev)
-        r -= penalty
-        return r
-
-    def _terminated(self, obs: np.ndarray) -> np.ndarray:
-        p = self.proto
-        at_b = np.abs(self._s_now - p.length) < p.goal_tol
-        if not at_b.any():
-            return at_b  # the common case: no episode at B
-        return at_b & (np.abs(self._v2).max(axis=1) < p.goal_tol)
-
-
+        np.abs(self._lam, out=self._lam_abs)
+        reward = np.matmul(self._buf[:, 4:8], self._reward_w)
+        d = np.subtract(self._s_now, p.length, out=self._d)
+        np.abs(d, out=d)
+        at_b = d < p.goal_tol
+        if at_b.tobytes() == self._no_episode:
+            return reward, at_b  # the common case: no episode at B
+        return reward, at_b & (np.abs(self._v).max(axis=1) < p.goal_tol)
