@@ -221,8 +221,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         ret = np.fmax(obs, self._o_lo)
         np.fmin(ret, self._o_hi, out=ret)
         if ret.tobytes() != obs.tobytes():
-            inside: np.ndarray = (obs >= self._o_lo) & (obs <= self._o_hi)
-            out = ~inside.all(axis=1)
+            out = ~np.all((obs >= self._o_lo) & (obs <= self._o_hi), axis=1)
             if any_done:
                 out &= ~self._autoreset
             self._failures(obs, out, info)
