@@ -99,7 +99,10 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._o_hi = rows(proto._o_hi)
         self._inv = None if proto._inv_unit is None else rows(proto._inv_unit)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
-        self._autoreset = np.zeros(n, dtype=bool)
+        # (N,) the episodes that ended in the last step (read only: a new mask each time).
+        self._none_ended = np.zeros(n, dtype=bool)
+        self._none_ended.flags.writeable = False
+        self._autoreset = self._none_ended
         self._any_done = False  # whether _autoreset has an episode
         self._no_episode = bytes(n)  # an (N,) bool mask of no episode, as bytes
         self._no_warning = bytes(b.warning.nbytes)
@@ -118,8 +121,11 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         """(N, no) physical observations of the current states (may be a buffer of the kind)."""
         raise NotImplementedError
 
-    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) rewards and (N,) goals reached of the step just taken, new arrays each."""
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Rewards (N,) and goals reached (N,) of the step just taken, and whether any was.
+
+        The two arrays are new ones at each step (the caller returns them).
+        """
         raise NotImplementedError
 
     def _on_reset(self, ids: np.ndarray) -> None:
@@ -141,7 +147,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
             self._rngs = [np.random.default_rng(s) for s in seeds]
         self._options = options or {}
         self._reset_ids(np.arange(self.num_envs))
-        self._autoreset[:] = False
+        self._autoreset = self._none_ended
         self._any_done = False
         obs = self._observe()
         return self._scaled(obs), {"time": self.time.copy(), "_time": self._all}
@@ -211,9 +217,10 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
             self._reset_ids(np.flatnonzero(done))
         else:
             self._advance(None)
-            self._check()
+            if self.batch.warning.tobytes() != self._no_warning:  # else no counter raised
+                self._check()
         obs = self._observe()
-        reward, terminated = self._outcome(obs)
+        reward, terminated, any_terminated = self._outcome(obs)
         truncated = self.time >= self._t_end
         info: dict[str, Any] = {"time": self.time.copy(), "_time": self._all}
         # The bounds: the returned observation is the clipped one (fmax and fmin: a NaN
@@ -228,13 +235,18 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
             reward[out] = -self.proto.failure_penalty
             terminated |= out
             truncated &= ~out
+            any_terminated = True
         if any_done:
             done = self._autoreset
             reward[done] = 0.0
             terminated[done] = False
             truncated[done] = False
-        self._autoreset = ended = terminated | truncated
-        self._any_done = ended.tobytes() != self._no_episode
+        if any_terminated or truncated.tobytes() != self._no_episode:
+            self._autoreset = ended = terminated | truncated
+            self._any_done = ended.tobytes() != self._no_episode
+        else:  # the common case: no episode ended
+            self._autoreset = self._none_ended
+            self._any_done = False
         if self._inv is not None:
             np.multiply(ret, self._inv, out=ret)
         return ret, reward, terminated, truncated, info
@@ -256,7 +268,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         # MuJoCo's checks in each mj_step (qpos, qvel, qacc finite and within mjMAXVAL)
         # raise a warning counter at any divergence, as the single env's loop reads them.
         if b.warning.tobytes() == self._no_warning:
-            return  # the common case: no counter raised
+            return  # the common case: no counter raised (step tests it before calling)
         # (N, nwarn, 2): mjWarningStat's lastinfo, number; a warning raises the number.
         warned = b.warning[:, :, 1].any(axis=1)
         bad = warned | ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)

@@ -133,11 +133,12 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         self._clearance(self._h)
         return self._obs
 
-    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         err = self._err
         r = np.hypot(err[:, 0], err[:, 1])
         hit = self._h <= 0.0
-        if hit.tobytes() != self._no_episode:
+        any_hit = hit.tobytes() != self._no_episode
+        if any_hit:
             r[hit] += self.proto.collision_penalty
         np.negative(r, out=r)
-        return r, hit
+        return r, hit, any_hit

@@ -11,8 +11,8 @@ from sim.exercises.ex2.env import StopToRestEnv
 class StopToRestVectorEnv(TestbedVectorEnv):
     """testbed/StopToRest-v0, N at a time (see StopToRestEnv).
 
-    The observation (q, qdot, t) is the integration state (t, q, qdot) reordered: one
-    take from the batch's state rows. The reward -|qdot|^2 dt is one square and one
+    The observation (q, qdot, t) is the integration state (t, q, qdot) reordered: two
+    copies from the batch's state rows. The reward -|qdot|^2 dt is one square and one
     matrix-vector product with (-dt, ..., -dt).
     """
 
@@ -22,21 +22,23 @@ class StopToRestVectorEnv(TestbedVectorEnv):
 
     def _bind(self) -> None:
         m, n = self.model, self.num_envs
-        t = self.time.ctypes.data - self.state.ctypes.data  # byte offsets in a state row
-        q = self.qpos.ctypes.data - self.state.ctypes.data
-        v = self.qvel.ctypes.data - self.state.ctypes.data
+        # q and qdot: adjacent in the state rows (mjSTATE_QPOS, then mjSTATE_QVEL).
         size = self.state.itemsize
-        # (no,) the state's columns of q, qdot and t.
-        self._columns = np.array([*range(q // size, q // size + m.nq),
-                                  *range(v // size, v // size + m.nv), t // size])
+        q = (self.qpos.ctypes.data - self.state.ctypes.data) // size
+        if (self.qvel.ctypes.data - self.qpos.ctypes.data) // size != m.nq:
+            raise ValueError("the StopToRest vector env expects qvel right after qpos in the state")
+        self._state_qv = self.state[:, q:q + m.nq + m.nv]
         self._obs = np.zeros((n, m.nq + m.nv + 1))  # (N, no) q, qdot, t
+        self._qv, self._t = self._obs[:, :-1], self._obs[:, -1]
         self._v = self._obs[:, m.nq:m.nq + m.nv]  # (N, nv) qdot, a view of it
         self._v2 = np.zeros((n, m.nv))  # (N, nv) qdot^2 [rad^2/s^2]
         self._w = np.full(m.nv, -self.proto.dt)  # (nv,) -dt [s]
 
     def _observe(self) -> np.ndarray:
-        return np.take(self.state, self._columns, axis=1, out=self._obs)
+        np.copyto(self._qv, self._state_qv)
+        np.copyto(self._t, self.time)
+        return self._obs
 
-    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         np.square(self._v, out=self._v2)
-        return self._v2.dot(self._w), np.zeros(self.num_envs, dtype=bool)
+        return self._v2.dot(self._w), np.zeros(self.num_envs, dtype=bool), False

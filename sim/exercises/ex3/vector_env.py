@@ -76,7 +76,7 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         self._s(self._s_now)
         return self._obs
 
-    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _outcome(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         p = self.proto
         np.abs(self._lam, out=self._lam_abs)
         reward = np.matmul(self._buf[:, 4:8], self._reward_w)
@@ -84,5 +84,6 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         np.abs(d, out=d)
         at_b = d < p.goal_tol
         if at_b.tobytes() == self._no_episode:
-            return reward, at_b  # the common case: no episode at B
-        return reward, at_b & (np.abs(self._v).max(axis=1) < p.goal_tol)
+            return reward, at_b, False  # the common case: no episode at B
+        goal = at_b & (np.abs(self._v).max(axis=1) < p.goal_tol)
+        return reward, goal, True
