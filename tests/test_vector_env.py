@@ -149,3 +149,41 @@ def test_each_vector_env_lives_in_its_exercise_package_and_sim_envs_names_none()
             assert cls not in source and single not in source, (env_id, cls)
             found += 1
     assert found >= 3
+
+
+@pytest.mark.parametrize("action_space", ["normalized", "physical"])
+def test_vector_env_commands_are_the_single_envs_with_asymmetric_bounds(action_space):
+    """mid + half * clip(a) (or clip(a, lo, hi)) row by row, bit for bit, where mid != 0."""
+    from sim.exercises.ex2.env import StopToRestEnv
+    from sim.exercises.ex2.vector_env import StopToRestVectorEnv
+
+    class Shifted(StopToRestEnv):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self._set_spaces(command_low=[-3.0, -1.0, 0.5], command_high=[5.0, 2.0, 0.75],
+                             obs_low=self.observation_space.low, obs_high=self.observation_space.high,
+                             obs_unit=self.obs_unit, obs_names=self.obs_names)
+
+    class ShiftedVector(StopToRestVectorEnv):
+        env_class = Shifted
+
+    venv = ShiftedVector(5, action_space=action_space)
+    single = Shifted(action_space=action_space)
+    assert venv._mid is not None
+    rng = np.random.default_rng(3)
+    scale = 1.5 if action_space == "normalized" else 6.0
+    for dtype in (np.float32, np.float64):
+        a = (scale * rng.uniform(-1, 1, (5, 3))).astype(dtype)
+        u = venv.to_command(a)
+        for i in range(5):
+            assert u[i].tolist() == single.to_command(a[i])
+    with pytest.raises(ValueError, match="finite"):
+        venv.to_command(np.full((5, 3), np.inf))
+    venv.close()
+
+
+def test_vector_env_unit_scale_matches_single_envs_with_physical_actions():
+    """The physical action path and the unit scaling of the observation, through a reset."""
+    kwargs = {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01},
+              "action_space": "physical", "observation_scale": "unit"}
+    _matches_single_envs("testbed/StopToRest-v0", kwargs, {"randomize": True, "qdot_max": 0.5})

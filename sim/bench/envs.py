@@ -21,9 +21,10 @@ PEER = "InvertedPendulum-v5"  # Gymnasium's MuJoCo environment the step overhead
 def _exam_actions(env: Any, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """The exam's law along the scenario, as actions of ``env``'s space and their ctrl.
 
-    The law (torques, or q'_r for RPRVelocity) runs through a physical-action copy of
-    the environment; its commands are then mapped into ``env``'s action space, and one
-    run of ``env`` on them records the ctrl MuJoCo applied in each step.
+    The law (torques, or the velocity command of an environment whose own low-level loop
+    realizes it) runs through a physical-action copy of the environment; its commands
+    are then mapped into ``env``'s action space, and one run of ``env`` on them records
+    the ctrl MuJoCo applied in each step.
 
     Returns:
         actions (n, na) and ctrl (n, nu).
@@ -35,7 +36,9 @@ def _exam_actions(env: Any, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     physical.reset(seed=0)
     m, d = physical.model, physical.data
     exp = physical.experiment
-    velocity = getattr(exp, "law", None) is not None and raw.spec.id.endswith("RPRVelocity-v0")
+    # A low-level loop under the action (a velocity loop, say): the action is the law's
+    # command, not the torques it leads to.
+    velocity = getattr(exp, "law", None) is not None and raw.action_target is not raw.command
     law = exp.law if velocity else exp.controller
     law.reset(m, d)
     commands = []
@@ -93,9 +96,9 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     balance of its pole (_peer_actions), so that both are timed within an episode. The
     peer's TimeLimit wrapper is removed, so that both have the same wrappers
     (OrderEnforcing, PassiveEnvChecker). What an env.step computes beyond its steps is
-    overhead on both sides: the peer's mj_rnePostConstraint, PRSegment's normal force,
-    RPRVelocity's velocity loop. Targets: the peer's overhead for StopToRest and
-    PRSegment, twice it for RPRVelocity.
+    overhead on both sides: the peer's mj_rnePostConstraint, a normal force an
+    environment reads, a velocity loop under its action. Targets: the peer's overhead,
+    twice it for an environment with a low-level loop under its action.
     """
     import gymnasium
     from gymnasium.wrappers import TimeLimit
@@ -129,9 +132,13 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     fns[f"{PEER} bare"], fns[f"{PEER} env"] = peer_bare, peer_env
     counts[PEER] = n_steps
 
+    loops: dict[str, bool] = {}  # env id -> whether a low-level loop runs under its action
+    overheads_loop: dict[str, bool] = {}
+
     def timers(env_id: str) -> tuple[Callable[[], None], Callable[[], None], int]:
         env = gymnasium.make(env_id)
         raw: Any = env.unwrapped
+        loops[env_id] = raw.action_target is not raw.command
         n = min(n_steps, raw.scenario.n_steps // raw.sim.steps_per_control)
         actions, ctrl_rows = _exam_actions(env, n)
         m, d = raw.model, raw.data
@@ -162,6 +169,7 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
         name = env_id.split("/")[-1]
         fns[f"{name} bare"], fns[f"{name} env"] = bare, stepped
         counts[name] = n
+        overheads_loop[name] = loops[env_id]
 
     times = interleaved_rounds(fns, rounds)
     t = {k: statistics.median(v) for k, v in times.items()}
@@ -180,7 +188,8 @@ def gym_overheads(*, n_steps: int, rounds: int) -> list[Figure]:
     for env_id in ids:
         name = env_id.split("/")[-1]
         over, env_us, bare_us = per_step(name)
-        factor = 2.0 if name.startswith("RPRVelocity") else 1.0
+        # An environment with a low-level loop under the action runs it in env.step.
+        factor = 2.0 if overheads_loop[name] else 1.0
         figures.append(Figure(f"gym_overhead_us_{name}", over, factor * peer_over, "us",
                               detail=f"env.step {env_us:.2f} us, its mj_steps {bare_us:.2f} us; "
                                      f"target {factor:g} x the peer's {peer_over:.2f} us"))
