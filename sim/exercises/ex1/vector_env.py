@@ -88,6 +88,7 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         self._pos = np.zeros((n, k, 2))
         self._axis = np.zeros((n, k, 2))
         self._rod_x = self._pos.view(complex)[..., 0]  # (N, k) x + i y [m]
+        self._rod_iz = self._axis.view(complex)[..., 0]  # (N, k) i conj(z)
         self._w = np.zeros((n, k), complex)  # (N, k) scratch
         self._dist = np.zeros((n, k))  # (N, k) scratch [m]
 
@@ -116,12 +117,14 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         np.copyto(self._pos, self._pos_src)
         np.copyto(self._axis, self._axis_src)
         np.subtract(self._center, self._rod_x, out=w)
-        np.multiply(w, self._axis.view(complex)[..., 0], out=w)
+        np.multiply(w, self._rod_iz, out=w)
         np.abs(w.imag, out=dist)  # |t|
         dist -= self._rod_half
         np.maximum(dist, 0.0, out=dist)  # |t| - h beyond the rod's end, else 0
         np.hypot(dist, w.real, out=dist)
-        np.minimum.reduce(dist, axis=1, out=out)
+        np.copyto(out, dist[:, 0])  # the min over the rods: pairwise (a reduce costs more)
+        for j in range(1, dist.shape[1]):  # over the rods (k = 3), not the episodes
+            np.minimum(out, dist[:, j], out=out)
         out -= self._radius
 
     def _observe(self) -> np.ndarray:
