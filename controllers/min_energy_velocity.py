@@ -143,7 +143,8 @@ class BatchedMinEnergyVelocity:
     it evaluates the same formula as arrays over the episodes, on the batch's fields
     after the velocity stage (BatchedWeightedPseudoinverse); no Python loop over
     episodes. The buffers are component-major, one contiguous (nsim,) row per component
-    (``qdot_rT`` is (nv, nsim)); the (nsim, ...) attributes are views of them.
+    (``qdot_rT`` is (nv, nsim)), allocated once and written in place; the (nsim, ...)
+    attributes are views of them. Both task directions go through one call each.
 
     Args:
         model: the compiled model (the structure every episode shares).
@@ -170,7 +171,7 @@ class BatchedMinEnergyVelocity:
             damping=np.array([law.pinv.damping for law in laws]))
         self.pdot_d = np.array([law.pdot_d for law in laws], dtype=float).T  # (2, nsim) [m/s]
         self.kp = np.array([law.kp for law in laws], dtype=float)  # (nsim,) [1/s]
-        self._site = batch.bind("site_xpos")
+        self._site = batch.bind("site_xpos")[:, self.site_id, 0:2].T  # (2, nsim) P, live
         self._time = batch.bind("time")
         self.p0 = np.zeros((2, nsim))  # [m]
         self.t0 = np.zeros(nsim)  # [s]
@@ -180,42 +181,39 @@ class BatchedMinEnergyVelocity:
         self._v = np.zeros((2, nsim))  # task velocities [m/s]
         self._y = np.zeros((2, nsim))  # (J M^-1 J^T)^-1 v
         self._t = np.zeros(nsim)
+        self._pair = np.zeros((2, nsim))
         self.qdot_rT = np.zeros((nv, nsim))
         self.qdot_r = self.qdot_rT.T
         self._taskT = self.qdot_rT
         self.qdot_task = self._taskT.T
         self._tmp = np.zeros((nv, nsim))
-        self._row = np.zeros(nsim)
 
     def reset(self) -> None:
         """Start each line at its episode's end-effector position and time."""
-        self.p0[:] = self._site[:, self.site_id, 0:2].T
+        self.p0[:] = self._site
         self.t0[:] = self._time
 
     def _task(self) -> None:
         """Task velocities v = p'_d + kp (p_d(t) - p) and y = (J M^-1 J^T)^-1 v."""
-        e, v, y, t, row = self._eT, self._v, self._y, self._t, self._row
-        np.copyto(self._pT, self._site[:, self.site_id, 0:2].T)
+        e, v, y, t, pair = self._eT, self._v, self._y, self._t, self._pair
+        np.copyto(self._pT, self._site)
         np.subtract(self._time, self.t0, out=t)
         np.multiply(self.pdot_d, t, out=e)
         e += self.p0
         e -= self._pT
         np.multiply(self.kp, e, out=v)
         v += self.pdot_d
-        ia, ib, id_ = self.pinv._invT
-        v0, v1 = v
-        np.multiply(ia, v0, out=y[0])
-        np.multiply(ib, v1, out=row)
-        y[0] += row
-        np.multiply(ib, v0, out=y[1])
-        np.multiply(id_, v1, out=row)
-        y[1] += row
+        # y_x = i_xx v_x + i_xy v_y, y_y = i_xy v_x + i_yy v_y, both rows at once.
+        inv = self.pinv._invT
+        np.multiply(inv[0:2], v[0], out=y)
+        np.multiply(inv[1:3], v[1], out=pair)
+        y += pair
 
     def _apply(self, y: np.ndarray, out: np.ndarray) -> None:
         """Write M^-1 J^T y into ``out`` (nv, nsim) for y (2, nsim)."""
-        XT = self.pinv._XT
-        np.multiply(XT[:, 0], y[0], out=out)
-        np.multiply(XT[:, 1], y[1], out=self._tmp)
+        XT = self.pinv._XT  # (2, nv, nsim)
+        np.multiply(XT[0], y[0], out=out)
+        np.multiply(XT[1], y[1], out=self._tmp)
         out += self._tmp
 
     def __call__(self) -> np.ndarray:

@@ -373,14 +373,16 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
     """q'_r^[ii] of eq. (6) for the nsim episodes of a mujoco.batch.Batch at once.
 
     Built from one ``ObstacleAvoidance`` per episode (obstacle, alpha, switch_tol, the
-    rods' half-lengths), it runs the same steps as arrays over the episodes
-    (component-major, as BatchedMinEnergyVelocity): the clearance (7) of the rods from
-    the batch's geom frames, the closest and the second-closest link (the same
-    tie-breaking as the one-episode form: the first link wins a tie), the switch test
-    of footnote 2, eq. (8) on the batch's Jacobian, and (6). Where an episode's closest
-    link switched, its gradient is the central differences of its own one-episode law
-    (``gradient_fd_at``, on that episode's model): a Python call for those episodes
-    only, at those steps only.
+    rods' half-lengths), it runs the same steps as arrays over the episodes: the
+    clearance (7) of the rods from the batch's geom frames, the closest and the
+    second-closest link (the same tie-breaking as the one-episode form: the first link
+    wins a tie), the switch test of footnote 2, eq. (8) on the batch's Jacobian, and
+    (6). Where an episode's closest link switched, its gradient is the central
+    differences of its own one-episode law (``gradient_fd_at``, on that episode's
+    model): a Python call for those episodes only, at those steps only.
+
+    As in BatchedMinEnergyVelocity, the buffers are component-major ((2, k, nsim) for
+    the rods' x and y, so that both coordinates go through one call), allocated once.
 
     Args:
         model: the compiled model (the structure every episode shares).
@@ -419,6 +421,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         self._link_of = np.array([first._link_of[r] for r in rows])
         k = len(rows)
         self._half = np.array([[law._half_rows[r] for r in rows] for law in laws]).T  # (k, nsim)
+        self._nhalf = -self._half
         self.center = np.array([law.center for law in laws]).T  # (2, nsim) [m]
         self.radius = np.array([law.radius for law in laws])  # (nsim,) [m]
         self.alpha = np.array([law.alpha for law in laws])  # (nsim,)
@@ -433,10 +436,27 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         self.used_fd = np.zeros(nsim, dtype=bool)
         self._taskT = np.zeros((nv, nsim))  # apart from qdot_r here
         self.qdot_task = self._taskT.T
-        self._ar = np.arange(nsim)
-        self._rod = np.zeros((4, k, nsim))  # x, y of each rod's centre and z axis
+        self._ar = np.arange(nsim)  # episode e's entry of a flat (k * nsim,) row
+        self._pos = np.zeros((2, k, nsim))  # x, y of each rod's centre [m]
+        self._axis = np.zeros((2, k, nsim))  # x, y of each rod's z axis
+        # The batch's centres and z axes (entries 2 and 5 of geom_xmat) as (2, k, nsim)
+        # views, made once; rods that are not consecutive geoms are gathered per step.
+        self._views = None if not isinstance(self._rows, slice) else (
+            self._gpos[:, self._rows, 0:2].transpose(2, 1, 0),
+            self._gmat[:, self._rows, 2:6:3].transpose(2, 1, 0))
+        self._diff = np.zeros((2, k, nsim))
+        self._pt = np.zeros((2, k, nsim))  # each rod's point nearest P_obs [m]
+        self._s = np.zeros((k, nsim))
+        self._dist = np.zeros((k, nsim))  # squared distances [m^2]
+        self._a = np.zeros((2, nsim))  # closest point a [m]
+        self._pair = np.zeros((2, nsim))
+        self._n = np.zeros((2, nsim))
+        self._w = np.zeros(nsim)
+        self._row = np.zeros(nsim)
+        self._gtmp = np.zeros((nv, nsim))
+        self._jg = np.zeros((2, nv, nsim))
+        self._js = np.zeros((2, nsim))
         self._z = np.zeros((2, nsim))
-        self._s = np.zeros((2, nsim))
 
     def reset(self) -> None:
         """Start the lines here; forget the previous closest points."""
@@ -445,84 +465,104 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
 
     def _clearance(self) -> tuple[np.ndarray, ...]:
         """Closest point a, its distance, the gap to the next link and its point b."""
-        ar, rod = self._ar, self._rod
-        rows = self._rows
-        np.copyto(rod[0:2], self._gpos[:, rows, 0:2].transpose(2, 1, 0))
-        np.copyto(rod[2:4], self._gmat[:, rows][:, :, (2, 5)].transpose(2, 1, 0))
-        x, y, zx, zy = rod  # (k, nsim) each
-        cx, cy = self.center
-        s = (cx - x) * zx
-        s += (cy - y) * zy
+        ar, rows = self._ar, self._rows
+        pos, axis, diff, s, pt, dist = (self._pos, self._axis, self._diff, self._s, self._pt,
+                                        self._dist)
+        if self._views is not None:
+            np.copyto(pos, self._views[0])
+            np.copyto(axis, self._views[1])
+        else:
+            np.copyto(pos, self._gpos[:, rows, 0:2].transpose(2, 1, 0))
+            np.copyto(axis, self._gmat[:, rows][:, :, (2, 5)].transpose(2, 1, 0))
+        c = self.center[:, None]  # (2, 1, nsim)
+        # The rod is centre + s z, s in [-h, h]: s = (P_obs - centre) . z, clamped.
+        np.subtract(c, pos, out=diff)
+        diff *= axis
+        np.add(diff[0], diff[1], out=s)
         np.minimum(s, self._half, out=s)
-        np.maximum(s, -self._half, out=s)
-        px = s * zx
-        px += x
-        py = s * zy
-        py += y
-        dx = px - cx
-        dy = py - cy
-        dist = dx * dx
-        dist += dy * dy  # (k, nsim) squared distances [m^2]
+        np.maximum(s, self._nhalf, out=s)
+        np.multiply(s, axis, out=pt)
+        pt += pos
+        np.subtract(pt, c, out=diff)
+        diff *= diff
+        np.add(diff[0], diff[1], out=dist)  # (k, nsim) squared distances [m^2]
+        # The closest rod k and the next one j of each episode, as entries k nsim + e of
+        # the flat rows (np.take: cheaper than fancy indexing).
+        nsim = dist.shape[1]
+        flat, points = dist.reshape(-1), pt.reshape(2, -1)
         k = np.argmin(dist, axis=0)
-        best = dist[k, ar]
-        dist[k, ar] = np.inf
-        j = np.argmin(dist, axis=0)
-        norm = np.sqrt(best)
         self.link = self._link_of[k]
-        return px[k, ar], py[k, ar], norm, np.sqrt(dist[j, ar]) - norm, px[j, ar], py[j, ar]
+        k *= nsim
+        k += ar
+        norm = np.take(flat, k)
+        a = self._a
+        np.take(points, k, axis=1, out=a)
+        np.put(flat, k, np.inf)
+        j = np.argmin(dist, axis=0)
+        j *= nsim
+        j += ar
+        np.sqrt(norm, out=norm)
+        gap = np.sqrt(np.take(flat, j))
+        gap -= norm
+        return a, norm, gap, np.take(points, j, axis=1)
 
     def __call__(self) -> np.ndarray:
         """q'_r^[ii] (nv, nsim) at the episodes' current states (a buffer, component-major)."""
         pinv = self.pinv
         pinv.update()
         self._task()
-        ax, ay, norm, gap, bx, by = self._clearance()
-        self.H = norm - self.radius
+        a, norm, gap, b = self._clearance()
+        pair, row = self._pair, self._row
+        np.subtract(norm, self.radius, out=self.H)
         prev = self._closestT
         tol = self.switch_tol
         # Footnote 2: the closest point jumped, or two links tie at distinct points
         # (a first step has no previous point: nan compares false).
-        fd = (np.hypot(ax - prev[0], ay - prev[1]) > tol) \
-            | ((gap < tol) & (np.hypot(bx - ax, by - ay) > tol)) | (norm <= 1e-12)
-        prev[0] = ax
-        prev[1] = ay
+        np.subtract(a, prev, out=pair)
+        np.hypot(pair[0], pair[1], out=row)
+        fd = row > tol
+        np.subtract(b, a, out=pair)
+        np.hypot(pair[0], pair[1], out=row)
+        fd |= (gap < tol) & (row > tol)
+        fd |= norm <= 1e-12
+        prev[:] = a
         # Eq. (8), erratum E3: (da/dq)^T n, da/dq_i = m_i J_P,i + r_i z x (a - P).
-        cx, cy = self.center
-        nx = ax - cx
-        nx /= norm
-        ny = ay - cy
-        ny /= norm
-        px, py = self._pT
-        w = (ax - px) * ny
-        w -= (ay - py) * nx  # (z x (a - P)) . n [m]
+        n, w = self._n, self._w
+        np.subtract(a, self.center, out=n)
+        n /= norm
+        np.subtract(a, self._pT, out=pair)  # a - P
+        np.multiply(pair[0], n[1], out=w)
+        np.multiply(pair[1], n[0], out=row)
+        w -= row  # (z x (a - P)) . n [m]
         coef = self._coefT[:, self.link]  # (2 nv, nsim)
         nv = self._gradT.shape[0]
-        JT = pinv._JT
-        g = self._gradT
-        np.multiply(JT[0], nx, out=g)
-        g += JT[1] * ny
+        JT, g, jg = pinv._JT, self._gradT, self._jg
+        np.multiply(JT, n[:, None], out=jg)
+        np.add(jg[0], jg[1], out=g)  # J_P,i . n
         g *= coef[:nv]
-        g += coef[nv:] * w
+        np.multiply(coef[nv:], w, out=self._gtmp)
+        g += self._gtmp
         if fd.any():
             for e in np.flatnonzero(fd).tolist():
                 g[:, e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
-        self.used_fd = fd
+        self.used_fd[:] = fd
         # Eq. (6), both applications of J_M# fused: q'_r = alpha grad + M^-1 J^T z,
         # z = y - alpha (J M^-1 J^T)^-1 J grad, and J_M# v = M^-1 J^T y.
         self._apply(self._y, self._taskT)
-        s, z = self._s, self._z
-        s[0] = pinv._dots(JT[0], g)
-        s[1] = pinv._dots(JT[1], g)
-        s *= self.alpha
-        ia, ib, id_ = pinv._invT
-        s0, s1 = s
-        np.subtract(self._y[0], ia * s0, out=z[0])
-        z[0] -= ib * s1
-        np.subtract(self._y[1], ib * s0, out=z[1])
-        z[1] -= id_ * s1
+        js, z, inv = self._js, self._z, pinv._invT
+        np.multiply(JT, g, out=jg)
+        np.add(jg[:, 0], jg[:, 1], out=js)  # J grad, summed in dof order
+        for i in range(2, nv):
+            js += jg[:, i]
+        js *= self.alpha
+        np.multiply(inv[0:2], js[0], out=pair)
+        np.subtract(self._y, pair, out=z)
+        np.multiply(inv[1:3], js[1], out=pair)
+        z -= pair
         r = self.qdot_rT
         self._apply(z, r)
-        r += self.alpha * g
+        np.multiply(self.alpha, g, out=self._gtmp)
+        r += self._gtmp
         return r
 
 

@@ -175,9 +175,15 @@ class BatchedWeightedPseudoinverse:
     - J: what mj_jacSite returns, from ``cdof`` and ``subtree_com`` (mj_jac's own
       formula, cdof_lin + cdof_ang x (p - subtree_com[root]), over the site's dof chain);
     - M^-1 J^T: what mj_solveM returns, the sparse back-substitution on MuJoCo's own
-      factor ``qLD`` / ``qLDiagInv`` (M = L^T D L), column by column of the nv dofs;
+      factor ``qLD`` / ``qLDiagInv`` (M = L^T D L), row by row of the nv dofs;
     - (J M^-1 J^T)^-1, with the damped solve where its smallest singular value is below
       ``sigma_min`` (the same test as the one-episode form).
+
+    The buffers are component-major: each (nsim,) row one component over the episodes,
+    contiguous, so that every numpy call's inner loop runs over the episodes (a
+    call's dispatch costs more than its arithmetic at 200 episodes, and an inner loop
+    over 2 or 3 components costs more per element). Both task directions go through
+    one call where they can, as (2, nv, nsim) blocks: about 35 calls per update.
 
     Args:
         model: the compiled model (nv = 3; the batch's, or any of its episodes' models:
@@ -201,7 +207,7 @@ class BatchedWeightedPseudoinverse:
         nsim, nv = int(batch.nsim), int(model.nv)
         self.site_id = int(site_id)
         body = int(model.site_bodyid[site_id])
-        self._root = int(model.body_rootid[body])
+        root = int(model.body_rootid[body])
         # The dofs that move the site's body: mj_jac's backward walk over dof_parentid.
         chain = []
         i = int(model.body_dofadr[body] + model.body_dofnum[body] - 1) \
@@ -214,7 +220,8 @@ class BatchedWeightedPseudoinverse:
         while i >= 0:
             chain.append(i)
             i = int(model.dof_parentid[i])
-        self._mask = None if len(chain) == nv else np.isin(np.arange(nv), chain).astype(float)
+        self._mask = None if len(chain) == nv else \
+            np.isin(np.arange(nv), chain).astype(float)[:, None]
         # The factor's off-diagonal entries per row: (address in qLD, column), row i's
         # diagonal being its last entry (MuJoCo's CSR layout of M).
         self._rows = []
@@ -226,74 +233,88 @@ class BatchedWeightedPseudoinverse:
             self._rows.append([(start + k, int(c)) for k, c in enumerate(cols[:-1])])
         self.sigma_min = np.asarray(sigma_min, dtype=float)  # (nsim,)
         self.damping = np.asarray(damping, dtype=float)  # (nsim,)
+        self._two_s = 2.0 * self.sigma_min
+        # The batch's live fields and views of them, made once.
         self._cdof = batch.bind("cdof")  # (nsim, nv, 6): rotation, translation
-        self._com = batch.bind("subtree_com")  # (nsim, nbody, 3)
-        self._site = batch.bind("site_xpos")  # (nsim, nsite, 3)
+        self._pT = batch.bind("site_xpos")[:, self.site_id].T  # (3, nsim) P [m]
+        self._comT = batch.bind("subtree_com")[:, root].T  # (3, nsim) [m]
         self._qLD = batch.bind("qLD")  # (nsim, nM)
-        self._dinv = batch.bind("qLDiagInv")  # (nsim, nv)
-        # Component-major buffers: each row one component over the episodes, contiguous,
-        # so that every operation below runs on (nsim,)-long rows (a strided (nsim, 3)
-        # view costs about twice as much per operation). J, X are (nsim, ...) views.
-        self._JT = np.zeros((2, nv, nsim))  # J_k,i of episode e at [k, i, e]
-        self._XT = np.zeros((nv, 2, nsim))  # (M^-1 J^T)_i,k at [i, k, e]
+        self._dinvT = batch.bind("qLDiagInv").T  # (nv, nsim)
+        # Component-major buffers. J_k,i of episode e at _JT[k, i, e], (M^-1 J^T)_i,k at
+        # _XT[k, i, e]; J and X are (nsim, ...) views of them.
+        self._cdT = np.zeros((6, nv, nsim))  # cdof component c of dof i at [c, i, e]
+        # mj_jac, rows x and y of jacp_i = cdof_lin_i + cdof_ang_i x off (mju_cross):
+        #   Jx_i = w1 oz - w2 oy + v_x,   Jy_i = w2 ox - w0 oz + v_y,
+        # both at once as (w1, w2) (oz, ox) - (w2, w0) (oy, oz) + (v_x, v_y), with
+        # off held as the rows (ox, oy, oz, ox) so that (oz, ox) and (oy, oz) are slices.
+        cd = self._cdT
+        self._w12, self._w20, self._vxy = cd[1:3], cd[2::-2], cd[3:5]  # (2, nv, nsim)
+        self._off = np.zeros((4, nsim))
+        self._zx, self._yz = self._off[2:4, None], self._off[1:3, None]  # (2, 1, nsim)
+        self._JT = np.zeros((2, nv, nsim))
+        self._XT = np.zeros((2, nv, nsim))
         self.J = self._JT.transpose(2, 0, 1)  # (nsim, 2, nv)
-        self.X = self._XT.transpose(2, 0, 1)  # (nsim, nv, 2)
+        self.X = self._XT.transpose(2, 1, 0)  # (nsim, nv, 2)
+        self._tmp = np.zeros((2, nv, nsim))
+        self._col = np.zeros((2, nsim))
+        self._LT = np.zeros((int(model.nM), nsim))
+        self._prod = np.zeros((2, 2, nv, nsim))  # J_k,i X_i,l at [k, l, i, e]
+        self._A = np.zeros((2, 2, nsim))  # J M^-1 J^T
+        self._trace = np.zeros(nsim)
+        self._det = np.zeros(nsim)
+        self._row = np.zeros(nsim)
+        self._low = np.zeros(nsim, dtype=bool)
+        self.damped = np.zeros(nsim, dtype=bool)
         self._invT = np.zeros((3, nsim))
         self.inv = self._invT.T  # (nsim, 3)
-        self.damped = np.zeros(nsim, dtype=bool)
-        self._cdT = np.zeros((nv, 6, nsim))
-        self._offT = np.zeros((3, nsim))
-        self._LT = np.zeros((int(model.nM), nsim))
-        self._DT = np.zeros((nv, nsim))
-        self._tmp = np.zeros((nv, nsim))
-        self._tmp2 = np.zeros((2, nsim))
-        self._P = np.zeros((nv, nsim))
-        self._det = np.zeros(nsim)
 
     def update(self) -> None:
         """J, M^-1 J^T and (J M^-1 J^T)^-1 of every episode at its current state."""
-        cd, off, JT, XT, tmp, t2 = self._cdT, self._offT, self._JT, self._XT, self._tmp, self._tmp2
-        np.copyto(cd, self._cdof.transpose(1, 2, 0))
-        np.subtract(self._site[:, self.site_id].T, self._com[:, self._root].T, out=off)
-        ox, oy, oz = off
-        # mj_jac: jacp_i = cdof_lin_i + cdof_ang_i x offset (mju_cross), rows x and y.
-        Jx, Jy = JT[0], JT[1]
-        np.multiply(cd[:, 1], oz, out=Jx)
-        np.multiply(cd[:, 2], oy, out=tmp)
-        Jx -= tmp
-        Jx += cd[:, 3]
-        np.multiply(cd[:, 2], ox, out=Jy)
-        np.multiply(cd[:, 0], oz, out=tmp)
-        Jy -= tmp
-        Jy += cd[:, 4]
+        JT, XT, tmp, col, off = self._JT, self._XT, self._tmp, self._col, self._off
+        np.copyto(self._cdT, self._cdof.transpose(2, 1, 0))
+        np.subtract(self._pT, self._comT, out=off[:3])
+        off[3] = off[0]
+        np.multiply(self._w12, self._zx, out=JT)
+        np.multiply(self._w20, self._yz, out=tmp)
+        JT -= tmp
+        JT += self._vxy
         if self._mask is not None:
-            JT *= self._mask[:, None]
-        # mj_solveM on the factor: x <- L^-T x, x <- D^-1 x, x <- L^-1 x.
-        XT[:, 0] = Jx
-        XT[:, 1] = Jy
+            JT *= self._mask
+        # mj_solveM on the factor: x <- L^-T x, x <- D^-1 x, x <- L^-1 x (both columns).
+        np.copyto(XT, JT)
         L = self._LT
         np.copyto(L, self._qLD.T)
-        np.copyto(self._DT, self._dinv.T)
-        for r in range(len(self._rows) - 1, 0, -1):
-            for adr, c in self._rows[r]:
-                np.multiply(L[adr], XT[r], out=t2)
-                XT[c] -= t2
-        XT *= self._DT[:, None, :]
-        for r in range(1, len(self._rows)):
-            for adr, c in self._rows[r]:
-                np.multiply(L[adr], XT[c], out=t2)
-                XT[r] -= t2
-        # A = J M^-1 J^T (2x2, symmetric): a = Jx . u, b = Jx . w, d = Jy . w, as sums of
-        # rows (a numpy reduction over so short an axis costs more than these).
-        a, b, d = self._dots(Jx, XT[:, 0]), self._dots(Jx, XT[:, 1]), self._dots(Jy, XT[:, 1])
-        det = self._det
+        rows = self._rows
+        for r in range(len(rows) - 1, 0, -1):
+            for adr, c in rows[r]:
+                np.multiply(L[adr], XT[:, r], out=col)
+                XT[:, c] -= col
+        XT *= self._dinvT
+        for r in range(1, len(rows)):
+            for adr, c in rows[r]:
+                np.multiply(L[adr], XT[:, c], out=col)
+                XT[:, r] -= col
+        # A = J M^-1 J^T: A[k, l] = sum_i J_k,i X_i,l, summed in dof order.
+        prod, A = self._prod, self._A
+        np.multiply(JT[:, None], XT[None, :], out=prod)
+        np.add(prod[:, :, 0], prod[:, :, 1], out=A)
+        for i in range(2, prod.shape[2]):
+            A += prod[:, :, i]
+        a, b, d = A[0, 0], A[0, 1], A[1, 1]
+        det, trace, row = self._det, self._trace, self._row
         s = self.sigma_min
-        trace = a + d
+        np.add(a, d, out=trace)
         np.multiply(a, d, out=det)
-        det -= b * b
-        # The smallest eigenvalue below s (the one-episode form's test, without the sqrt).
-        damped = (trace < 2.0 * s) | (det < s * (trace - s))
-        self.damped = damped
+        np.multiply(b, b, out=row)
+        det -= row
+        # The smallest eigenvalue below s (the one-episode form's test, without the sqrt):
+        # a + d < 2 s or det A < s (a + d - s).
+        damped, low = self.damped, self._low
+        np.less(trace, self._two_s, out=damped)
+        np.subtract(trace, s, out=row)
+        row *= s
+        np.less(det, row, out=low)
+        damped |= low
         if damped.any():
             add = np.where(damped, self.damping, 0.0)
             a += add
@@ -306,12 +327,3 @@ class BatchedWeightedPseudoinverse:
         np.multiply(b, det, out=inv[1])
         np.negative(inv[1], out=inv[1])
         np.multiply(a, det, out=inv[2])
-
-    def _dots(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Sum over rows of x * y, (nv, nsim) each: the per-episode dot products (nsim,)."""
-        P = self._P
-        np.multiply(x, y, out=P)
-        out = P[0].copy()
-        for row in P[1:]:
-            out += row
-        return out

@@ -205,8 +205,10 @@ class BatchedVelocityLoop:
     """The velocity loop for the nsim episodes of a mujoco.batch.Batch at once.
 
     tau = M kv (q'_r - q') + c + g per episode, from the batch's sparse ``M`` (the six
-    entries of a serial chain's lower triangle) and ``qfrc_bias`` after the velocity
-    stage, written into the batch's ``ctrl``: VelocityLoop's product, as (nsim,) arrays.
+    entries of a serial chain's lower triangle, gathered into each episode's full 3x3)
+    and ``qfrc_bias`` after the velocity stage, written into the batch's ``ctrl``:
+    VelocityLoop's product, summed in its order, on component-major (3, nsim) rows,
+    the three rows of M in one call each.
 
     Args:
         model: the compiled model (3 dofs of a serial chain, motor i on dof i, gear 1).
@@ -219,31 +221,27 @@ class BatchedVelocityLoop:
         adr = _dense_addresses(model) if model.nv == 3 else None
         if adr is None:
             raise ValueError("the batched velocity loop expects 3 dofs of a serial chain")
-        self._madr = list(adr)  # M00, M10, M11, M20, M21, M22
+        m00, m10, m11, m20, m21, m22 = adr
+        # Column j of M (M[0, j], M[1, j], M[2, j]), j = 0, 1, 2, as addresses in data.M.
+        self._full = np.array([m00, m10, m20, m10, m11, m21, m20, m21, m22])
         nsim = int(batch.nsim)
         self.kv = np.asarray(kv, dtype=float)  # (nsim,) [rad/s]
-        self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
-        self._qvel, self._ctrl = batch.bind("qvel"), batch.bind("ctrl")
+        self._MT_rows, self._biasT = batch.bind("M").T, batch.bind("qfrc_bias").T  # (nM, nsim)
+        self._qvelT, self._ctrl = batch.bind("qvel").T, batch.bind("ctrl")
         # Component-major buffers (one contiguous row per component).
-        self._eT = np.zeros((3, nsim))
-        self._MT = np.zeros((6, nsim))
+        self._eT = np.zeros((3, nsim))  # kv (q'_r - q') [rad/s^2, m/s^2]
+        self._MT = np.zeros((3, 3, nsim))  # M[i, j] of episode e at [j, i, e]
+        self._prod = np.zeros((3, 3, nsim))
         self._tauT = np.zeros((3, nsim))
-        self._row = np.zeros(nsim)
 
     def __call__(self, qdot_r: np.ndarray) -> None:
         """Write every episode's torque for the commands q'_r (3, nsim) into ctrl."""
-        e, MT, tau, row = self._eT, self._MT, self._tauT, self._row
-        np.subtract(qdot_r, self._qvel.T, out=e)
+        e, MT, prod, tau = self._eT, self._MT, self._prod, self._tauT
+        np.subtract(qdot_r, self._qvelT, out=e)
         e *= self.kv
-        np.copyto(MT, self._M[:, self._madr].T)  # M00, M10, M11, M20, M21, M22
-        np.copyto(tau, self._bias.T)
-        m00, m10, m11, m20, m21, m22 = MT
-        for i, (a, b, c) in enumerate(((m00, m10, m20), (m10, m11, m21), (m20, m21, m22))):
-            t = tau[i]
-            np.multiply(a, e[0], out=row)
-            t += row
-            np.multiply(b, e[1], out=row)
-            t += row
-            np.multiply(c, e[2], out=row)
-            t += row
+        np.take(self._MT_rows, self._full, axis=0, out=MT.reshape(9, -1))
+        np.multiply(MT, e[:, None], out=prod)  # M[i, j] e_j at [j, i]
+        np.add(prod[0], prod[1], out=tau)
+        tau += prod[2]
+        tau += self._biasT
         self._ctrl[:] = tau.T
