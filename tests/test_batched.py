@@ -126,6 +126,44 @@ def test_mixed_exercises_come_back_in_order():
     _check_against_loop([ex1, ex3, ex1_i, ex3.with_overrides({"params.m1": 12.0})])
 
 
+def _first_rows(scenarios: list[Scenario]) -> list[tuple[np.ndarray, ...]]:
+    """(batched - loop) of the first step's command, torques and signals, per episode."""
+    out = []
+    for sc, tr in zip(scenarios, batched.trajectories(scenarios, nthread=1), strict=True):
+        ref = runner.run(sc).trajectory
+        out.append((tr.command[0] - ref.command[0], (tr.ctrl[0] - ref.ctrl[0]) / ref.ctrl[0],
+                    *(tr.signals[k][0] - v[0] for k, v in ref.signals.items())))
+    return out
+
+
+@pytest.mark.parametrize("name", ["ex1_ii", "ex1_avoid_ii"])
+def test_the_batched_law_and_loop_give_the_one_episode_values_at_the_same_state(name):
+    # At the first step both paths see the same state: the batched law's commands and
+    # signals are the one-episode law's to rounding, its torques (up to 3000 N) to
+    # 1e-14 of themselves. Later steps drift apart by rounding (the 1e-9 tests above).
+    scs = [sc.with_overrides({"duration": 0.003})
+           for sc in _perturbed(load(SCENARIOS / f"{name}.yaml"), seed=3)]
+    for command, torque, *signals in _first_rows(scs):
+        np.testing.assert_allclose(command, 0.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(torque, 0.0, rtol=0, atol=1e-14)
+        for s in signals:
+            np.testing.assert_allclose(s, 0.0, rtol=0, atol=1e-12)
+
+
+def test_a_wrong_torque_of_the_batched_loop_is_caught_at_the_first_step(monkeypatch):
+    from sim.actuation import BatchedVelocityLoop
+
+    class Slower(BatchedVelocityLoop):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.kv = self.kv * (1.0 + 1e-12)  # a bandwidth off in its 12th digit
+
+    sc = load(SCENARIOS / "ex1_avoid_ii.yaml").with_overrides({"duration": 0.003})
+    monkeypatch.setattr("sim.exercises.ex1.batched.BatchedVelocityLoop", Slower)
+    (_, torque, *_), = _first_rows([sc])
+    assert np.abs(torque).max() > 1e-14
+
+
 # --- the comparison fails for a wrong batched law ------------------------------------
 
 
