@@ -616,12 +616,22 @@ def test_ctrl_c_during_check_keeps_the_finished_results_and_exits_130(tmp_path):
     assert temporaries(logs) == []
 
 
-# 2.5 s: sweeping on an idle machine, or still importing the command's modules on a loaded
-# one (the parser imports them): 130 and one line either way. (Earlier is not tested: a
-# signal during MuJoCo's own native module init surfaces as an ImportError.)
+def cpu_seconds(pid: int) -> float:
+    """The CPU time a process has used so far [s] (user + system, from /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+# The signal comes once the command has used 4 s of CPU: past its imports (about 2 s of
+# CPU, however loaded the machine: a wall-clock wait landed in them on a loaded one, where
+# a signal during MuJoCo's own native module init surfaces as an ImportError), well
+# before the sweep's end.
 def test_ctrl_c_during_a_sweep_exits_130_without_a_traceback():
     proc = popen("sweep", SCENARIOS / "ex2_planar3r.yaml", "--n", "500")  # ~25 s if let run
-    time.sleep(2.5)
+    deadline = time.monotonic() + 120
+    while cpu_seconds(proc.pid) < 4.0:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (out, err)
