@@ -169,15 +169,22 @@ def test_batch_check_reads_the_warning_counter_not_lastinfo():
 
 
 def test_summaries_only_mode_keeps_memory_bounded_in_the_number_of_steps():
-    # 1000 x 25,000 steps scaled down: 40 episodes, 500 and then 2,000 steps. The
+    # 1000 x 25,000 steps scaled down: 40 episodes, 500 and then 1,250 steps. The
     # summaries-only mode keeps CHECK_EVERY steps of commands, not the trajectories
-    # (which would take 40 x 2,001 x 15 floats = 9.6 MB here).
+    # (which would take 40 x 1,251 x 15 floats = 6 MB here). Traced, a step costs tens of
+    # times its untraced time: one untraced run first makes the one-time allocations
+    # (about 150 kB more at the first run than at the later ones), so that the peaks
+    # compare the runs alone.
     import tracemalloc
 
-    peaks = {}
-    for duration in (0.5, 2.0):
+    def episodes(duration):
         sc = _short("ex2_planar3r.yaml", T=0.3, duration=duration)
-        _, _, exps, _ = draw_episodes(sc, _robot(sc), 40, seed=1)
+        return draw_episodes(sc, _robot(sc), 40, seed=1)[2]
+
+    batched.summaries(episodes(0.5), nthread=2)  # untraced: the one-time allocations
+    peaks = {}
+    for duration in (0.5, 1.25):
+        exps = episodes(duration)
         tracemalloc.start()
         try:
             got = batched.summaries(exps, nthread=2)
@@ -185,6 +192,8 @@ def test_summaries_only_mode_keeps_memory_bounded_in_the_number_of_steps():
         finally:
             tracemalloc.stop()
         assert len(got) == 40 and all(np.isfinite(s.q_T).all() for s in got)
-    trajectories = 40 * (int(2.0 / 1e-3) + 1) * 15 * 8  # [bytes] q, qdot, ctrl, qacc, command
-    assert peaks[2.0] < trajectories / 10, peaks
-    assert peaks[2.0] - peaks[0.5] < 64 * 1024, peaks  # [bytes] four times the steps, no more memory
+    trajectories = 40 * (int(1.25 / 1e-3) + 1) * 15 * 8  # [bytes] q, qdot, ctrl, qacc, command
+    assert peaks[1.25] < trajectories / 10, peaks
+    # [bytes] 2.5 times the steps, no more memory (one float a step and an episode more
+    # would be 240 kB)
+    assert peaks[1.25] - peaks[0.5] < 64 * 1024, peaks
