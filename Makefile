@@ -26,9 +26,11 @@ run: $(STAMP)
 	$(VENV)/bin/testbed check
 
 # The suite on every core (pytest-xdist): each test is deterministic and writes only under
-# its own tmp_path.
+# its own tmp_path. Work-stealing: a worker that runs out of tests takes half of another's
+# queue, so the files of long tests (grading, the report's) do not leave one core idle at
+# the end.
 test: $(STAMP)
-	$(PY) -m pytest -n auto
+	$(PY) -m pytest -n auto --dist worksteal
 
 # The wheel as a user gets it: built, installed with its declared dependencies only into
 # a fresh venv, and run from a folder outside the checkout (scripts/test-wheel).

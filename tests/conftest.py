@@ -96,6 +96,68 @@ def run_subprocess(*args: str, cwd: Path = ROOT) -> CliResult:
     return CliResult(proc.returncode, proc.stdout, proc.stderr)
 
 
+# The errata facts and their formula images (tens of seconds of sympy and mathtext, on
+# one core) are wanted by the report tests early in the run. Under pytest-xdist the
+# controller starts them computing at once, in a process of their own that holds the
+# facts' lock (_one_worker_computes_the_facts) until it is done: the workers run other
+# tests meanwhile, and a worker that reaches a report waits for the entry (or, if that
+# process failed, computes the facts itself) instead of every worker computing them.
+_PRECOMPUTE = """
+import sys
+from pathlib import Path
+
+from sim.symbolic.report import errata_section
+
+errata_section(Path(sys.argv[1]))
+"""
+_precompute: subprocess.Popen | None = None
+
+
+def _cache_folder_of_the_run(config: pytest.Config) -> Path:
+    """The symbolic cache folder of an xdist run (``symbolic_cache``), from the controller."""
+    return config._tmp_path_factory.getbasetemp() / "symbolic-cache"  # type: ignore[attr-defined]
+
+
+def _whole_suite(config: pytest.Config) -> bool:
+    """Whether the run is the suite (its test paths, or the tests folder named)."""
+    if config.args_source == pytest.Config.ArgsSource.TESTPATHS:
+        return True
+    tests = Path(__file__).resolve().parent
+    return any(Path(str(config.invocation_params.dir), a).resolve() == tests for a in config.args)
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's session starts the workers
+def pytest_sessionstart(session: pytest.Session) -> None:
+    global _precompute
+    config = session.config
+    controller = getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput")
+    if not controller or not _whole_suite(config):
+        return
+    folder = _cache_folder_of_the_run(config)
+    folder.mkdir(exist_ok=True)
+    lock = open(folder / ".errata-facts.lock", "w")  # handed to the child, locked
+    try:
+        import fcntl
+
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        # The child inherits the locked file; the lock is released when it exits.
+        _precompute = subprocess.Popen(
+            [sys.executable, "-c", _PRECOMPUTE, str(folder / "precomputed-figures")],
+            cwd=ROOT, env={**os.environ, "TESTBED_CACHE_DIR": str(folder)},
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(lock.fileno(),))
+    finally:
+        lock.close()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    global _precompute
+    if _precompute is not None:
+        if _precompute.poll() is None:
+            _precompute.kill()
+        _precompute.wait()
+        _precompute = None
+
+
 @pytest.fixture(scope="session", autouse=True)
 def symbolic_cache(tmp_path_factory):
     """Derivations cached in a temporary folder, shared by the session's tests.
