@@ -14,6 +14,7 @@ Set TESTBED_FUZZ_EXAMPLES to change the number of random scenario files (default
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import math
@@ -50,8 +51,12 @@ FUZZ_EXAMPLES = int(os.environ.get("TESTBED_FUZZ_EXAMPLES", "1000"))
 
 
 def merged(base: dict, **changes) -> dict:
-    """A deep copy of ``base`` with ``changes`` set at "a__b" key paths (None deletes)."""
-    doc = yaml.safe_load(yaml.safe_dump(base))
+    """A deep copy of ``base`` with ``changes`` set at "a__b" key paths (None deletes).
+
+    ``base`` is plain YAML data (dicts, lists, numbers, strings): copied as it is, not
+    through a YAML round trip, which took half the fuzz test's time.
+    """
+    doc = copy.deepcopy(base)
     for path, value in changes.items():
         *parents, last = path.split("__")
         node = doc
@@ -718,6 +723,9 @@ KEYS_OF = {
 TOP = ["duration", "timestep", "control_period", "integrator", "model", "nmae", "expect"]
 
 
+EX2_RPR = merged(EX2, model="rpr", controller__A_max=None, initial__q=[0.2, 0.3, 0.1])
+
+
 def _near(x: float) -> st.SearchStrategy:
     """Plausible values around x: scaled, negated, zero."""
     return st.sampled_from([0.5, 0.9, 1.0, 1.1, 2.0, -1.0, 0.0]).map(lambda s: s * x)
@@ -730,8 +738,7 @@ def scenario_documents(draw) -> dict:
     Half the documents get mild changes only (numbers scaled by 0.9 to 1.1, lists moved by
     up to 0.05), so that the accepting path is exercised as much as the refusing one.
     """
-    base = draw(st.sampled_from([EX1, EX2, EX3, merged(EX2, model="rpr", controller__A_max=None,
-                                                        initial__q=[0.2, 0.3, 0.1])]))
+    base = draw(st.sampled_from([EX1, EX2, EX3, EX2_RPR]))
     doc = merged(base)
     keys = KEYS_OF[doc["model"]] + TOP
     mild = draw(st.booleans())
