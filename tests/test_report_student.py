@@ -111,8 +111,10 @@ def test_the_logs_folder_named_is_the_one_the_text_names(student):
 
 
 def test_report_without_a_folder_reports_the_logs_and_refuses_an_empty_one(student, cli,
-                                                                          tmp_path):
+                                                                          tmp_path, monkeypatch):
     _, logs, _, _, _, _ = student
+    # The robot's still (a child process rendering it) is test_report's: none here.
+    monkeypatch.setattr(report, "render_stills", lambda per_robot, out_dir: ({}, ""))
     res = cli("report", "--logs", logs)
     assert res.code == 0, res.err
     md = (logs / "report.md").read_text()

@@ -516,7 +516,9 @@ def test_run_json_of_the_divergent_scenario_names_the_failure(cli):
     assert obj["failure"]["step"] == _diverged().step and "BADCTRL" in obj["failure"]["warning"]
 
 
-def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli):
+def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli, monkeypatch):
+    # The robot's still (a child process rendering it) is test_report's: none here.
+    monkeypatch.setattr(report, "render_stills", lambda per_robot, out_dir: ({}, ""))
     scn = tmp_path / "scn"
     scn.mkdir()
     (scn / "a.yaml").write_text((SCENARIOS / "ex1_i.yaml").read_text())
