@@ -14,6 +14,7 @@ Set TESTBED_FUZZ_EXAMPLES to change the number of random scenario files (default
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import math
@@ -50,8 +51,12 @@ FUZZ_EXAMPLES = int(os.environ.get("TESTBED_FUZZ_EXAMPLES", "1000"))
 
 
 def merged(base: dict, **changes) -> dict:
-    """A deep copy of ``base`` with ``changes`` set at "a__b" key paths (None deletes)."""
-    doc = yaml.safe_load(yaml.safe_dump(base))
+    """A deep copy of ``base`` with ``changes`` set at "a__b" key paths (None deletes).
+
+    ``base`` is plain YAML data (dicts, lists, numbers, strings): copied as it is, not
+    through a YAML round trip, which took half the fuzz test's time.
+    """
+    doc = copy.deepcopy(base)
     for path, value in changes.items():
         *parents, last = path.split("__")
         node = doc
@@ -511,7 +516,9 @@ def test_run_json_of_the_divergent_scenario_names_the_failure(cli):
     assert obj["failure"]["step"] == _diverged().step and "BADCTRL" in obj["failure"]["warning"]
 
 
-def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli):
+def test_check_saves_the_failed_run_and_the_report_marks_it(tmp_path, cli, monkeypatch):
+    # The robot's still (a child process rendering it) is test_report's: none here.
+    monkeypatch.setattr(report, "render_stills", lambda per_robot, out_dir: ({}, ""))
     scn = tmp_path / "scn"
     scn.mkdir()
     (scn / "a.yaml").write_text((SCENARIOS / "ex1_i.yaml").read_text())
@@ -616,12 +623,22 @@ def test_ctrl_c_during_check_keeps_the_finished_results_and_exits_130(tmp_path):
     assert temporaries(logs) == []
 
 
-# 2.5 s: sweeping on an idle machine, or still importing the command's modules on a loaded
-# one (the parser imports them): 130 and one line either way. (Earlier is not tested: a
-# signal during MuJoCo's own native module init surfaces as an ImportError.)
+def cpu_seconds(pid: int) -> float:
+    """The CPU time a process has used so far [s] (user + system, from /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+# The signal comes once the command has used 4 s of CPU: past its imports (about 2 s of
+# CPU, however loaded the machine: a wall-clock wait landed in them on a loaded one, where
+# a signal during MuJoCo's own native module init surfaces as an ImportError), well
+# before the sweep's end.
 def test_ctrl_c_during_a_sweep_exits_130_without_a_traceback():
     proc = popen("sweep", SCENARIOS / "ex2_planar3r.yaml", "--n", "500")  # ~25 s if let run
-    time.sleep(2.5)
+    deadline = time.monotonic() + 120
+    while cpu_seconds(proc.pid) < 4.0:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (out, err)
@@ -708,6 +725,9 @@ KEYS_OF = {
 TOP = ["duration", "timestep", "control_period", "integrator", "model", "nmae", "expect"]
 
 
+EX2_RPR = merged(EX2, model="rpr", controller__A_max=None, initial__q=[0.2, 0.3, 0.1])
+
+
 def _near(x: float) -> st.SearchStrategy:
     """Plausible values around x: scaled, negated, zero."""
     return st.sampled_from([0.5, 0.9, 1.0, 1.1, 2.0, -1.0, 0.0]).map(lambda s: s * x)
@@ -720,8 +740,7 @@ def scenario_documents(draw) -> dict:
     Half the documents get mild changes only (numbers scaled by 0.9 to 1.1, lists moved by
     up to 0.05), so that the accepting path is exercised as much as the refusing one.
     """
-    base = draw(st.sampled_from([EX1, EX2, EX3, merged(EX2, model="rpr", controller__A_max=None,
-                                                        initial__q=[0.2, 0.3, 0.1])]))
+    base = draw(st.sampled_from([EX1, EX2, EX3, EX2_RPR]))
     doc = merged(base)
     keys = KEYS_OF[doc["model"]] + TOP
     mild = draw(st.booleans())
