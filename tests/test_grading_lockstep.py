@@ -12,6 +12,7 @@ import tempfile
 import textwrap
 from pathlib import Path
 
+import mujoco
 import pytest
 import yaml
 
@@ -19,7 +20,7 @@ from sim import runner
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, Limits
+from sim.grading.remote import Lane, LawProcess, Limits
 from sim.scenario import load
 from tests.conftest import SCENARIOS, SUBMISSIONS
 from tests.hostile import leftovers
@@ -157,3 +158,65 @@ def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
                                                  strict=True)))
     alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
     assert [v.checks for v in group] == [v.checks for v in alone.variants]
+
+
+LAWS = Path(__file__).parent / "laws"
+
+
+@pytest.mark.parametrize("law, scenario", [
+    (f"{SUBMISSIONS / 'correct.py'}:Law", "ex3.yaml"),
+    (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml"),
+    (f"{LAWS / 'ex3.py'}:PrintedF", "ex3.yaml"),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml"),
+])
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_one_lane_or_two_the_verdicts_are_the_in_process_ones(law, scenario, lanes):
+    # Two lanes: the judge steps half of the variants while the law process answers the
+    # other half; one: every round trip waits. Either way each variant is the runner's.
+    s = load(SCENARIOS / scenario)
+    drawn = variants.draw(yaml.safe_load((SCENARIOS / scenario).read_text()), s, n=2, seed=0)
+    with LawProcess(law, limits=FAST) as process:
+        runs = g.run_lockstep(process, list(zip(range(3), drawn.scenarios, drawn.data,
+                                                strict=True)), lanes=lanes)
+    grade = g.Grade(law=law, scenario=scenario, n=2, seed=0, variants=runs)
+    assert_same_verdicts(grade, [runner.run(x, law=law, diagnosis=False)
+                                 for x in drawn.scenarios])
+    assert (grade.score == 1.0) == law.endswith("correct.py:Law")
+
+
+def test_lanes_are_answered_in_the_order_they_were_posted(tmp_path):
+    # Lane 1 posted before lane 0: the worker answers the older request first, and a
+    # collect finds its answer even when an earlier wait read its ring.
+    s = load(SCENARIOS / "ex3.yaml")
+    law = _law(tmp_path, "slot", """
+        class Law:
+            def __init__(self, model, setup): self.n = model.nu
+            def reset(self, model, data): pass
+            def __call__(self, model, data): return [data.time, float(self.n)]
+    """)
+    prepared = runner.prepare(s)
+    m = prepared.robot.model
+    datas = [mujoco.MjData(m) for _ in range(4)]
+    for k, d in enumerate(datas):
+        d.time = 0.25 * k
+    with LawProcess(law, limits=FAST) as process:
+        laws = [process.build(k, m, {}, clear=k == 0) for k in range(4)]
+        process.begin(4)
+        lanes = [Lane(process, 0, laws[:2], datas[:2]), Lane(process, 1, laws[2:], datas[2:])]
+        for _ in range(2):  # the resets, then a step
+            process.post(lanes[1])
+            process.post(lanes[0])
+            process.collect(lanes[0])  # reads lane 1's ring first: waits on for its own
+            process.collect(lanes[1])
+            for law_, d in zip(laws, datas, strict=True):
+                answer = law_._answered(d)
+        assert [law_._answer for law_ in laws] == [None] * 4
+        del answer
+        for k, d in enumerate(datas):
+            d.time = 1.0 + k
+        for lane in lanes:
+            process.post(lane)
+        for lane in lanes:
+            process.collect(lane)
+        assert [law_._answered(d) for law_, d in zip(laws, datas, strict=True)] == [
+            [1.0 + k, 2.0] for k in range(4)]

@@ -24,7 +24,7 @@ from sim.bench.timing import Figure, interleaved
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, Limits
+from sim.grading.remote import Lane, LawProcess, Limits
 from sim.law_loading import load_class
 from sim.scenario import load
 
@@ -51,7 +51,7 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
 
     ``apart``: one variant, one round trip per call (RemoteLaw alone). ``lockstep``: per
     variant-step of ``variants`` variants in one law process, one round trip for all of
-    them per step (LawProcess.exchange); of that, ``forward`` is the worker's mj_step1
+    them per step (one Lane's post and collect); of that, ``forward`` is the worker's mj_step1
     of each variant (measured here). ``here``: the law called in-process.
     """
     prepared = runner.prepare(load(scenario_file))
@@ -72,7 +72,9 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
             apart.reset(m, d)
             laws = [many.build(k, m, setup, clear=k == 0) for k in range(variants)]
             many.begin(variants)
-            many.exchange(laws, datas)  # the resets
+            lane = Lane(many, 0, laws, datas)  # one lane: each round trip waits for its answer
+            many.post(lane)  # the resets
+            many.collect(lane)
             for law in laws:
                 law.reset(m, d)
             lockstep_calls = max(1, n_calls // variants)
@@ -84,9 +86,10 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
                 return go
 
             def rounds_of_all() -> None:
-                exchange = many.exchange
+                post, collect = many.post, many.collect
                 for _ in range(lockstep_calls):
-                    exchange(laws, datas)
+                    post(lane)
+                    collect(lane)
                 for law in laws:  # the answers of the last round, taken
                     law(m, d)
 

@@ -43,7 +43,7 @@ from sim import runner
 from sim.errors import ScenarioError, SimulationError
 from sim.grading import variants as hidden
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
+from sim.grading.remote import Lane, LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
 from sim.law import LawError
 from sim.scenario import Scenario, loads
 from sim.sweep import backends
@@ -162,19 +162,21 @@ def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, 
     return run_lockstep(process, [(index, scenario, data)])[0]
 
 
-def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[str, Any]]]
-                 ) -> list[Variant]:
+def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[str, Any]]],
+                 *, lanes: int = w.LANES) -> list[Variant]:
     """Run variants together, each law instance in a slot of ``process``, and judge each.
 
-    Each variant is ``sim.runner.stepwise``: the judge steps one variant after the other
-    to its next control step, then one round trip (``LawProcess.exchange``) answers every
-    variant's law at once. A variant whose law fails stops alone; a process that fails
+    Each variant is ``sim.runner.stepwise``. The variants are split into ``lanes`` lanes
+    (sim.grading.remote.Lane, at most worker.LANES): the judge steps the variants of one
+    lane to their next control step while the law process answers the other lane's
+    request (one round trip per lane and control step), so that on two cores the judge
+    and the law run at once. A variant whose law fails stops alone; a process that fails
     fails the variants it held, each with the reason. At most MAX_SLOTS variants at once:
     more run in groups, one after the other.
     """
     if len(variants) > w.MAX_SLOTS:
         return [v for k in range(0, len(variants), w.MAX_SLOTS)
-                for v in run_lockstep(process, variants[k:k + w.MAX_SLOTS])]
+                for v in run_lockstep(process, variants[k:k + w.MAX_SLOTS], lanes=lanes)]
     runs: dict[int, Generator[Any, None, runner.Result]] = {}
     sims: dict[int, Any] = {}
     laws: dict[int, RemoteLaw] = {}
@@ -198,22 +200,43 @@ def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
         except SimulationError as exc:
             out[k] = Variant(index, False, {}, _reason(exc), data)
     process.begin(len(variants))
+    order = sorted(runs)
+    half = (len(order) + 1) // 2 if lanes > 1 and len(order) > 1 else len(order)
+    groups = [part for part in (order[:half], order[half:]) if part]
+    # MuJoCo's warning handler is process-wide: one handler for the run, which hands a
+    # warning to the Simulation being stepped (as sim.loop.drive installs that one's).
+    stepping: list[Any] = [lambda message: None]
+
+    def on_warning(message: str) -> None:
+        stepping[0](message)
+
     previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(on_warning)
     try:
-        while runs:
-            order = sorted(runs)
-            process.exchange([laws[k] for k in order], [sims[k].data for k in order])
-            for k in order:
-                sim = sims[k]
-                mujoco.set_mju_user_warning(sim._handler)  # as sim.loop.drive does
-                try:
-                    sims[k] = next(runs[k])
-                except StopIteration as stop:
-                    out[k] = _judged(variants[k][0], stop.value, variants[k][2])
+        pipeline = [(Lane(process, i, [laws[k] for k in part], [sims[k].data for k in part]),
+                     part) for i, part in enumerate(groups)]
+        for lane, _ in pipeline:
+            process.post(lane)
+        while pipeline:
+            for entry in list(pipeline):
+                lane, part = entry
+                process.collect(lane)
+                for k in list(part):
+                    stepping[0] = sims[k]._handler
+                    try:
+                        sims[k] = next(runs[k])
+                        continue
+                    except StopIteration as stop:
+                        out[k] = _judged(variants[k][0], stop.value, variants[k][2])
+                    except SimulationError as exc:
+                        out[k] = Variant(variants[k][0], False, {}, _reason(exc), variants[k][2])
                     del runs[k]
-                except SimulationError as exc:
-                    out[k] = Variant(variants[k][0], False, {}, _reason(exc), variants[k][2])
-                    del runs[k]
+                    part.remove(k)
+                    lane.drop(laws[k])
+                if part:
+                    process.post(lane)
+                else:
+                    pipeline.remove(entry)
     finally:
         mujoco.set_mju_user_warning(previous)
         for run in runs.values():
@@ -281,13 +304,15 @@ def prepare(scenario_file: str | Path, *, n: int, seed: int) -> Prepared:
 
 def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
           limits: Limits | None = None, trusted: bool = False, isolate: bool = False,
-          prepared: Prepared | None = None, share_folder: bool = True) -> Grade:
+          prepared: Prepared | None = None, share_folder: bool = True,
+          lanes: int = w.LANES) -> Grade:
     """Grade ``law`` on the scenario and ``n`` hidden variants.
 
     ``prepared``: the scenario read and drawn once (``prepare``) for many laws; else it
     is read here. ``trusted``: run the law without the sandbox. ``isolate`` is accepted
     and ignored (the sandbox is the default). ``share_folder``: the law sees its folder
-    (else its file alone: a folder of submissions).
+    (else its file alone: a folder of submissions). ``lanes``: the lanes of the lockstep
+    run (``run_lockstep``; 1 when every core is busy grading another submission).
 
     Raises:
         ScenarioError: bad scenario, bad draws, a law that cannot be loaded (LoadError),
@@ -301,7 +326,7 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
     with LawProcess(law, limits=limits or Limits(), trusted=trusted,
                     share_folder=share_folder) as process:
         runs = run_lockstep(process, list(zip(range(len(drawn.data)), drawn.scenarios,
-                                              drawn.data, strict=True)))
+                                              drawn.data, strict=True)), lanes=lanes)
         process.close()
         output = process.output()
     return Grade(law=law, scenario=prepared.path, n=n, seed=seed, variants=runs,
@@ -330,11 +355,15 @@ def submissions(folder: Path, cls: str) -> list[str]:
     return [f"{p}:{cls}" for p in sorted(folder.glob("*.py")) if not p.name.startswith(".")]
 
 
-def _grade_one(args: tuple[str, Prepared, Limits, bool]) -> dict[str, Any]:
-    law, prepared, limits, trusted = args
+# A submission to judge: its law, the scenario prepared, the limits, trusted, the lanes.
+Item = tuple[str, Prepared, Limits, bool, int]
+
+
+def _grade_one(args: Item) -> dict[str, Any]:
+    law, prepared, limits, trusted, lanes = args
     try:
         g = grade(law, prepared.path, n=prepared.n, seed=prepared.seed, limits=limits,
-                  trusted=trusted, prepared=prepared, share_folder=False)
+                  trusted=trusted, prepared=prepared, share_folder=False, lanes=lanes)
     except SandboxError as exc:
         return {"law": law, "refused": str(exc)}
     except LoadError as exc:
@@ -349,10 +378,12 @@ def _ray_grade_one(args: tuple[str, str, str, int, int, Limits, bool]) -> dict[s
     data = yaml.safe_load(text)
     drawn = hidden.draw(data, scenario, n=n, seed=seed)
     sha = hashlib.sha256(text.encode()).hexdigest()
-    return _grade_one((law, Prepared(path, sha, scenario, data, drawn, n, seed), limits, trusted))
+    # One CPU per task (num_cpus=1): one lane, the judge and its law taking turns.
+    return _grade_one((law, Prepared(path, sha, scenario, data, drawn, n, seed), limits, trusted,
+                       1))
 
 
-def _judge(conn: Connection, item: tuple[str, Prepared, Limits, bool], tmp: str) -> None:
+def _judge(conn: Connection, item: Item, tmp: str) -> None:
     """A submission's judge process: its grade (or why none), pickled to ``conn``.
 
     Its temporary files go in ``tmp``, which the parent deletes however this ends.
@@ -375,7 +406,7 @@ def _deadline(limits: Limits, prepared: Prepared) -> float:
     return 3 * limits.load + (prepared.n + 1) * (limits.variant + 2 * limits.load) + _SLACK
 
 
-def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
+def _judge_apart(items: list[Item], jobs: int
                  ) -> list[dict[str, Any]]:
     """Each item judged in a forked process of its own, ``jobs`` at once, with a deadline.
 
@@ -426,7 +457,7 @@ def _judge_apart(items: list[tuple[str, Prepared, Limits, bool]], jobs: int
     return [r for r in results if r is not None]
 
 
-def _collect(conn: Connection, proc: Any, item: tuple[str, Prepared, Limits, bool],
+def _collect(conn: Connection, proc: Any, item: Item,
              wall: float) -> dict[str, Any]:
     """The result a judge sent, or a failed grade saying how it ended."""
     law, prepared = item[0], item[1]
@@ -487,7 +518,10 @@ def grade_many(laws: list[str], scenario: str | Path, *, n: int, seed: int, limi
         if refused is not None:
             raise SandboxError(refused["refused"], key="law")
         return [{**d, "law": law} for d, law in zip(done, laws, strict=True)]
-    items = [(law, prepared, limits, trusted) for law in laws]
+    # A lane each when the jobs take every core (a judge and its law take turns on one);
+    # two when cores are left for the judge and its law to run at once.
+    lanes = 1 if jobs >= default_jobs() else w.LANES
+    items = [(law, prepared, limits, trusted, lanes) for law in laws]
     return _judge_apart(items, max(1, jobs))
 
 

@@ -5,9 +5,11 @@ The law process (sim/grading/worker.py) only maps a state to a command. ``Remote
 is the judge's side of the sim.law contract, so ``sim.runner.run(scenario,
 law=process.factory)`` runs a scenario with the law apart. A grade runs its variants in
 lockstep (sim.grading.grade.run_lockstep): each variant's law is built in a slot of one
-law process (``slot_factory``), and ``exchange`` answers every variant's control step
-in one round trip; a variant whose law fails stops alone, and a process that fails
-fails every variant it held, each with the reason. Nothing the law process
+law process (``slot_factory``), and one round trip (``post`` then ``collect`` of a
+``Lane``, a range of slots) answers every variant of the lane at its control step; with
+two lanes the judge steps one lane's variants while the law process answers the other's.
+A variant whose law fails stops alone, and a process that fails fails every variant it
+held, each with the reason. Nothing the law process
 writes reaches the judge except its commands (floats in shared memory, checked by the
 judge's actuation like any law's) and, when it fails, a one-line JSON reason of bounded
 size and depth.
@@ -375,7 +377,14 @@ class LawProcess:
         self.mm = mmap.mmap(shm, w.SHM_SIZE)
         self.header = memoryview(self.mm).cast("q")
         self._floats = np.frombuffer(self.mm, dtype=float)
-        self.seq = int(self.header[w.REQ])
+        # Views of every slot at once: what the judge asks of it (WANT), the answer's status
+        # and length (STATUS, N_OUT), its command; read with one array operation per lane.
+        slot_ints = np.frombuffer(self.mm, dtype=np.int64, count=w.FLOATS_AT // 8)[w.HEADER:]
+        self._slot_ints = slot_ints.reshape(w.MAX_SLOTS, w.SLOT_INTS)
+        self._want = self._slot_ints[:, w.WANT]
+        self._outs = self._floats[w.FLOATS_AT // 8:].reshape(
+            w.MAX_SLOTS, w.SLOT_FLOATS)[:, w.MAX_STATE:]
+        self.seq = 0
         self._cpu_start = 0.0
         self._deadline = math.inf
         self._budget = (self.limits.variant, self.limits.cpu)
@@ -639,47 +648,71 @@ class LawProcess:
         Each law's answer (its command, or the LawError of its failure) is kept on it for
         its next call (``reset`` first, then ``__call__``). A law whose slot failed fails
         alone; a process that fails (times out, dies, passes its budget) is killed, and
-        every law it held fails with the reason.
+        every law it held fails with the reason. (``post`` then ``collect`` of one Lane.)
         """
-        generation = self.generation if self.proc is not None else -1  # -1: none alive
-        live = []
-        ints, get_state = self.header, mujoco.mj_getState
-        slots = 0
-        for law, data in zip(laws, datas, strict=True):
-            if law.generation != generation:  # its process is gone
-                law._answer = LawError(self.failure or "the law process was stopped",
-                                       where=self.label)
-                continue
-            get_state(law.model, data, law.state, w.STATE)  # time, qpos, qvel, act
-            ints[law.ints + w.WANT] = w.STEP if law.was_reset else w.RESET
-            slots = max(slots, law.slot + 1)
-            live.append(law)
-        if not live:
+        lane = Lane(self, 0, laws, datas)
+        if lane.laws:
+            self.post(lane)
+            self.collect(lane)
+
+    def post(self, lane: Lane) -> None:
+        """Send the request of ``lane``: its variants' states, what each slot is wanted for.
+
+        Its answers are read by ``collect``; the other lane may be posted in between (the
+        worker answers the requests in the order they were posted).
+        """
+        lane.seq = 0
+        if lane.generation != self.generation or self.proc is None:  # its process is gone
+            lane.fail(self.failure or "the law process was stopped", self.label)
             return
-        live.sort(key=_slot)
-        ints[w.N_SLOTS] = slots
-        ints[w.DONE] = 0
+        get_state, state = mujoco.mj_getState, w.STATE
+        for law, data in zip(lane.laws, lane.datas, strict=True):  # time, qpos, qvel, act
+            get_state(law.model, data, law.state, state)
+        self._want[lane.lo:lane.hi] = lane.kinds
+        header, at = self.header, w.lane_ints(lane.index)
+        header[at + w.LO], header[at + w.HI] = lane.lo, lane.hi
         seq = self.seq = self.seq + 1
-        ints[w.REQ] = seq
+        header[at + w.REQ] = seq
         try:
-            try:
-                w.ring(self._bell_in)
-            except BlockingIOError:  # its bell is full: it reads no requests
-                raise _Failed("stopped reading its requests") from None
+            w.ring(self._bell_in)
+        except BlockingIOError:  # its bell is full: it reads no requests
+            self._kill("stopped reading its requests")
+            lane.fail(self.failure, self.label)
+            return
+        lane.seq = seq
+
+    def collect(self, lane: Lane) -> None:
+        """Wait for the answer of ``lane``'s request and hand each law its answer.
+
+        The statuses, lengths and commands are copied out of the shared memory at once
+        (the worker cannot change them after they are read); a slot that failed reads its
+        reason, in slot order.
+        """
+        if not lane.seq:  # not posted (its process was gone): its laws have their reason
+            return
+        if lane.generation != self.generation or self.proc is None:  # killed since it was posted
+            lane.fail(self.failure or "the law process was stopped", self.label)
+            lane.seq = 0
+            return
+        lo, hi, kinds = lane.lo, lane.hi, lane.kinds
+        try:
             self._rounds += 1
             if self._rounds % _CHECK_EVERY == 0:
                 self.check_budget()
-            self._wait(seq)
-            for law in live:
-                ints[law.ints + w.WANT] = w.IDLE
-            for law in live:  # in slot order, as the worker sends its reasons
-                status, n = ints[law.ints + w.STATUS], ints[law.ints + w.N_OUT]
-                if status == w.OK:
-                    if law.was_reset:
-                        n = min(max(n, 0), w.MAX_OUT)
-                        law._answer = self._floats[law.out:law.out + n].tolist()
+            self._wait(lane.seq, w.lane_ints(lane.index))
+            # The judge's own copies, as Python numbers: the statuses and lengths, then
+            # the commands (as wide as the longest, at most MAX_OUT).
+            status, sizes = self._slot_ints[lo:hi, w.STATUS:w.N_OUT + 1].T.tolist()
+            width = min(max(max(sizes), 0), w.MAX_OUT)
+            rows = self._outs[lo:hi, :width].tolist()
+            for law, i in zip(lane.laws, lane.at, strict=True):  # in slot order, as the
+                if status[i] == w.OK:                              # worker sends reasons
+                    if kinds[i] == w.STEP:
+                        n = sizes[i]
+                        law._answer = rows[i] if n == width else rows[i][:max(n, 0)]
                     else:
                         law._answer, law.was_reset = [], True
+                        kinds[i] = w.STEP
                     continue
                 reply = self._reply(1.0, "")
                 if reply.get("slot") != law.slot:
@@ -689,27 +722,32 @@ class LawProcess:
                                        returned=_text(reply.get("returned")))
         except _Failed as exc:
             self._kill(exc.reason)
-            for law in live:
-                law._answer = LawError(exc.reason, where=self.label)
+            lane.fail(exc.reason, self.label)
+        lane.seq = 0
 
-    def _wait(self, seq: int) -> None:
-        """Block on the bell until the answer ``seq`` is in.
+    def _wait(self, seq: int, at: int) -> None:
+        """Block on the bell until the answer ``seq`` of the lane at ``at`` is in.
 
+        One ring per answer, read one at a time: the worker rings once per request it
+        answers, in the order the requests were posted, so the next ring read is this
+        answer's (more, after a flood of rings by the law, are read in a bounded loop).
         Raises _Failed when one law call (a slot of the round) passes the step's wall
         time, when the run's budget is spent, or when the process ended.
         """
         header, bell = self.header, self._bell_out
         deadline = None
         done = 0
+        size = 1
         while True:
             try:
-                if not os.read(bell, 64):  # end of file: the process ended
+                if not os.read(bell, size):  # end of file: the process ended
                     raise _Failed(self._death(""))
-                if header[w.REP] == seq:
+                if header[at + w.REP] == seq:
                     return
-                # a ring without the answer (rung in a flood): the clock is read below too
-            except BlockingIOError:  # _NAP_MS passed without an answer
-                pass
+                size = 64  # a ring without the answer (rung in a flood): drain them
+            except BlockingIOError:  # _NAP_MS passed without a ring
+                if header[at + w.REP] == seq:  # its ring was read by an earlier wait
+                    return
             now = time.monotonic()
             if deadline is None or header[w.DONE] != done:  # a slot answered: the next one's
                 done = header[w.DONE]
@@ -735,8 +773,51 @@ class LawProcess:
         return done + live if self.proc is not None else done
 
 
-def _slot(law: RemoteLaw) -> int:
-    return law.slot
+class Lane:
+    """Variants of a lockstep run answered by one request: a range of slots of a LawProcess.
+
+    A run of many variants may be split into two lanes (``index`` 0 and 1): the judge
+    steps one lane's variants while the law process answers the other's. ``drop``
+    removes a variant that ended; its slot is then not asked for anything.
+
+    Attributes:
+        laws: the variants' RemoteLaws, in slot order (each in a slot of ``lo``..``hi``).
+        datas: the MjData of each, whose state is sent.
+        kinds: per slot of [lo, hi), what it is asked for (worker.IDLE, RESET, STEP).
+    """
+
+    def __init__(self, process: LawProcess, index: int, laws: Sequence[RemoteLaw],
+                 datas: Sequence[mujoco.MjData]):
+        if not 0 <= index < w.LANES:
+            raise ValueError(f"expected a lane in [0, {w.LANES}), got {index}")
+        self.index = index
+        self.generation = process.generation if process.proc is not None else -1
+        pairs = sorted(zip(laws, datas, strict=True), key=lambda p: p[0].slot)
+        for law, _ in pairs:
+            if law.generation != self.generation:  # its process is gone
+                law._answer = LawError(process.failure or "the law process was stopped",
+                                       where=process.label)
+        pairs = [p for p in pairs if p[0].generation == self.generation]
+        self.laws = [law for law, _ in pairs]
+        self.datas = [data for _, data in pairs]
+        self.lo = self.laws[0].slot if self.laws else 0
+        self.hi = self.laws[-1].slot + 1 if self.laws else 0
+        self.at = [law.slot - self.lo for law in self.laws]  # each law's place in the lane
+        self.kinds = [w.IDLE] * (self.hi - self.lo)
+        for law, i in zip(self.laws, self.at, strict=True):
+            self.kinds[i] = w.STEP if law.was_reset else w.RESET
+        self.seq = 0  # the request posted and not yet collected (0: none)
+
+    def drop(self, law: RemoteLaw) -> None:
+        """The variant of ``law`` ended: its slot is asked for nothing more."""
+        i = self.laws.index(law)
+        del self.laws[i], self.datas[i], self.at[i]
+        self.kinds[law.slot - self.lo] = w.IDLE
+
+    def fail(self, reason: str, where: str) -> None:
+        """Every law of the lane fails with ``reason`` (its process failed or is gone)."""
+        for law in self.laws:
+            law._answer = LawError(reason, where=where)
 
 
 def _socketpair() -> tuple[int, int]:

@@ -17,14 +17,19 @@ descriptors:
 - ``--bell-in`` / ``--bell-out``: doorbell sockets, rung once per round each way.
 
 The law process holds up to MAX_SLOTS variants in lockstep, each in a slot of its own
-(its own law instance, model and MjData). Each round (one control step of every
-variant still running): the judge writes each slot's (time, qpos, qvel, act) and what it
-wants of it (a step, the reset, or nothing), bumps the request number and rings; the
-worker, slot after slot, sets that slot's MjData to its state, runs ``mj_step1`` on
-its own copy of the model (the position and velocity stages: what the law sees in the
-judge's loop, which calls it after mj_step1), calls the law, writes the command and the status; then it
-bumps the reply number and rings back. A slot whose law raises or returns a bad command
-answers FAILED and sends its reason, tagged with its slot, as one JSON line.
+(its own law instance, model and MjData). The slots are answered in LANES lanes, each a
+range of slots with its own request and reply numbers, so that the judge can step one
+lane's variants while the worker answers the other's (a pipeline on two cores). Each
+request (one control step of every variant of a lane still running): the judge writes
+each slot's (time, qpos, qvel, act) and what it wants of it (a step, the reset, or
+nothing), the lane's slot range and its request number, and rings once; the worker reads
+one ring per request and answers the oldest request not yet answered: slot after slot,
+it sets that slot's MjData to its state, runs ``mj_step1`` on its own copy of the model
+(the position and velocity stages: what the law sees in the judge's loop, which calls it
+after mj_step1), calls the law, writes the command and the status; then it writes the
+lane's reply number and rings back. A ring with no request waiting means that a control
+message follows. A slot whose law raises or returns a bad command answers FAILED and
+sends its reason, tagged with its slot, as one JSON line.
 """
 
 from __future__ import annotations
@@ -51,10 +56,14 @@ MAX_STATE = 768  # the most numbers of one state: 1 + nq + nv + na
 MAX_OUT = 256  # the most values one command may have
 SLOT_INTS = 4
 SLOT_FLOATS = MAX_STATE + MAX_OUT
-# int64 header slots: the request and reply numbers, the slots of the run, the slots
-# answered so far in this round (the judge's deadline runs per law call)
-REQ, REP, N_SLOTS, DONE = range(4)
-HEADER = 8  # int64 slots before the per-slot ints
+# int64 header: per lane (at ``lane_ints(lane)``) its request and reply numbers and its
+# slot range [LO, HI); then the slots answered so far (the judge's deadline runs per law
+# call, whatever the lane).
+LANES = 2
+REQ, REP, LO, HI = range(4)
+LANE_INTS = 4
+DONE = LANES * LANE_INTS
+HEADER = 16  # int64 slots before the per-slot ints
 # per-slot int64s: what the judge asks of it this round, and its answer
 WANT, STATUS, N_OUT = range(3)
 FLOATS_AT = 8 * (HEADER + MAX_SLOTS * SLOT_INTS)  # [bytes] the first slot's floats
@@ -66,6 +75,11 @@ STATE = 1 | 2 | 4 | 8
 IDLE, STEP, RESET = 0, 1, 2
 # reply status
 OK, FAILED = 0, 1
+
+
+def lane_ints(lane: int) -> int:
+    """Index of lane ``lane``'s first int64 (its REQ) in the int64 view of the channel."""
+    return lane * LANE_INTS
 
 
 def slot_ints(slot: int) -> int:
@@ -380,37 +394,46 @@ class Worker:
             at = slot_floats(k)
             # float64 views of the shared memory: the state (mj_setState's order), the command
             slots[k] = Slot(law, model, mujoco.MjData(model), everything[at:at + 1 + nq + nv + na],
-                            everything[at + MAX_STATE:at + SLOT_FLOATS])
+                            everything[at + MAX_STATE:at + SLOT_FLOATS], slot_ints(k))
             self.send({"ok": True, "slot": k})
-            self.serve(ints, int(message["seq"]), slots, label, mujoco.mj_step1)
+            seq = int(message["seq"])  # every request after this message has a larger number
+            self.serve(ints, [seq] * LANES, slots, label, mujoco.mj_step1)
 
-    def serve(self, ints: Any, seen: int, slots: list[Slot | None], label: str,
+    def serve(self, ints: Any, served: list[int], slots: list[Slot | None], label: str,
               forward: Any) -> None:
-        """Answer rounds after number ``seen``, until the judge sends a control message.
+        """Answer requests, one per ring, until a ring comes with none: a control message.
 
-        Each round: every slot the judge wants, in slot order, its state set, mj_step1,
-        its law called, its command and status written; then the reply number.
+        ``served``: each lane's last request answered. Each request: the oldest lane whose
+        request number is past its ``served``; every slot of its range that the judge
+        wants, in slot order, its state set, mj_step1, its law called, its command and
+        status written; then the lane's reply number.
         """
-        bell = self.bell_in
+        bell, bell_out, answer = self.bell_in, self.bell_out, self.answer
+        lanes = [lane_ints(lane) for lane in range(LANES)]
         while True:
-            want = seen + 1
-            os.read(bell, 1)  # the judge rings once per round, and once for a message
-            if ints[REQ] != want:
+            os.read(bell, 1)  # the judge rings once per request, and once for a message
+            at, req, chosen = -1, 0, 0
+            for lane, base in enumerate(lanes):  # the oldest request waiting
+                r = ints[base + REQ]
+                if r > served[lane] and (at < 0 or r < req):
+                    at, req, chosen = base, r, lane
+            if at < 0:
                 return  # no request: the judge has sent a control message
-            seen = want
-            done = 0
-            for k in range(min(max(ints[N_SLOTS], 0), MAX_SLOTS)):
+            served[chosen] = req
+            done = ints[DONE]
+            for k in range(max(ints[at + LO], 0), min(ints[at + HI], MAX_SLOTS)):
                 slot = slots[k]
-                at = slot_ints(k)
-                kind = ints[at + WANT]
-                if slot is None or kind == IDLE:
+                if slot is None:
                     continue
-                ints[at + STATUS], ints[at + N_OUT] = self.answer(slot, kind, label, k,
-                                                                  forward)
+                s = slot.ints
+                kind = ints[s + WANT]
+                if kind == IDLE:
+                    continue
+                ints[s + STATUS], ints[s + N_OUT] = answer(slot, kind, label, k, forward)
                 done += 1
                 ints[DONE] = done
-            ints[REP] = seen
-            ring(self.bell_out)
+            ints[at + REP] = req
+            ring(bell_out)
 
     def answer(self, slot: Slot, kind: int, label: str, k: int, forward: Any) -> tuple[int, int]:
         """One slot's law at its state: (status, values written)."""
@@ -440,10 +463,11 @@ class Worker:
 class Slot:
     """One variant in the worker: its law, its model and MjData, its views of the channel."""
 
-    __slots__ = ("law", "model", "data", "state", "out")
+    __slots__ = ("law", "model", "data", "state", "out", "ints")
 
-    def __init__(self, law: Any, model: Any, data: Any, state: Any, out: Any):
+    def __init__(self, law: Any, model: Any, data: Any, state: Any, out: Any, ints: int):
         self.law, self.model, self.data, self.state, self.out = law, model, data, state, out
+        self.ints = ints  # its first int64 in the channel (slot_ints)
 
 
 def main(argv: list[str] | None = None) -> None:
