@@ -8,9 +8,11 @@ process that dies fails every variant it held, each with the reason.
 from __future__ import annotations
 
 import os
+import socket
 import tempfile
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
 import mujoco
 import pytest
@@ -220,3 +222,34 @@ def test_lanes_are_answered_in_the_order_they_were_posted(tmp_path):
             process.collect(lane)
         assert [law_._answered(d) for law_, d in zip(laws, datas, strict=True)] == [
             [1.0 + k, 2.0] for k in range(4)]
+
+
+def test_the_worker_answers_the_oldest_request_first():
+    # Two lanes waiting (lane 1 posted first, then lane 0), then a ring without a
+    # request (a control message): the worker answers lane 1, then lane 0, then returns.
+    # Its reasons go out in that order, which is the order the judge collects them in.
+    judge_end, worker_end = socket.socketpair()
+    reply_judge, reply_worker = socket.socketpair()
+    ints = memoryview(bytearray(w.FLOATS_AT)).cast("q")
+    for lane, (seq, lo) in enumerate(((6, 0), (5, 1))):
+        at = w.lane_ints(lane)
+        ints[at + w.REQ], ints[at + w.LO], ints[at + w.HI] = seq, lo, lo + 1
+    for k in (0, 1):
+        ints[w.slot_ints(k) + w.WANT] = w.STEP
+    judge_end.sendall(b"!!!")
+    worker = w.Worker(SimpleNamespace(ctl_in=-1, ctl_out=-1, bell_in=worker_end.fileno(),
+                                      bell_out=reply_worker.fileno(), shm=-1))
+    answered = []
+
+    def answer(slot, kind, label, k, forward):
+        answered.append((k, ints[w.lane_ints(1 - k) + w.REP]))
+        return w.OK, 0
+
+    worker.answer = answer
+    slots = [w.Slot(None, None, None, None, None, w.slot_ints(k)) for k in (0, 1)]
+    worker.serve(ints, [4, 4], [*slots, *[None] * (w.MAX_SLOTS - 2)], "law.py", None)
+    assert answered == [(1, 0), (0, 5)]  # slot 1 first; slot 0 after lane 1's reply
+    assert [ints[w.lane_ints(lane) + w.REP] for lane in (0, 1)] == [6, 5]
+    assert reply_judge.recv(16) in (b"!!", b"!")
+    for s in (judge_end, worker_end, reply_judge, reply_worker):
+        s.close()
