@@ -115,7 +115,9 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     (mj_getState, mj_setState) and the worker's mj_step1 before every call;
     ``apart - here - forward`` is the rest of the hand-off (the slots' status and
     commands, the rounds' bookkeeping, the two processes waking each other) and the
-    law's calls running slower in another process than in-process.
+    law's calls running slower in another process than in-process, less what the two
+    lanes overlap. The CPU time [s] of each side (``judge_cpu``, ``law_cpu``, against
+    ``here_cpu``) tells the work from the waiting on a loaded machine.
     """
     scenario = load(scenario_file)
     data = yaml.safe_load(Path(scenario_file).read_text(encoding="utf-8"))
@@ -123,14 +125,19 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     group = list(zip(range(len(drawn.data)), drawn.scenarios, drawn.data, strict=True))
 
     def here() -> None:
+        c0 = time.process_time()
         for s in drawn.scenarios:
             runner.run(s, law=law, diagnosis=False)
+        timings["here_cpu"] = time.process_time() - c0
 
     def apart() -> None:
         t0 = time.perf_counter()
         with LawProcess(law) as process:
             timings["start"] = time.perf_counter() - t0
+            c0, l0 = time.process_time(), process.cpu_time()
             g.run_lockstep(process, group)
+            timings["judge_cpu"] = time.process_time() - c0
+            timings["law_cpu"] = process.cpu_time() - l0
 
     timings: dict[str, float] = {}
     t = interleaved({"here": here, "apart": apart}, rounds)
@@ -234,7 +241,10 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                        f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
                        f" + law {t['law'] * per:.1f} + state copies and the worker's mj_step1 "
                        f"{t['forward'] * per:.1f} + hand-off "
-                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}"))
+                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}; CPU per "
+                       f"variant-step: judge {t['judge_cpu'] * per:.1f} + law process "
+                       f"{t['law_cpu'] * per:.1f} apart vs {t['here_cpu'] * per:.1f} "
+                       f"in-process"))
     k, jobs = (2 if quick else 10), cores()
     c = class_minutes(SCENARIOS / "ex3.yaml", correct, submissions=k, n=20, jobs=jobs)
     figures.append(Figure("grade_class_minutes_ex3", c["minutes"], 20.0, "min",

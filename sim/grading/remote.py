@@ -668,7 +668,10 @@ class LawProcess:
         get_state, state = mujoco.mj_getState, w.STATE
         for law, data in zip(lane.laws, lane.datas, strict=True):  # time, qpos, qvel, act
             get_state(law.model, data, law.state, state)
-        self._want[lane.lo:lane.hi] = lane.kinds
+        if lane.changed:  # a variant reset or ended: what its slots are asked for, again
+            lane.wanted[:] = lane.kinds
+            lane.changed = False
+        self._want[lane.lo:lane.hi] = lane.wanted
         header, at = self.header, w.lane_ints(lane.index)
         header[at + w.LO], header[at + w.HI] = lane.lo, lane.hi
         seq = self.seq = self.seq + 1
@@ -713,6 +716,7 @@ class LawProcess:
                     else:
                         law._answer, law.was_reset = [], True
                         kinds[i] = w.STEP
+                        lane.changed = True
                     continue
                 reply = self._reply(1.0, "")
                 if reply.get("slot") != law.slot:
@@ -806,6 +810,8 @@ class Lane:
         self.kinds = [w.IDLE] * (self.hi - self.lo)
         for law, i in zip(self.laws, self.at, strict=True):
             self.kinds[i] = w.STEP if law.was_reset else w.RESET
+        self.wanted = np.array(self.kinds, dtype=np.int64)  # kinds, as written to the channel
+        self.changed = False  # kinds changed since wanted was made
         self.seq = 0  # the request posted and not yet collected (0: none)
 
     def drop(self, law: RemoteLaw) -> None:
@@ -813,6 +819,7 @@ class Lane:
         i = self.laws.index(law)
         del self.laws[i], self.datas[i], self.at[i]
         self.kinds[law.slot - self.lo] = w.IDLE
+        self.changed = True
 
     def fail(self, reason: str, where: str) -> None:
         """Every law of the lane fails with ``reason`` (its process failed or is gone)."""
