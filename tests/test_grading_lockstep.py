@@ -27,7 +27,7 @@ from sim.scenario import load
 from tests.conftest import SCENARIOS, SUBMISSIONS
 from tests.hostile import leftovers
 
-FAST = Limits(step=0.3, load=10.0)
+FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
 
 
 @pytest.fixture(autouse=True)

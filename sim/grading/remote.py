@@ -380,10 +380,9 @@ class LawProcess:
         # Views of every slot at once: what the judge asks of it (WANT), the answer's status
         # and length (STATUS, N_OUT), its command; read with one array operation per lane.
         slot_ints = np.frombuffer(self.mm, dtype=np.int64, count=w.FLOATS_AT // 8)[w.HEADER:]
-        self._slot_ints = slot_ints.reshape(w.MAX_SLOTS, w.SLOT_INTS)
+        self._slot_ints = slot_ints.reshape(-1, w.SLOT_INTS)  # (slots, SLOT_INTS)
         self._want = self._slot_ints[:, w.WANT]
-        self._outs = self._floats[w.FLOATS_AT // 8:].reshape(
-            w.MAX_SLOTS, w.SLOT_FLOATS)[:, w.MAX_STATE:]
+        self._outs = self._floats[w.FLOATS_AT // 8:].reshape(-1, w.SLOT_FLOATS)[:, w.MAX_STATE:]
         self.seq = 0
         self._cpu_start = 0.0
         self._deadline = math.inf
@@ -680,6 +679,10 @@ class LawProcess:
             w.ring(self._bell_in)
         except BlockingIOError:  # its bell is full: it reads no requests
             self._kill("stopped reading its requests")
+            lane.fail(self.failure, self.label)
+            return
+        except OSError:  # it ended while the judge stepped this lane
+            self._kill(self._death(""))
             lane.fail(self.failure, self.label)
             return
         lane.seq = seq
