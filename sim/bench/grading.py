@@ -24,7 +24,7 @@ from sim.bench.timing import Figure, interleaved
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, Limits
+from sim.grading.remote import Lane, LawProcess, Limits
 from sim.law_loading import load_class
 from sim.scenario import load
 
@@ -51,7 +51,7 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
 
     ``apart``: one variant, one round trip per call (RemoteLaw alone). ``lockstep``: per
     variant-step of ``variants`` variants in one law process, one round trip for all of
-    them per step (LawProcess.exchange); of that, ``forward`` is the worker's mj_step1
+    them per step (one Lane's post and collect); of that, ``forward`` is the worker's mj_step1
     of each variant (measured here). ``here``: the law called in-process.
     """
     prepared = runner.prepare(load(scenario_file))
@@ -72,7 +72,9 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
             apart.reset(m, d)
             laws = [many.build(k, m, setup, clear=k == 0) for k in range(variants)]
             many.begin(variants)
-            many.exchange(laws, datas)  # the resets
+            lane = Lane(many, 0, laws, datas)  # one lane: each round trip waits for its answer
+            many.post(lane)  # the resets
+            many.collect(lane)
             for law in laws:
                 law.reset(m, d)
             lockstep_calls = max(1, n_calls // variants)
@@ -84,9 +86,10 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
                 return go
 
             def rounds_of_all() -> None:
-                exchange = many.exchange
+                post, collect = many.post, many.collect
                 for _ in range(lockstep_calls):
-                    exchange(laws, datas)
+                    post(lane)
+                    collect(lane)
                 for law in laws:  # the answers of the last round, taken
                     law(m, d)
 
@@ -112,7 +115,9 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     (mj_getState, mj_setState) and the worker's mj_step1 before every call;
     ``apart - here - forward`` is the rest of the hand-off (the slots' status and
     commands, the rounds' bookkeeping, the two processes waking each other) and the
-    law's calls running slower in another process than in-process.
+    law's calls running slower in another process than in-process, less what the two
+    lanes overlap. The CPU time [s] of each side (``judge_cpu``, ``law_cpu``, against
+    ``here_cpu``) tells the work from the waiting on a loaded machine.
     """
     scenario = load(scenario_file)
     data = yaml.safe_load(Path(scenario_file).read_text(encoding="utf-8"))
@@ -120,14 +125,19 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     group = list(zip(range(len(drawn.data)), drawn.scenarios, drawn.data, strict=True))
 
     def here() -> None:
+        c0 = time.process_time()
         for s in drawn.scenarios:
             runner.run(s, law=law, diagnosis=False)
+        timings["here_cpu"] = time.process_time() - c0
 
     def apart() -> None:
         t0 = time.perf_counter()
         with LawProcess(law) as process:
             timings["start"] = time.perf_counter() - t0
+            c0, l0 = time.process_time(), process.cpu_time()
             g.run_lockstep(process, group)
+            timings["judge_cpu"] = time.process_time() - c0
+            timings["law_cpu"] = process.cpu_time() - l0
 
     timings: dict[str, float] = {}
     t = interleaved({"here": here, "apart": apart}, rounds)
@@ -231,7 +241,10 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                        f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
                        f" + law {t['law'] * per:.1f} + state copies and the worker's mj_step1 "
                        f"{t['forward'] * per:.1f} + hand-off "
-                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}"))
+                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}; CPU per "
+                       f"variant-step: judge {t['judge_cpu'] * per:.1f} + law process "
+                       f"{t['law_cpu'] * per:.1f} apart vs {t['here_cpu'] * per:.1f} "
+                       f"in-process"))
     k, jobs = (2 if quick else 10), cores()
     c = class_minutes(SCENARIOS / "ex3.yaml", correct, submissions=k, n=20, jobs=jobs)
     figures.append(Figure("grade_class_minutes_ex3", c["minutes"], 20.0, "min",
