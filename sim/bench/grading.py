@@ -230,9 +230,11 @@ def grading_figures(*, quick: bool) -> list[Figure]:
     with tempfile.TemporaryDirectory() as tmp:
         stop = Path(tmp) / "stop_to_rest.py"  # the law's own file: numpy and MuJoCo only
         stop.write_text(Path(controllers.stop_to_rest.__file__).read_text())
-        for name, law in (("ex3", f"{correct}:Law"), ("ex2_planar3r", f"{stop}:StopToRest")):
+        for file, law in (("ex3.yaml", f"{correct}:Law"),
+                          ("ex2_planar3r.yaml", f"{stop}:StopToRest")):
             # A grade's runs: the scenario and 20 hidden variants (grade's default).
-            t = grade_ratio(SCENARIOS / f"{name}.yaml", law, n=20, rounds=1 if quick else 3)
+            name = Path(file).stem  # the figure is named for its scenario file
+            t = grade_ratio(SCENARIOS / file, law, n=20, rounds=1 if quick else 3)
             per = 1e6 / t["calls"]  # [us] per variant-step
             figures.append(Figure(
                 f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
