@@ -34,18 +34,17 @@ from sim.errors import ScenarioError, TestbedError
 
 T = TypeVar("T")
 
-_PLUGIN = "testbed_plugin"  # the module prefix of plug-in files
-_FILES: dict[Path, ModuleType] = {}
-_SOURCES: dict[Path, bytes] = {}  # the bytes each plug-in file ran, as read once
+# Each plug-in file imported, by resolved path: its module and the bytes it ran, read once.
+_FILES: dict[Path, tuple[ModuleType, bytes]] = {}
 
 
 def import_file(path: Path, *, source: str | None, key: str, prefix: str,
                 reuse: bool = False, text: bytes | None = None) -> ModuleType:
     """Import a Python file as a module of its own (kept in sys.modules for pickling).
 
-    The file is read once and those bytes are what runs (kept for plug-ins, see
-    :func:`sources`). ``text``: run these bytes as the file instead of reading it (a
-    plug-in sent to a Ray worker with the scenario). ``reuse``: return the module of an
+    The file is read once and those bytes are what runs. ``text``: run these bytes as
+    the file instead of reading it (a plug-in read once, see :func:`load_files`). ``reuse``:
+    return the module of an
     earlier import of the same file instead of running it again (plug-ins register once;
     a law file is read afresh each time).
 
@@ -57,13 +56,7 @@ def import_file(path: Path, *, source: str | None, key: str, prefix: str,
     if reuse and module_name in sys.modules:
         return sys.modules[module_name]
     if text is None:
-        if not path.is_file():
-            raise ScenarioError(f"no such file {str(path)!r}", source=source, key=key)
-        try:
-            text = path.read_bytes()
-        except OSError as exc:
-            raise ScenarioError(f"cannot read {str(path)!r}: {exc.strerror}", source=source,
-                                key=key) from None
+        text = read_file(path, source=source, key=key)
     module_spec = importlib.util.spec_from_loader(module_name, loader=None, origin=str(path))
     if module_spec is None:
         raise ScenarioError(f"cannot import {str(path)!r}", source=source, key=key)
@@ -77,9 +70,22 @@ def import_file(path: Path, *, source: str | None, key: str, prefix: str,
         where = traceback.extract_tb(exc.__traceback__)[-1]
         raise ScenarioError(f"cannot import {str(path)!r}: {type(exc).__name__}: {exc} "
                             f"(line {where.lineno})", source=source, key=key) from None
-    if prefix == _PLUGIN:
-        _SOURCES[resolved] = text
     return module
+
+
+def read_file(path: Path, *, source: str | None, key: str) -> bytes:
+    """The bytes of a Python file to import.
+
+    Raises:
+        ScenarioError: no such file, or it cannot be read.
+    """
+    if not path.is_file():
+        raise ScenarioError(f"no such file {str(path)!r}", source=source, key=key)
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read {str(path)!r}: {exc.strerror}", source=source,
+                            key=key) from None
 
 
 _SIM_DIR = Path(__file__).resolve().parent
@@ -169,13 +175,19 @@ def load_files(files: Iterable[str], *, source: str,
     """
     for i, path in enumerate(_paths(files, source)):
         resolved = path.resolve()
-        if resolved not in _FILES:
-            text = None if texts is None else texts.get(str(resolved))
-            if texts is not None and text is None:
-                raise ScenarioError(f"plug-in {str(path)!r} was not read before the run",
-                                    source=source, key=f"plugins.{i}")
-            _FILES[resolved] = import_file(path, source=source, key=f"plugins.{i}",
-                                           prefix=_PLUGIN, reuse=True, text=text)
+        if resolved in _FILES:
+            continue
+        key = f"plugins.{i}"
+        if texts is None:
+            text = read_file(path, source=source, key=key)
+        elif str(resolved) in texts:
+            text = texts[str(resolved)]
+        else:
+            raise ScenarioError(f"plug-in {str(path)!r} was not read before the run",
+                                source=source, key=key)
+        module = import_file(path, source=source, key=key, prefix="testbed_plugin", reuse=True,
+                             text=text)
+        _FILES[resolved] = module, text
 
 
 def sources(files: Iterable[str], *, source: str) -> dict[str, bytes]:
@@ -184,12 +196,8 @@ def sources(files: Iterable[str], *, source: str) -> dict[str, bytes]:
     What :func:`load_files` takes as ``texts`` in another process (a Ray worker), so that
     it runs the plug-ins as they were read here, and never reads them again.
     """
-    out = {}
-    for path in _paths(files, source):
-        resolved = path.resolve()
-        if resolved in _SOURCES:
-            out[str(resolved)] = _SOURCES[resolved]
-    return out
+    resolved = [path.resolve() for path in _paths(files, source)]
+    return {str(r): _FILES[r][1] for r in resolved if r in _FILES}
 
 
 def entry_point_objects(group: str, kind: type[T]) -> list[T]:
