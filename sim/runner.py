@@ -302,6 +302,17 @@ def stepwise(scenario: Scenario | str | Path, *, law: LawChoice = None,
         # run has not reached; it keeps what was run, for the recording, and no checks.
         return Result(scenario=scenario, robot=p.robot, trajectory=traj, checks=[],
                       interrupted=True, law=exp.law_name, name=run_name(scenario, law))
+    return judged(p, traj, law=law, diagnosis=diagnosis)
+
+
+def judged(p: Prepared, traj: Trajectory, *, law: LawChoice = None,
+           diagnosis: bool = True) -> Result:
+    """The checked Result of a prepared scenario's run that went to its end (``traj``).
+
+    ``stepwise``'s last part, shared with a judge that steps the run another way
+    (sim.grading.batched_judge: many variants on one mujoco.batch).
+    """
+    scenario, exp = p.scenario, p.experiment
     with plugins.guard(scenario.exercise, "checks", source=scenario.source):
         checks = list(exp.checks(traj))
         metrics = dict(exp.metrics(traj))
@@ -318,7 +329,6 @@ def stepwise(scenario: Scenario | str | Path, *, law: LawChoice = None,
         trajectory=traj,
         checks=checks,
         metrics=metrics,
-        interrupted=p.simulation.interrupted,
         law=exp.law_name,
         dropped=dropped,
         name=run_name(scenario, law),

@@ -158,8 +158,12 @@ def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
     with LawProcess(law) as process:
         group = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
                                                  strict=True)))
-    alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
-    assert [v.checks for v in group] == [v.checks for v in alone.variants]
+    alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)  # batched: the same verdicts
+    assert [v.failed_checks for v in group] == [v.failed_checks for v in alone.variants]
+    for grouped, one in zip(group, alone.variants, strict=True):
+        assert list(grouped.checks) == list(one.checks)
+        for name, (ok, badness) in one.checks.items():
+            assert grouped.checks[name] == (ok, pytest.approx(badness, rel=1e-12)), name
 
 
 LAWS = Path(__file__).parent / "laws"

@@ -41,6 +41,7 @@ import yaml
 
 from sim import plugins, runner
 from sim.errors import ScenarioError, SimulationError
+from sim.grading import batched_judge
 from sim.grading import variants as hidden
 from sim.grading import worker as w
 from sim.grading.remote import Lane, LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
@@ -241,13 +242,35 @@ def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
         mujoco.set_mju_user_warning(previous)
         for run in runs.values():
             run.close()
-    if process.output_full():  # a law that caught its failed writes and went on
-        process.close()
-        why = f"its output passed {process.limits.output} bytes (stdout, stderr)"
-        for k, v in out.items():
-            if v.reason is None:
-                out[k] = Variant(v.index, False, {}, why, v.data)
-    return [out[k] for k in range(len(variants))]
+    return _output_checked(process, [out[k] for k in range(len(variants))])
+
+
+def run_variants(process: LawProcess, variants: Sequence[tuple[int, Any, dict[str, Any]]],
+                 *, lanes: int = w.LANES) -> list[Variant]:
+    """Judge a submission's variants with the law in ``process``: batched where it can be.
+
+    Where every variant's exercise has a batched form taking commands
+    (sim.grading.batched_judge), the variants are stepped on one mujoco.batch with one
+    round trip per control step for all of them; else ``run_lockstep``. Both give the
+    same records.
+    """
+    if not batched_judge.batchable(variants):
+        return run_lockstep(process, variants, lanes=lanes)
+    ends = batched_judge.run_batched(process, variants)
+    out = [_judged(index, end, data) if isinstance(end, runner.Result) else
+           Variant(index, False, {}, _reason(end), data)
+           for (index, _, data), end in zip(variants, ends, strict=True)]
+    return _output_checked(process, out)
+
+
+def _output_checked(process: LawProcess, variants: list[Variant]) -> list[Variant]:
+    """The variants, failed if the law's output passed its cap (it printed past it)."""
+    if not process.output_full():  # a law that caught its failed writes and went on
+        return variants
+    process.close()
+    why = f"its output passed {process.limits.output} bytes (stdout, stderr)"
+    return [v if v.reason is not None else Variant(v.index, False, {}, why, v.data)
+            for v in variants]
 
 
 def _judged(index: int, result: runner.Result, data: dict[str, Any]) -> Variant:
@@ -325,7 +348,7 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
     drawn = prepared.drawn
     with LawProcess(law, limits=limits or Limits(), trusted=trusted,
                     share_folder=share_folder) as process:
-        runs = run_lockstep(process, list(zip(range(len(drawn.data)), drawn.scenarios,
+        runs = run_variants(process, list(zip(range(len(drawn.data)), drawn.scenarios,
                                               drawn.data, strict=True)), lanes=lanes)
         process.close()
         output = process.output()

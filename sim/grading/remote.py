@@ -74,6 +74,7 @@ from sim.errors import ScenarioError
 from sim.grading import sandbox as sb
 from sim.grading import worker as w
 from sim.law import LawError
+from sim.law_failures import check_command
 from sim.law_loading import split_spec
 from sim.untrusted_text import QUOTED_LIMIT, quote
 
@@ -382,7 +383,8 @@ class LawProcess:
         slot_ints = np.frombuffer(self.mm, dtype=np.int64, count=w.FLOATS_AT // 8)[w.HEADER:]
         self._slot_ints = slot_ints.reshape(-1, w.SLOT_INTS)  # (slots, SLOT_INTS)
         self._want = self._slot_ints[:, w.WANT]
-        self._outs = self._floats[w.FLOATS_AT // 8:].reshape(-1, w.SLOT_FLOATS)[:, w.MAX_STATE:]
+        self._rows = self._floats[w.FLOATS_AT // 8:].reshape(-1, w.SLOT_FLOATS)  # (slots, ...)
+        self._outs = self._rows[:, w.MAX_STATE:]
         self.seq = 0
         self._cpu_start = 0.0
         self._deadline = math.inf
@@ -640,6 +642,85 @@ class LawProcess:
             raise _Failed(f"passed its CPU time of {self._budget[1]:g} s for the run")
         if not self.alive:
             raise _Failed(self._death(""))
+
+    def answer_rows(self, laws: Sequence[RemoteLaw], slots: np.ndarray | slice, kind: int,
+                    time: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray
+                    ) -> tuple[np.ndarray, dict[int, LawError]]:
+        """One round trip for the laws of ``laws`` (in slot order), row i at state row i.
+
+        ``slots``: their slots (int64, increasing), or the slice of them when they are
+        consecutive. The states of a batch (sim.batched.commanded): ``time`` (n,),
+        ``qpos`` (n, nq), ``qvel`` (n, nv), ``act`` (n, na), written into the slots'
+        states in one pass (mj_getState's order); every slot is asked for ``kind``
+        (worker.STEP or worker.RESET). The statuses, lengths and commands are copied out
+        of the shared memory at once, as ``collect`` copies them.
+
+        Returns:
+            The commands (n, nu) (nu of the first law's model; a row that failed: zeros),
+            and the failures, row -> LawError: the law's own (its reason, in slot order),
+            a command of another length (sim.law_failures.check_command's, as the loop's
+            actuation words it), or, when the process fails (times out, dies, passes its
+            budget; it is then killed), every row's, with the reason.
+        """
+        n = len(laws)
+        nu = int(laws[0].model.nu) if n else 0
+        if self.proc is None or laws[0].generation != self.generation:
+            gone = self.failure or "the law process was stopped"
+            return np.zeros((n, nu)), {i: LawError(gone, where=self.label) for i in range(n)}
+        nq, nv = qpos.shape[1], qvel.shape[1]
+        rows = self._rows
+        rows[slots, 0] = time
+        rows[slots, 1:1 + nq] = qpos
+        rows[slots, 1 + nq:1 + nq + nv] = qvel
+        rows[slots, 1 + nq + nv:1 + nq + nv + act.shape[1]] = act
+        want = self._want
+        want[:] = w.IDLE
+        want[slots] = kind
+        header, at = self.header, w.lane_ints(0)
+        header[at + w.LO], header[at + w.HI] = laws[0].slot, laws[-1].slot + 1
+        seq = self.seq = self.seq + 1
+        header[at + w.REQ] = seq
+        failures: dict[int, LawError] = {}
+        try:
+            try:
+                w.ring(self._bell_in)
+            except BlockingIOError:  # its bell is full: it reads no requests
+                raise _Failed("stopped reading its requests") from None
+            except OSError:  # it ended
+                raise _Failed(self._death("")) from None
+            self._rounds += 1
+            if self._rounds % _CHECK_EVERY == 0:
+                self.check_budget()
+            self._wait(seq, at)
+            # The judge's own copies (a slice of the channel would be a view the worker
+            # could still write).
+            status, sizes = self._slot_ints[slots, w.STATUS:w.N_OUT + 1].copy().T
+            outs = self._outs[slots]
+            commands = outs[:, :nu]  # a copy (fancy index) or a view (slice): copied here
+            commands = commands.copy() if isinstance(slots, slice) else commands
+            good = status == w.OK
+            if not good.all():
+                commands[~good] = 0.0
+            if kind == w.STEP and not (sizes[good] == nu).all():
+                for i in np.flatnonzero(good & (sizes != nu)).tolist():
+                    got = outs[i, :min(max(int(sizes[i]), 0), w.MAX_OUT)].tolist()
+                    try:
+                        check_command(laws[i], got, nu)
+                    except LawError as exc:
+                        failures[i] = exc
+                    commands[i] = 0.0
+            for i in np.flatnonzero(~good).tolist():  # in slot order, as the worker sends
+                reply = self._reply(1.0, "")
+                if reply.get("slot") != laws[i].slot:
+                    raise _Failed("sent an answer that is not the worker's")
+                failures[i] = LawError(_text(reply.get("error")),
+                                       where=_text(reply.get("where")) or self.label,
+                                       returned=_text(reply.get("returned")))
+        except _Failed as exc:
+            self._kill(exc.reason)
+            return np.zeros((n, nu)), {i: LawError(exc.reason, where=self.label)
+                                       for i in range(n)}
+        return commands, failures
 
     def exchange(self, laws: Sequence[RemoteLaw], datas: Sequence[mujoco.MjData]) -> None:
         """One round trip for every law of ``laws`` at the state of its ``datas`` entry.

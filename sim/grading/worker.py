@@ -390,12 +390,16 @@ class Worker:
                 law = cls(model, message["setup"])
             except BaseException as exc:  # noqa: BLE001
                 self.send({**_error(exc, label, " (in __init__)"), "slot": k})
-                continue
-            at = slot_floats(k)
-            # float64 views of the shared memory: the state (mj_setState's order), the command
-            slots[k] = Slot(law, model, mujoco.MjData(model), everything[at:at + 1 + nq + nv + na],
-                            everything[at + MAX_STATE:at + SLOT_FLOATS], slot_ints(k))
-            self.send({"ok": True, "slot": k})
+            else:
+                at = slot_floats(k)
+                # float64 views of the shared memory: the state (mj_setState's order), the
+                # command
+                slots[k] = Slot(law, model, mujoco.MjData(model),
+                                everything[at:at + 1 + nq + nv + na],
+                                everything[at + MAX_STATE:at + SLOT_FLOATS], slot_ints(k))
+                self.send({"ok": True, "slot": k})
+            # Serving either way: the judge rings before its next message, or posts the
+            # run's requests (a slot whose law failed is never asked).
             seq = int(message["seq"])  # every request after this message has a larger number
             self.serve(ints, [seq] * LANES, slots, label, mujoco.mj_step1)
 

@@ -8,7 +8,7 @@ sim.batched's summaries-only mode (a sweep of many long episodes keeps no trajec
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import mujoco
@@ -18,6 +18,9 @@ from controllers.stop_to_rest import BatchedStopToRest
 from sim.batched import Signal
 from sim.exercises.ex2.exercise import Summary
 from sim.scenario import Scenario
+
+# Episodes takes a command source (sim.batched.commanded): the command is the torque.
+COMMANDS = True
 
 
 def supports(scenario: Scenario) -> bool:
@@ -37,11 +40,19 @@ class Episodes:
         experiments: one sim.exercises.ex2.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
+        commands: () -> tau (nsim, nv), the commands from outside (a judge's law process,
+            sim.batched.commanded) instead of the exam's law.
     """
 
     signals: list[Signal] = []
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
+    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel,
+                 commands: Callable[[], np.ndarray] | None = None):
+        self.command_size = int(model.nu)
+        self._ctrl = batch.bind("ctrl")
+        self._commands = commands
+        if commands is not None:
+            return
         # Each law's reset takes qdot0 (and T' of (16)): run it on its initial state.
         scratch: dict[int, mujoco.MjData] = {}
         for e in experiments:
@@ -53,9 +64,8 @@ class Episodes:
         qdot0 = np.array([e.law.qdot0 for e in experiments])
         T = np.array([e.law.T for e in experiments])
         self.law = BatchedStopToRest(model, qdot0, T, formulas=experiments[0].law.formulas)
-        self.command_size = int(model.nu)
         self._time, self._M = batch.bind("time"), batch.bind("M")
-        self._bias, self._ctrl = batch.bind("qfrc_bias"), batch.bind("ctrl")
+        self._bias = batch.bind("qfrc_bias")
         self._tau = np.zeros((len(experiments), model.nv))
 
     def reset(self) -> None:
@@ -63,6 +73,10 @@ class Episodes:
 
     def control(self) -> np.ndarray:
         """Tau of every episode (nsim, nv), also written into ctrl."""
+        if self._commands is not None:
+            tau = self._commands()
+            self._ctrl[:] = tau
+            return tau
         self.law(self._time, self._M, self._bias, self._tau)
         self._ctrl[:] = self._tau
         return self._tau

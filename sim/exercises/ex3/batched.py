@@ -16,7 +16,7 @@ built from each episode's own law. The signals are those of sim.exercises.ex3.ex
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -28,6 +28,10 @@ from sim.exercises.ex3.exercise import lambda_weights
 
 if TYPE_CHECKING:
     from sim.scenario import Scenario
+
+
+# Episodes takes a command source (sim.batched.commanded): the command is the torque.
+COMMANDS = True
 
 
 def supports(scenario: Scenario) -> bool:
@@ -47,10 +51,14 @@ class Episodes:
         experiments: one sim.exercises.ex3.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
+        commands: () -> tau (nsim, 2), the commands from outside (a judge's law process,
+            sim.batched.commanded) instead of the exam's law.
     """
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
-        self.law = BatchedConstrainedInverseDynamics(model, batch, [e.law for e in experiments])
+    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel,
+                 commands: Callable[[], np.ndarray] | None = None):
+        self.law = commands if commands is not None else BatchedConstrainedInverseDynamics(
+            model, batch, [e.law for e in experiments])
         self.command_size = int(model.nu)
         self._ctrl = batch.bind("ctrl")
         self._qfrc = batch.bind("qfrc_constraint")

@@ -1,0 +1,211 @@
+"""A submission's variants judged on one mujoco.batch (sim.grading.batched_judge).
+
+Its records are those of the per-variant lockstep path (sim.grading.grade.run_lockstep)
+and of the in-process runner: the same checks passed and failed, the same reasons, the
+errors over tolerance and the trajectories to 1e-12. A variant whose law fails, or whose
+episode diverges, fails alone with the loop's reason; a law process that dies fails
+every variant it held.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sim import runner
+from sim.batched import commanded
+from sim.grading import batched_judge as bj
+from sim.grading import grade as g
+from sim.grading import variants
+from sim.grading import worker as w
+from sim.grading.remote import LawProcess, Limits
+from sim.scenario import load
+from tests.conftest import SCENARIOS, SUBMISSIONS
+
+FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
+LAWS = Path(__file__).parent / "laws"
+
+
+@pytest.fixture(autouse=True)
+def _private_tmp(tmp_path_factory, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
+
+
+def _items(scenario: str, n: int, seed: int = 0) -> list[tuple[int, object, dict]]:
+    path = SCENARIOS / scenario
+    drawn = variants.draw(yaml.safe_load(path.read_text()), load(path), n=n, seed=seed)
+    return list(zip(range(n + 1), drawn.scenarios, drawn.data, strict=True))
+
+
+def _both(law: str, items: list, limits: Limits = FAST) -> tuple[list, list]:
+    """The batched judge's records and the per-variant lockstep path's, each its own process."""
+    with LawProcess(law, limits=limits) as process:
+        batched = g.run_variants(process, items)
+    with LawProcess(law, limits=limits) as process:
+        alone = g.run_lockstep(process, items)
+    return batched, alone
+
+
+def _unplaced(reason: str | None) -> str | None:
+    """A reason without the addresses of objects (a law's repr differs from run to run)."""
+    return None if reason is None else re.sub(r"0x[0-9a-f]+", "0x...", reason)
+
+
+def assert_same_records(batched: list, alone: list) -> None:
+    """The same verdicts, checks and reasons; each error over tolerance to 1e-12."""
+    assert len(batched) == len(alone)
+    for a, b in zip(batched, alone, strict=True):
+        assert (a.index, a.passed, a.data) == (b.index, b.passed, b.data)
+        assert _unplaced(a.reason) == _unplaced(b.reason)
+        assert list(a.checks) == list(b.checks), a.index
+        assert a.kinds == b.kinds
+        for name, (ok, badness) in b.checks.items():
+            assert a.checks[name][0] == ok, (a.index, name)
+            assert a.checks[name][1] == pytest.approx(badness, rel=1e-12, abs=1e-300), (a.index,
+                                                                                     name)
+
+
+@pytest.mark.parametrize("law, scenario, n", [
+    (f"{SUBMISSIONS / 'correct.py'}:Law", "ex3.yaml", 2),
+    (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml", 2),
+    (f"{LAWS / 'ex3.py'}:Constrained", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PrintedF", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PrintedVdot", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:NoBias", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PushesOnTheLine", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:FlippedVelocityTerm", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:NoBiasRaisesLater", "ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:Zero", "ex3.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:Cubic", "ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:NoGravity", "ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:Zero", "ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:LastJointFaster", "ex2_rpr_scaled.yaml", 1),
+])
+def test_batched_records_are_the_per_variant_paths(law, scenario, n):
+    items = _items(scenario, n)
+    assert bj.batchable(items)
+    batched, alone = _both(law, items)
+    assert_same_records(batched, alone)
+    correct = law.endswith((":Constrained", ":Cubic", "correct.py:Law"))
+    score = sum(v.passed for v in batched) / len(batched)
+    assert (score == 1.0) == correct, [(v.failed_checks, v.reason) for v in batched]
+
+
+@pytest.mark.parametrize("law, scenario", [
+    (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml"),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml"),
+])
+def test_batched_trajectories_are_the_in_process_runners(law, scenario):
+    items = _items(scenario, 2, seed=5)
+    with LawProcess(law, limits=FAST) as process:
+        ends = bj.run_batched(process, items)
+    for (_, s, _), end in zip(items, ends, strict=True):
+        assert isinstance(end, runner.Result)
+        here = runner.run(s, law=law, diagnosis=False).trajectory
+        there = end.trajectory
+        for name in ("t", "q", "qdot", "ctrl", "qacc", "command"):
+            a, b = getattr(there, name), getattr(here, name)
+            assert a.shape == b.shape, name
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
+        assert list(there.signals) == list(here.signals)
+        for name, values in here.signals.items():
+            np.testing.assert_allclose(there.signals[name], values, rtol=0, atol=1e-12,
+                                       err_msg=name)
+
+
+FAILS_ON_ONE = """
+    import numpy as np
+
+    class Law:  # a zero torque; on the variants of T > 2 s it fails at its call CALL
+        def __init__(self, model, setup):
+            self.T = setup["controller"]["T"]
+            self.n = model.nu
+            self.calls = 0
+            INIT
+        def reset(self, model, data):
+            RESET
+        def __call__(self, model, data):
+            self.calls += 1
+            if self.T > 2.0 and self.calls == CALL:
+                FAILURE
+            return [0.0] * self.n
+
+    class Liar:
+        def __len__(self): return 2
+        def __getitem__(self, k): raise IndexError("no")
+        def __array__(self, *a, **k): raise ValueError("no")
+        def __float__(self): raise OverflowError("lies")
+"""
+
+
+def _law(tmp_path: Path, failure: str, *, call: int = 5, init: str = "pass",
+         reset: str = "pass") -> str:
+    body = (FAILS_ON_ONE.replace("FAILURE", failure).replace("CALL", str(call))
+            .replace("INIT", init).replace("RESET", reset))
+    path = tmp_path / "one.py"
+    path.write_text(textwrap.dedent(body))
+    return f"{path}:Law"
+
+
+@pytest.mark.parametrize("failure, call, reason", [
+    ("raise RuntimeError('only here')", 5, "RuntimeError: only here"),
+    ("return [0.0] * (self.n + 1)", 5, "expected 2 numbers, got 3"),
+    ("return [0.0]", 150, "expected 2 numbers, got 1"),
+    ("return [float('nan')] * self.n", 5, "non-finite"),
+    ("return [0.0, float('inf')]", 250, "non-finite"),
+    ("return Liar()", 5, "expected a sequence of numbers"),
+    ("return [1e30] * self.n", 5, "the simulation failed"),  # it diverges
+    ("import os; os._exit(3)", 5, "the law process exited with status 3"),
+])
+def test_a_failing_variant_fails_alone_with_the_per_variant_paths_reason(tmp_path, failure,
+                                                                         call, reason):
+    items = _items("ex3.yaml", 5)
+    batched, alone = _both(_law(tmp_path, failure, call=call), items)
+    assert_same_records(batched, alone)
+    T = [v.data["controller"]["T"] for v in batched]
+    assert any(t > 2.0 for t in T) and any(t <= 2.0 for t in T)
+    dies = "os._exit" in failure
+    for v, t in zip(batched, T, strict=True):
+        if t > 2.0 or dies:  # it failed (a process that dies fails every variant it held)
+            assert v.reason is not None and reason in v.reason, v.reason
+        else:  # ran to its end: judged by its checks (a zero torque fails them)
+            assert v.reason is None and v.checks, v.reason
+
+
+@pytest.mark.parametrize("where", ["init", "reset"])
+def test_a_law_that_fails_when_built_or_reset_fails_alone(tmp_path, where):
+    fail = "if self.T > 2.0: raise RuntimeError('not me')"
+    law = _law(tmp_path, "pass", **{where: fail})
+    items = _items("ex3.yaml", 5)
+    batched, alone = _both(law, items)
+    assert_same_records(batched, alone)
+    failed = [v for v in batched if v.reason is not None]
+    assert failed and len(failed) < len(batched)
+    assert all("RuntimeError: not me" in v.reason and "at step 0" in v.reason for v in failed)
+
+
+def test_more_variants_than_slots_run_in_groups(monkeypatch):
+    law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    items = _items("ex3.yaml", 4)
+    with LawProcess(law, limits=FAST) as process:
+        together = g.run_variants(process, items)
+    monkeypatch.setattr(w, "MAX_SLOTS", 2)
+    with LawProcess(law, limits=FAST) as process:
+        grouped = g.run_variants(process, items)
+    assert [(v.checks, v.reason) for v in grouped] == [(v.checks, v.reason) for v in together]
+
+
+def test_only_exercises_with_a_commanded_batched_form_are_batched():
+    assert bj.batchable(_items("ex3.yaml", 1)) and bj.batchable(_items("ex2_rpr.yaml", 1))
+    assert not bj.batchable(_items("ex1_i.yaml", 1))  # a velocity command: the loop's path
+    # Joint ranges: exercise 3's batched normal force cannot tell their forces apart.
+    ranged = load(SCENARIOS / "ex3.yaml").with_overrides({"params.joint_range": {"q2": [-3, 3]}})
+    assert not commanded.takes_commands(ranged)
+    assert not bj.batchable([])
