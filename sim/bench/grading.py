@@ -49,10 +49,12 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
                ) -> dict[str, float]:
     """[us] per call of a constant law: apart, alone and in lockstep; in-process; mj_step1.
 
-    ``apart``: one variant, one round trip per call (RemoteLaw alone). ``lockstep``: per
+    ``apart``: one variant, one round trip per call (RemoteLaw alone). ``batched``: per
     variant-step of ``variants`` variants in one law process, one round trip for all of
-    them per step (one Lane's post and collect); of that, ``forward`` is the worker's mj_step1
-    of each variant (measured here). ``here``: the law called in-process.
+    them per step as the batched judge makes it (``LawProcess.answer_rows``: the states of
+    a batch's rows in, the commands out); ``lockstep``: the same through one Lane's post
+    and collect (the per-variant judge's round trip). Of either, ``forward`` is the
+    worker's mj_step1 of each variant (measured here). ``here``: the law called in-process.
     """
     prepared = runner.prepare(load(scenario_file))
     m = prepared.robot.model
@@ -93,14 +95,28 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
                 for law in laws:  # the answers of the last round, taken
                     law(m, d)
 
+            nq, nv, na = m.nq, m.nv, m.na
+            states = (np.full(variants, d.time), np.tile(d.qpos, (variants, 1)),
+                      np.tile(d.qvel, (variants, 1)), np.zeros((variants, na)))
+            assert states[1].shape == (variants, nq) and states[2].shape == (variants, nv)
+            rows = slice(laws[0].slot, laws[-1].slot + 1)
+
+            def batched_rounds() -> None:
+                answer = many.answer_rows
+                for _ in range(lockstep_calls):
+                    _, failures = answer(laws, rows, w.STEP, *states)
+                    if failures:
+                        raise AssertionError(f"the constant law failed: {failures}")
+
             def forwards() -> None:
                 for _ in range(n_calls):
                     mujoco.mj_step1(m, d)
 
             t = interleaved({"apart": calls(apart), "here": calls(here), "forward": forwards,
-                             "lockstep": rounds_of_all}, rounds)
+                             "lockstep": rounds_of_all, "batched": batched_rounds}, rounds)
     per = {k: v / n_calls * 1e6 for k, v in t.items()}
-    per["lockstep"] = t["lockstep"] / (lockstep_calls * variants) * 1e6
+    for k in ("lockstep", "batched"):
+        per[k] = t[k] / (lockstep_calls * variants) * 1e6
     return per
 
 
@@ -108,16 +124,21 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
 
     ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
-    Apart: as ``testbed grade`` runs them, in lockstep in one law process in its sandbox,
-    started once (its start is timed too, as ``start``). What the time per variant is
+    Apart: as ``testbed grade`` runs them (``run_variants``: on one mujoco.batch where the
+    exercise has a batched form, else in lockstep), the laws in one law process in its
+    sandbox, started once (its start is timed too, as ``start``). What the time per variant is
     made of: ``law`` [s], the law's own calls in-process (so ``here - law`` is the
     judge's stepping, recording and checks), and ``forward`` [s], the state's copies
     (mj_getState, mj_setState) and the worker's mj_step1 before every call;
     ``apart - here - forward`` is the rest of the hand-off (the slots' status and
     commands, the rounds' bookkeeping, the two processes waking each other) and the
     law's calls running slower in another process than in-process, less what the two
-    lanes overlap. The CPU time [s] of each side (``judge_cpu``, ``law_cpu``, against
-    ``here_cpu``) tells the work from the waiting on a loaded machine.
+    lanes overlap. On the batched path, ``rounds`` [s] is the wall time inside the round
+    trips (``LawProcess.answer_rows``: states out, the law process's work, commands
+    back) and ``judged`` [s] the judge's own work of the same run (``apart_wall - start
+    - rounds``: building, stepping the batch, recording, the checks). The CPU time [s] of
+    each side (``judge_cpu``, ``law_cpu``, against ``here_cpu``) tells the work from the
+    waiting on a loaded machine.
     """
     scenario = load(scenario_file)
     data = yaml.safe_load(Path(scenario_file).read_text(encoding="utf-8"))
@@ -134,10 +155,24 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
         t0 = time.perf_counter()
         with LawProcess(law) as process:
             timings["start"] = time.perf_counter() - t0
+            inside = [0.0]
+            answer = process.answer_rows
+
+            def timed(*args: Any) -> Any:  # the batched judge's round trips, timed
+                r0 = time.perf_counter()
+                try:
+                    return answer(*args)
+                finally:
+                    inside[0] += time.perf_counter() - r0
+
+            process.answer_rows = timed  # type: ignore[method-assign, assignment]
             c0, l0 = time.process_time(), process.cpu_time()
-            g.run_lockstep(process, group)
+            g.run_variants(process, group)
             timings["judge_cpu"] = time.process_time() - c0
             timings["law_cpu"] = process.cpu_time() - l0
+        timings["apart_wall"] = time.perf_counter() - t0
+        timings["rounds"] = inside[0]
+        timings["judged"] = timings["apart_wall"] - timings["start"] - inside[0]
 
     timings: dict[str, float] = {}
     t = interleaved({"here": here, "apart": apart}, rounds)
@@ -220,11 +255,12 @@ def grading_figures(*, quick: bool) -> list[Figure]:
     """
     calls = 2000 if quick else 20000
     rt = round_trip(SCENARIOS / "ex3.yaml", n_calls=calls, rounds=5, variants=20)
-    figures = [Figure("grade_round_trip_us", rt["lockstep"], 5.0, "us",
-                      detail=f"per variant-step of a constant law, 20 variants in lockstep "
-                             f"(their states out, the worker's mj_step1 {rt['forward']:.2f} us "
-                             f"each, commands back); one variant alone {rt['apart']:.1f} us "
-                             f"per call; {rt['here']:.2f} us in-process")]
+    figures = [Figure("grade_round_trip_us", rt["batched"], 5.0, "us",
+                      detail=f"per variant-step of a constant law, 20 variants of one batch "
+                             f"in one round trip (their states out, the worker's mj_step1 "
+                             f"{rt['forward']:.2f} us each, commands back); through the "
+                             f"per-variant lanes {rt['lockstep']:.1f} us; one variant alone "
+                             f"{rt['apart']:.1f} us per call; {rt['here']:.2f} us in-process")]
     # The exam's law of ex2 (controllers.stop_to_rest), graded as a student's file.
     correct = resources.submissions() / "correct.py"
     with tempfile.TemporaryDirectory() as tmp:
@@ -236,15 +272,24 @@ def grading_figures(*, quick: bool) -> list[Figure]:
             name = Path(file).stem  # the figure is named for its scenario file
             t = grade_ratio(SCENARIOS / file, law, n=20, rounds=1 if quick else 3)
             per = 1e6 / t["calls"]  # [us] per variant-step
+            if t["rounds"] > 0:  # the batched judge: the parts measured in the run
+                parts = (f"judge {t['judged'] * per:.1f} (building, the batch's stepping, "
+                         f"recording, checks) + round trips {t['rounds'] * per:.1f} (law "
+                         f"{t['law'] * per:.1f}, the worker's state set and mj_step1 "
+                         f"{t['forward'] * per:.1f}, hand-off "
+                         f"{(t['rounds'] - t['law'] - t['forward']) * per:.1f})")
+            else:
+                parts = (f"judge {(t['here'] - t['law']) * per:.1f} + law "
+                         f"{t['law'] * per:.1f} + state copies and the worker's mj_step1 "
+                         f"{t['forward'] * per:.1f} + hand-off "
+                         f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}")
             figures.append(Figure(
                 f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
                 detail=f"{t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
                        f"{t['here']:.2f} s in-process; per variant-step "
-                       f"{t['apart'] * per:.1f} us apart = judge {(t['here'] - t['law']) * per:.1f}"
-                       f" + law {t['law'] * per:.1f} + state copies and the worker's mj_step1 "
-                       f"{t['forward'] * per:.1f} + hand-off "
-                       f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}; CPU per "
-                       f"variant-step: judge {t['judge_cpu'] * per:.1f} + law process "
+                       f"{t['apart'] * per:.1f} us apart, of the last run's "
+                       f"{t['apart_wall'] * per:.1f}: start {t['start'] * per:.1f} + {parts}; "
+                       f"CPU per variant-step: judge {t['judge_cpu'] * per:.1f} + law process "
                        f"{t['law_cpu'] * per:.1f} apart vs {t['here_cpu'] * per:.1f} "
                        f"in-process"))
     k, jobs = (2 if quick else 10), cores()
