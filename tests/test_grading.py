@@ -356,6 +356,22 @@ def test_the_sandbox_hides_the_grader_and_the_network(tmp_path):
     assert not probe.exists()
 
 
+def test_the_law_process_loads_no_opengl_back_end(tmp_path):
+    # Its start-up: MuJoCo's import without a GL context (glfw) is 0.2-0.3 s shorter.
+    body = """
+        import sys
+        class Law:
+            def __init__(self, model, setup):
+                raise RuntimeError(repr(sorted(m for m in ("glfw", "mujoco.glfw", "OpenGL")
+                                               if m in sys.modules)))
+            def reset(self, model, data): pass
+            def __call__(self, model, data): return [0.0] * model.nu
+    """
+    grade = g.grade(_law(tmp_path, "gl", body), SCENARIOS / "ex3.yaml", n=0, limits=FAST)
+    reason = grade.variants[0].reason or ""
+    assert "RuntimeError: []" in reason, reason
+
+
 def test_a_folder_of_laws_gets_one_table_and_one_results_file_each(cli, tmp_path):
     out = tmp_path / "grades"
     # The scenario alone (--n 0): what is checked is one row and one file per law of the

@@ -349,8 +349,12 @@ class LawProcess:
         args = [f"--ctl-in={ctl_in_r}", f"--ctl-out={ctl_out_w}", f"--bell-in={bell_in_r}",
                 f"--bell-out={bell_out_w}", f"--shm={shm}",
                 f"--memory={self.limits.memory}", f"--output={self.limits.output}"]
+        # MUJOCO_GL=disable: MuJoCo's import loads no OpenGL back-end (glfw and the search
+        # for its library were 0.2-0.3 s of every law process's start); a law only maps a
+        # state to a command and has no display to render to.
         env = {"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-               "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1", "HOME": "/nonexistent"}
+               "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1", "HOME": "/nonexistent",
+               "MUJOCO_GL": "disable"}
         cmd = self._command(args, status_w, child_fds, env)
         if self.trusted:
             work = self._tmp / "work"
