@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -177,6 +178,20 @@ def test_a_failing_variant_fails_alone_with_the_per_variant_paths_reason(tmp_pat
             assert v.reason is not None and reason in v.reason, v.reason
         else:  # ran to its end: judged by its checks (a zero torque fails them)
             assert v.reason is None and v.checks, v.reason
+
+
+def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_path):
+    law = _law(tmp_path, "import time; time.sleep(120)", call=5)
+    items = _items("ex3.yaml", 5)
+    limits = Limits(step=1.0, load=10.0)
+    t0 = time.monotonic()
+    with LawProcess(law, limits=limits) as process:
+        batched = g.run_variants(process, items)
+        assert not process.alive  # killed: its namespace went with it
+    assert time.monotonic() - t0 < 60.0  # the judge did not wait for the law's 120 s
+    for v in batched:  # the process held every variant: each fails with the reason
+        assert v.reason is not None and "timed out after 1 s" in v.reason, v.reason
+        assert "at step" in v.reason
 
 
 @pytest.mark.parametrize("where", ["init", "reset"])
