@@ -8,7 +8,7 @@ import yaml
 from sim import runner
 from sim.errors import ScenarioError
 from sim.scenario import parse
-from tests.conftest import ROOT, SCENARIOS, run_subprocess
+from tests.conftest import ROOT, SCENARIOS
 
 
 def _run(name: str, answers: dict, **over) -> runner.Result:
@@ -60,9 +60,9 @@ def test_a_bad_answer_is_bad_input_before_any_step(answers, says):
     assert str(info.value).startswith(str(SCENARIOS / "ex3.yaml")) and says in str(info.value)
 
 
-def test_cli_exits_2_on_a_bad_answer(tmp_path):
+def test_cli_exits_2_on_a_bad_answer(tmp_path, cli):
     text = (SCENARIOS / "ex3.yaml").read_text() + "answers: {tau_0: 'import os'}\n"
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    res = run_subprocess("run", path, "--no-log")
+    res = cli("run", path, "--no-log")  # in-process: the status and the one line
     assert res.code == 2 and res.err.count("\n") == 1 and "answers.tau_0" in res.err

@@ -6,8 +6,6 @@ import json
 
 import pytest
 
-from tests.conftest import run_subprocess
-
 GOOD = """
     model: planar3r
     initial: {q: [0.1, 0.2, 0.3], qdot: [0.5, -0.4, 0.3]}
@@ -32,9 +30,11 @@ GOOD = """
         ("model: [rpr\n", "not valid YAML"),
     ],
 )
-def test_bad_input_exits_2_with_one_line_naming_file_and_key(write_scenario, text, key):
+def test_bad_input_exits_2_with_one_line_naming_file_and_key(write_scenario, cli, text, key):
+    # In-process (sim.cli.main, as the console script calls it): what is checked is the
+    # status and the streams; the console script in its own process is test_exit_codes'.
     path = write_scenario(text, name="bad.yaml")
-    res = run_subprocess("run", path)
+    res = cli("run", path)
     assert res.code == 2
     assert res.out == ""
     lines = res.err.strip().splitlines()

@@ -13,7 +13,7 @@ from sim.errors import ScenarioError
 from sim.law import SETUP_KEYS, LawError
 from sim.law_loading import load_class
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS, run_subprocess
+from tests.conftest import ROOT, SCENARIOS
 
 GOOD = ROOT / "tests" / "laws" / "ex2.py"
 
@@ -188,12 +188,13 @@ def test_cli_run_law_writes_results_under_their_own_name(cli):
     assert "logs/ex2_rpr--ex2-Cubic.rrd" in res.err
 
 
-def test_cli_law_failures_exit_3_in_one_line_and_bad_specs_exit_2(bad):
-    res = run_subprocess("run", SCENARIOS / "ex2_planar3r.yaml", "--law", f"{bad}:GoesNaN",
-                         "--no-log")
+def test_cli_law_failures_exit_3_in_one_line_and_bad_specs_exit_2(bad, cli):
+    # In-process (sim.cli.main): the statuses and the last line; the console script's own
+    # process (exit 3 without a traceback) is test_robustness' divergent run.
+    res = cli("run", SCENARIOS / "ex2_planar3r.yaml", "--law", f"{bad}:GoesNaN", "--no-log")
     assert res.code == 3 and "Traceback" not in res.err
     last = res.err.strip().splitlines()[-1]
     assert last.startswith("testbed: law failed at step 500 (t = 0.05 s), ")
     assert "it returned [0.0, nan, 0.0]" in last
-    res = run_subprocess("run", SCENARIOS / "ex2_planar3r.yaml", "--law", "nope.py:Law")
+    res = cli("run", SCENARIOS / "ex2_planar3r.yaml", "--law", "nope.py:Law")
     assert res.code == 2 and res.err.count("\n") == 1 and "no such law file" in res.err

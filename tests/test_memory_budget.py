@@ -12,7 +12,7 @@ from sim.errors import ScenarioError
 from sim.loop import Simulation, row_widths, trajectory_bytes
 from sim.model import build
 from sim.scenario import parse
-from tests.conftest import SCENARIOS, run_subprocess
+from tests.conftest import SCENARIOS
 
 GiB = 1024**3
 
@@ -83,10 +83,12 @@ def test_a_tiny_timestep_is_blamed_on_the_timestep():
 
 
 @pytest.mark.parametrize(("key", "value"), [("duration", 1e7), ("timestep", 1e-12)])
-def test_cli_exits_2_with_one_line_naming_key_and_memory(tmp_path, key, value):
+def test_cli_exits_2_with_one_line_naming_key_and_memory(tmp_path, cli, key, value):
+    # In-process (sim.cli.main): the check is the status and the one line; the console
+    # script's own process is test_exit_codes'.
     path = tmp_path / "big.yaml"
     path.write_text(yaml.safe_dump(_ex2(**{key: value})))
-    r = run_subprocess("run", path, "--no-log")
+    r = cli("run", path, "--no-log")
     assert r.code == 2
     assert r.out == ""
     lines = r.err.strip().splitlines()
