@@ -266,7 +266,9 @@ def _safe_lines(text: str) -> None:
 
 
 def _children() -> list[int]:
-    """Pids of the processes this test process started that still run."""
+    """Pids of this test process's children that still run (a test compares them with the
+    children it had before it started: a process of an earlier test in the same worker,
+    still ending on a loaded machine, is not this test's)."""
     found = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
@@ -291,10 +293,11 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
     _hostile_folder(subs)
     shutil.copy(CORRECT, subs / "correct.py")
     shutil.copy(FORGOT, subs / "forgot.py")
+    before = set(_children())
     r = cli("grade", subs, "--scenario", scenario, "--n", "0", "--gradescope",
             tmp_path / "gs", "--jobs", "1")
     assert r.code == 1 and "Traceback" not in r.err
-    assert list(private_tmp.iterdir()) == [] and _children() == []
+    assert list(private_tmp.iterdir()) == [] and set(_children()) - before == set()
     assert hashlib.sha256(scenario.read_bytes()).hexdigest() == digest
     _safe_lines(r.out)
     rows = r.out.splitlines()[3:]
