@@ -7,6 +7,7 @@ process that dies fails every variant it held, each with the reason.
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
 import tempfile
@@ -41,7 +42,13 @@ def _law(tmp_path: Path, name: str, body: str) -> str:
     return f"{path}:Law"
 
 
+@functools.cache
 def _in_process(scenario: Path, law: str, n: int) -> list[runner.Result]:
+    """The runner's results of the ``n`` + 1 variants (seed 0), in this process.
+
+    Computed once per scenario, law and n in a worker: the verdicts of one lane and of two
+    are compared with the same reference runs (read only).
+    """
     s = load(scenario)
     drawn = variants.draw(yaml.safe_load(scenario.read_text()), s, n=n, seed=0)
     return [runner.run(x, law=law, diagnosis=False) for x in drawn.scenarios]
@@ -181,8 +188,7 @@ def test_one_lane_or_two_the_verdicts_are_the_in_process_ones(law, scenario, lan
         runs = g.run_lockstep(process, list(zip(range(3), drawn.scenarios, drawn.data,
                                                 strict=True)), lanes=lanes)
     grade = g.Grade(law=law, scenario=scenario, n=2, seed=0, variants=runs)
-    assert_same_verdicts(grade, [runner.run(x, law=law, diagnosis=False)
-                                 for x in drawn.scenarios])
+    assert_same_verdicts(grade, _in_process(SCENARIOS / scenario, law, 2))
     assert (grade.score == 1.0) == law.endswith("correct.py:Law")
 
 
