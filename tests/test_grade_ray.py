@@ -8,13 +8,20 @@ from sim.grading import grade as g
 from sim.grading.remote import Limits
 from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 
+# The wall-time limits of a law call, of its import and of a variant's run, wide for both
+# backends: a Ray task starts its worker (imports, then the law's process) while the
+# machine may be loaded, and a law stopped at the default 2 s step, 10 s load or 120 s run
+# would give the two backends different grades for a reason that is not the backend's.
+# The CPU, memory and output limits stay the defaults.
+PATIENT = Limits(step=30.0, load=60.0, variant=600.0)
+
 
 def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
     pytest.importorskip("ray")
     scenario = SCENARIOS / "ex3.yaml"
     monkeypatch.chdir(ROOT)  # the folder's laws by relative path, as the CLI names them
     laws = g.submissions(SUBMISSIONS, "Law")
-    kw = {"n": 0, "seed": 3, "limits": Limits(), "isolate": False, "jobs": 2}
+    kw = {"n": 0, "seed": 3, "limits": PATIENT, "isolate": False, "jobs": 2}
     local = g.grade_many(laws, scenario, **kw)
     remote = g.grade_many(laws, scenario, backend="ray", **kw)
     assert [r["law"] for r in remote] == laws
@@ -49,5 +56,5 @@ def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatc
 
     monkeypatch.setattr(g, "prepare", then_tampered)
     law = f"{SUBMISSIONS / 'correct.py'}:Law"
-    [row] = g.grade_many([law], scenario, n=0, seed=0, limits=Limits(), jobs=1, backend="ray")
+    [row] = g.grade_many([law], scenario, n=0, seed=0, limits=PATIENT, jobs=1, backend="ray")
     assert row["grade"].score == 1.0
