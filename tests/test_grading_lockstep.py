@@ -158,15 +158,18 @@ def test_a_slow_law_call_is_timed_per_call_not_per_round(tmp_path):
 
 
 def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
-    monkeypatch.setattr(w, "MAX_SLOTS", 2)
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    # The five variants in one group (MAX_SLOTS is 64), graded before the limit is narrowed:
+    # graded after, they would run in the same groups of two as the runs they are compared
+    # with.
+    together = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
+    monkeypatch.setattr(w, "MAX_SLOTS", 2)
     s = load(SCENARIOS / "ex3.yaml")
     drawn = variants.draw(yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), s, n=4, seed=0)
     with LawProcess(law) as process:
-        group = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
-                                                 strict=True)))
-    alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
-    assert [v.checks for v in group] == [v.checks for v in alone.variants]
+        groups = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
+                                                  strict=True)))
+    assert [v.checks for v in groups] == [v.checks for v in together.variants]
 
 
 LAWS = Path(__file__).parent / "laws"
