@@ -7,6 +7,7 @@ process that dies fails every variant it held, each with the reason.
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
 import tempfile
@@ -41,7 +42,13 @@ def _law(tmp_path: Path, name: str, body: str) -> str:
     return f"{path}:Law"
 
 
+@functools.cache
 def _in_process(scenario: Path, law: str, n: int) -> list[runner.Result]:
+    """The runner's results of the ``n`` + 1 variants (seed 0), in this process.
+
+    Computed once per scenario, law and n in a worker: the verdicts of one lane and of two
+    are compared with the same reference runs (read only).
+    """
     s = load(scenario)
     drawn = variants.draw(yaml.safe_load(scenario.read_text()), s, n=n, seed=0)
     return [runner.run(x, law=law, diagnosis=False) for x in drawn.scenarios]
@@ -151,16 +158,20 @@ def test_a_slow_law_call_is_timed_per_call_not_per_round(tmp_path):
 
 
 def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
-    monkeypatch.setattr(w, "MAX_SLOTS", 2)
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    # The five variants in one group (MAX_SLOTS is 64), graded before the limit is narrowed:
+    # graded after, they would run in the same groups of two as the runs they are compared
+    # with.
+    together = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
+    monkeypatch.setattr(w, "MAX_SLOTS", 2)
     s = load(SCENARIOS / "ex3.yaml")
     drawn = variants.draw(yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), s, n=4, seed=0)
     with LawProcess(law) as process:
-        group = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
-                                                 strict=True)))
-    alone = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)  # batched: the same verdicts
-    assert [v.failed_checks for v in group] == [v.failed_checks for v in alone.variants]
-    for grouped, one in zip(group, alone.variants, strict=True):
+        groups = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
+                                                  strict=True)))
+    # ``together`` ran on the batched judge: the same verdicts, the badness to 1e-12.
+    assert [v.failed_checks for v in groups] == [v.failed_checks for v in together.variants]
+    for grouped, one in zip(groups, together.variants, strict=True):
         assert list(grouped.checks) == list(one.checks)
         for name, (ok, badness) in one.checks.items():
             assert grouped.checks[name] == (ok, pytest.approx(badness, rel=1e-12)), name
@@ -185,8 +196,7 @@ def test_one_lane_or_two_the_verdicts_are_the_in_process_ones(law, scenario, lan
         runs = g.run_lockstep(process, list(zip(range(3), drawn.scenarios, drawn.data,
                                                 strict=True)), lanes=lanes)
     grade = g.Grade(law=law, scenario=scenario, n=2, seed=0, variants=runs)
-    assert_same_verdicts(grade, [runner.run(x, law=law, diagnosis=False)
-                                 for x in drawn.scenarios])
+    assert_same_verdicts(grade, _in_process(SCENARIOS / scenario, law, 2))
     assert (grade.score == 1.0) == law.endswith("correct.py:Law")
 
 
