@@ -383,12 +383,20 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
 
     As in BatchedMinEnergyVelocity, the buffers are component-major ((2, k, nsim) for
     the rods' x and y, so that both coordinates go through one call), allocated once.
+    The results (q'_r, J_M# v, grad, H, a, the error, and the pseudoinverse's J,
+    M^-1 J^T and inverse) are rows of one (R, nsim) buffer, the layout of the compiled
+    kernel (controllers.kernels.obstacle_avoidance): with ``kernel``, ``__call__``
+    runs it, one call over the episodes on numba's threads, every intermediate a
+    scalar; ``reference`` is the numpy form above, the documented one, which a test
+    holds the kernel to (1e-12). The parameters are read at ``reset``.
 
     Args:
         model: the compiled model (the structure every episode shares).
         batch: the persistent mujoco.batch.Batch.
         laws: one law per episode, in the batch's order.
         models: each episode's model (for the central differences).
+        kernel: run the compiled kernel (numba; compiled on first use, cached on disk)
+            rather than the numpy reference.
 
     Attributes:
         H: (nsim,) clearance H_obs at the last state [m] (signed).
@@ -399,7 +407,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
     """
 
     def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[ObstacleAvoidance],
-                 models: Sequence[mujoco.MjModel]):
+                 models: Sequence[mujoco.MjModel], *, kernel: bool = True):
         super().__init__(model, batch, laws)
         first = laws[0]
         for law in laws:
@@ -427,15 +435,35 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         self.alpha = np.array([law.alpha for law in laws])  # (nsim,)
         self.switch_tol = np.array([law.switch_tol for law in laws])  # (nsim,) [m]
         self._coefT = np.array(first._coef).T  # (2 nv, links): m_i, r_i of each link
-        self.H = np.full(nsim, np.inf)
-        self._gradT = np.zeros((nv, nsim))
+        # The results, rows of one buffer (the kernel's OUT layout): q'_r, J_M# v, grad,
+        # H, a, J, M^-1 J^T, (J M^-1 J^T)^-1, y, p_d - P; the attributes are its views.
+        out = self._out = np.zeros((_OUT_ROWS, nsim))
+        pinv = self.pinv
+        self.qdot_rT = out[0:nv]
+        self.qdot_r = self.qdot_rT.T
+        self._taskT = out[nv:2 * nv]  # apart from qdot_r here
+        self.qdot_task = self._taskT.T
+        self._gradT = out[2 * nv:3 * nv]
         self.grad = self._gradT.T
-        self._closestT = np.full((2, nsim), np.nan)
+        self.H = out[3 * nv]
+        self.H[:] = np.inf
+        self._closestT = out[3 * nv + 1:3 * nv + 3]
+        self._closestT[:] = np.nan
         self.closest = self._closestT.T
+        at = 3 * nv + 3
+        pinv._JT = out[at:at + 2 * nv].reshape(2, nv, nsim)
+        pinv.J = pinv._JT.transpose(2, 0, 1)
+        pinv._XT = out[at + 2 * nv:at + 4 * nv].reshape(2, nv, nsim)
+        pinv.X = pinv._XT.transpose(2, 1, 0)
+        at += 4 * nv
+        pinv._invT = out[at:at + 3]
+        pinv.inv = pinv._invT.T
+        self._y = out[at + 3:at + 5]
+        self._eT = out[at + 5:at + 7]
+        self.error = self._eT.T
         self.link = np.full(nsim, -1)
         self.used_fd = np.zeros(nsim, dtype=bool)
-        self._taskT = np.zeros((nv, nsim))  # apart from qdot_r here
-        self.qdot_task = self._taskT.T
+        self._kernel = _Kernel(model, self, batch) if kernel else None
         self._ar = np.arange(nsim)  # episode e's entry of a flat (k * nsim,) row
         self._pos = np.zeros((2, k, nsim))  # x, y of each rod's centre [m]
         self._axis = np.zeros((2, k, nsim))  # x, y of each rod's z axis
@@ -459,9 +487,11 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         self._z = np.zeros((2, nsim))
 
     def reset(self) -> None:
-        """Start the lines here; forget the previous closest points."""
+        """Start the lines here; forget the previous closest points; read the parameters."""
         super().reset()
         self._closestT[:] = np.nan
+        if self._kernel is not None:
+            self._kernel.pack(self)
 
     def _clearance(self) -> tuple[np.ndarray, ...]:
         """Closest point a, its distance, the gap to the next link and its point b."""
@@ -491,7 +521,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         nsim = dist.shape[1]
         flat, points = dist.reshape(-1), pt.reshape(2, -1)
         k = np.argmin(dist, axis=0)
-        self.link = self._link_of[k]
+        np.take(self._link_of, k, out=self.link)
         k *= nsim
         k += ar
         norm = np.take(flat, k)
@@ -507,7 +537,22 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         return a, norm, gap, np.take(points, j, axis=1)
 
     def __call__(self) -> np.ndarray:
-        """q'_r^[ii] (nv, nsim) at the episodes' current states (a buffer, component-major)."""
+        """q'_r^[ii] (nv, nsim) at the episodes' current states (a buffer, component-major).
+
+        The compiled kernel's, or (without ``kernel``) the numpy reference's.
+        """
+        if self._kernel is None:
+            return self.reference()
+        fd = self._kernel.step()
+        if fd is not None:  # footnote 2: central differences, then eq. (6) again
+            g = self._gradT
+            for e in fd.tolist():
+                g[:, e] = self._laws[e].gradient_fd_at(self._models[e], self._qpos[e])
+            self._kernel.finish(fd)
+        return self.qdot_rT
+
+    def reference(self) -> np.ndarray:
+        """q'_r^[ii] (nv, nsim) in numpy: the documented form the kernel is held to."""
         pinv = self.pinv
         pinv.update()
         self._task()
@@ -564,6 +609,69 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         np.multiply(self.alpha, g, out=self._gtmp)
         r += self._gtmp
         return r
+
+
+# Rows of BatchedObstacleAvoidance's result buffer for nv = 3 (the kernel's OUT layout).
+_OUT_ROWS = 31
+
+
+class _Kernel:
+    """The compiled kernel's arguments, gathered once, and its two calls.
+
+    The batch's fields are bound views (persistent across steps); the parameters are
+    packed into one (P, nsim) buffer at ``pack`` (the law's reset).
+    """
+
+    def __init__(self, model: mujoco.MjModel, law: BatchedObstacleAvoidance, batch: Any):
+        from controllers.kernels import obstacle_avoidance as kernel  # numba, compiled on first use
+
+        nv = int(model.nv)
+        if nv != kernel.NV or kernel.OUT_ROWS != _OUT_ROWS:
+            raise ValueError(f"expected {kernel.NV} dofs, got nv = {nv}")
+        pinv = law.pinv
+        site = pinv.site_id
+        root = int(model.body_rootid[model.site_bodyid[site]])
+        mask = np.ones(nv) if pinv._mask is None else pinv._mask[:, 0].copy()
+        fac = np.array([(r, adr, c) for r, row in enumerate(pinv._rows) for adr, c in row],
+                       dtype=np.int64).reshape(-1, 3)
+        ids = (list(range(law._rows.start, law._rows.stop)) if isinstance(law._rows, slice)
+               else list(law._rows))
+        rods = np.array([ids, law._link_of.tolist()], dtype=np.int64).T.copy()
+        coef = np.ascontiguousarray(law._coefT.T)  # (links, 2 nv)
+        nsim = int(batch.nsim)
+        self._k = kernel
+        self.par = np.zeros((kernel.PAR_HALF + len(ids), nsim))
+        self._args = (batch.bind("cdof"), batch.bind("site_xpos"), batch.bind("subtree_com"),
+                      batch.bind("qLD"), batch.bind("qLDiagInv"), batch.bind("geom_xpos"),
+                      batch.bind("geom_xmat"), batch.bind("time"),
+                      np.array([site, root], dtype=np.int64), mask, fac, rods, coef,
+                      self.par, law._out, law.link, pinv.damped, law.used_fd)
+        self._fd = law.used_fd
+
+    def pack(self, law: BatchedObstacleAvoidance) -> None:
+        """The law's parameters into ``par`` (the kernel's PAR rows)."""
+        k, par = self._k, self.par
+        par[k.PAR_PDOT:k.PAR_PDOT + 2] = law.pdot_d
+        par[k.PAR_KP] = law.kp
+        par[k.PAR_P0:k.PAR_P0 + 2] = law.p0
+        par[k.PAR_T0] = law.t0
+        par[k.PAR_SIGMA] = law.pinv.sigma_min
+        par[k.PAR_DAMP] = law.pinv.damping
+        par[k.PAR_CENTER:k.PAR_CENTER + 2] = law.center
+        par[k.PAR_RADIUS] = law.radius
+        par[k.PAR_ALPHA] = law.alpha
+        par[k.PAR_TOL] = law.switch_tol
+        par[k.PAR_HALF:] = law._half
+
+    def step(self) -> np.ndarray | None:
+        """Run the kernel; the episodes whose gradient must be central differences, or None."""
+        if self._k.avoidance_step(*self._args) == 0:
+            return None
+        return np.flatnonzero(self._fd)
+
+    def finish(self, ids: np.ndarray) -> None:
+        """Eq. (6) again for the episodes ``ids``, their gradient replaced."""
+        self._k.avoidance_finish(ids, self.par, self._args[14])
 
 
 def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int], geoms: Sequence[int],

@@ -27,7 +27,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sim", "controllers")
 # What a function-level import may defer, named in the comment on its line.
-HEAVY = ("gymnasium", "matplotlib", "ray", "torch", "rerun", "sympy", "mujoco")
+HEAVY = ("gymnasium", "matplotlib", "ray", "torch", "rerun", "sympy", "mujoco", "numba")
 # Entry points: they may import late (a CLI loads only what its command needs; the
 # top-level namespace imports its names on first use).
 ENTRY_POINTS = ("sim", "sim.__main__", "sim.cli", "sim.sweep.sweep_cli",
