@@ -295,16 +295,19 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
     episodes.reset()
 
     nq, nv, nu, nc = m.nq, m.nv, m.nu, episodes.command_size
-    # Recorded rows: every step's, or (summaries) the last CHECK_EVERY steps' only.
+    # Recorded rows: every step's, or (summaries) the last CHECK_EVERY steps' only. The
+    # arrays are step-major, (rows, nsim, ...): a step's record is one contiguous block
+    # per field, written by one copy (an episode-major array would scatter it over nsim
+    # pages); each Trajectory's fields are views of column e.
     rows = CHECK_EVERY if summaries else n_steps
-    U = np.empty((nsim, rows, nu))
-    A = np.empty((nsim, rows, nv))
-    C = np.empty((nsim, rows, nc))
+    U = np.empty((rows, nsim, nu))
+    A = np.empty((rows, nsim, nv))
+    C = np.empty((rows, nsim, nc))
     summary = module.Summaries(experiments, b, m) if summaries else None
     if summary is None:
-        Q = np.empty((nsim, n_steps + 1, nq))
-        V = np.empty((nsim, n_steps + 1, nv))
-        S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
+        Q = np.empty((n_steps + 1, nsim, nq))
+        V = np.empty((n_steps + 1, nsim, nv))
+        S = {s.name: np.empty((n_steps, nsim, *s.shape)) for s in episodes.signals}
         before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
         after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
     step = b.step
@@ -319,21 +322,21 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
             active = np.flatnonzero(ends > j)
             ids = None if len(active) == nsim else active
         if summary is None:
-            Q[:, j] = qpos
-            V[:, j] = qvel
+            Q[j] = qpos
+            V[j] = qvel
         if j % spc == 0:
             with np.errstate(all="ignore"):  # a diverging episode: _check_chunk names it
                 command = episodes.control()  # writes ctrl
-        C[:, r] = command
+        C[r] = command
         if summary is None:
             for read, out, shape in before:
-                out[:, j] = read().reshape(shape)
+                out[j] = read().reshape(shape)
         step(ids=ids, stage=_VEL)
-        U[:, r] = ctrl
-        A[:, r] = qacc
+        U[r] = ctrl
+        A[r] = qacc
         if summary is None:
             for read, out, shape in after:
-                out[:, j] = read().reshape(shape)
+                out[j] = read().reshape(shape)
         else:
             summary.step(j, command)
         if j + 1 - start == CHECK_EVERY or j + 1 == n_steps:
@@ -344,17 +347,17 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
             start = j + 1
         if summary is None and j + 1 in changes:  # the final state of the episodes ending here
             done = ends == j + 1
-            Q[done, j + 1] = qpos[done]
-            V[done, j + 1] = qvel[done]
+            Q[j + 1, done] = qpos[done]
+            V[j + 1, done] = qvel[done]
     if summary is not None:
         return list(summary.result())
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
     trajs = []
     for e in range(nsim):
         n = int(ends[e])
-        trajs.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[e, :n + 1],
-                                qdot=V[e, :n + 1], ctrl=U[e, :n], qacc=A[e, :n],
-                                command=C[e, :n], signals={k: v[e, :n] for k, v in S.items()}))
+        trajs.append(Trajectory(timestep=h, t=t[:n + 1].copy(), q=Q[:n + 1, e],
+                                qdot=V[:n + 1, e], ctrl=U[:n, e], qacc=A[:n, e],
+                                command=C[:n, e], signals={k: v[:n, e] for k, v in S.items()}))
     return trajs
 
 
@@ -377,28 +380,29 @@ def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: n
     """Raise SimulationError for the first episode with a warning or a non-finite value.
 
     Steps [start, end) were taken since the last check, recorded in rows
-    [first_row, first_row + end - start) of C, A and U; the failing step is the first
+    [first_row, first_row + end - start) of C, A and U ((rows, nsim, ...), step-major);
+    the failing step is the first
     with a non-finite command or an insane acceleration or control (sim.loop.insane, as
     the loop places it), else ``end``.
     """
     rows = slice(first_row, first_row + end - start)
     if not b.warning[:, :, 1].any() and np.isfinite(qpos.sum() + qvel.sum()) \
-            and np.isfinite(C[:, rows].sum()):
+            and np.isfinite(C[rows].sum()):
         return
     # The commands of an episode past its end (computed, never applied) do not count.
-    ran = (start + np.arange(end - start))[None, :] < ends[:, None]  # (nsim, end - start)
-    commands = np.where(ran[:, :, None], C[:, rows], 0.0)
+    ran = (start + np.arange(end - start))[:, None] < ends[None, :]  # (end - start, nsim)
+    commands = np.where(ran[:, :, None], C[rows], 0.0)
     warned = b.warning[:, :, 1].any(axis=1)
     bad = (warned | ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
-           | ~np.isfinite(commands).all(axis=(1, 2)))
+           | ~np.isfinite(commands).all(axis=(0, 2)))
     if not bad.any():
         return
     e = int(np.argmax(bad))
-    bad_rows = ~np.isfinite(commands[e]).all(axis=1) | insane(A[e, rows]) | insane(U[e, rows])
+    bad_rows = ~np.isfinite(commands[:, e]).all(axis=1) | insane(A[rows, e]) | insane(U[rows, e])
     step = start + int(np.argmax(bad_rows)) if bad_rows.any() else end
     names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
              for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
-    what = "a non-finite command" if not np.isfinite(commands[e]).all() else \
+    what = "a non-finite command" if not np.isfinite(commands[:, e]).all() else \
         "warning" if names else "non-finite state"
     exc = SimulationError(f"episode {e}: {what} within steps {start}..{end}", step=step,
                           time=step * h, warning=", ".join(names) or None)
