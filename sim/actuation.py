@@ -207,23 +207,28 @@ class BatchedVelocityLoop:
     tau = M kv (q'_r - q') + c + g per episode, from the batch's sparse ``M`` (the six
     entries of a serial chain's lower triangle, gathered into each episode's full 3x3)
     and ``qfrc_bias`` after the velocity stage, written into the batch's ``ctrl``:
-    VelocityLoop's product, summed in its order, on component-major (3, nsim) rows,
-    the three rows of M in one call each.
+    VelocityLoop's product, summed in its order. ``reference`` is the numpy form, on
+    component-major (3, nsim) rows, the three rows of M in one call each; with
+    ``kernel`` (the default), ``__call__`` runs its compiled form
+    (sim.kernels.velocity_loop: one call, no gather, no temporary), which a test holds
+    to the reference to 1e-12.
 
     Args:
         model: the compiled model (3 dofs of a serial chain, motor i on dof i, gear 1).
         batch: the persistent mujoco.batch.Batch.
         kv: (nsim,) bandwidth of each episode's loop [rad/s].
+        kernel: run the compiled kernel (numba) rather than the numpy reference.
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any, kv: np.ndarray):
+    def __init__(self, model: mujoco.MjModel, batch: Any, kv: np.ndarray, *,
+                 kernel: bool = True):
         _check_actuation(model)
         adr = _dense_addresses(model) if model.nv == 3 else None
         if adr is None:
             raise ValueError("the batched velocity loop expects 3 dofs of a serial chain")
         m00, m10, m11, m20, m21, m22 = adr
         # Column j of M (M[0, j], M[1, j], M[2, j]), j = 0, 1, 2, as addresses in data.M.
-        self._full = np.array([m00, m10, m20, m10, m11, m21, m20, m21, m22])
+        self._full = np.array([m00, m10, m20, m10, m11, m21, m20, m21, m22], dtype=np.int64)
         nsim = int(batch.nsim)
         self.kv = np.asarray(kv, dtype=float)  # (nsim,) [rad/s]
         self._MT_rows, self._biasT = batch.bind("M").T, batch.bind("qfrc_bias").T  # (nM, nsim)
@@ -233,9 +238,23 @@ class BatchedVelocityLoop:
         self._MT = np.zeros((3, 3, nsim))  # M[i, j] of episode e at [j, i, e]
         self._prod = np.zeros((3, 3, nsim))
         self._tauT = np.zeros((3, nsim))
+        self._fields = (batch.bind("qvel"), batch.bind("M"), batch.bind("qfrc_bias"))
+        self._kernel = None
+        if kernel:
+            from sim.kernels.velocity_loop import velocity_loop  # numba, compiled on first use
+
+            self._kernel = velocity_loop
 
     def __call__(self, qdot_r: np.ndarray) -> None:
         """Write every episode's torque for the commands q'_r (3, nsim) into ctrl."""
+        if self._kernel is None:
+            self.reference(qdot_r)
+        else:
+            qvel, M, bias = self._fields
+            self._kernel(qdot_r, qvel, M, bias, self.kv, self._full, self._ctrl)
+
+    def reference(self, qdot_r: np.ndarray) -> None:
+        """``__call__`` in numpy: the documented form the kernel is held to."""
         e, MT, prod, tau = self._eT, self._MT, self._prod, self._tauT
         np.subtract(qdot_r, self._qvelT, out=e)
         e *= self.kv

@@ -15,23 +15,18 @@ law): ``avoidance_step`` flags those episodes, the caller writes their gradient 
 the buffer and ``avoidance_finish`` redoes eq. (6) for them.
 
 Layout of ``par`` (P, nsim), the parameters, one row each: PAR rows below; of
-``out`` (R, nsim): OUT rows below. Compiled with fastmath=False (the reference's
-bits: no reassociation, no fused multiply-add) and cached on disk where numba finds a
-writable place (NUMBA_CACHE_DIR, the package's __pycache__, the user's cache
-directory): a later process loads the machine code instead of compiling it (about
-2 s). Where none is writable (a read-only install under a sandbox without a home),
-numba refuses cache=True when the function is decorated; the kernels are then
-compiled in memory in each process, never refused.
+``out`` (R, nsim): OUT rows below. Compiled by sim.kernels.jit: fastmath off (the
+reference's bits), cached on disk where numba finds a writable place, else compiled in
+memory.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import TypeVar, cast
 
-import numba
 import numpy as np
+
+from sim.kernels import jit
 
 # Rows of ``par`` (P, nsim): p'_d (2), kp, p(0) (2), t0, sigma_min, damping, P_obs (2),
 # r, alpha, switch_tol, then the rods' half-lengths (k).
@@ -47,18 +42,7 @@ OUT_ROWS = 31
 NV = 3
 
 
-_F = TypeVar("_F", bound=Callable[..., object])
-
-
-def _jit(fn: _F) -> _F:
-    """numba.njit, cached on disk where numba finds a writable cache, else in memory."""
-    try:
-        return cast(_F, numba.njit(cache=True, nogil=True, fastmath=False)(fn))
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return cast(_F, numba.njit(cache=False, nogil=True, fastmath=False)(fn))
-
-
-@_jit
+@jit
 def _eq6(e: int, alpha: float, out: np.ndarray) -> None:
     """Eq. (6) of episode e from out's J, X, inverse, y and grad: q'_r and J_M# v."""
     g0 = out[OUT_GRAD, e]
@@ -82,7 +66,7 @@ def _eq6(e: int, alpha: float, out: np.ndarray) -> None:
         out[OUT_QDOT + i, e] = x0 * z0 + x1 * z1 + alpha * out[OUT_GRAD + i, e]
 
 
-@_jit
+@jit
 def _episode(e: int, cdof: np.ndarray, site_xpos: np.ndarray, subtree_com: np.ndarray,
              qld: np.ndarray, dinv: np.ndarray, gpos: np.ndarray, gmat: np.ndarray,
              time: np.ndarray, ints: np.ndarray, mask: np.ndarray, fac: np.ndarray,
@@ -217,7 +201,7 @@ def _episode(e: int, cdof: np.ndarray, site_xpos: np.ndarray, subtree_com: np.nd
     _eq6(e, par[PAR_ALPHA, e], out)
 
 
-@_jit
+@jit
 def avoidance_finish(ids: np.ndarray, par: np.ndarray, out: np.ndarray) -> None:
     """Eq. (6) again for the episodes ``ids`` (int64), after their gradient was replaced."""
     for n in range(ids.shape[0]):
@@ -225,7 +209,7 @@ def avoidance_finish(ids: np.ndarray, par: np.ndarray, out: np.ndarray) -> None:
         _eq6(e, par[PAR_ALPHA, e], out)
 
 
-@_jit
+@jit
 def avoidance_step(cdof: np.ndarray, site_xpos: np.ndarray, subtree_com: np.ndarray,
                    qld: np.ndarray, dinv: np.ndarray, gpos: np.ndarray, gmat: np.ndarray,
                    time: np.ndarray, ints: np.ndarray, mask: np.ndarray, fac: np.ndarray,
