@@ -22,11 +22,15 @@ counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
 ``clearance_gradient_reference`` the one of (8) through ``mj_jac``.
 ``BatchedObstacleAvoidance`` is the law for many episodes at once (mujoco.batch).
 
-The step path (``__call__``) costs two MuJoCo calls (mj_jacSite, mj_solveM, inside
-WeightedPseudoinverse.update) and a few 1-D reads through memoryviews bound once per
-MjData (``bind``); the three rods of the RPR are unrolled (the same operations as the
-loop of ``_closest``, so the same bits), and the two applications of J_M# in (6) share
-one 2x2 solve. All of it is plain float arithmetic, no numpy call on 2- or 3-vectors.
+The step path (``__call__``) is one call of the compiled kernel of the batched form on
+this one episode (controllers.kernels.obstacle_avoidance; J from ``cdof``, M^-1 J^T on
+MuJoCo's factor, the clearance, the gradient and (6), every intermediate a scalar),
+on (1, ...) views of the MjData's fields bound once (``bind``), and one read of its
+results. ``reference`` is the same step in plain Python floats, which a test holds the
+kernel to (1e-12): two MuJoCo calls (mj_jacSite, mj_solveM, inside
+WeightedPseudoinverse.update), the three rods of the RPR unrolled (the same operations
+as the loop of ``_closest``, so the same bits), and the two applications of J_M# in (6)
+sharing one 2x2 solve.
 """
 
 from __future__ import annotations
@@ -78,6 +82,10 @@ class ObstacleAvoidance(MinEnergyVelocity):
         fd_step: step of the central differences at a switch [rad | m].
         link_geoms: names of the capsule geoms that make up the body, in link order.
         site: name of the end-effector site P.
+        kernel: run the step in the compiled kernel of the batched form (one episode;
+            controllers.kernels.obstacle_avoidance) rather than in the Python floats of
+            ``reference``, which a test holds it to (1e-12). With it, ``pinv``'s J, X
+            and ``damped`` are the kernel's; its ``rows`` are not filled.
 
     Attributes:
         qdot_r: (3,) tuple, the last command q'_r^[ii].
@@ -96,7 +104,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
                  kp: float | None = None, sigma_min: float | None = None,
                  damping: float | None = None, switch_tol: float | None = None,
                  fd_step: float | None = None, link_geoms: Sequence[str] = LINK_GEOMS,
-                 site: str = "ee"):
+                 site: str = "ee", kernel: bool = True):
         super().__init__(model, setup, pdot_d=pdot_d, kp=kp, sigma_min=sigma_min,
                          damping=damping, site=site)
         cfg, obstacle = option_source(setup, "controller"), option_source(setup, "obstacle")
@@ -150,10 +158,13 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self._gpos = np.zeros((self._hi - self._lo, 3))  # views on data, bound in bind()
         self._gaxis = np.zeros((self._hi - self._lo, 2))
         self._pos3 = self._axis3 = np.zeros(9).data
+        self._kernel = _Kernel1(model, self) if kernel else None
 
     def bind(self, data: mujoco.MjData) -> None:
         """Bind the views of ``data`` the step reads (done by ``reset``)."""
         super().bind(data)
+        if self._kernel is not None:
+            self._kernel.bind(data)
         lo, hi = self._lo, self._hi
         self._gpos = data.geom_xpos[lo:hi]  # (k, 3) capsule centres [m]
         self._gaxis = data.geom_xmat[lo:hi, 2:6:3]  # (k, 2) x, y of each capsule's z axis
@@ -165,6 +176,8 @@ class ObstacleAvoidance(MinEnergyVelocity):
         """Start the line here; forget the previous closest point."""
         super().reset(model, data)
         self.closest = _NO_POINT  # no previous step: no jump of the closest point
+        if self._kernel is not None:
+            self._kernel.reset(self)
         if model is not self._fd_model:
             self._fd_model = model
             self._fd_data = mujoco.MjData(model)
@@ -268,8 +281,40 @@ class ObstacleAvoidance(MinEnergyVelocity):
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
         """q'_r^[ii] (3,) at the current state (after mj_step1); also kept in ``qdot_r``.
 
-        Sets ``qdot_task``, ``H``, ``grad``, ``closest``, ``link`` and ``used_fd`` too.
+        Sets ``qdot_task``, ``H``, ``grad``, ``closest``, ``link``, ``used_fd`` and
+        ``error`` too: the compiled kernel's (``kernel``), or ``reference``'s.
         """
+        k = self._kernel
+        if k is None:
+            return self.reference(model, data)
+        if data is not self._data:
+            self.bind(data)
+        k.time[0] = data.time
+        if k.step(*k.args):  # footnote 2: central differences, then eq. (6) again
+            k.out[_K_GRAD:_K_GRAD + 3, 0] = self._gradient_fd(model, data)
+            k.finish(k.fd_ids, k.par, k.out)
+            self.n_fd += 1
+            self.used_fd = True
+        else:
+            self.used_fd = False
+        pinv = self.pinv
+        if k.damped[0]:
+            pinv.damped = True
+            pinv.n_damped += 1
+        else:
+            pinv.damped = False
+        (q0, q1, q2, t0, t1, t2, g0, g1, g2, h, ax, ay, *_, e0, e1) = k.flat.tolist()
+        self.qdot_task = (t0, t1, t2)
+        self.grad = (g0, g1, g2)
+        self.H = h
+        self.closest = (ax, ay)
+        self.link = int(k.link[0])
+        self.error = (e0, e1)
+        self.qdot_r = r = (q0, q1, q2)
+        return r
+
+    def reference(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+        """``__call__`` in Python floats: the documented step the kernel is held to."""
         # Task velocity v, eq. (2) (law [i]'s block; J and J_M# updated in rows).
         v0, v1, px, py = self._task(model, data)
         # J's rows, each read once (an attribute read per statement: a tuple display
@@ -672,6 +717,91 @@ class _Kernel:
     def finish(self, ids: np.ndarray) -> None:
         """Eq. (6) again for the episodes ``ids``, their gradient replaced."""
         self._k.avoidance_finish(ids, self.par, self._args[14])
+
+
+# Row of the gradient in the kernel's OUT layout (checked against the kernel at build).
+_K_GRAD = 6
+
+
+class _Kernel1:
+    """The compiled kernel of one ObstacleAvoidance: the batched kernel on one episode.
+
+    Its arguments are (1, ...) views of the bound MjData's fields (persistent: MuJoCo
+    never moves them), the law's structure and its parameters (packed at ``reset``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, law: ObstacleAvoidance):
+        from controllers.kernels import obstacle_avoidance as kernel  # numba, compiled on first use
+
+        nv = int(model.nv)
+        if nv != kernel.NV or kernel.OUT_GRAD != _K_GRAD or kernel.OUT_ROWS != _OUT_ROWS:
+            raise ValueError(f"expected {kernel.NV} dofs, got nv = {nv}")
+        site = law.site_id
+        root = int(model.body_rootid[model.site_bodyid[site]])
+        self._k = kernel
+        self.step = kernel.avoidance_step
+        self.finish = kernel.avoidance_finish
+        self.fd_ids = np.zeros(1, dtype=np.int64)
+        # Every dof moves P (checked by _gradient_coefficients): the whole chain.
+        self._ints = np.array([site, root], dtype=np.int64)
+        self._mask = np.ones(nv)
+        self._fac = _factor_entries(model)
+        # The rods in geom order, as ``reference`` scans them (the first wins a tie).
+        rows = [r for r, link in enumerate(law._link_of) if link >= 0]
+        self._rods = np.array([[law._lo + r, law._link_of[r]] for r in rows], dtype=np.int64)
+        self._half = np.array([law._half_rows[r] for r in rows])  # [m]
+        self._coef = np.ascontiguousarray(np.array(law._coef))  # (links, 2 nv)
+        self.par = np.zeros((kernel.PAR_HALF + len(law.geom_ids), 1))
+        self.out = np.zeros((_OUT_ROWS, 1))
+        self.flat = self.out.reshape(-1)  # the same memory: one tolist reads the results
+        self.link = np.zeros(1, dtype=np.int64)
+        self.damped = np.zeros(1, dtype=bool)
+        self._used_fd = np.zeros(1, dtype=bool)
+        self.time = np.zeros(1)  # data.time, copied in at each step [s]
+        # The pseudoinverse's J and M^-1 J^T rows are the kernel's.
+        law.pinv.J = self.out[kernel.OUT_J:kernel.OUT_J + 2 * nv, 0].reshape(2, nv)
+        law.pinv.X = self.out[kernel.OUT_X:kernel.OUT_X + 2 * nv, 0].reshape(2, nv)
+        self.args: tuple[Any, ...] = ()
+
+    def bind(self, data: mujoco.MjData) -> None:
+        """The kernel's arguments on ``data``'s fields."""
+        self.args = (data.cdof[None], data.site_xpos[None], data.subtree_com[None],
+                     data.qLD[None], data.qLDiagInv[None], data.geom_xpos[None],
+                     data.geom_xmat[None], self.time, self._ints, self._mask, self._fac,
+                     self._rods, self._coef, self.par, self.out, self.link, self.damped,
+                     self._used_fd)
+
+    def reset(self, law: ObstacleAvoidance) -> None:
+        """The law's parameters into ``par``; no previous closest point."""
+        k, par = self._k, self.par
+        par[k.PAR_PDOT:k.PAR_PDOT + 2, 0] = law.pdot_d
+        par[k.PAR_KP, 0] = law.kp
+        par[k.PAR_P0:k.PAR_P0 + 2, 0] = law.p0
+        par[k.PAR_T0, 0] = law.t0
+        par[k.PAR_SIGMA, 0] = law.pinv.sigma_min
+        par[k.PAR_DAMP, 0] = law.pinv.damping
+        par[k.PAR_CENTER:k.PAR_CENTER + 2, 0] = law.center
+        par[k.PAR_RADIUS, 0] = law.radius
+        par[k.PAR_ALPHA, 0] = law.alpha
+        par[k.PAR_TOL, 0] = law.switch_tol
+        par[k.PAR_HALF:, 0] = self._half
+        self.out[k.OUT_A:k.OUT_A + 2] = np.nan
+
+
+def _factor_entries(model: mujoco.MjModel) -> np.ndarray:
+    """(n, 3) int64: each off-diagonal entry of MuJoCo's factor (row, address in qLD, column).
+
+    Rows in increasing order, as BatchedWeightedPseudoinverse walks them (the diagonal
+    is the last entry of each row of MuJoCo's CSR layout of M).
+    """
+    out = []
+    for r in range(model.nv):
+        start, count = int(model.M_rowadr[r]), int(model.M_rownnz[r])
+        cols = model.M_colind[start:start + count].tolist()
+        if cols[-1] != r:
+            raise ValueError("expected the diagonal last in each row of MuJoCo's factor")
+        out += [(r, start + k, int(c)) for k, c in enumerate(cols[:-1])]
+    return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
 def _gradient_coefficients(model: mujoco.MjModel, bodies: Sequence[int], geoms: Sequence[int],

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from mujoco import batch as mjbatch
@@ -122,3 +123,51 @@ def test_kernel_compiles_in_memory_where_numba_has_no_writable_cache():
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                           timeout=120, cwd=Path(__file__).resolve().parents[1])
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def _one(law: ObstacleAvoidance) -> dict[str, np.ndarray]:
+    return {name: np.asarray(getattr(law, name), dtype=float)
+            for name in ("qdot_r", "qdot_task", "grad", "H", "closest", "link", "used_fd",
+                         "error", "n_fd")} | {
+        "damped": np.asarray(law.pinv.damped, dtype=float), "J": np.asarray(law.pinv.J),
+        "X": np.asarray(law.pinv.X), "n_damped": np.asarray(law.pinv.n_damped, dtype=float)}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_one_episode_kernel_equals_the_python_reference_to_1e_12(seed):
+    # ObstacleAvoidance's step through the compiled kernel (one episode) and through its
+    # Python floats (reference), on the same MjData: random states, parameters and
+    # obstacles, singular states, and second steps at which the closest point jumps.
+    rng = np.random.default_rng(10 + seed)
+    robot = build("rpr")
+    m = robot.model
+    d = mujoco.MjData(m)
+    n_fd = damped = 0
+    for i in range(40):
+        kw = dict(pdot_d=rng.normal(size=2), center=rng.uniform(-0.6, 0.6, 2),
+                  radius=float(rng.uniform(0.02, 0.1)), alpha=float(rng.uniform(0.1, 3.0)),
+                  kp=float(rng.uniform(0, 20)), sigma_min=1e-4,
+                  damping=float(rng.uniform(1e-4, 1e-2)))
+        fast, ref = ObstacleAvoidance(m, **kw), ObstacleAvoidance(m, **kw, kernel=False)
+        q = rng.uniform([-math.pi, 0.02, -math.pi], [math.pi, robot.params.l2 - 0.02, math.pi])
+        if i < 4:
+            q[1:] = 0.0  # J M^-1 J^T singular: the damped solve
+        d.qpos[:], d.qvel[:], d.time = q, rng.normal(size=3), 0.0
+        mujoco.mj_forward(m, d)
+        fast.reset(m, d)
+        ref.reset(m, d)
+        for step in (1e-4, 0.5, 1e-4):  # a small move, a jump (footnote 2), a small move
+            d.time += float(rng.uniform(0.0, 0.5))
+            got, want = fast(m, d), ref(m, d)
+            assert isinstance(got, tuple) and len(got) == 3
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, max(map(abs, want))))
+            for name, w in _one(ref).items():
+                g = _one(fast)[name]
+                scale = max(1.0, float(np.abs(w).max()))
+                np.testing.assert_allclose(g, w, rtol=0, atol=1e-12 * scale, err_msg=name)
+            d.qpos[:] += step * rng.normal(size=3)
+            d.qpos[1] = np.clip(d.qpos[1], 0.02, robot.params.l2 - 0.02)
+            mujoco.mj_forward(m, d)
+        n_fd += ref.n_fd
+        damped += ref.pinv.n_damped
+    assert n_fd > 0 and damped > 0
