@@ -160,7 +160,7 @@ def test_batch_check_reads_the_warning_counter_not_lastinfo():
     b.forward()
     ctrl[1, 0] = np.nan
     b.step(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
-    rows = np.zeros((3, 1, m.nu))  # one step's commands, accelerations, controls: all sane
+    rows = np.zeros((1, 3, m.nu))  # one step's commands, accelerations, controls (step-major): all sane
     ends = np.array([1, 1, 1])
     with pytest.raises(SimulationError, match="episode 1: warning") as info:
         batched._check_chunk(b, qpos, qvel, rows, rows, rows, ends, 0, 1, m.opt.timestep,
