@@ -289,7 +289,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
             return self.reference(model, data)
         if data is not self._data:
             self.bind(data)
-        k.time[0] = data.time
+        k.time_mv[0] = data.time
         if k.step(*k.args):  # footnote 2: central differences, then eq. (6) again
             k.out[_K_GRAD:_K_GRAD + 3, 0] = self._gradient_fd(model, data)
             k.finish(k.fd_ids, k.par, k.out)
@@ -297,20 +297,20 @@ class ObstacleAvoidance(MinEnergyVelocity):
             self.used_fd = True
         else:
             self.used_fd = False
-        pinv = self.pinv
-        if k.damped[0]:
-            pinv.damped = True
-            pinv.n_damped += 1
+        if k.damped_mv[0]:
+            self.pinv.damped = True
+            self.pinv.n_damped += 1
         else:
-            pinv.damped = False
-        (q0, q1, q2, t0, t1, t2, g0, g1, g2, h, ax, ay, *_, e0, e1) = k.flat.tolist()
-        self.qdot_task = (t0, t1, t2)
-        self.grad = (g0, g1, g2)
-        self.H = h
-        self.closest = (ax, ay)
-        self.link = int(k.link[0])
-        self.error = (e0, e1)
-        self.qdot_r = r = (q0, q1, q2)
+            self.pinv.damped = False
+        # The result rows (kernel's OUT layout), read once; the names index them.
+        v = k.flat.tolist()
+        self.qdot_task = (v[3], v[4], v[5])
+        self.grad = (v[6], v[7], v[8])
+        self.H = v[9]
+        self.closest = (v[10], v[11])
+        self.link = k.link_mv[0]
+        self.error = (v[29], v[30])
+        self.qdot_r = r = (v[0], v[1], v[2])
         return r
 
     def reference(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
@@ -734,7 +734,10 @@ class _Kernel1:
         from controllers.kernels import obstacle_avoidance as kernel  # numba, compiled on first use
 
         nv = int(model.nv)
-        if nv != kernel.NV or kernel.OUT_GRAD != _K_GRAD or kernel.OUT_ROWS != _OUT_ROWS:
+        # ``__call__`` reads the result rows by these indices.
+        if (nv != kernel.NV or kernel.OUT_GRAD != _K_GRAD or kernel.OUT_ROWS != _OUT_ROWS
+                or (kernel.OUT_QDOT, kernel.OUT_TASK, kernel.OUT_H, kernel.OUT_A, kernel.OUT_E)
+                != (0, 3, 9, 10, 29)):
             raise ValueError(f"expected {kernel.NV} dofs, got nv = {nv}")
         site = law.site_id
         root = int(model.body_rootid[model.site_bodyid[site]])
@@ -758,6 +761,9 @@ class _Kernel1:
         self.damped = np.zeros(1, dtype=bool)
         self._used_fd = np.zeros(1, dtype=bool)
         self.time = np.zeros(1)  # data.time, copied in at each step [s]
+        # The same memory as memoryviews: item reads and writes skip numpy's dispatch.
+        self.time_mv, self.link_mv, self.damped_mv = (self.time.data, self.link.data,
+                                                      self.damped.data)
         # The pseudoinverse's J and M^-1 J^T rows are the kernel's.
         law.pinv.J = self.out[kernel.OUT_J:kernel.OUT_J + 2 * nv, 0].reshape(2, nv)
         law.pinv.X = self.out[kernel.OUT_X:kernel.OUT_X + 2 * nv, 0].reshape(2, nv)
