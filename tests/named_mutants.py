@@ -34,8 +34,12 @@ MUTANTS = [
            "        if _hypot(ax - prev[0], ay - prev[1]) > tol \\\n"
            "                or gap < tol and _hypot(bx - ax, by - ay) > tol or norm <= 1e-12:",
            "        if False:",
+           # The law's step runs the compiled kernel; this is its Python reference, which
+           # the kernel test holds to it (used_fd and n_fd among the results).
            ("tests/test_clearance.py::"
-            "test_controller_switches_to_finite_differences_at_a_tie_and_after_a_jump",)),
+            "test_controller_switches_to_finite_differences_at_a_tie_and_after_a_jump",
+            "tests/test_kernel_obstacle_avoidance.py::"
+            "test_one_episode_kernel_equals_the_python_reference_to_1e_12")),
     Mutant("a bound's verdict made vacuous (at_least always holds)", "sim/checks.py",
            'holds = margin > 0.0 if relation == "<" else margin >= 0.0',
            'holds = margin > 0.0 if relation == "<" else True',
