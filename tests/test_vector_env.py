@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import sim  # noqa: F401 (registers the environments)
+from sim import resources
 from sim.envs.vector import TestbedVectorEnv
 
 IDS = ["testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0"]
@@ -187,3 +188,87 @@ def test_vector_env_unit_scale_matches_single_envs_with_physical_actions():
     kwargs = {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01},
               "action_space": "physical", "observation_scale": "unit"}
     _matches_single_envs("testbed/StopToRest-v0", kwargs, {"randomize": True, "qdot_max": 0.5})
+
+
+# The compiled kernels against the numpy operations they replace (compiled=False): the
+# exam's scenario of each env, random starts, actions beyond their bounds (clipped), the
+# goal at B (goal_tol 1.5 m), collisions (seed 16 puts arms in the obstacle), an
+# observation out of its bounds (qdot_max 3) and RPRVelocity without an obstacle.
+KERNEL_CASES = [
+    ("testbed/StopToRest-v0", {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01},
+                               "qdot_max": 3.0}, {"randomize": True}, 3.0),
+    ("testbed/StopToRest-v0", {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01},
+                               "action_space": "physical", "observation_scale": "unit"},
+     {"randomize": True}, 30.0),
+    ("testbed/PRSegment-v0", {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01}},
+     None, 1.5),
+    ("testbed/PRSegment-v0", {"duration": 0.02, "timestep": 1e-3, "controller": {"T": 0.01},
+                              "goal_tol": 1.5}, None, 0.0),
+    ("testbed/RPRVelocity-v0", {"duration": 0.02}, {"randomize": True, "qdot_max": 0.5}, 1.5),
+    ("testbed/RPRVelocity-v0", {"duration": 0.02,
+                                "scenario": resources.scenarios() / "ex1_i.yaml"},
+     {"randomize": True, "qdot_max": 0.5}, 1.5),
+]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "options", "scale"), KERNEL_CASES)
+def test_vector_env_kernels_match_their_numpy_reference(env_id, kwargs, options, scale):
+    """Observations, rewards and flags to 1e-12, over autoresets; the same episodes end."""
+    n = 6
+    fast = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    ref = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                       compiled=False, **kwargs)
+    assert fast.compiled and not ref.compiled
+    if "scenario" in kwargs:
+        assert fast.proto._rods is None  # no obstacle: H_obs is the env's far value
+    obs_f, _ = fast.reset(seed=16, options=options)
+    obs_r, _ = ref.reset(seed=16, options=options)
+    assert np.abs(obs_f - obs_r).max() <= 1e-12
+    rng = np.random.default_rng(1)
+    space = fast.action_space
+    ended = 0
+    for _ in range(int(round(kwargs["duration"] / fast.proto.dt)) + 3):
+        a = (scale * rng.uniform(-1, 1, space.shape)).astype(space.dtype)
+        obs_f, r_f, term_f, trunc_f, info_f = fast.step(a)
+        obs_r, r_r, term_r, trunc_r, info_r = ref.step(a)
+        assert np.abs(obs_f - obs_r).max() <= 1e-12 * max(1.0, np.abs(obs_r).max())
+        assert np.abs(r_f - r_r).max() <= 1e-12
+        assert np.array_equal(term_f, term_r) and np.array_equal(trunc_f, trunc_r)
+        assert np.array_equal(info_f.get("_failure", []), info_r.get("_failure", []))
+        ended += int(term_r.sum())
+    if scale == 0.0 or env_id.endswith("RPRVelocity-v0") and "scenario" not in kwargs:
+        assert ended > 0  # the goal at B, a collision: the branch after the common case ran
+    fast.close()
+    ref.close()
+
+
+def test_vector_env_action_map_and_bounds_kernels_match_numpy():
+    """The action map bit for bit (float32 and float64, beyond the bounds), and the bounds'
+    clip with its flag, a NaN included (fmax and fmin give the bound: changed)."""
+    from sim.envs.vector import _action_map, _clip
+
+    venv = gym.make_vec("testbed/PRSegment-v0", num_envs=5, vectorization_mode="vector_entry_point")
+    ref = gym.make_vec("testbed/PRSegment-v0", num_envs=5, vectorization_mode="vector_entry_point",
+                       compiled=False)
+    rng = np.random.default_rng(4)
+    for dtype in (np.float32, np.float64):
+        a = (1.5 * rng.uniform(-1, 1, (5, 2))).astype(dtype)
+        assert venv.to_command(a).tobytes() == ref.to_command(a).tobytes()
+    u = np.zeros((5, 2))
+    bad = np.zeros((5, 2))
+    bad[3, 1] = np.nan
+    assert not _action_map(bad, venv._a_lo, venv._a_hi, venv._half, venv._mid_or_zero, True, u)
+    assert not u.any()  # nothing written
+    lo, hi = venv._o_lo, venv._o_hi
+    obs = rng.uniform(0.5, 1.0, lo.shape) * (lo + hi) / 2
+    for change in (None, (1, 2, 2 * hi[1, 2]), (4, 0, 2 * lo[4, 0]), (2, 5, np.nan)):
+        o = obs.copy()
+        if change is not None:
+            o[change[0], change[1]] = change[2]
+        out = np.zeros_like(o)
+        flag = _clip(o, lo, hi, out)
+        assert flag == (change is not None)
+        assert out.tobytes() == np.fmin(np.fmax(o, lo), hi).tobytes()
+        assert flag == ref._clipped(o, np.zeros_like(o))
+    venv.close()
+    ref.close()

@@ -28,6 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 import mujoco
+import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
@@ -52,9 +53,16 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     the observation byte for byte; "any" of a mask or of the warning counters is a byte
     comparison with zeros (a third of ndarray.any's cost).
 
+    Fast path: with ``compiled`` (the default), the action map and the bounds are one
+    call each of a numba kernel (``_action_map``, ``_clip``), and a kind may do the same
+    for its observation and reward; ``compiled=False`` runs the numpy operations they
+    replace, kept as their reference (tests: the two agree to 1e-12, the action map bit
+    for bit).
+
     Args:
         num_envs: number of episodes N.
         nthread: threads of the batch (0: all CPUs).
+        compiled: run the numba kernels (False: their numpy reference).
         **kwargs: the single environment's (scenario, action_space, overrides...).
     """
 
@@ -64,9 +72,10 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     stage = VEL
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int, *, nthread: int = 0, **kwargs: Any):
+    def __init__(self, num_envs: int, *, nthread: int = 0, compiled: bool = True, **kwargs: Any):
         if num_envs < 1:
             raise ValueError(f"expected num_envs >= 1, got {num_envs}")
+        self.compiled = bool(compiled)
         self.proto = proto = self.env_class(**kwargs)
         self.num_envs = n = int(num_envs)
         self.single_action_space = proto.action_space
@@ -91,6 +100,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self._normalized = proto.action_mode == "normalized"
         mid = (proto.command_low + proto.command_high) / 2
         self._mid = rows(mid) if mid.any() else None  # None: symmetric bounds, mid = 0
+        self._mid_or_zero = rows(mid)  # the kernel's: adding a zero mid changes no bit
         self._half = rows((proto.command_high - proto.command_low) / 2)
         self._a_lo = rows(-np.ones(na)) if self._normalized else rows(proto.command_low)
         self._a_hi = rows(np.ones(na)) if self._normalized else rows(proto.command_high)
@@ -190,6 +200,11 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"expected actions of shape {self._a_shape}, got {a.shape}")
         # One reduction; a NaN or an inf makes the sum of squares one (so may a finite
         # float32 beyond 1.8e19: then look element by element).
+        if self.compiled:
+            if not _action_map(a, self._a_lo, self._a_hi, self._half, self._mid_or_zero,
+                               self._normalized, out):
+                raise ValueError("actions must be finite")
+            return out
         if not math.isfinite(np.vdot(a, a)) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
         x = self._a64
@@ -225,9 +240,8 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         info: dict[str, Any] = {"time": self.time.copy(), "_time": self._all}
         # The bounds: the returned observation is the clipped one (fmax and fmin: a NaN
         # would come out as the bound, and so differ); equal bytes, none left its bounds.
-        ret = np.fmax(obs, self._o_lo)
-        np.fmin(ret, self._o_hi, out=ret)
-        if ret.tobytes() != obs.tobytes():
+        ret = np.empty(obs.shape)  # the returned observation (np.empty_like: 3 x the cost)
+        if self._clipped(obs, ret):
             out = ~np.all((obs >= self._o_lo) & (obs <= self._o_hi), axis=1)
             if any_done:
                 out &= ~self._autoreset
@@ -250,6 +264,17 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         if self._inv is not None:
             np.multiply(ret, self._inv, out=ret)
         return ret, reward, terminated, truncated, info
+
+    def _clipped(self, obs: np.ndarray, ret: np.ndarray) -> bool:
+        """Write obs clipped to its bounds into ``ret``; whether any value differs.
+
+        fmax and fmin: a NaN comes out as the bound, and so differs.
+        """
+        if self.compiled:
+            return bool(_clip(obs, self._o_lo, self._o_hi, ret))
+        np.fmax(obs, self._o_lo, out=ret)
+        np.fmin(ret, self._o_hi, out=ret)
+        return ret.tobytes() != obs.tobytes()
 
     def _failures(self, obs: np.ndarray, out: np.ndarray, info: dict[str, Any]) -> None:
         names = self.proto.obs_names
@@ -284,3 +309,40 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
     def close(self, **kwargs: Any) -> None:
         """Release the prototype."""
         self.proto.close()
+
+
+@numba.njit(cache=True)
+def _action_map(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, half: np.ndarray,
+                mid: np.ndarray, normalized: bool, out: np.ndarray) -> bool:
+    """The physical commands of actions ``a`` (N, na) into ``out``; False if one is not finite.
+
+    TestbedVectorEnv._command's numpy operations element by element, in their order
+    (a float32 action cast exactly): clip(a, lo, hi), then mid + half * that where the
+    actions are normalized. Nothing is written when an action is not finite.
+    """
+    n, na = a.shape
+    for i in range(n):
+        for j in range(na):
+            if not math.isfinite(a[i, j]):
+                return False
+    for i in range(n):
+        for j in range(na):
+            x = max(np.float64(a[i, j]), lo[i, j])
+            x = min(x, hi[i, j])
+            out[i, j] = mid[i, j] + half[i, j] * x if normalized else x
+    return True
+
+
+@numba.njit(cache=True)
+def _clip(obs: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> bool:
+    """fmin(fmax(obs, lo), hi) into ``out`` (N, no); whether a value changed (a NaN does)."""
+    changed = False
+    n, no = obs.shape
+    for i in range(n):
+        for j in range(no):
+            v = obs[i, j]
+            x = v if v >= lo[i, j] else lo[i, j]  # a NaN: the bound, as fmax
+            x = x if x <= hi[i, j] else hi[i, j]
+            out[i, j] = x
+            changed |= not (x == v)
+    return changed
