@@ -25,6 +25,7 @@ from types import SimpleNamespace
 from typing import Any, Literal
 
 import mujoco
+import numba
 import numpy as np
 
 from sim.analytic.pr_segment import TIMING_LAWS, PathCubic, PRSegment, Q2Cubic
@@ -142,14 +143,19 @@ class BatchedConstrainedInverseDynamics:
     is evaluated as arrays too (``vdot_d``), from the constants the one-episode plan
     is built with (the tests hold the two forms to rounding).
 
+    Fast path: with ``compiled`` (the default) the law is one call of a numba kernel
+    (``_tau_kernel``, the same formulas episode by episode); ``numpy_tau`` is the numpy
+    form, its reference (tests: the two agree to 1e-12).
+
     Args:
         model: the compiled model (the structure every episode shares).
         batch: the persistent mujoco.batch.Batch.
         laws: one law per episode, in the batch's order.
+        compiled: run the kernel (False: the numpy form).
     """
 
     def __init__(self, model: mujoco.MjModel, batch: Any,
-                 laws: Sequence[ConstrainedInverseDynamics]):
+                 laws: Sequence[ConstrainedInverseDynamics], *, compiled: bool = True):
         nsim = int(batch.nsim)
         if len(laws) != nsim:
             raise ValueError(f"expected one law per episode ({nsim}), got {len(laws)}")
@@ -180,6 +186,13 @@ class BatchedConstrainedInverseDynamics:
         self._M, self._bias = batch.bind("M"), batch.bind("qfrc_bias")
         self._time = batch.bind("time")
         self.tau = np.zeros((nsim, 2))
+        self.compiled = bool(compiled)
+        # The kernel's constants: (8, nsim) per episode, and the addresses (-1: M21 is 0).
+        dq2 = self._dq2 if self.timing == "q2_cubic" else np.zeros(nsim)
+        self._consts = np.array([self.L, self.dx, self.dy, self.T, self.delta, self._up,
+                                 self._u0, dq2])
+        self._idx = np.array([self._iq2, self._d1, self._d2, self._u1, self._u2, self._m11,
+                              -1 if self._m21 is None else self._m21, self._m22], dtype=np.int64)
 
     def vdot_d(self, t: np.ndarray) -> np.ndarray:
         """(nsim,) the pseudo-acceleration each episode's law follows at times t (nsim,).
@@ -207,6 +220,16 @@ class BatchedConstrainedInverseDynamics:
 
     def __call__(self) -> np.ndarray:
         """Tau of (25) (nsim, 2) in actuator order for the current states (a buffer)."""
+        if not self.compiled:
+            return self.numpy_tau()
+        # 0: printed (vdot_d = sddot_d), 1: q2_cubic, 2: path_cubic (read at each call).
+        mode = 0 if self.printed else 1 if self.timing == "q2_cubic" else 2
+        _tau_kernel(self._qpos, self._qvel, self._M, self._bias, self._time, self._consts,
+                    self._idx, mode, self.tau)
+        return self.tau
+
+    def numpy_tau(self) -> np.ndarray:
+        """Tau of (25) (nsim, 2) as numpy arrays over the episodes: the kernel's reference."""
         L, dx, dy = self.L, self.dx, self.dy
         q2 = self._qpos[:, self._iq2]
         w2 = self._qvel[:, self._d2]
@@ -225,6 +248,53 @@ class BatchedConstrainedInverseDynamics:
         tau[:, self._u1] = m11 * qdd1 + m21 * qdd2 + bias[:, self._d1]  # M qddot_d + c + g
         tau[:, self._u2] = m21 * qdd1 + m22 * qdd2 + bias[:, self._d2]
         return tau
+
+
+@numba.njit(cache=True)
+def _tau_kernel(qpos: np.ndarray, qvel: np.ndarray, M: np.ndarray, bias: np.ndarray,
+                time: np.ndarray, consts: np.ndarray, idx: np.ndarray, mode: int,
+                tau: np.ndarray) -> None:
+    """Law (25) episode by episode into tau (nsim, 2), the batched law's numpy form on floats.
+
+    The expressions of BatchedConstrainedInverseDynamics.vdot_d and numpy_tau, in their
+    order. consts (8, nsim): L, dx, dy, T, |AB|, d(x/L)/ds, x_A / L, q2(B) - q2(A). idx: the
+    addresses of q2 in qpos, of dofs q1 and q2, of the two motors, of M11, M21 (-1: zero)
+    and M22 in data.M. mode: 0 printed, 1 q2_cubic, 2 path_cubic.
+    """
+    iq2, d1, d2, u1, u2, m11a, m21a, m22a = (idx[0], idx[1], idx[2], idx[3], idx[4],
+                                             idx[5], idx[6], idx[7])
+    for e in range(tau.shape[0]):
+        L, dx, dy, T = consts[0, e], consts[1, e], consts[2, e], consts[3, e]
+        delta = consts[4, e]
+        t = time[e]
+        vdot = 0.0  # outside [0, T]
+        if t >= 0.0 and t <= T:
+            r = min(max(t / T, 0.0), 1.0)
+            if mode == 0:
+                vdot = delta * (6.0 * (1.0 - 2.0 * r) / (T * T))
+            elif mode == 1:
+                vdot = dy * consts[7, e] * 6.0 * (1.0 - 2.0 * r) / (T * T)
+            else:
+                up = consts[5, e]
+                k = 6.0 * delta / T
+                sd = k * r * (1.0 - r)
+                sdd = k * (1.0 - 2.0 * r) / T
+                u = consts[6, e] + up * delta * r * r * (3.0 - 2.0 * r)
+                w2 = 1.0 - u * u
+                w = math.sqrt(w2)
+                vdot = dy * (-up * up * u / (w2 * w) * sd * sd - up / w * sdd)
+        q2 = qpos[e, iq2]
+        v2 = qvel[e, d2]
+        s2, c2 = math.sin(q2), math.cos(q2)
+        a2 = L * c2 / dy + L * s2 / dx  # A(q) = (1/dy, a2), eq. (20)
+        f1 = a2 if mode == 0 else -a2  # F(q) = (-a2, 1/dy) (E11)
+        adot_qdot = (L * c2 / dx - L * s2 / dy) * v2 * v2  # Adot(q) qdot
+        qdd1 = f1 * vdot - dy * adot_qdot  # qddot_d = F vdot - E Adot qdot, E = (dy, 0)
+        qdd2 = vdot / dy
+        m11, m22 = M[e, m11a], M[e, m22a]
+        m21 = M[e, m21a] if m21a >= 0 else 0.0
+        tau[e, u1] = m11 * qdd1 + m21 * qdd2 + bias[e, d1]  # M qddot_d + c + g
+        tau[e, u2] = m21 * qdd1 + m22 * qdd2 + bias[e, d2]
 
 
 def _sparse_address(model: mujoco.MjModel, i: int, j: int) -> int | None:

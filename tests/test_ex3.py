@@ -302,3 +302,40 @@ def test_mujoco_ik_of_q_0_finds_the_root_on_all_of_q2_in_0_pi(x_a):
     an = PRSegment.from_params(robot.params)
     np.testing.assert_allclose(mujoco_ik(robot.model, np.array(an.A)), an.ik(np.array(an.A)),
                                rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ex3", "ex3_q2_cubic", "ex3_as_printed"])
+def test_batched_law_kernel_matches_its_numpy_form(name):
+    """BatchedConstrainedInverseDynamics: the numba kernel and the numpy form to 1e-12 of
+    the torques, at seeded states and times before, within and after [0, T], over
+    episodes of other masses, segments and T (each on its own model)."""
+    from mujoco import batch as mjbatch
+
+    from controllers.constrained_inverse_dynamics import BatchedConstrainedInverseDynamics
+    from sim import registry
+
+    base = load(SCENARIOS / f"{name}.yaml")
+    rng = np.random.default_rng(7)
+    scs = [base] + [base.with_overrides({"params.m1": float(rng.uniform(5, 20)),
+                                         "params.B": [float(rng.uniform(0.3, 0.6)), -0.4],
+                                         "controller.T": float(rng.choice([1.0, 1.5, 1.8]))})
+                    for _ in range(5)]
+    experiments = [registry.create(sc, runner.build_robot(sc)) for sc in scs]
+    models = [e.robot.model for e in experiments]
+    b = mjbatch.Batch(models[0], nsim=len(models), nthread=1, persistent=True)
+    b.set_models(models)
+    law = BatchedConstrainedInverseDynamics(models[0], b, [e.law for e in experiments])
+    qpos, qvel, time = b.bind("qpos"), b.bind("qvel"), b.bind("time")
+    T = np.array([e.law.plan.T for e in experiments])
+    for _ in range(20):
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        qpos[:] = np.array([e.q0 for e in experiments]) + rng.normal(0, 0.05, qpos.shape)
+        qvel[:] = rng.normal(0, 1.0, qvel.shape)
+        time[:] = T * rng.uniform(-0.1, 1.1, len(T))
+        b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+        law.compiled = False
+        ref = law().copy()
+        law.compiled = True
+        fast = law()
+        assert np.abs(fast - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    assert law.compiled and np.abs(ref).max() > 1.0  # torques, not zeros
