@@ -119,7 +119,7 @@ class StopToRest:
 
     def acceleration(self, t: float) -> np.ndarray:
         """u(t) [rad/s^2], (n,), at time t [s] since reset (a fresh array)."""
-        if t >= self.T:
+        if t >= self.T:  # pragma: no mutate (t > T is equivalent: u(T) = slope (T/T - 1) = 0)
             return np.zeros_like(self._slope)
         return self._slope * (t / self.T - 1.0)
 

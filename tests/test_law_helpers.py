@@ -1,0 +1,62 @@
+"""Helpers of exercise 1's laws that the closed loop reaches only one way.
+
+ObstacleAvoidance.clearance() (the RPRVelocity environment's H_obs) has two forms: the
+three rods unrolled, for the RPR's geoms in link order, and the loop over the rows of
+``clearance_of`` for any other order; WeightedPseudoinverse.apply is J_M# v from the
+update's rows. Each against the closed forms of sim.analytic at seeded random states.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers.obstacle_avoidance import ObstacleAvoidance
+from controllers.weighted_pseudoinverse import WeightedPseudoinverse
+from sim.analytic import clearance as cl
+from sim.analytic import rpr
+from sim.model import build
+from sim.robots.rpr import LINK_GEOMS
+
+
+def _states(robot, seed: int, n: int = 12):
+    rng = np.random.default_rng(seed)
+    m = robot.model
+    for _ in range(n):
+        q = rng.uniform([-math.pi, 0.02, -math.pi], [math.pi, robot.params.l2 - 0.02, math.pi])
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        yield q, d, rng.uniform(-1, 1, 2)
+
+
+@pytest.mark.parametrize("geoms", [LINK_GEOMS, LINK_GEOMS[::-1], LINK_GEOMS[1:] + LINK_GEOMS[:1]])
+def test_clearance_is_H_obs_in_either_form(geoms):
+    robot = build("rpr")
+    m = robot.model
+    for q, d, center in _states(robot, 31):
+        law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=0.05, alpha=1.0,
+                                link_geoms=geoms)
+        assert law._unrolled == (geoms == LINK_GEOMS)
+        law.reset(m, d)
+        want = cl.rpr_clearance(robot.params, q, center, 0.05).value
+        assert law.clearance() == pytest.approx(want, abs=1e-9)
+        assert law.clearance() == law.clearance_of(d)[0]
+
+
+def test_apply_is_the_weighted_pseudoinverse_times_v():
+    robot = build("rpr")
+    m = robot.model
+    w = WeightedPseudoinverse(m, sigma_min=0.0, damping=0.0)
+    rng = np.random.default_rng(41)
+    for q, d, _ in _states(robot, 41, 10):
+        w.update(m, d)
+        v = rng.normal(0, 1, 2)
+        J, M = rpr.jacobian(robot.params, q), rpr.mass_matrix(robot.params, q)
+        want = np.linalg.solve(M, J.T) @ np.linalg.solve(J @ np.linalg.solve(M, J.T), v)
+        np.testing.assert_allclose(w.apply(float(v[0]), float(v[1])), want, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(w.apply(float(v[0]), float(v[1])), w.matrix() @ v,
+                                   rtol=0, atol=1e-12)
