@@ -156,7 +156,10 @@ def reference_torque(
         formulas: "corrected" or "printed".
     """
     qdot0 = np.asarray(qdot0, dtype=float)
-    u = np.zeros_like(qdot0) if t >= T else _slope(qdot0, T, formulas) * (t / T - 1.0)
+    if t >= T:  # pragma: no mutate (t > T is equivalent: u(T) = slope (T/T - 1) = 0)
+        u = np.zeros_like(qdot0)
+    else:
+        u = _slope(qdot0, T, formulas) * (t / T - 1.0)
     return np.asarray(M) @ u + np.asarray(bias)
 
 
