@@ -68,3 +68,15 @@ def test_the_table_shows_a_bounds_relation_and_margin_and_a_comparisons_toleranc
         assert check_cells(c.as_dict()) == check_cells(c)
     assert bound.as_dict()["note"] == "N"
     assert checks_markdown([bound]).splitlines()[2] == "| " + " | ".join(check_cells(bound)) + " |"
+
+
+def test_json_has_a_note_and_a_unit_only_when_given_and_keeps_the_values_shape():
+    d = compare("x", 1.0, 1.0, 0.0).as_dict()
+    assert "note" not in d and "unit" not in d
+    d = compare("x", 1.0, 1.0, 0.0, note="eq. (7)", unit="m").as_dict()
+    assert (d["note"], d["unit"]) == ("eq. (7)", "m")
+    # A number stays a number, a vector of one entry a list.
+    scalar, vector = compare("x", 2.0, 2.5, 1.0), compare("x", [2.0], [2.5], 1.0)
+    assert type(scalar.analytic) is float and scalar.simulated == 2.5
+    assert vector.analytic == [2.0] and vector.simulated == [2.5]
+    assert check_cells(scalar)[2:4] == ["2", "2.5"] and check_cells(vector)[2:4] == ["[2]", "[2.5]"]

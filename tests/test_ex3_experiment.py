@@ -16,7 +16,7 @@ import pytest
 from controllers.constrained_inverse_dynamics import tau_reference
 from sim import runner
 from sim.analytic.pr_segment import TIMING_LAWS, PRSegment
-from sim.errors import ScenarioError
+from sim.errors import ScenarioError, SimulationError
 from sim.exercises.ex3.exercise import EndEffector, NormalForce, lambda_weights
 from sim.loop import Trajectory
 from sim.model import build
@@ -307,3 +307,24 @@ def test_lambda_weights_refuse_what_else_could_act_on_the_sliders():
     m = build("pr_segment").model
     m.jnt_type[m.dof_jntid[0]] = mujoco.mjtJoint.mjJNT_HINGE
     _refused(m, "expected dof 0 to be a slider")
+
+
+@pytest.mark.parametrize("time_steps", [0, 10])
+def test_normal_force_probe_finds_no_row_among_other_constraints(time_steps):
+    # The equality off and three joint limits active: three efc rows, none of them the
+    # connect's (the first of them has id 0, as the equality does). 0 would pass for none.
+    robot = build("pr_segment")
+    m = robot.model
+    m.jnt_limited[:] = 1
+    m.jnt_range[:] = [5.0, 6.0]  # every joint below its range
+    d = mujoco.MjData(m)
+    d.eq_active[m.equality("on_segment").id] = 0
+    mujoco.mj_forward(m, d)
+    assert d.nefc == 3 and d.efc_id[0] == 0
+    assert (d.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT).all()
+    d.time = time_steps * m.opt.timestep
+    probe = NormalForce(m, PRSegment.from_params(robot.params))
+    with pytest.raises(SimulationError, match="no constraint row") as info:
+        probe(m, d, np.zeros(1))
+    step = max(time_steps - 1, 0)  # the step that started from the state before
+    assert info.value.step == step and info.value.time == pytest.approx(step * m.opt.timestep)
