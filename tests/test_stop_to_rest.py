@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers.stop_to_rest import BatchedStopToRest, StopToRest, reference_torque
+from controllers.stop_to_rest import BatchedStopToRest, StopToRest, reference_torque, scaled_time
 from sim.analytic import cubic_rest_plan as s
 from sim.model import build, full_mass_matrix
 
@@ -256,3 +256,12 @@ def test_law_refuses_a_model_whose_ctrl_is_not_tau():
         law.reset(robot.model, d)
     with pytest.raises(ValueError, match="T must be positive"):
         StopToRest(T=0.0)
+
+
+def test_scaled_time_is_T_prime_of_the_worst_joint_and_needs_a_bound_per_joint():
+    v, A = [1.0, -0.2, 0.6], [1.0, 0.1, 2.0]  # |v| / A = 1, 2, 0.3: joint 1 is i*
+    assert scaled_time(v, A) == pytest.approx(2 * 0.2 / 0.1, abs=1e-15)
+    assert scaled_time(v, A, formulas="printed") == pytest.approx((2 * 0.2 / 0.1) ** 0.5, abs=1e-15)
+    assert scaled_time(v, A) == pytest.approx(s.time_scale(np.array(v), 1.3, np.array(A)) * 1.3)
+    with pytest.raises(ValueError):  # a missing bound is not a joint without one
+        scaled_time(v, A[:2])
