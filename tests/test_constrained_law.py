@@ -202,3 +202,44 @@ def test_batched_law_refuses_mixed_episodes():
         BatchedConstrainedInverseDynamics(m, b, [one, printed])
     same = ConstrainedInverseDynamics(m, robot=an, plan=PathCubic(an, 2.0))
     assert BatchedConstrainedInverseDynamics(m, b, [one, same]).tau.shape == (2, 2)
+
+
+# The carriage and the arm on separate chains: M21 = 0 is not in MuJoCo's sparse M.
+SEPARATE = """<mujoco><option gravity="0 0 -9.81"/><worldbody>
+  <body name="carriage"><joint name="q1" type="slide" axis="0 0 1"/>
+    <geom type="box" size=".1 .1 .1" mass="3"/></body>
+  <body name="arm" pos="1 0 0"><joint name="q2" type="hinge" axis="0 -1 0"/>
+    <geom type="capsule" fromto="0 0 0 .5 0 0" size=".05" mass="2"/></body>
+</worldbody><actuator><motor name="f1" joint="q1"/><motor name="tau2" joint="q2"/></actuator>
+</mujoco>"""
+
+
+def test_without_M21_in_data_M_the_law_is_the_plants_inverse_dynamics():
+    m = mujoco.MjModel.from_xml_string(SEPARATE)
+    an = PRSegment.from_params(build("pr_segment").params)
+    plan = PathCubic(an, 1.5)
+    law = ConstrainedInverseDynamics(m, robot=an, plan=plan)
+    d = mujoco.MjData(m)
+    law.reset(m, d)
+    assert law._m21 is None and law._m11 is not None and law._m22 is not None
+    rng = np.random.default_rng(19)
+    M = np.zeros((2, 2))
+    for _ in range(10):
+        d.qpos[:] = [rng.uniform(-1, 1), rng.uniform(0.1, 3.0)]
+        d.qvel[:] = rng.normal(0, 1.5, 2)
+        d.time = rng.uniform(0, 1.5)
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, M)
+        assert M[1, 0] == 0.0
+        qdd = an.qddot(d.qpos, d.qvel, plan.vdot_d(d.time))  # (25)'s qddot_d
+        np.testing.assert_allclose(law(m, d), M @ qdd + d.qfrc_bias, rtol=1e-12, atol=1e-9)
+    b = mjbatch.Batch(m, nsim=2, nthread=1, persistent=True)
+    laws = [law, ConstrainedInverseDynamics(m, robot=an, plan=PathCubic(an, 1.5))]
+    b.bind("qpos")[:] = [[0.2, 0.7], [-0.3, 2.1]]
+    b.bind("qvel")[:] = [[0.5, -1.0], [0.1, 0.8]]
+    b.bind("time")[:] = [0.3, 1.1]
+    b.forward()
+    batched = BatchedConstrainedInverseDynamics(m, b, laws)
+    tau = batched().copy()
+    for e in range(2):
+        np.testing.assert_allclose(tau[e], laws[e](m, b.get_data(e)), rtol=1e-13, atol=1e-9)
