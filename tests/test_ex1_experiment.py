@@ -14,7 +14,7 @@ from sim.scenario import load
 from tests.conftest import SCENARIOS
 
 
-@pytest.fixture(scope="module", params=["ex1_ii", "ex1_avoid_ii"])
+@pytest.fixture(scope="module", params=["ex1_i", "ex1_avoid_ii"])
 def short_run(request):
     sc = load(SCENARIOS / f"{request.param}.yaml").with_overrides({"duration": 0.01})
     prepared = runner.prepare(sc)
