@@ -127,10 +127,11 @@ def option_source(setup: Mapping[str, Any] | None, section: str) -> Mapping[str,
     return setup.get(section) or {}
 
 
-# No damping by default; either default mutated alone is equivalent (the other keeps it off).
+# No damping by default; sigma_min's default mutated alone is equivalent (no damping to add,
+# and the flag is dropped).
 def min_energy_velocity(M: np.ndarray, J: np.ndarray, v: np.ndarray, *,
                         sigma_min: float = 0.0,  # pragma: no mutate
-                        damping: float = 0.0) -> np.ndarray:  # pragma: no mutate
+                        damping: float = 0.0) -> np.ndarray:
     """Reference eq. (2): J_M# v (n,) for M (n, n), J (m, n), v (m,), in plain numpy."""
     JM, _ = weighted_pseudoinverse(M, J, sigma_min=sigma_min, damping=damping)
     return JM @ np.asarray(v, dtype=float)

@@ -632,11 +632,12 @@ def clearance_gradient_reference(model: mujoco.MjModel, data: mujoco.MjData, bod
     return jac[:2].T @ (n / np.linalg.norm(n))
 
 
-# No damping by default; either default mutated alone is equivalent (the other keeps it off).
+# No damping by default; sigma_min's default mutated alone is equivalent (no damping to add,
+# and the flag is dropped).
 def obstacle_avoidance(M: np.ndarray, J: np.ndarray, v: np.ndarray, grad: np.ndarray, *,
                        alpha: float,
                        sigma_min: float = 0.0,  # pragma: no mutate
-                       damping: float = 0.0) -> np.ndarray:  # pragma: no mutate
+                       damping: float = 0.0) -> np.ndarray:
     """Reference eq. (6) in plain numpy: J_M# v + alpha (I - J_M# J) grad (n,)."""
     JM, _ = weighted_pseudoinverse(M, J, sigma_min=sigma_min, damping=damping)
     n = len(M)

@@ -138,10 +138,10 @@ class WeightedPseudoinverse:
         return np.array([[r.wx0, r.wy0], [r.wx1, r.wy1], [r.wx2, r.wy2]])
 
 
-# No damping by default; either default mutated alone is equivalent (the other keeps it off).
+# No damping by default (a sigma_min alone only sets the flag).
 def weighted_pseudoinverse(M: np.ndarray, J: np.ndarray, *,
-                           sigma_min: float = 0.0,  # pragma: no mutate
-                           damping: float = 0.0) -> tuple[np.ndarray, bool]:  # pragma: no mutate
+                           sigma_min: float = 0.0,
+                           damping: float = 0.0) -> tuple[np.ndarray, bool]:
     """Reference J_M# = M^-1 J^T (J M^-1 J^T)^-1, eq. (2), in plain numpy.
 
     Args:

@@ -4,6 +4,8 @@ ObstacleAvoidance.clearance() (the RPRVelocity environment's H_obs) has two form
 three rods unrolled, for the RPR's geoms in link order, and the loop over the rows of
 ``clearance_of`` for any other order; WeightedPseudoinverse.apply is J_M# v from the
 update's rows. Each against the closed forms of sim.analytic at seeded random states.
+The numpy references of (2) and (6) damp only with a damping given, and only strictly
+below sigma_min.
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers.obstacle_avoidance import ObstacleAvoidance
-from controllers.weighted_pseudoinverse import WeightedPseudoinverse
+from controllers.min_energy_velocity import min_energy_velocity
+from controllers.obstacle_avoidance import ObstacleAvoidance, obstacle_avoidance
+from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim.analytic import clearance as cl
 from sim.analytic import rpr
 from sim.model import build
@@ -60,3 +63,32 @@ def test_apply_is_the_weighted_pseudoinverse_times_v():
         np.testing.assert_allclose(w.apply(float(v[0]), float(v[1])), want, rtol=0, atol=1e-9)
         np.testing.assert_allclose(w.apply(float(v[0]), float(v[1])), w.matrix() @ v,
                                    rtol=0, atol=1e-12)
+
+
+def test_the_numpy_references_damp_only_with_a_damping_and_strictly_below_sigma_min():
+    robot = build("rpr")
+    rng = np.random.default_rng(43)
+    for q, _, v in _states(robot, 43, 6):
+        J, M = rpr.jacobian(robot.params, q), rpr.mass_matrix(robot.params, q)
+        X = np.linalg.solve(M, J.T)
+        exact = X @ np.linalg.inv(J @ X)  # J_M#, undamped
+        grad = rng.normal(0, 1, 3)
+        assert weighted_pseudoinverse(M, J)[1] is False
+        # Every state is below sigma_min = 1e6: flagged, but no damping is added by default.
+        JM, damped = weighted_pseudoinverse(M, J, sigma_min=1e6)
+        assert damped is True
+        np.testing.assert_allclose(JM, exact, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(min_energy_velocity(M, J, v, sigma_min=1e6), exact @ v,
+                                   rtol=0, atol=1e-12)
+        want = exact @ v + 0.7 * (np.eye(3) - exact @ J) @ grad
+        np.testing.assert_allclose(obstacle_avoidance(M, J, v, grad, alpha=0.7, sigma_min=1e6),
+                                   want, rtol=0, atol=1e-12)
+        # Given a damping, it is added on the diagonal of J M^-1 J^T.
+        JM, _ = weighted_pseudoinverse(M, J, sigma_min=1e6, damping=0.25)
+        np.testing.assert_allclose(JM, X @ np.linalg.inv(J @ X + 0.25 * np.eye(2)),
+                                   rtol=0, atol=1e-12)
+        # At sigma_min equal to the smallest singular value (the same bits), no damping.
+        sigma = np.linalg.svd(J @ X, compute_uv=False).min()
+        assert weighted_pseudoinverse(M, J, sigma_min=sigma, damping=0.25)[1] is False
+        assert weighted_pseudoinverse(M, J, sigma_min=np.nextafter(sigma, 1.0),
+                                      damping=0.25)[1] is True
