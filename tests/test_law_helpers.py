@@ -92,3 +92,38 @@ def test_the_numpy_references_damp_only_with_a_damping_and_strictly_below_sigma_
         assert weighted_pseudoinverse(M, J, sigma_min=sigma, damping=0.25)[1] is False
         assert weighted_pseudoinverse(M, J, sigma_min=np.nextafter(sigma, 1.0),
                                       damping=0.25)[1] is True
+
+
+def _nearest_rods(m, d, geoms, center, radius):
+    """clearance_of's tuple from the capsules' axes in plain numpy: (H, link, a, gap, b).
+
+    The rods in the model's geom order, as the law reads them: of two at the same
+    distance (a joint shared by two links), the first is the nearest.
+    """
+    ids = [m.geom(name).id for name in geoms]
+    order = sorted(range(len(ids)), key=ids.__getitem__)
+    dist, points = [], []
+    for g in sorted(ids):
+        p, z, h = d.geom_xpos[g, :2], d.geom_xmat[g].reshape(3, 3)[:2, 2], m.geom_size[g, 1]
+        a = p + np.clip((center - p) @ z, -h, h) * z
+        dist.append(np.linalg.norm(a - center))
+        points.append(a)
+    first, second = np.argsort(dist, kind="stable")[:2]
+    return (dist[first] - radius, order[first], *points[first], dist[second] - dist[first],
+            *points[second])
+
+
+@pytest.mark.parametrize("geoms", [LINK_GEOMS, LINK_GEOMS[::-1], LINK_GEOMS[1:] + LINK_GEOMS[:1],
+                                   (LINK_GEOMS[0], LINK_GEOMS[2])])
+def test_clearance_of_is_the_nearest_rod_and_the_gap_to_the_next(geoms):
+    # The last case leaves link2_geom out: its row of the slice is no rod and is skipped.
+    robot = build("rpr")
+    m = robot.model
+    for _, d, center in _states(robot, 37, 16):
+        law = ObstacleAvoidance(m, pdot_d=(0.1, 0.0), center=center, radius=0.05, alpha=1.0,
+                                link_geoms=geoms)
+        law.reset(m, d)
+        got = law.clearance_of(d)
+        want = _nearest_rods(m, d, geoms, center, 0.05)
+        assert got[1] == want[1]
+        np.testing.assert_allclose(np.delete(got, 1), np.delete(want, 1), rtol=0, atol=1e-12)
