@@ -173,16 +173,19 @@ class ObstacleAvoidance(MinEnergyVelocity):
         """Signed H_obs, eq. (7), of capsules with centres ``pos`` and z axes ``axis``."""
         cx, cy = self.center
         best = second = math.inf  # squared distances [m^2]
-        link = -1
-        ax = ay = bx = by = 0.0
+        # Both overwritten: link and a by the first rod (any finite distance is < inf), b by
+        # the second; with one rod gap is inf and b is never read.
+        link = -1  # pragma: no mutate (overwritten, see above)
+        ax = ay = bx = by = 0.0  # pragma: no mutate (overwritten, see above)
         k = 0
-        for (x, y, _), (zx, zy), h in zip(pos, axis, self._half_rows, strict=True):
+        # strict: pos, axis and the half-lengths are all rows lo:hi (no mutate: equivalent).
+        for (x, y, _), (zx, zy), h in zip(pos, axis, self._half_rows, strict=True):  # pragma: no mutate
             if h > 0.0:  # a link rod; other rows of the slice are skipped
                 # The rod is centre + s z, s in [-h, h], z a unit vector in the plane.
                 s = (cx - x) * zx + (cy - y) * zy
-                if s > h:
+                if s > h:  # pragma: no mutate (>= is equivalent: at s = h, s = h)
                     s = h
-                elif s < -h:
+                elif s < -h:  # pragma: no mutate (<= is equivalent: at s = -h, s = -h)
                     s = -h
                 px = x + s * zx
                 py = y + s * zy
@@ -192,7 +195,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
                 if dist < best:
                     second, bx, by = best, ax, ay
                     best, link, ax, ay = dist, self._link_of[k], px, py
-                elif dist < second:
+                elif dist < second:  # pragma: no mutate (<= picks another rod at the same distance)
                     second, bx, by = dist, px, py
             k += 1
         near = _sqrt(best)
@@ -223,17 +226,17 @@ class ObstacleAvoidance(MinEnergyVelocity):
         x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
         zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
         s = (cx - x0) * zx0 + (cy - y0) * zy0
-        s = h0 if s > h0 else n0 if s < n0 else s
+        s = h0 if s > h0 else n0 if s < n0 else s  # pragma: no mutate (>=, <= clamp to the same s)
         dx = x0 + s * zx0 - cx
         dy = y0 + s * zy0 - cy
         d0 = dx * dx + dy * dy  # squared distances [m^2]
         s = (cx - x1) * zx1 + (cy - y1) * zy1
-        s = h1 if s > h1 else n1 if s < n1 else s
+        s = h1 if s > h1 else n1 if s < n1 else s  # pragma: no mutate (>=, <= clamp to the same s)
         dx = x1 + s * zx1 - cx
         dy = y1 + s * zy1 - cy
         d1 = dx * dx + dy * dy
         s = (cx - x2) * zx2 + (cy - y2) * zy2
-        s = h2 if s > h2 else n2 if s < n2 else s
+        s = h2 if s > h2 else n2 if s < n2 else s  # pragma: no mutate (>=, <= clamp to the same s)
         dx = x2 + s * zx2 - cx
         dy = y2 + s * zy2 - cy
         d2 = dx * dx + dy * dy
@@ -290,15 +293,15 @@ class ObstacleAvoidance(MinEnergyVelocity):
             x0, y0, _, x1, y1, _, x2, y2, _ = self._pos3.tolist()
             zx0, zy0, _, zx1, zy1, _, zx2, zy2, _ = self._axis3.tolist()
             s = (cx - x0) * zx0 + (cy - y0) * zy0
-            s = h0 if s > h0 else n0 if s < n0 else s
+            s = h0 if s > h0 else n0 if s < n0 else s  # pragma: no mutate (>=, <= clamp to the same s)
             ax = x0 + s * zx0
             ay = y0 + s * zy0
             s = (cx - x1) * zx1 + (cy - y1) * zy1
-            s = h1 if s > h1 else n1 if s < n1 else s
+            s = h1 if s > h1 else n1 if s < n1 else s  # pragma: no mutate (>=, <= clamp to the same s)
             p1x = x1 + s * zx1
             p1y = y1 + s * zy1
             s = (cx - x2) * zx2 + (cy - y2) * zy2
-            s = h2 if s > h2 else n2 if s < n2 else s
+            s = h2 if s > h2 else n2 if s < n2 else s  # pragma: no mutate (>=, <= clamp to the same s)
             p2x = x2 + s * zx2
             p2y = y2 + s * zy2
             dx = ax - cx
