@@ -15,9 +15,14 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from mujoco import batch as mjbatch
 
 from controllers.min_energy_velocity import min_energy_velocity
-from controllers.obstacle_avoidance import ObstacleAvoidance, obstacle_avoidance
+from controllers.obstacle_avoidance import (
+    BatchedObstacleAvoidance,
+    ObstacleAvoidance,
+    obstacle_avoidance,
+)
 from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
 from sim.analytic import clearance as cl
 from sim.analytic import rpr
@@ -127,3 +132,38 @@ def test_clearance_of_is_the_nearest_rod_and_the_gap_to_the_next(geoms):
         want = _nearest_rods(m, d, geoms, center, 0.05)
         assert got[1] == want[1]
         np.testing.assert_allclose(np.delete(got, 1), np.delete(want, 1), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("geoms", [LINK_GEOMS, LINK_GEOMS[::-1], (LINK_GEOMS[0], LINK_GEOMS[2])])
+def test_the_batched_law_is_the_one_episode_law_for_rods_in_any_rows(geoms):
+    # link1_geom and link3_geom alone are not consecutive geoms: the batched law gathers
+    # their rows each step instead of reading them through a view made once.
+    robot = build("rpr")
+    m = robot.model
+    states = list(_states(robot, 53, 8))
+    first, second = states[:4], states[4:]
+    laws = [ObstacleAvoidance(m, pdot_d=(0.1, -0.05), center=c, radius=0.05, alpha=0.8,
+                              link_geoms=geoms) for _, _, c in first]
+    b = mjbatch.Batch(m, nsim=len(laws), nthread=1, persistent=True)
+    b.bind("qpos")[:] = [q for q, _, _ in first]
+    b.forward()
+    batched = BatchedObstacleAvoidance(m, b, laws, [m] * len(laws))
+    assert isinstance(batched._rows, slice) == (len(geoms) == 3)
+    batched.reset()
+    datas = [b.get_data(e) for e in range(len(laws))]
+    for e, law in enumerate(laws):
+        law.reset(m, datas[e])
+    # A second state far from the first: the closest point jumps, central differences.
+    for step, states_now in enumerate((first, second)):
+        if step:
+            b.bind("qpos")[:] = [q for q, _, _ in states_now]
+            b.forward()
+            datas = [b.get_data(e) for e in range(len(laws))]
+        qdot_r = batched().T.copy()
+        for e, law in enumerate(laws):
+            np.testing.assert_allclose(qdot_r[e], law(m, datas[e]), rtol=0, atol=1e-12)
+            assert (batched.H[e], batched.link[e], batched.used_fd[e]) == (
+                pytest.approx(law.H, abs=1e-12), law.link, law.used_fd)
+            np.testing.assert_allclose(batched.closest[e], law.closest, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batched.grad[e], law.grad, rtol=0, atol=1e-12)
+        assert (batched.used_fd == bool(step)).all()
