@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim import runner
+from sim import diagnosis, runner
+from sim.exercises.ex1.exercise import REFERENCE_II
 from sim.scenario import load
 from tests.conftest import SCENARIOS
 
@@ -40,3 +41,15 @@ def test_the_answers_read_the_first_command(short_run):
     e, tr = short_run
     assert np.abs(tr.command[1] - tr.command[0]).max() > 0  # the two differ
     np.testing.assert_array_equal(e.answer_values(tr)["qdot_r"], tr.command[0])
+
+
+def test_half_the_null_space_term_is_named_as_the_printed_factor_of_8(short_run):
+    e, tr = short_run
+    if not e.avoid:
+        pytest.skip("law [i] has no null-space term")
+    rows = np.searchsorted(tr.t, e.reference_curves(tr)[0].t)
+    columns = e.terms(tr, rows)
+    half = columns["JM_pinv_pdot"] + 0.5 * columns["nullspace_grad_H"]  # grad H with (8)'s 1/2
+    d = diagnosis.fit(REFERENCE_II, half, columns, factors=e.known_factors())
+    (term,) = [t for t in d.terms if t.id == "nullspace_grad_H"]
+    assert "has an extra factor 0.5 = the factor 1/2 printed in (8), E3" in term.message
