@@ -446,7 +446,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         # views, made once; rods that are not consecutive geoms are gathered per step.
         self._views = None if not isinstance(self._rows, slice) else (
             self._gpos[:, self._rows, 0:2].transpose(2, 1, 0),
-            self._gmat[:, self._rows, 2:6:3].transpose(2, 1, 0))
+            self._gmat[:, self._rows, 2:6:3].transpose(2, 1, 0))  # pragma: no mutate (2:7:3 is 2, 5 too)
         self._diff = np.zeros((2, k, nsim))
         self._pt = np.zeros((2, k, nsim))  # each rod's point nearest P_obs [m]
         self._s = np.zeros((k, nsim))
@@ -492,7 +492,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         # The closest rod k and the next one j of each episode, as entries k nsim + e of
         # the flat rows (np.take: cheaper than fancy indexing).
         nsim = dist.shape[1]
-        flat, points = dist.reshape(-1), pt.reshape(2, -1)
+        flat, points = dist.reshape(-1), pt.reshape(2, -1)  # pragma: no mutate (numpy reads -2 as -1)
         k = np.argmin(dist, axis=0)
         self.link = self._link_of[k]
         k *= nsim

@@ -239,7 +239,7 @@ class BatchedVelocityLoop:
         e, MT, prod, tau = self._eT, self._MT, self._prod, self._tauT
         np.subtract(qdot_r, self._qvelT, out=e)
         e *= self.kv
-        np.take(self._MT_rows, self._full, axis=0, out=MT.reshape(9, -1))
+        np.take(self._MT_rows, self._full, axis=0, out=MT.reshape(9, -1))  # pragma: no mutate (-2 is -1)
         np.multiply(MT, e[:, None], out=prod)  # M[i, j] e_j at [j, i]
         np.add(prod[0], prod[1], out=tau)
         tau += prod[2]

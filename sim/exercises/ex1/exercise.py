@@ -376,7 +376,8 @@ class Experiment:
             out["JM_pinv_pdot"][j] = min_energy.least_energy_command(M, J, v[j])
             out["J_pinv_pdot"][j] = np.linalg.pinv(J) @ v[j]
             if self.avoid:
-                assert self.obstacle is not None and cfg is not None  # law [ii] has both
+                # Law [ii] has both (a narrowing for mypy: with or, the same).
+                assert self.obstacle is not None and cfg is not None  # pragma: no mutate
                 grad, _, _ = clearance.rpr_gradient(
                     p, q, np.array(self.obstacle.center), self.obstacle.radius,
                     switch_tol=cfg.switch_tol, fd_step=cfg.fd_step)
