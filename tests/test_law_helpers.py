@@ -23,7 +23,11 @@ from controllers.obstacle_avoidance import (
     ObstacleAvoidance,
     obstacle_avoidance,
 )
-from controllers.weighted_pseudoinverse import WeightedPseudoinverse, weighted_pseudoinverse
+from controllers.weighted_pseudoinverse import (
+    BatchedWeightedPseudoinverse,
+    WeightedPseudoinverse,
+    weighted_pseudoinverse,
+)
 from sim.analytic import clearance as cl
 from sim.analytic import rpr
 from sim.model import build
@@ -167,3 +171,28 @@ def test_the_batched_law_is_the_one_episode_law_for_rods_in_any_rows(geoms):
             np.testing.assert_allclose(batched.closest[e], law.closest, rtol=0, atol=1e-12)
             np.testing.assert_allclose(batched.grad[e], law.grad, rtol=0, atol=1e-12)
         assert (batched.used_fd == bool(step)).all()
+
+
+def test_the_batched_weighted_pseudoinverse_damps_as_the_one_episode_form():
+    # Half of the episodes below a sigma_min above every state's smallest singular value
+    # (damped), half with sigma_min 0; each damping its own.
+    robot = build("rpr")
+    m = robot.model
+    states = [q for q, _, _ in _states(robot, 59, 6)]
+    sigma = np.array([10.0, 0.0, 10.0, 0.0, 10.0, 0.0])
+    damping = np.array([1e-2, 1e-2, 0.3, 0.3, 2.0, 2.0])
+    b = mjbatch.Batch(m, nsim=len(states), nthread=1, persistent=True)
+    b.bind("qpos")[:] = states
+    b.forward()
+    batched = BatchedWeightedPseudoinverse(m, b, m.site("ee").id, sigma_min=sigma, damping=damping)
+    batched.update()
+    assert list(batched.damped) == [True, False] * 3
+    for e in range(len(states)):
+        one = WeightedPseudoinverse(m, sigma_min=sigma[e], damping=damping[e])
+        one.update(m, b.get_data(e))
+        assert batched.damped[e] == one.damped
+        np.testing.assert_allclose(batched.J[e], one.J, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batched.X[e], one.X.T, rtol=0, atol=1e-12)
+        inv = batched.inv[e]
+        JM = batched.X[e] @ np.array([[inv[0], inv[1]], [inv[1], inv[2]]])
+        np.testing.assert_allclose(JM, one.matrix(), rtol=0, atol=1e-10)
