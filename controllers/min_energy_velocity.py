@@ -207,7 +207,7 @@ class BatchedMinEnergyVelocity:
         # y_x = i_xx v_x + i_xy v_y, y_y = i_xy v_x + i_yy v_y, both rows at once.
         inv = self.pinv._invT
         np.multiply(inv[0:2], v[0], out=y)
-        np.multiply(inv[1:3], v[1], out=pair)
+        np.multiply(inv[1:3], v[1], out=pair)  # pragma: no mutate (inv has 3 rows: 1:4 is 1:3)
         y += pair
 
     def _apply(self, y: np.ndarray, out: np.ndarray) -> None:
