@@ -173,22 +173,34 @@ def test_the_batched_law_is_the_one_episode_law_for_rods_in_any_rows(geoms):
         assert (batched.used_fd == bool(step)).all()
 
 
-def test_the_batched_weighted_pseudoinverse_damps_as_the_one_episode_form():
-    # Half of the episodes below a sigma_min above every state's smallest singular value
-    # (damped), half with sigma_min 0; each damping its own.
+def _with_sites_on_links():
+    """The RPR with sites "low" on link1 and "mid" on link2: Jacobians over 1 and 2 dofs."""
     robot = build("rpr")
-    m = robot.model
+    spec = robot.definition.spec(robot.params)
+    spec.body("link1").add_site(name="low", pos=[0.1, 0.0, 0.0])
+    spec.body("link2").add_site(name="mid", pos=[0.1, 0.0, 0.0])
+    return spec.compile()
+
+
+@pytest.mark.parametrize("site", ["ee", "mid", "low"])
+def test_the_batched_weighted_pseudoinverse_damps_as_the_one_episode_form(site):
+    # Half of the episodes below a sigma_min above every state's smallest singular value
+    # (damped), half with sigma_min 0; each damping its own. "ee" is on the payload, a
+    # body without dofs (its parent's chain, all three dofs); "mid" has two, "low" one.
+    robot = build("rpr")
+    m = robot.model if site == "ee" else _with_sites_on_links()
     states = [q for q, _, _ in _states(robot, 59, 6)]
-    sigma = np.array([10.0, 0.0, 10.0, 0.0, 10.0, 0.0])
+    # With one dof J M^-1 J^T is singular: every episode of "low" is damped.
+    sigma = np.array([10.0, 0.0, 10.0, 0.0, 10.0, 0.0]) if site != "low" else np.full(6, 10.0)
     damping = np.array([1e-2, 1e-2, 0.3, 0.3, 2.0, 2.0])
     b = mjbatch.Batch(m, nsim=len(states), nthread=1, persistent=True)
     b.bind("qpos")[:] = states
     b.forward()
-    batched = BatchedWeightedPseudoinverse(m, b, m.site("ee").id, sigma_min=sigma, damping=damping)
+    batched = BatchedWeightedPseudoinverse(m, b, m.site(site).id, sigma_min=sigma, damping=damping)
     batched.update()
-    assert list(batched.damped) == [True, False] * 3
+    assert list(batched.damped) == list(sigma > 0)
     for e in range(len(states)):
-        one = WeightedPseudoinverse(m, sigma_min=sigma[e], damping=damping[e])
+        one = WeightedPseudoinverse(m, site, sigma_min=sigma[e], damping=damping[e])
         one.update(m, b.get_data(e))
         assert batched.damped[e] == one.damped
         np.testing.assert_allclose(batched.J[e], one.J, rtol=0, atol=1e-12)
