@@ -25,10 +25,10 @@ from types import SimpleNamespace
 from typing import Any, Literal
 
 import mujoco
-import numba
 import numpy as np
 
 from sim.analytic.pr_segment import TIMING_LAWS, PathCubic, PRSegment, Q2Cubic
+from sim.kernels import jit
 
 Formulas = Literal["corrected", "printed"]
 
@@ -250,7 +250,7 @@ class BatchedConstrainedInverseDynamics:
         return tau
 
 
-@numba.njit(cache=True)
+@jit
 def _tau_kernel(qpos: np.ndarray, qvel: np.ndarray, M: np.ndarray, bias: np.ndarray,
                 time: np.ndarray, consts: np.ndarray, idx: np.ndarray, mode: int,
                 tau: np.ndarray) -> None:

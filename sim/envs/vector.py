@@ -28,7 +28,6 @@ from typing import Any
 
 import gymnasium as gym
 import mujoco
-import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
@@ -36,6 +35,7 @@ from mujoco import batch as mjbatch
 
 from sim.environment import TestbedEnv
 from sim.errors import SimulationError
+from sim.kernels import jit
 
 VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 NONE = mujoco.mjtStage.mjSTAGE_NONE.value
@@ -311,7 +311,7 @@ class TestbedVectorEnv(gym.vector.VectorEnv):
         self.proto.close()
 
 
-@numba.njit(cache=True)
+@jit
 def _action_map(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, half: np.ndarray,
                 mid: np.ndarray, normalized: bool, out: np.ndarray) -> bool:
     """The physical commands of actions ``a`` (N, na) into ``out``; False if one is not finite.
@@ -333,7 +333,7 @@ def _action_map(a: np.ndarray, lo: np.ndarray, hi: np.ndarray, half: np.ndarray,
     return True
 
 
-@numba.njit(cache=True)
+@jit
 def _clip(obs: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> bool:
     """fmin(fmax(obs, lo), hi) into ``out`` (N, no); whether a value changed (a NaN does)."""
     changed = False

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from sim.actuation import _dense_addresses
 from sim.envs.vector import TestbedVectorEnv
 from sim.exercises.ex1.env import RPRVelocityEnv
+from sim.kernels import jit
 
 
 class RPRVelocityVectorEnv(TestbedVectorEnv):
@@ -185,7 +185,7 @@ class RPRVelocityVectorEnv(TestbedVectorEnv):
         return r, hit, any_hit
 
 
-@numba.njit(cache=True)
+@jit
 def _velocity_loop(u: np.ndarray, qvel: np.ndarray, M: np.ndarray, bias: np.ndarray,
                    adr: np.ndarray, kv: float, ctrl: np.ndarray) -> None:
     """The velocity loop's torques M kv (q'_r - q') + c + g of every episode into ctrl (N, 3).
@@ -203,7 +203,7 @@ def _velocity_loop(u: np.ndarray, qvel: np.ndarray, M: np.ndarray, bias: np.ndar
         ctrl[e, 2] = m20 * d0 + m21 * d1 + m22 * d2 + bias[e, 2]
 
 
-@numba.njit(cache=True)
+@jit
 def _observe_rewarded(state_qv: np.ndarray, time: np.ndarray, pxy: np.ndarray,
                       pdot: np.ndarray, geom_xpos: np.ndarray, geom_xmat: np.ndarray,
                       lo: int, k: int, half: np.ndarray, cx: float, cy: float, radius: float,

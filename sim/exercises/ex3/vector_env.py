@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from sim.envs.vector import VEL, TestbedVectorEnv
 from sim.exercises.ex3.env import PRSegmentEnv
+from sim.kernels import jit
 
 
 class PRSegmentVectorEnv(TestbedVectorEnv):
@@ -108,7 +108,7 @@ class PRSegmentVectorEnv(TestbedVectorEnv):
         return reward, goal, True
 
 
-@numba.njit(cache=True)
+@jit
 def _observe_rewarded(state: np.ndarray, columns: np.ndarray, p: np.ndarray, u3: np.ndarray,
                       au: float, w_force: float, length: float, goal_tol: float,
                       buf: np.ndarray, reward: np.ndarray, goal: np.ndarray) -> bool:
