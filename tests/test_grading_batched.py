@@ -47,7 +47,7 @@ def _items(scenario: str, n: int, seed: int = 0) -> list[tuple[int, object, dict
 def _both(law: str, items: list, limits: Limits = FAST) -> tuple[list, list]:
     """The batched judge's records and the per-variant lockstep path's, each its own process."""
     with LawProcess(law, limits=limits) as process:
-        batched = g.run_variants(process, items)
+        batched = g.run_variants(process, items, lanes=1)
     with LawProcess(law, limits=limits) as process:
         alone = g.run_lockstep(process, items)
     return batched, alone
@@ -186,7 +186,7 @@ def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_pat
     limits = Limits(step=1.0, load=10.0)
     t0 = time.monotonic()
     with LawProcess(law, limits=limits) as process:
-        batched = g.run_variants(process, items)
+        batched = g.run_variants(process, items, lanes=1)
         assert not process.alive  # killed: its namespace went with it
     assert time.monotonic() - t0 < 60.0  # the judge did not wait for the law's 120 s
     for v in batched:  # the process held every variant: each fails with the reason
@@ -210,10 +210,10 @@ def test_more_variants_than_slots_run_in_groups(monkeypatch):
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
     items = _items("ex3.yaml", 4)
     with LawProcess(law, limits=FAST) as process:
-        together = g.run_variants(process, items)
+        together = g.run_variants(process, items, lanes=1)
     monkeypatch.setattr(w, "MAX_SLOTS", 2)
     with LawProcess(law, limits=FAST) as process:
-        grouped = g.run_variants(process, items)
+        grouped = g.run_variants(process, items, lanes=1)
     assert [(v.checks, v.reason) for v in grouped] == [(v.checks, v.reason) for v in together]
 
 
@@ -224,3 +224,20 @@ def test_only_exercises_with_a_commanded_batched_form_are_batched():
     ranged = load(SCENARIOS / "ex3.yaml").with_overrides({"params.joint_range": {"q2": [-3, 3]}})
     assert not commanded.takes_commands(ranged)
     assert not bj.batchable([])
+
+
+def test_one_lane_is_stepped_on_the_batch_and_two_lanes_in_lockstep(monkeypatch):
+    """A grade alone overlaps its two lanes; a folder with every core busy takes the batch."""
+    calls: list[int] = []
+    real = bj.run_batched
+    monkeypatch.setattr(bj, "run_batched", lambda p, v: calls.append(len(v)) or real(p, v))
+    law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    items = _items("ex3.yaml", 2)
+    with LawProcess(law, limits=FAST) as process:
+        two = g.run_variants(process, items, lanes=2)
+    assert calls == []
+    with LawProcess(law, limits=FAST) as process:
+        one = g.run_variants(process, items, lanes=1)
+    assert calls == [3]
+    assert [v.failed_checks for v in one] == [v.failed_checks for v in two]
+    assert all(not v.passed for v in one)  # the wrong law fails on both paths

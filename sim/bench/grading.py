@@ -124,9 +124,10 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
 
     ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
-    Apart: as ``testbed grade`` runs them (``run_variants``: on one mujoco.batch where the
-    exercise has a batched form, else in lockstep), the laws in one law process in its
-    sandbox, started once (its start is timed too, as ``start``). What the time per variant is
+    Apart: as ``testbed grade`` runs one submission (``run_variants`` with its default
+    lanes: in lockstep, the judge stepping one lane while the law answers the other), the
+    laws in one law process in its sandbox, started once (its start is timed too, as
+    ``start``). What the time per variant is
     made of: ``law`` [s], the law's own calls in-process (so ``here - law`` is the
     judge's stepping, recording and checks), and ``forward`` [s], the state's copies
     (mj_getState, mj_setState) and the worker's mj_step1 before every call;

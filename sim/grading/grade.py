@@ -247,14 +247,17 @@ def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
 
 def run_variants(process: LawProcess, variants: Sequence[tuple[int, Any, dict[str, Any]]],
                  *, lanes: int = w.LANES) -> list[Variant]:
-    """Judge a submission's variants with the law in ``process``: batched where it can be.
+    """Judge a submission's variants with the law in ``process``: the faster way here.
 
-    Where every variant's exercise has a batched form taking commands
+    With one lane (``lanes=1``: every core is busy grading another submission) and where
+    every variant's exercise has a batched form taking commands
     (sim.grading.batched_judge), the variants are stepped on one mujoco.batch with one
-    round trip per control step for all of them; else ``run_lockstep``. Both give the
-    same records.
+    round trip per control step for all of them: the least CPU per variant-step. Else
+    ``run_lockstep`` in ``lanes`` lanes, whose judge steps one lane while the law
+    process answers the other: on a core left free, that overlap beats the batch's
+    turn-taking (one grade alone). Both give the same records.
     """
-    if not batched_judge.batchable(variants):
+    if lanes > 1 or not batched_judge.batchable(variants):
         return run_lockstep(process, variants, lanes=lanes)
     ends = batched_judge.run_batched(process, variants)
     out = [_judged(index, end, data) if isinstance(end, runner.Result) else
