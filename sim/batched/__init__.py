@@ -277,15 +277,7 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
         widths = row_widths(m, first.probes, first.controller)
         memory_budget.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
 
-    b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
-    if any(model is not m for model in models):
-        b.set_models(models)
-    qpos, qvel, ctrl, qacc = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("qacc")
-    b.reset(stage=_NONE)
-    qpos[:] = np.array([e.q0 for e in experiments])
-    qvel[:] = np.array([e.qdot0 for e in experiments])
-    b.forward()  # as Simulation.reset: mj_forward at t = 0
-    _check_initial(b, experiments)
+    b, (qpos, qvel, ctrl, qacc) = _started(m, models, experiments, nthread)
     module = _module(sc.controller.type)
     episodes = module.Episodes(experiments, b, m)
     names = [p.name for p in first.probes]
@@ -360,6 +352,25 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
                                 command=C[:n, e], signals={k: v[:n, e] for k, v in S.items()}))
     return trajs
 
+
+
+def _started(m: mujoco.MjModel, models: Sequence[mujoco.MjModel], experiments: Sequence[Any],
+             nthread: int) -> tuple[mjbatch.Batch, tuple[np.ndarray, ...]]:
+    """A batch of the experiments at t = 0, as Simulation.reset, and its bound fields.
+
+    mj_forward at each initial state, checked by ``_check_initial``; the fields bound
+    are qpos, qvel, ctrl and qacc, in that order.
+    """
+    b = mjbatch.Batch(m, nsim=len(experiments), nthread=nthread, persistent=True)
+    if any(model is not m for model in models):
+        b.set_models(models)
+    qpos, qvel, ctrl, qacc = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("qacc")
+    b.reset(stage=_NONE)
+    qpos[:] = np.array([e.q0 for e in experiments])
+    qvel[:] = np.array([e.qdot0 for e in experiments])
+    b.forward()
+    _check_initial(b, experiments)
+    return b, (qpos, qvel, ctrl, qacc)
 
 def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
     """The initial states MuJoCo flags are bad input, as sim.runner.prepare reports them."""

@@ -35,11 +35,10 @@ from typing import Any, Protocol
 
 import mujoco
 import numpy as np
-from mujoco import batch as mjbatch
 
 from sim import memory_budget
 from sim.actuation import Torque
-from sim.batched import _NONE, _VEL, _check_initial, _layout, _module
+from sim.batched import _VEL, _layout, _module, _started
 from sim.errors import SimulationError
 from sim.law import LawError
 from sim.law_failures import non_finite
@@ -116,15 +115,7 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     widths = row_widths(m, first.probes, first.controller)
     memory_budget.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
 
-    b = mjbatch.Batch(m, nsim=nsim, nthread=nthread, persistent=True)
-    if any(model is not m for model in models):
-        b.set_models(models)
-    qpos, qvel, ctrl, qacc = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("qacc")
-    b.reset(stage=_NONE)
-    qpos[:] = np.array([e.q0 for e in experiments])
-    qvel[:] = np.array([e.qdot0 for e in experiments])
-    b.forward()  # as Simulation.reset: mj_forward at t = 0
-    _check_initial(b, experiments)
+    b, (qpos, qvel, ctrl, qacc) = _started(m, models, experiments, nthread)
     answer: list[np.ndarray] = [np.zeros((nsim, m.nu))]
     failed: dict[int, SimulationError] = {}
     # What each control step asks: the episodes still stepping, and their failures.
