@@ -308,39 +308,41 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
     # The episodes still stepping (None: all); each stops at its own end.
     changes = set(ends.tolist())
     ids: np.ndarray | None = None
-    for j in range(n_steps):
-        r = j - start if summary is not None else j  # the step's recorded row
-        if j in changes:
-            active = np.flatnonzero(ends > j)
-            ids = None if len(active) == nsim else active
-        if summary is None:
-            Q[j] = qpos
-            V[j] = qvel
-        if j % spc == 0:
-            with np.errstate(all="ignore"):  # a diverging episode: _check_chunk names it
+    # A diverging episode's law may overflow: _check_chunk names the episode. The state
+    # is set once for the loop: entering np.errstate costs microseconds at every step.
+    with np.errstate(all="ignore"):
+        for j in range(n_steps):
+            r = j - start if summary is not None else j  # the step's recorded row
+            if j in changes:
+                active = np.flatnonzero(ends > j)
+                ids = None if len(active) == nsim else active
+            if summary is None:
+                Q[j] = qpos
+                V[j] = qvel
+            if j % spc == 0:
                 command = episodes.control()  # writes ctrl
-        C[r] = command
-        if summary is None:
-            for read, out, shape in before:
-                out[j] = read().reshape(shape)
-        step(ids=ids, stage=_VEL)
-        U[r] = ctrl
-        A[r] = qacc
-        if summary is None:
-            for read, out, shape in after:
-                out[j] = read().reshape(shape)
-        else:
-            summary.step(j, command)
-        if j + 1 - start == CHECK_EVERY or j + 1 == n_steps:
-            first_row = 0 if summary is not None else start
-            _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h, first_row=first_row)
-            if progress is not None:
-                progress(nsim * (j + 1 - start) / n_steps)
-            start = j + 1
-        if summary is None and j + 1 in changes:  # the final state of the episodes ending here
-            done = ends == j + 1
-            Q[j + 1, done] = qpos[done]
-            V[j + 1, done] = qvel[done]
+            C[r] = command
+            if summary is None:
+                for read, out, shape in before:
+                    out[j] = read().reshape(shape)
+            step(ids=ids, stage=_VEL)
+            U[r] = ctrl
+            A[r] = qacc
+            if summary is None:
+                for read, out, shape in after:
+                    out[j] = read().reshape(shape)
+            else:
+                summary.step(j, command)
+            if j + 1 - start == CHECK_EVERY or j + 1 == n_steps:
+                first_row = 0 if summary is not None else start
+                _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h, first_row=first_row)
+                if progress is not None:
+                    progress(nsim * (j + 1 - start) / n_steps)
+                start = j + 1
+            if summary is None and j + 1 in changes:  # the final state of the episodes ending here
+                done = ends == j + 1
+                Q[j + 1, done] = qpos[done]
+                V[j + 1, done] = qvel[done]
     if summary is not None:
         return list(summary.result())
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)

@@ -151,47 +151,50 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     running = np.flatnonzero(active)
     start = 0  # the chunk's first step
     command = np.zeros((nsim, nu))
-    for j in range(n_steps):
-        if not running.size:
-            break
-        Q[:, j] = qpos
-        V[:, j] = qvel
-        if j % spc == 0:
-            law_failed.clear()
-            with np.errstate(all="ignore"):
+    end_steps = set(ends.tolist())
+    # A diverging episode's law may overflow: its chunk check names it. The state is set
+    # once for the loop: entering np.errstate costs microseconds at every step.
+    with np.errstate(all="ignore"):
+        for j in range(n_steps):
+            if not running.size:
+                break
+            Q[:, j] = qpos
+            V[:, j] = qvel
+            if j % spc == 0:
+                law_failed.clear()
                 command = episodes.control()  # writes ctrl
-            if law_failed:  # they stop here: the loop's failure at step j
-                for e, exc in law_failed.items():
-                    failed[e] = _law_failure(b, e, exc, C, A, U, start, j, h, experiments[e])
-                    active[e] = False
+                if law_failed:  # they stop here: the loop's failure at step j
+                    for e, exc in law_failed.items():
+                        failed[e] = _law_failure(b, e, exc, C, A, U, start, j, h, experiments[e])
+                        active[e] = False
+                    running = np.flatnonzero(active)
+                    ids = running
+                    if not running.size:
+                        break
+            C[:, j] = command
+            for read, out, shape in before:
+                out[:, j] = read().reshape(shape)
+            b.step(ids=ids, stage=_VEL)
+            U[:, j] = ctrl
+            A[:, j] = qacc
+            for read, out, shape in after:
+                out[:, j] = read().reshape(shape)
+            if (j + 1) % CHECK_EVERY == 0 or j + 1 in end_steps:
+                last = ends == j + 1
+                due = np.flatnonzero(active & (last | ((j + 1) % CHECK_EVERY == 0)))
+                for e in due.tolist():
+                    chunk = _chunk_failure(b, e, C, A, U, start, j + 1, h, experiments[e])
+                    if chunk is not None:
+                        failed[e] = chunk
+                        active[e] = False
+                    elif last[e]:
+                        Q[e, j + 1] = qpos[e]
+                        V[e, j + 1] = qvel[e]
+                        active[e] = False
+                if (j + 1) % CHECK_EVERY == 0:
+                    start = j + 1
                 running = np.flatnonzero(active)
-                ids = running
-                if not running.size:
-                    break
-        C[:, j] = command
-        for read, out, shape in before:
-            out[:, j] = read().reshape(shape)
-        b.step(ids=ids, stage=_VEL)
-        U[:, j] = ctrl
-        A[:, j] = qacc
-        for read, out, shape in after:
-            out[:, j] = read().reshape(shape)
-        last = ends == j + 1
-        if (j + 1) % CHECK_EVERY == 0 or last.any():
-            due = np.flatnonzero(active & (last | ((j + 1) % CHECK_EVERY == 0)))
-            for e in due.tolist():
-                chunk = _chunk_failure(b, e, C, A, U, start, j + 1, h, experiments[e])
-                if chunk is not None:
-                    failed[e] = chunk
-                    active[e] = False
-                elif last[e]:
-                    Q[e, j + 1] = qpos[e]
-                    V[e, j + 1] = qvel[e]
-                    active[e] = False
-            if (j + 1) % CHECK_EVERY == 0:
-                start = j + 1
-            running = np.flatnonzero(active)
-            ids = None if running.size == nsim else running
+                ids = None if running.size == nsim else running
     t = h * np.arange(n_steps + 1)  # each episode starts at t = 0 (Simulation.reset)
     results: list[Trajectory | SimulationError] = []
     for e in range(nsim):
