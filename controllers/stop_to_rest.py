@@ -27,6 +27,8 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
+from sim.kernels import jit
+
 Formulas = Literal["corrected", "printed"]
 
 
@@ -170,15 +172,20 @@ class BatchedStopToRest:
     order given by model.M_rowadr / M_colind) and qfrc_bias of every episode, as bound
     by mujoco.batch.Batch after the velocity stage.
 
+    Fast path: with ``compiled`` (the default) a call is one numba kernel
+    (``_tau_kernel``, the same operations in the same order, episode by episode);
+    ``numpy_tau`` is the numpy form, its reference (tests: the two agree to 1e-12).
+
     Args:
         model: the compiled model.
         qdot0: (nsim, n) initial velocities [rad/s].
         T: (nsim,) motion times [s].
         formulas: "corrected" or "printed".
+        compiled: run the kernel (False: the numpy form).
     """
 
     def __init__(self, model: mujoco.MjModel, qdot0: np.ndarray, T: np.ndarray, *,
-                 formulas: Formulas = "corrected"):
+                 formulas: Formulas = "corrected", compiled: bool = True):
         _check_actuation(model)
         qdot0 = np.asarray(qdot0, dtype=float)
         T = np.asarray(T, dtype=float)
@@ -194,6 +201,11 @@ class BatchedStopToRest:
         self._u = np.zeros((nsim, nv))
         self._s = np.zeros(nsim)
         self._tmp = np.zeros(nsim)
+        self.compiled = bool(compiled)
+        # The kernel's sparse pattern: row and column of each stored entry of M.
+        self._rows = rows.astype(np.int64)
+        self._cols = cols.astype(np.int64)
+        self._t = np.zeros(nsim)  # a time given as one float, for every episode
 
     def __call__(self, t: float | np.ndarray, M: np.ndarray, bias: np.ndarray,
                  out: np.ndarray) -> None:
@@ -201,6 +213,17 @@ class BatchedStopToRest:
 
         ``t`` [s] is the time since the start, one for all or (nsim,) per episode.
         """
+        if not self.compiled:
+            self.numpy_tau(t, M, bias, out)
+            return
+        times = t if isinstance(t, np.ndarray) and t.ndim == 1 else self._t
+        if times is self._t:
+            self._t[:] = t
+        _tau_kernel(self._inv_T, self._slope, times, M, bias, self._rows, self._cols, out)
+
+    def numpy_tau(self, t: float | np.ndarray, M: np.ndarray, bias: np.ndarray,
+                  out: np.ndarray) -> None:
+        """The call's numpy form, the kernel's reference: tau (nsim, nv) into ``out``."""
         s, u, tmp = self._s, self._u, self._tmp
         # s = min(t/T - 1, 0): u = slope * s vanishes from t = T on.
         np.multiply(self._inv_T, t, out=s)
@@ -214,3 +237,25 @@ class BatchedStopToRest:
             if r != c:
                 np.multiply(M[:, k], u[:, r], out=tmp)
                 out[:, c] += tmp
+
+
+@jit
+def _tau_kernel(inv_T: np.ndarray, slope: np.ndarray, t: np.ndarray, M: np.ndarray,
+                bias: np.ndarray, rows: np.ndarray, cols: np.ndarray, out: np.ndarray) -> None:
+    """BatchedStopToRest.numpy_tau episode by episode, its operations in their order.
+
+    inv_T (nsim,) 1 / T, slope (nsim, nv) the factor of (t/T - 1), t (nsim,) [s], M (nsim,
+    nM) sparse (rows, cols: each stored entry's place), bias (nsim, nv); tau into out.
+    """
+    nsim, nv = out.shape
+    for e in range(nsim):
+        s = inv_T[e] * t[e] - 1.0
+        if s > 0.0:  # min(s, 0): u vanishes from t = T on (a NaN stays NaN, as np.minimum)
+            s = 0.0
+        for j in range(nv):
+            out[e, j] = bias[e, j]
+        for k in range(rows.shape[0]):
+            r, c = rows[k], cols[k]
+            out[e, r] += M[e, k] * (slope[e, c] * s)
+            if r != c:
+                out[e, c] += M[e, k] * (slope[e, r] * s)

@@ -228,15 +228,16 @@ def test_after_T_the_law_is_the_bias_torque(robot):
     np.testing.assert_array_equal(law(m, d), d.qfrc_bias)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "numpy"])
 @pytest.mark.parametrize("formulas", ["corrected", "printed"])
-def test_batched_law_matches_numpy_reference(robot, formulas):
+def test_batched_law_matches_numpy_reference(robot, formulas, compiled):
     m = robot.model
     rng = np.random.default_rng(10)
     nsim = 25
     datas = [_random_data(robot, rng) for _ in range(nsim)]
     qdot0 = rng.uniform(-2, 2, (nsim, m.nv))
     T = rng.uniform(0.3, 2.0, nsim)
-    law = BatchedStopToRest(m, qdot0, T, formulas=formulas)
+    law = BatchedStopToRest(m, qdot0, T, formulas=formulas, compiled=compiled)
     M = np.array([d.M for d in datas])  # (nsim, nM) sparse, as Batch binds it
     bias = np.array([d.qfrc_bias for d in datas])
     out = np.zeros((nsim, m.nv))
@@ -246,6 +247,32 @@ def test_batched_law_matches_numpy_reference(robot, formulas):
             tau = reference_torque(full_mass_matrix(m, d), d.qfrc_bias, qdot0[e], T[e], t,
                                    formulas=formulas)
             np.testing.assert_allclose(out[e], tau, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("formulas", ["corrected", "printed"])
+def test_batched_kernel_agrees_with_its_numpy_form(robot, formulas):
+    """The compiled fast path against numpy_tau, its reference, to 1e-12 (in fact bit for
+    bit: the same operations in the same order), at per-episode and shared times, before,
+    at and after T, and with a NaN state (it must stay NaN, not become the bias)."""
+    m = robot.model
+    rng = np.random.default_rng(11)
+    nsim = 17
+    datas = [_random_data(robot, rng) for _ in range(nsim)]
+    qdot0 = rng.uniform(-2, 2, (nsim, m.nv))
+    T = rng.uniform(0.3, 2.0, nsim)
+    fast = BatchedStopToRest(m, qdot0, T, formulas=formulas)
+    ref = BatchedStopToRest(m, qdot0, T, formulas=formulas, compiled=False)
+    M = np.array([d.M for d in datas])
+    bias = np.array([d.qfrc_bias for d in datas])
+    M[3, 0] = np.nan  # one diverged episode
+    times = [rng.uniform(0, 2.5, nsim), T.copy(), T + 1e-9, 0.0, 0.7, 3.0]
+    for t in times:
+        a, b = np.full((nsim, m.nv), 7.0), np.full((nsim, m.nv), -7.0)
+        fast(t, M, bias, a)
+        ref(t, M, bias, b)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        assert np.isnan(a[3]).any() == np.isnan(b[3]).any()
+        assert np.isfinite(np.delete(a, 3, axis=0)).all()
 
 
 def test_law_refuses_a_model_whose_ctrl_is_not_tau():

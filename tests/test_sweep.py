@@ -197,3 +197,61 @@ def test_summaries_only_mode_keeps_memory_bounded_in_the_number_of_steps():
     # [bytes] 2.5 times the steps, no more memory (one float a step and an episode more
     # would be 240 kB)
     assert peaks[1.25] - peaks[0.5] < 64 * 1024, peaks
+
+
+class _Fields:
+    """What Summaries binds from a mujoco.batch.Batch: arrays the test writes."""
+
+    def __init__(self, nsim, nv):
+        self.arrays = {k: np.zeros((nsim, nv)) for k in ("qpos", "qvel", "qacc")}
+
+    def bind(self, name):
+        return self.arrays[name]
+
+
+@pytest.mark.parametrize("with_A", [True, False], ids=["A_max", "no_A_max"])
+def test_summaries_kernel_agrees_with_its_numpy_form(with_A):
+    """The compiled Summaries.step against numpy_step, its reference, to 1e-12: random
+    states step by step, episodes arriving at rest on different steps, ties and a NaN."""
+    from types import SimpleNamespace
+
+    from sim.exercises.ex2.batched import Summaries
+
+    rng = np.random.default_rng(3)
+    nsim, nv, n_steps = 9, 3, 40
+    exps = [SimpleNamespace(q0=rng.uniform(-1, 1, nv), qdot0=rng.uniform(-2, 2, nv),
+                            i_T=int(rng.integers(5, 30)),
+                            A_max=rng.uniform(0.5, 3, nv) if with_A else None)
+            for _ in range(nsim)]
+    if with_A:
+        exps[2].A_max[1] = exps[2].A_max[0]
+    fields = [_Fields(nsim, nv), _Fields(nsim, nv)]
+    tau = rng.uniform(-5, 5, (nsim, nv))
+    model = SimpleNamespace(nv=nv)
+    fast = Summaries(exps, fields[0], model)
+    ref = Summaries(exps, fields[1], model, compiled=False)
+    for j in range(n_steps):
+        state = {k: rng.uniform(-3, 3, (nsim, nv)) for k in ("qpos", "qvel", "qacc")}
+        state["qacc"][2, :2] = 50.0  # a tie for the largest ratio (equal A_max below)
+        if j == 20:
+            state["qacc"][4, 2] = np.nan  # a diverged episode
+            state["qpos"][5, 0] = np.nan
+        tau = tau + rng.uniform(-0.1, 0.1, (nsim, nv))  # small jumps but at step 1
+        if j == 1:
+            tau[0, 1] += 3.0  # episode 0's largest jump is its first
+        for f in fields:
+            for k, v in state.items():
+                f.arrays[k][:] = v
+        fast.step(j, tau)
+        ref.step(j, tau)
+    a, b = fast.result(), ref.result()
+    for x, y in zip(a, b, strict=True):
+        for name in ("q_T", "qdot_T", "qacc_0", "drift", "peak_ratio", "coordination",
+                     "tau_jump", "tau_peak"):
+            np.testing.assert_allclose(getattr(x, name), getattr(y, name), rtol=0, atol=1e-12,
+                                       err_msg=name)
+        assert x.peak_joint == y.peak_joint
+    assert a[0].tau_jump > 2.5  # the 3 of step 1, not the 0.2 of the others
+    if with_A:
+        assert a[2].peak_joint == 0  # the first of equals
+    assert np.isnan(a[5].drift) and np.isnan(a[5].coordination)  # NaN stays NaN

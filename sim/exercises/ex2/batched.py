@@ -8,6 +8,7 @@ sim.batched's summaries-only mode (a sweep of many long episodes keeps no trajec
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 from controllers.stop_to_rest import BatchedStopToRest
 from sim.batched import Signal
 from sim.exercises.ex2.exercise import Summary
+from sim.kernels import jit
 from sim.scenario import Scenario
 
 # Episodes takes a command source (sim.batched.commanded): the command is the torque.
@@ -98,13 +100,19 @@ class Summaries:
     The summaries-only mode of sim.batched (``summaries``) calls ``step`` after each
     batched step; ``result()`` gives what Experiment.summarize gives from a recorded run.
 
+    Fast path: with ``compiled`` (the default) a step is one numba kernel
+    (``_summary_step``, the same updates episode by episode); ``numpy_step`` is the
+    numpy form, its reference (tests: the two agree to 1e-12).
+
     Args:
         experiments: one sim.exercises.ex2.exercise.Experiment per episode.
         batch: the persistent mujoco.batch.Batch they run in.
         model: the batch's model.
+        compiled: run the kernel (False: the numpy form).
     """
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
+    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel, *,
+                 compiled: bool = True):
         nsim, nv = len(experiments), model.nv
         self._qpos, self._qvel, self._qacc = batch.bind("qpos"), batch.bind("qvel"), batch.bind("qacc")
         self.q0 = np.array([e.q0 for e in experiments])  # (nsim, nv)
@@ -132,9 +140,23 @@ class Summaries:
         self._dev = np.zeros(nsim)
         self._tmp = np.zeros(nsim)
         self._arange = np.arange(nsim)
+        self.compiled = bool(compiled)
+        # The kernel's form of the bounds: no A_max is an empty (nsim, 0) array.
+        self._inv_A_k = np.zeros((nsim, 0)) if self._inv_A is None else self._inv_A
+        self._i_T = self.i_T.astype(np.int64)
 
     def step(self, j: int, tau: np.ndarray) -> None:
         """After step ``j``: qpos/qvel hold state row j + 1, qacc the step's, tau its command."""
+        if not self.compiled:
+            self.numpy_step(j, tau)
+            return
+        _summary_step(j, tau, self._qpos, self._qvel, self._qacc, self.q0, self._u,
+                      self._inv_A_k, self._i_T, self.tau_peak, self.jump, self._tau_prev,
+                      self.coord, self.qacc_0, self.peak, self.peak_joint, self.q_T,
+                      self.qdot_T, self.drift)
+
+    def numpy_step(self, j: int, tau: np.ndarray) -> None:
+        """The step's numpy form, the kernel's reference."""
         qpos, qvel, qacc, dq, tmp = self._qpos, self._qvel, self._qacc, self._dq, self._tmp
         np.maximum(self.tau_peak, np.abs(tau).max(axis=1), out=self.tau_peak)
         if j:
@@ -174,3 +196,71 @@ class Summaries:
                         peak_joint=int(self.peak_joint[e]), coordination=float(self.coord[e]),
                         tau_jump=float(self.jump[e]), tau_peak=float(self.tau_peak[e]))
                 for e in range(len(self.drift))]
+
+
+@jit
+def _max(a: float, b: float) -> float:
+    """max(a, b) that returns NaN if either is NaN, as np.maximum and ndarray.max."""
+    if a != a or b != b:
+        return math.nan
+    return a if a >= b else b
+
+
+@jit
+def _summary_step(j: int, tau: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
+                  qacc: np.ndarray, q0: np.ndarray, u: np.ndarray, inv_A: np.ndarray,
+                  i_T: np.ndarray, tau_peak: np.ndarray, jump: np.ndarray,
+                  tau_prev: np.ndarray, coord: np.ndarray, qacc_0: np.ndarray,
+                  peak: np.ndarray, peak_joint: np.ndarray, q_T: np.ndarray,
+                  qdot_T: np.ndarray, drift: np.ndarray) -> None:
+    """Summaries.numpy_step episode by episode (inv_A (nsim, 0): no A_max)."""
+    nsim, nv = tau.shape
+    row = j + 1
+    for e in range(nsim):
+        m = abs(tau[e, 0])
+        for i in range(1, nv):
+            m = _max(m, abs(tau[e, i]))
+        tau_peak[e] = _max(tau_peak[e], m)
+        if j:
+            m = abs(tau[e, 0] - tau_prev[e, 0])
+            for i in range(1, nv):
+                m = _max(m, abs(tau[e, i] - tau_prev[e, i]))
+            jump[e] = _max(jump[e], m)
+        for i in range(nv):
+            tau_prev[e, i] = tau[e, i]
+        # Coordination: the distance of q - q0 from the line along qdot0 (u, unit).
+        along = 0.0
+        for i in range(nv):
+            along += (qpos[e, i] - q0[e, i]) * u[e, i]
+        off2 = 0.0
+        for i in range(nv):
+            d = (qpos[e, i] - q0[e, i]) - along * u[e, i]
+            off2 += d * d
+        coord[e] = _max(coord[e], math.sqrt(off2))
+        if j == 0:
+            for i in range(nv):
+                qacc_0[e, i] = qacc[e, i]
+        if inv_A.shape[1]:
+            # The joint of the largest |qacc| / A_max (the first of equals, or of NaNs).
+            joint = 0
+            r = abs(qacc[e, 0]) * inv_A[e, 0]
+            if r == r:
+                for i in range(1, nv):
+                    ri = abs(qacc[e, i]) * inv_A[e, i]
+                    if ri != ri:
+                        joint, r = i, ri
+                        break
+                    if ri > r:
+                        joint, r = i, ri
+            if r > peak[e]:
+                peak[e] = r
+                peak_joint[e] = joint
+        if i_T[e] == row:
+            for i in range(nv):
+                q_T[e, i] = qpos[e, i]
+                qdot_T[e, i] = qvel[e, i]
+        if i_T[e] <= row:  # at rest from row i_T on: how far q has moved since
+            m = abs(qpos[e, 0] - q_T[e, 0])
+            for i in range(1, nv):
+                m = _max(m, abs(qpos[e, i] - q_T[e, i]))
+            drift[e] = _max(drift[e], m)
