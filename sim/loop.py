@@ -98,6 +98,38 @@ def insane(x: np.ndarray) -> np.ndarray:
     return (np.abs(np.nan_to_num(x, nan=np.inf)) > MAXVAL).any(axis=1)
 
 
+def warning_names(counts: np.ndarray) -> str | None:
+    """The warnings MuJoCo counted (``counts``: mjData.warning.number), comma-joined, or None."""
+    names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
+             for i in range(len(counts)) if counts[i]]
+    return ", ".join(names) or None
+
+
+def diverged_joint(m: mujoco.MjModel, counts: np.ndarray, infos: np.ndarray,
+                   qacc: np.ndarray) -> str | None:
+    """The joint where a state diverged, for the failure's message.
+
+    MuJoCo's own index for a warning if it gives one (``infos``: mjData.warning.lastinfo;
+    a dof for BADQACC and BADQVEL, an actuator for BADCTRL), else the dof of the largest
+    or a non-finite acceleration ``qacc``. None in a model without dofs.
+    """
+    W = mujoco.mjtWarning
+    dof = None
+    for i in range(len(counts)):
+        if not counts[i]:
+            continue
+        info = int(infos[i])
+        if i in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL) and 0 <= info < m.nv:
+            dof = info
+        elif i == W.mjWARN_BADCTRL and 0 <= info < m.nu:
+            dof = int(m.jnt_dofadr[int(m.actuator_trnid[info, 0])])
+    if dof is None or not 0 <= dof < m.nv:
+        if not m.nv:
+            return None
+        dof = int(np.argmax(np.nan_to_num(np.abs(qacc), nan=np.inf)))
+    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[dof]))
+
+
 class Controller(Protocol):
     """What the loop steps: a law and its actuation.
 
@@ -468,28 +500,8 @@ class Simulation:
     def _fail(self, *, step: int, qacc: np.ndarray, qpos: np.ndarray,
               qvel: np.ndarray) -> NoReturn:
         m, d = self.model, self.data
-        names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
-                 for i in range(len(self._warnings)) if self._warnings[i]]
-        warning = ", ".join(names) or None
-        # The joint: MuJoCo's own index for the warning if it gives one (a dof, or an
-        # actuator for BADCTRL), else the dof with the largest or non-finite acceleration.
-        W = mujoco.mjtWarning
-        dof = None
-        for i in range(len(self._warnings)):
-            if not self._warnings[i]:
-                continue
-            info = int(d.warning[i].lastinfo)
-            if i in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL) and 0 <= info < m.nv:
-                dof = info
-            elif i == W.mjWARN_BADCTRL and 0 <= info < m.nu:
-                jnt = int(m.actuator_trnid[info, 0])
-                dof = int(m.jnt_dofadr[jnt])
-        if dof is None or not 0 <= dof < m.nv:
-            mag = np.nan_to_num(np.abs(qacc), nan=np.inf)
-            dof = int(np.argmax(mag)) if m.nv else None
-        joint = None
-        if dof is not None:
-            joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[dof]))
+        warning = warning_names(self._warnings)
+        joint = diverged_joint(m, self._warnings, d.warning.lastinfo, qacc)
         what = self.last_warning if warning and self.last_warning else "non-finite state"
         raise SimulationError(what, step=step, time=step * m.opt.timestep, joint=joint,
                               warning=warning)

@@ -8,7 +8,7 @@ import pytest
 
 from sim.errors import SimulationError
 from sim.law import LawError
-from sim.loop import Simulation
+from sim.loop import Simulation, diverged_joint, warning_names
 from sim.model import build
 
 
@@ -228,3 +228,23 @@ def test_the_last_warning_is_kept_per_simulation():
     assert bad.last_warning == ""
     bad.run(GravityHold(), 10)
     assert bad.last_warning == ""
+
+
+def test_the_diverged_joint_is_mujocos_index_else_the_largest_acceleration():
+    """The one locator the loop and the batched engines share (sim.loop.diverged_joint)."""
+    m = arm().model
+    W = mujoco.mjtWarning
+    n = int(W.mjNWARNING)
+    counts, infos = np.zeros(n, int), np.zeros(n, int)
+    qacc = np.array([1.0, -5.0, 2.0])
+    assert warning_names(counts) is None
+    assert diverged_joint(m, counts, infos, qacc) == "q2"  # the largest |qacc|
+    assert diverged_joint(m, counts, infos, np.array([1.0, 9.0, np.nan])) == "q3"  # NaN first
+    counts[W.mjWARN_BADQACC], infos[W.mjWARN_BADQACC] = 1, 0  # MuJoCo names dof 0
+    assert diverged_joint(m, counts, infos, qacc) == "q1"
+    assert warning_names(counts) == "BADQACC"
+    counts[W.mjWARN_BADCTRL], infos[W.mjWARN_BADCTRL] = 2, 2  # actuator 2 drives q3
+    assert diverged_joint(m, counts, infos, qacc) == "q3"
+    assert warning_names(counts) == "BADQACC, BADCTRL"
+    counts[:], counts[W.mjWARN_BADQVEL], infos[W.mjWARN_BADQVEL] = 0, 1, 99  # out of range
+    assert diverged_joint(m, counts, infos, qacc) == "q2"

@@ -64,7 +64,7 @@ from mujoco import batch as mjbatch
 from sim import memory_budget, registry
 from sim.errors import ScenarioError, SimulationError
 from sim.law_loading import LawChoice, label_of
-from sim.loop import CHECK_EVERY, Progress, Trajectory, insane, row_widths
+from sim.loop import CHECK_EVERY, Progress, Trajectory, insane, row_widths, warning_names
 from sim.runner import build_robot
 from sim.scenario import Scenario, load
 
@@ -413,11 +413,10 @@ def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: n
     e = int(np.argmax(bad))
     bad_rows = ~np.isfinite(commands[:, e]).all(axis=1) | insane(A[rows, e]) | insane(U[rows, e])
     step = start + int(np.argmax(bad_rows)) if bad_rows.any() else end
-    names = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_")
-             for i in range(b.warning.shape[1]) if b.warning[e, i, 1]]
+    warning = warning_names(b.warning[e, :, 1])
     what = "a non-finite command" if not np.isfinite(commands[:, e]).all() else \
-        "warning" if names else "non-finite state"
+        "warning" if warning else "non-finite state"
     exc = SimulationError(f"episode {e}: {what} within steps {start}..{end}", step=step,
-                          time=step * h, warning=", ".join(names) or None)
+                          time=step * h, warning=warning)
     exc.episode = e  # type: ignore[attr-defined]
     raise exc

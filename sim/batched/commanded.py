@@ -42,7 +42,7 @@ from sim.batched import _VEL, _layout, _module, _started
 from sim.errors import SimulationError
 from sim.law import LawError
 from sim.law_failures import non_finite
-from sim.loop import CHECK_EVERY, Trajectory, insane, row_widths
+from sim.loop import CHECK_EVERY, Trajectory, diverged_joint, insane, row_widths, warning_names
 from sim.scenario import Scenario
 
 
@@ -271,24 +271,8 @@ def _failed(b: Any, e: int, *, step: int, qacc: np.ndarray, h: float,
     m = experiment.robot.model
     counts = b.warning[e, :, 1]
     infos = b.warning[e, :, 0]
-    W = mujoco.mjtWarning
-    names = [W(i).name.removeprefix("mjWARN_") for i in range(len(counts)) if counts[i]]
-    warning = ", ".join(names) or None
-    dof = None
-    for i in range(len(counts)):
-        if not counts[i]:
-            continue
-        info = int(infos[i])
-        if i in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL) and 0 <= info < m.nv:
-            dof = info
-        elif i == W.mjWARN_BADCTRL and 0 <= info < m.nu:
-            dof = int(m.jnt_dofadr[int(m.actuator_trnid[info, 0])])
-    if dof is None or not 0 <= dof < m.nv:
-        mag = np.nan_to_num(np.abs(qacc), nan=np.inf)
-        dof = int(np.argmax(mag)) if m.nv else None
-    joint = None
-    if dof is not None:
-        joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.dof_jntid[dof]))
+    warning = warning_names(counts)
+    joint = diverged_joint(m, counts, infos, qacc)
     # MuJoCo's text of its warning, as its handler words it for the loop (the time of
     # the state that step started from: where the loop's first warning was raised).
     first = next((i for i in range(len(counts)) if counts[i]), None)
