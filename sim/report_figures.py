@@ -20,7 +20,7 @@ import numpy as np
 from sim import registry, runner
 from sim.errors import TestbedError
 from sim.loop import Trajectory
-from sim.model import build
+from sim.model import Robot, build
 from sim.recording import (
     plane_to_world,
     qpos_labels,
@@ -92,7 +92,7 @@ def _draw_curves(ax: Any, curves: list[Any], columns: list[int], colors: list[st
             labelled = True
 
 
-def figure_q(run: Run, robot: Any, out: Path, curves: list[Any] | None = None) -> Path:
+def figure_q(run: Run, robot: Robot, out: Path, curves: list[Any] | None = None) -> Path:
     """q(t) of the robot's joints; q_f dashed when a check gives it (exercise 2).
 
     ``curves``: the exercise's reference curves of q (sim.curves), drawn dashed, with
@@ -178,7 +178,7 @@ def reference_curves(run: Run) -> list[Any]:
     return list(make(tr)) if make is not None else []
 
 
-def figure_path(run: Run, robot: Any, out: Path) -> Path | None:
+def figure_path(run: Run, robot: Robot, out: Path) -> Path | None:
     """The end effector's path in the robot's plane, with obstacle, AB and desired path."""
     s, tr = run.scenario, run.trajectory
     assert s is not None and tr is not None
@@ -297,7 +297,7 @@ def figures_of(run: Run, fig_dir: Path) -> list[tuple[str, Path]]:
     return figs
 
 
-def link_clearance(robot: Any, traj: Trajectory, *, max_points: int = 2000
+def link_clearance(robot: Robot, traj: Trajectory, *, max_points: int = 2000
                    ) -> tuple[np.ndarray, np.ndarray] | None:
     """Clearance of the links from the ``obstacle`` geom over a run, from MuJoCo's geometry.
 

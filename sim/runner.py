@@ -156,7 +156,7 @@ class Prepared:
 
     scenario: Scenario
     robot: Robot
-    experiment: Any
+    experiment: Any  # the exercise's Experiment (sim.registry.Experiment and its own fields)
     simulation: Simulation
 
 

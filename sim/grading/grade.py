@@ -158,7 +158,7 @@ def _reason(exc: SimulationError) -> str:
     return f"the simulation failed {where}: {str(exc).split(': ', 1)[-1]}"
 
 
-def run_variant(process: LawProcess, index: int, scenario: Any, data: dict[str, Any]) -> Variant:
+def run_variant(process: LawProcess, index: int, scenario: Scenario, data: dict[str, Any]) -> Variant:
     """Run one variant alone with the law in ``process`` and judge it."""
     return run_lockstep(process, [(index, scenario, data)])[0]
 

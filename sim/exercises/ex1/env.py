@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -11,6 +12,7 @@ import numpy as np
 from controllers.obstacle_avoidance import ObstacleAvoidance
 from sim.actuation import VelocityLoop
 from sim.environment import TestbedEnv
+from sim.scenario import Scenario
 
 
 class _ActionVelocity:
@@ -53,7 +55,7 @@ class RPRVelocityEnv(TestbedEnv):
 
     default_scenario = "ex1_avoid_ii.yaml"
 
-    def __init__(self, scenario: Any = None, *, qdot_max: Any = (5.0, 2.0, 5.0),
+    def __init__(self, scenario: str | Path | Scenario | None = None, *, qdot_max: Any = (5.0, 2.0, 5.0),
                  qdot_obs_max: float = 50.0, collision_penalty: float = 10.0,
                  error_unit: float = 0.1, **kwargs: Any):
         super().__init__(scenario, **kwargs)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from operator import mul
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sim.environment import TestbedEnv
+from sim.scenario import Scenario
 
 
 class StopToRestEnv(TestbedEnv):
@@ -32,7 +34,7 @@ class StopToRestEnv(TestbedEnv):
 
     default_scenario = "ex2_planar3r.yaml"
 
-    def __init__(self, scenario: Any = None, *, torque_limit: float = 1000.0,
+    def __init__(self, scenario: str | Path | Scenario | None = None, *, torque_limit: float = 1000.0,
                  qdot_max: float = 50.0, qdot_unit: float = 2.0, **kwargs: Any):
         super().__init__(scenario, **kwargs)
         n = self.model.nu

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -9,6 +10,7 @@ import numpy as np
 
 from sim.environment import TestbedEnv
 from sim.exercises.ex3.exercise import LambdaWeights, NormalForce, lambda_weights
+from sim.scenario import Scenario
 
 
 class PRSegmentEnv(TestbedEnv):
@@ -42,7 +44,7 @@ class PRSegmentEnv(TestbedEnv):
 
     default_scenario = "ex3.yaml"
 
-    def __init__(self, scenario: Any = None, *, torque_limit: float = 2000.0,
+    def __init__(self, scenario: str | Path | Scenario | None = None, *, torque_limit: float = 2000.0,
                  force_penalty: float = 1e-3, goal_tol: float = 1e-3, qdot_max: float = 50.0,
                  force_max: float = 1e5, force_unit: float = 1000.0, **kwargs: Any):
         super().__init__(scenario, **kwargs)
