@@ -27,8 +27,6 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
-from sim.kernels import jit
-
 Formulas = Literal["corrected", "printed"]
 
 
@@ -173,7 +171,8 @@ class BatchedStopToRest:
     by mujoco.batch.Batch after the velocity stage.
 
     Fast path: with ``compiled`` (the default) a call is one numba kernel
-    (``_tau_kernel``, the same operations in the same order, episode by episode);
+    (controllers.kernels.stop_to_rest, the same operations in the same order, episode
+    by episode; this module itself needs numpy and MuJoCo only, as a student's file);
     ``numpy_tau`` is the numpy form, its reference (tests: the two agree to 1e-12).
 
     Args:
@@ -206,6 +205,10 @@ class BatchedStopToRest:
         self._rows = rows.astype(np.int64)
         self._cols = cols.astype(np.int64)
         self._t = np.zeros(nsim)  # a time given as one float, for every episode
+        if self.compiled:
+            from controllers.kernels.stop_to_rest import tau  # numba, compiled on first use
+
+            self._kernel = tau
 
     def __call__(self, t: float | np.ndarray, M: np.ndarray, bias: np.ndarray,
                  out: np.ndarray) -> None:
@@ -219,7 +222,7 @@ class BatchedStopToRest:
         times = t if isinstance(t, np.ndarray) and t.ndim == 1 else self._t
         if times is self._t:
             self._t[:] = t
-        _tau_kernel(self._inv_T, self._slope, times, M, bias, self._rows, self._cols, out)
+        self._kernel(self._inv_T, self._slope, times, M, bias, self._rows, self._cols, out)
 
     def numpy_tau(self, t: float | np.ndarray, M: np.ndarray, bias: np.ndarray,
                   out: np.ndarray) -> None:
@@ -237,25 +240,3 @@ class BatchedStopToRest:
             if r != c:
                 np.multiply(M[:, k], u[:, r], out=tmp)
                 out[:, c] += tmp
-
-
-@jit
-def _tau_kernel(inv_T: np.ndarray, slope: np.ndarray, t: np.ndarray, M: np.ndarray,
-                bias: np.ndarray, rows: np.ndarray, cols: np.ndarray, out: np.ndarray) -> None:
-    """BatchedStopToRest.numpy_tau episode by episode, its operations in their order.
-
-    inv_T (nsim,) 1 / T, slope (nsim, nv) the factor of (t/T - 1), t (nsim,) [s], M (nsim,
-    nM) sparse (rows, cols: each stored entry's place), bias (nsim, nv); tau into out.
-    """
-    nsim, nv = out.shape
-    for e in range(nsim):
-        s = inv_T[e] * t[e] - 1.0
-        if s > 0.0:  # min(s, 0): u vanishes from t = T on (a NaN stays NaN, as np.minimum)
-            s = 0.0
-        for j in range(nv):
-            out[e, j] = bias[e, j]
-        for k in range(rows.shape[0]):
-            r, c = rows[k], cols[k]
-            out[e, r] += M[e, k] * (slope[e, c] * s)
-            if r != c:
-                out[e, c] += M[e, k] * (slope[e, r] * s)

@@ -292,3 +292,20 @@ def test_scaled_time_is_T_prime_of_the_worst_joint_and_needs_a_bound_per_joint()
     assert scaled_time(v, A) == pytest.approx(s.time_scale(np.array(v), 1.3, np.array(A)) * 1.3)
     with pytest.raises(ValueError):  # a missing bound is not a joint without one
         scaled_time(v, A[:2])
+
+
+def test_the_law_module_is_a_file_a_student_could_submit():
+    """controllers/stop_to_rest.py imports only the standard library, numpy and MuJoCo at
+    module level: testbed bench grades a copy of it as a submission, in a sandbox whose
+    import path holds no project package. The batched kernel is imported on first use."""
+    import ast
+    import sys
+
+    import controllers.stop_to_rest as module
+
+    tree = ast.parse(open(module.__file__, encoding="utf-8").read())
+    tops = {(n.module if isinstance(n, ast.ImportFrom) else a.name).split(".")[0]
+            for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))
+            for a in (n.names if isinstance(n, ast.Import) else [n])}
+    tops.discard("__future__")
+    assert tops <= {"numpy", "mujoco"} | set(sys.stdlib_module_names), tops
