@@ -25,7 +25,8 @@ counted. ``obstacle_avoidance`` is the plain numpy reference of eq. (6) and
 The step path (``__call__``) is one call of the compiled kernel of the batched form on
 this one episode (controllers.kernels.obstacle_avoidance; J from ``cdof``, M^-1 J^T on
 MuJoCo's factor, the clearance, the gradient and (6), every intermediate a scalar),
-on (1, ...) views of the MjData's fields bound once (``bind``), and one read of its
+through its one-episode entry: four arrays, the MjData's fields as offsets into one view
+of its main buffer bound once (``bind``, ``main_buffer_view``), and one read of its
 results. ``reference`` is the same step in plain Python floats, which a test holds the
 kernel to (1e-12): two MuJoCo calls (mj_jacSite, mj_solveM, inside
 WeightedPseudoinverse.update), the three rods of the RPR unrolled (the same operations
@@ -292,7 +293,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
             return self.reference(model, data)
         if data is not self._data:
             self.bind(data)
-        k.time_mv[0] = data.time
+        k.fl_mv[k._time_at] = data.time
         if k.step(*k.args):  # footnote 2: central differences, then eq. (6) again
             k.out[_K_GRAD:_K_GRAD + 3, 0] = self._gradient_fd(model, data)
             k.finish(k.fd_ids, k.par, k.out)
@@ -300,7 +301,8 @@ class ObstacleAvoidance(MinEnergyVelocity):
             self.used_fd = True
         else:
             self.used_fd = False
-        if k.damped_mv[0]:
+        ints = k.ints_mv
+        if ints[1]:  # ONE_DAMPED
             self.pinv.damped = True
             self.pinv.n_damped += 1
         else:
@@ -311,7 +313,7 @@ class ObstacleAvoidance(MinEnergyVelocity):
         self.grad = (v[6], v[7], v[8])
         self.H = v[9]
         self.closest = (v[10], v[11])
-        self.link = k.link_mv[0]
+        self.link = ints[0]  # ONE_LINK
         self.error = (v[29], v[30])
         self.qdot_r = r = (v[0], v[1], v[2])
         return r
@@ -729,8 +731,11 @@ _K_GRAD = 6
 class _Kernel1:
     """The compiled kernel of one ObstacleAvoidance: the batched kernel on one episode.
 
-    Its arguments are (1, ...) views of the bound MjData's fields (persistent: MuJoCo
-    never moves them), the law's structure and its parameters (packed at ``reset``).
+    Its entry ``avoidance_step_one`` takes four arrays (numba unboxes each argument at
+    every call): one float64 view of the bound MjData's main buffer over the fields
+    the step reads (persistent: MuJoCo never moves them), the integer tables with the
+    fields' offsets, the constants (the parameters packed at ``reset``, the time copied
+    in at each step, the mask and the gradient's coefficients), and the results.
     """
 
     def __init__(self, model: mujoco.MjModel, law: ObstacleAvoidance):
@@ -740,45 +745,55 @@ class _Kernel1:
         # ``__call__`` reads the result rows by these indices.
         if (nv != kernel.NV or kernel.OUT_GRAD != _K_GRAD or kernel.OUT_ROWS != _OUT_ROWS
                 or (kernel.OUT_QDOT, kernel.OUT_TASK, kernel.OUT_H, kernel.OUT_A, kernel.OUT_E)
-                != (0, 3, 9, 10, 29)):
+                != (0, 3, 9, 10, 29) or (kernel.ONE_LINK, kernel.ONE_DAMPED) != (0, 1)):
             raise ValueError(f"expected {kernel.NV} dofs, got nv = {nv}")
         site = law.site_id
-        root = int(model.body_rootid[model.site_bodyid[site]])
         self._k = kernel
-        self.step = kernel.avoidance_step
+        self.step = kernel.avoidance_step_one
         self.finish = kernel.avoidance_finish
         self.fd_ids = np.zeros(1, dtype=np.int64)
-        # Every dof moves P (checked by _gradient_coefficients): the whole chain.
-        self._ints = np.array([site, root], dtype=np.int64)
-        self._mask = np.ones(nv)
-        self._fac = _factor_entries(model)
         # The rods in geom order, as ``reference`` scans them (the first wins a tie).
         rows = [r for r, link in enumerate(law._link_of) if link >= 0]
-        self._rods = np.array([[law._lo + r, law._link_of[r]] for r in rows], dtype=np.int64)
+        rods = [[law._lo + r, law._link_of[r]] for r in rows]
         self._half = np.array([law._half_rows[r] for r in rows])  # [m]
-        self._coef = np.ascontiguousarray(np.array(law._coef))  # (links, 2 nv)
-        self.par = np.zeros((kernel.PAR_HALF + len(law.geom_ids), 1))
+        fac = _factor_entries(model)
+        ints = np.zeros(kernel.ONE_TABLES + fac.size + 2 * len(rods), dtype=np.int64)
+        ints[kernel.ONE_SITE] = site
+        ints[kernel.ONE_ROOT] = int(model.body_rootid[model.site_bodyid[site]])
+        ints[kernel.ONE_NFAC], ints[kernel.ONE_NROD] = len(fac), len(rods)
+        ints[kernel.ONE_TABLES:] = [*fac.reshape(-1).tolist(), *(x for r in rods for x in r)]
+        self.ints = ints
+        # fl: the parameters (PAR rows), the time, the mask (every dof moves P, checked by
+        # _gradient_coefficients: the whole chain) and the gradient's coefficients.
+        n_par = kernel.PAR_HALF + len(rods)
+        coef = np.array(law._coef, dtype=float).reshape(-1)  # (links x 2 nv)
+        self.fl = np.concatenate([np.zeros(n_par + 1), np.ones(nv), coef])
+        self.par = self.fl[:n_par].reshape(n_par, 1)  # the same memory
+        self._time_at = n_par
         self.out = np.zeros((_OUT_ROWS, 1))
         self.flat = self.out.reshape(-1)  # the same memory: one tolist reads the results
-        self.link = np.zeros(1, dtype=np.int64)
-        self.damped = np.zeros(1, dtype=bool)
-        self._used_fd = np.zeros(1, dtype=bool)
-        self.time = np.zeros(1)  # data.time, copied in at each step [s]
         # The same memory as memoryviews: item reads and writes skip numpy's dispatch.
-        self.time_mv, self.link_mv, self.damped_mv = (self.time.data, self.link.data,
-                                                      self.damped.data)
+        self.fl_mv, self.ints_mv = self.fl.data, self.ints.data
         # The pseudoinverse's J and M^-1 J^T rows are the kernel's.
         law.pinv.J = self.out[kernel.OUT_J:kernel.OUT_J + 2 * nv, 0].reshape(2, nv)
         law.pinv.X = self.out[kernel.OUT_X:kernel.OUT_X + 2 * nv, 0].reshape(2, nv)
         self.args: tuple[Any, ...] = ()
+        self._data: mujoco.MjData | None = None
 
     def bind(self, data: mujoco.MjData) -> None:
         """The kernel's arguments on ``data``'s fields."""
-        self.args = (data.cdof[None], data.site_xpos[None], data.subtree_com[None],
-                     data.qLD[None], data.qLDiagInv[None], data.geom_xpos[None],
-                     data.geom_xmat[None], self.time, self._ints, self._mask, self._fac,
-                     self._rods, self._coef, self.par, self.out, self.link, self.damped,
-                     self._used_fd)
+        k, ints = self._k, self.ints
+        buf, offsets = main_buffer_view(data, (data.cdof, data.site_xpos, data.subtree_com,
+                                               data.qLD, data.qLDiagInv, data.geom_xpos,
+                                               data.geom_xmat))
+        (ints[k.ONE_CDOF], ints[k.ONE_XPOS], ints[k.ONE_COM], ints[k.ONE_QLD],
+         ints[k.ONE_DINV], ints[k.ONE_GPOS], ints[k.ONE_GMAT]) = offsets
+        ints[k.ONE_NSITE] = data.site_xpos.shape[0]
+        ints[k.ONE_NBODY] = data.subtree_com.shape[0]
+        ints[k.ONE_NM] = data.qLD.shape[0]
+        ints[k.ONE_NGEOM] = data.geom_xpos.shape[0]
+        self._data = data  # buf reads its memory: it must live as long
+        self.args = (buf, ints, self.fl, self.out)
 
     def reset(self, law: ObstacleAvoidance) -> None:
         """The law's parameters into ``par``; no previous closest point."""
@@ -795,6 +810,36 @@ class _Kernel1:
         par[k.PAR_TOL, 0] = law.switch_tol
         par[k.PAR_HALF:, 0] = self._half
         self.out[k.OUT_A:k.OUT_A + 2] = np.nan
+
+
+def main_buffer_view(data: mujoco.MjData,
+                     fields: Sequence[np.ndarray]) -> tuple[np.ndarray, list[int]]:
+    """One read-only float64 view over ``fields`` of ``data``, and each one's offset in it.
+
+    MuJoCo allocates every fixed-size field of mjData in one main buffer (mjdata.h:
+    ``buffer``, "all pointers point in it", ``nbuffer`` bytes), so the span from the
+    lowest field to the end of the highest is memory of that buffer, and a kernel can
+    take the fields as one array and offsets. The view's memory is the MjData's: the
+    caller keeps ``data`` alive as long as the view.
+
+    Raises:
+        ValueError: a field is not a C-contiguous float64 array at a whole number of
+            float64 from the lowest, or the span is larger than the main buffer.
+    """
+    addr = [int(f.__array_interface__["data"][0]) for f in fields]
+    lo = min(addr)
+    hi = max(a + f.nbytes for a, f in zip(addr, fields, strict=True))
+    for f, a in zip(fields, addr, strict=True):
+        if f.dtype != np.float64 or not f.flags.c_contiguous or (a - lo) % 8:
+            raise ValueError(f"expected C-contiguous float64 fields of one MjData, got "
+                             f"dtype {f.dtype}, shape {f.shape} at byte {a - lo}")
+    if hi - lo > int(data.nbuffer):
+        raise ValueError(f"expected fields of the MjData's main buffer ({int(data.nbuffer)} "
+                         f"bytes), got a span of {hi - lo} bytes")
+    base = fields[addr.index(lo)].reshape(-1)
+    view = np.lib.stride_tricks.as_strided(base, shape=((hi - lo) // 8,), strides=(8,),
+                                           writeable=False)
+    return view, [(a - lo) // 8 for a in addr]
 
 
 def _factor_entries(model: mujoco.MjModel) -> np.ndarray:

@@ -21,7 +21,11 @@ import numpy as np
 import pytest
 from mujoco import batch as mjbatch
 
-from controllers.obstacle_avoidance import BatchedObstacleAvoidance, ObstacleAvoidance
+from controllers.obstacle_avoidance import (
+    BatchedObstacleAvoidance,
+    ObstacleAvoidance,
+    main_buffer_view,
+)
 from sim.model import build
 
 NSIM = 64
@@ -171,3 +175,22 @@ def test_one_episode_kernel_equals_the_python_reference_to_1e_12(seed):
         n_fd += ref.n_fd
         damped += ref.pinv.n_damped
     assert n_fd > 0 and damped > 0
+
+
+def test_main_buffer_view_reads_the_fields_and_refuses_others():
+    # The one-episode kernel's fields as offsets into one view of the MjData's main
+    # buffer: each offset gives the field's values; fields of another MjData (a span
+    # larger than the buffer) or a strided field are refused.
+    m = build("rpr").model
+    d = mujoco.MjData(m)
+    d.qpos[:] = [0.3, 0.2, -0.4]
+    mujoco.mj_forward(m, d)
+    fields = (d.cdof, d.geom_xmat, d.qLD, d.site_xpos)
+    buf, offsets = main_buffer_view(d, fields)
+    assert not buf.flags.writeable
+    for f, o in zip(fields, offsets, strict=True):
+        np.testing.assert_array_equal(buf[o:o + f.size], f.reshape(-1))
+    with pytest.raises(ValueError, match="main buffer"):
+        main_buffer_view(d, (d.qpos, mujoco.MjData(m).qpos))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        main_buffer_view(d, (d.cdof, d.geom_xmat[:, 2]))

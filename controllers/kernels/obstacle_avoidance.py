@@ -14,6 +14,14 @@ The central differences at a switch (footnote 2) stay in Python (the episode's o
 law): ``avoidance_step`` flags those episodes, the caller writes their gradient into
 the buffer and ``avoidance_finish`` redoes eq. (6) for them.
 
+``avoidance_step_one`` is the same step for one MjData (ObstacleAvoidance's): four array
+arguments instead of eighteen, since numba's dispatch unboxes every array it is passed
+(about 0.1 us each, most of a one-episode call). The MjData's fields are offsets into
+one float64 view of its main buffer (``mjData.buffer``, in which MuJoCo places every
+field of fixed size); the small integer tables and the constants are packed into one
+array each (the ONE_ and FL_ layouts below), and the same ``_episode`` runs on views of
+them.
+
 Layout of ``par`` (P, nsim), the parameters, one row each: PAR rows below; of
 ``out`` (R, nsim): OUT rows below. Compiled by sim.kernels.jit: fastmath off (the
 reference's bits), cached on disk where numba finds a writable place, else compiled in
@@ -40,6 +48,16 @@ OUT_QDOT, OUT_TASK, OUT_GRAD, OUT_H, OUT_A, OUT_J, OUT_X, OUT_INV, OUT_Y, OUT_E 
     0, 3, 6, 9, 10, 12, 18, 24, 27, 29
 OUT_ROWS = 31
 NV = 3
+
+# Entries of ``ints`` (int64) of avoidance_step_one: the outputs link, damped and
+# used_fd; the site's id and its root body; each field's offset in ``buf`` (and its rows
+# where they vary: sites, bodies, entries of M, geoms); the numbers of factor entries
+# and of rods; then the factor's entries (nfac x 3) and the rods (nrod x 2), as ``fac``
+# and ``rods`` of avoidance_step.
+ONE_LINK, ONE_DAMPED, ONE_FD, ONE_SITE, ONE_ROOT = 0, 1, 2, 3, 4
+ONE_CDOF, ONE_XPOS, ONE_NSITE, ONE_COM, ONE_NBODY = 5, 6, 7, 8, 9
+ONE_QLD, ONE_NM, ONE_DINV, ONE_GPOS, ONE_NGEOM, ONE_GMAT = 10, 11, 12, 13, 14, 15
+ONE_NFAC, ONE_NROD, ONE_TABLES = 16, 17, 18
 
 
 @jit
@@ -199,6 +217,52 @@ def _episode(e: int, cdof: np.ndarray, site_xpos: np.ndarray, subtree_com: np.nd
         out[OUT_GRAD + i, e] = ((out[OUT_J + i, e] * nx + out[OUT_J + NV + i, e] * ny)
                                 * coef[lk, i] + coef[lk, NV + i] * w)
     _eq6(e, par[PAR_ALPHA, e], out)
+
+
+@jit
+def avoidance_step_one(buf: np.ndarray, ints: np.ndarray, fl: np.ndarray,
+                       out: np.ndarray) -> int:
+    """Eq. (6) of one MjData's episode: ``avoidance_step`` on views of packed arguments.
+
+    Args:
+        buf: (n,) float64 view of the MjData's main buffer, over its fields cdof,
+            site_xpos, subtree_com, qLD, qLDiagInv, geom_xpos and geom_xmat.
+        ints: int64, the ONE_ entries (the outputs link, damped, used_fd written).
+        fl: float64, the PAR rows (P = PAR_HALF + nrod values), the time [s], the mask
+            (nv) and coef (nrod x 2 nv, row-major), as avoidance_step's.
+        out: (R, 1) the results (OUT rows), as avoidance_step's.
+
+    Returns:
+        1 if the gradient must be central differences (footnote 2), else 0.
+    """
+    nfac = ints[ONE_NFAC]
+    nrod = ints[ONE_NROD]
+    o = ints[ONE_CDOF]
+    cdof = buf[o:o + NV * 6].reshape((1, NV, 6))
+    o, n = ints[ONE_XPOS], ints[ONE_NSITE]
+    site_xpos = buf[o:o + 3 * n].reshape((1, n, 3))
+    o, n = ints[ONE_COM], ints[ONE_NBODY]
+    subtree_com = buf[o:o + 3 * n].reshape((1, n, 3))
+    o, n = ints[ONE_QLD], ints[ONE_NM]
+    qld = buf[o:o + n].reshape((1, n))
+    o = ints[ONE_DINV]
+    dinv = buf[o:o + NV].reshape((1, NV))
+    o, n = ints[ONE_GPOS], ints[ONE_NGEOM]
+    gpos = buf[o:o + 3 * n].reshape((1, n, 3))
+    o = ints[ONE_GMAT]
+    gmat = buf[o:o + 9 * n].reshape((1, n, 9))
+    o = ONE_TABLES
+    fac = ints[o:o + 3 * nfac].reshape((nfac, 3))
+    o += 3 * nfac
+    rods = ints[o:o + 2 * nrod].reshape((nrod, 2))
+    p = PAR_HALF + nrod
+    par = fl[:p].reshape((p, 1))
+    coef = fl[p + 1 + NV:p + 1 + NV + 2 * NV * nrod].reshape((nrod, 2 * NV))
+    _episode(0, cdof, site_xpos, subtree_com, qld, dinv, gpos, gmat, fl[p:p + 1],
+             ints[ONE_SITE:ONE_ROOT + 1], fl[p + 1:p + 1 + NV], fac, rods, coef, par, out,
+             ints[ONE_LINK:ONE_LINK + 1], ints[ONE_DAMPED:ONE_DAMPED + 1],
+             ints[ONE_FD:ONE_FD + 1])
+    return ints[ONE_FD]
 
 
 @jit
