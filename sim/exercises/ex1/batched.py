@@ -61,13 +61,23 @@ class Episodes:
                         for p in experiments[0].probes]
 
     def _reader(self, path: str) -> Any:
+        """The read of one diagnostic: the batched law's array, looked up once.
+
+        The batched laws write their diagnostics in place, into buffers made when they
+        are built (their docstrings), so the array is found here and the step only hands
+        it to the recording, which casts it (a flag to float) as it copies the row.
+        """
         *owners, attr = path.split(".")
+        obj: Any = self.law
+        for o in owners:
+            obj = getattr(obj, o)
+        values = getattr(obj, attr)
+        if not isinstance(values, np.ndarray):
+            raise TypeError(f"expected the batched law's {path} to be an array, got "
+                            f"{type(values).__name__}")
 
         def read() -> np.ndarray:
-            obj: Any = self.law
-            for o in owners:
-                obj = getattr(obj, o)
-            return np.asarray(getattr(obj, attr), dtype=float)
+            return values
 
         return read
 
