@@ -49,6 +49,7 @@ from controllers.min_energy_velocity import (
     option_source,
 )
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
+from sim.buffers import main_buffer_view
 from sim.robots.rpr import LINK_GEOMS
 
 _sqrt = math.sqrt
@@ -810,36 +811,6 @@ class _Kernel1:
         par[k.PAR_TOL, 0] = law.switch_tol
         par[k.PAR_HALF:, 0] = self._half
         self.out[k.OUT_A:k.OUT_A + 2] = np.nan
-
-
-def main_buffer_view(data: mujoco.MjData,
-                     fields: Sequence[np.ndarray]) -> tuple[np.ndarray, list[int]]:
-    """One read-only float64 view over ``fields`` of ``data``, and each one's offset in it.
-
-    MuJoCo allocates every fixed-size field of mjData in one main buffer (mjdata.h:
-    ``buffer``, "all pointers point in it", ``nbuffer`` bytes), so the span from the
-    lowest field to the end of the highest is memory of that buffer, and a kernel can
-    take the fields as one array and offsets. The view's memory is the MjData's: the
-    caller keeps ``data`` alive as long as the view.
-
-    Raises:
-        ValueError: a field is not a C-contiguous float64 array at a whole number of
-            float64 from the lowest, or the span is larger than the main buffer.
-    """
-    addr = [int(f.__array_interface__["data"][0]) for f in fields]
-    lo = min(addr)
-    hi = max(a + f.nbytes for a, f in zip(addr, fields, strict=True))
-    for f, a in zip(fields, addr, strict=True):
-        if f.dtype != np.float64 or not f.flags.c_contiguous or (a - lo) % 8:
-            raise ValueError(f"expected C-contiguous float64 fields of one MjData, got "
-                             f"dtype {f.dtype}, shape {f.shape} at byte {a - lo}")
-    if hi - lo > int(data.nbuffer):
-        raise ValueError(f"expected fields of the MjData's main buffer ({int(data.nbuffer)} "
-                         f"bytes), got a span of {hi - lo} bytes")
-    base = fields[addr.index(lo)].reshape(-1)
-    view = np.lib.stride_tricks.as_strided(base, shape=((hi - lo) // 8,), strides=(8,),
-                                           writeable=False)
-    return view, [(a - lo) // 8 for a in addr]
 
 
 def _factor_entries(model: mujoco.MjModel) -> np.ndarray:

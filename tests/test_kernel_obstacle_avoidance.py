@@ -21,11 +21,8 @@ import numpy as np
 import pytest
 from mujoco import batch as mjbatch
 
-from controllers.obstacle_avoidance import (
-    BatchedObstacleAvoidance,
-    ObstacleAvoidance,
-    main_buffer_view,
-)
+from controllers.obstacle_avoidance import BatchedObstacleAvoidance, ObstacleAvoidance
+from sim.buffers import main_buffer_view
 from sim.model import build
 
 NSIM = 64
