@@ -32,6 +32,7 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
+from sim.buffers import main_buffer_view
 from sim.law import LawError
 from sim.law_failures import check_command, describe, law_raised, source_of
 
@@ -97,13 +98,18 @@ class VelocityLoop:
         model: the compiled model; motor i must drive dof i with gear 1.
         command: the high-level law (e.g. MinEnergyVelocity, or a user's law).
         kv: bandwidth of each joint's velocity response [rad/s].
+        kernel: for 3 dofs and a command of three Python floats (the exam's laws), write
+            the torque with the compiled form of the scalar step
+            (sim.kernels.velocity_loop.velocity_loop_one, on one view of the MjData's
+            main buffer) rather than in Python floats, which a test holds it to (1e-12).
 
     Attributes:
         law: the high-level law (``command``).
         command_size: nv, the length of q'_r.
     """
 
-    def __init__(self, model: mujoco.MjModel, command: VelocityCommand, *, kv: float):
+    def __init__(self, model: mujoco.MjModel, command: VelocityCommand, *, kv: float,
+                 kernel: bool = True):
         if kv <= 0:
             raise ValueError(f"expected kv > 0, got {kv}")
         _check_actuation(model)
@@ -116,8 +122,17 @@ class VelocityLoop:
         # entries in the sparsity of M, as for a serial chain); else None: mj_mulM.
         adr = _dense_addresses(model) if model.nv == 3 else None
         self._madr = operator.itemgetter(*adr) if adr is not None else None
+        self._kernel: Any = None
+        self._ints = np.zeros(0, dtype=np.int64)
+        if adr is not None and kernel:
+            from sim.kernels import velocity_loop as k  # numba, compiled on first use
+
+            m00, m10, m11, m20, m21, m22 = adr
+            self._kernel = k.velocity_loop_one
+            self._ints = np.zeros(k.ONE_FULL + 9, dtype=np.int64)
+            self._ints[k.ONE_FULL:] = [m00, m10, m20, m10, m11, m21, m20, m21, m22]
         self._data: mujoco.MjData | None = None
-        self._qvel = self._bias = self._ctrl = np.zeros(0)
+        self._qvel = self._bias = self._ctrl = self._buf = np.zeros(0)
         self._mv = (self._qvel.data,) * 4
 
     def bind(self, data: mujoco.MjData) -> None:
@@ -128,7 +143,11 @@ class VelocityLoop:
         # The same memory as memoryviews: reading and item writes skip numpy's dispatch.
         self._mv = (data.qvel.data, data.M.data, data.qfrc_bias.data,
                     data.ctrl.data)
-        self._data = data
+        if self._kernel is not None:  # offsets ONE_QVEL, ONE_M, ONE_BIAS, ONE_CTRL
+            self._buf, offsets = main_buffer_view(
+                data, (data.qvel, data.M, data.qfrc_bias, data.ctrl), writeable=True)
+            self._ints[:4] = offsets
+        self._data = data  # _buf is its memory: it must live as long
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Reset the command and bind the state views of ``data``."""
@@ -153,6 +172,10 @@ class VelocityLoop:
         madr = self._madr
         if madr is not None:  # scalar: any numpy call on 3 numbers costs more
             r0, r1, r2 = r
+            if self._kernel is not None and type(r0) is float and type(r1) is float \
+                    and type(r2) is float:  # the lines below, compiled
+                self._kernel(self._buf, self._ints, r0, r1, r2, kv)
+                return r
             qvel, M, bias, ctrl = self._mv
             v0, v1, v2 = qvel.tolist()
             e0 = kv * (r0 - v0)

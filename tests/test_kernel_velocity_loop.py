@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from sim.actuation import BatchedVelocityLoop, velocity_loop_torque
+from sim.actuation import BatchedVelocityLoop, VelocityLoop, velocity_loop_torque
 from sim.model import build, full_mass_matrix
 
 NSIM = 32
@@ -60,3 +60,51 @@ def test_kernel_reads_the_bandwidth_at_each_call():
     loop(qdot_r)
     bias = b.bind("qfrc_bias")
     np.testing.assert_allclose(b.bind("ctrl") - bias, 2.0 * (before - bias), rtol=1e-12, atol=1e-12)
+
+
+class _Command:
+    """A velocity law returning a fixed q'_r, for the one-episode loop."""
+
+    def __init__(self, r: tuple[float, ...]):
+        self.r = r
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        pass
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, ...]:
+        return self.r
+
+
+def test_one_episode_kernel_equals_the_python_step_to_1e_12():
+    # VelocityLoop's torque through velocity_loop_one (a command of Python floats) and
+    # through its Python floats (kernel=False), on the same MjData at random states,
+    # commands and bandwidths; a command of numpy floats takes the Python step.
+    rng = np.random.default_rng(3)
+    robot = build("rpr")
+    m = robot.model
+    d = mujoco.MjData(m)
+    for _ in range(30):
+        r = tuple(float(x) for x in rng.normal(size=3) * 3.0)
+        kv = float(rng.uniform(5.0, 200.0))
+        fast = VelocityLoop(m, _Command(r), kv=kv)
+        ref = VelocityLoop(m, _Command(r), kv=kv, kernel=False)
+        assert fast._kernel is not None and ref._kernel is None
+        d.qpos[:] = rng.uniform([-3, 0.02, -3], [3, robot.params.l2 - 0.02, 3])
+        d.qvel[:] = rng.normal(size=3)
+        mujoco.mj_forward(m, d)
+        fast.reset(m, d)
+        ref.reset(m, d)
+        assert ref(m, d) == r
+        want = d.ctrl.copy()
+        d.ctrl[:] = np.nan
+        assert fast(m, d) == r
+        got = d.ctrl.copy()
+        scale = max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale)
+        # The loop's torque: M kv (q'_r - q') + c + g with MuJoCo's dense M.
+        np.testing.assert_allclose(got, velocity_loop_torque(full_mass_matrix(m, d), d.qfrc_bias,
+                                                             r, d.qvel, kv),
+                                   rtol=0, atol=1e-9 * scale)
+    d.ctrl[:] = np.nan
+    VelocityLoop(m, _Command(tuple(np.float64(x) for x in r)), kv=kv)(m, d)
+    np.testing.assert_allclose(d.ctrl, got, rtol=0, atol=1e-12 * scale)
