@@ -18,6 +18,8 @@ c + g is MuJoCo's qfrc_bias and M is MuJoCo's own inertia, both of the state mj_
 computed. For 3 dofs of a serial chain the product M kv (q'_r - q') is done in plain
 floats on the six entries of the sparse lower triangle ``data.M`` (addresses looked up
 once) and written through memoryviews of the MjData arrays; otherwise through mj_mulM.
+A command of three Python floats (the exam's laws) takes the compiled form of those
+plain floats (sim.kernels.velocity_loop.velocity_loop_one), which a test holds to them.
 
 The actuator limits (params.tau_max) are the motors' ctrlrange: MuJoCo clamps the
 torque there, and the response is then slower than first order.
