@@ -106,6 +106,24 @@ def test_exercise_3_matches_the_loop(name):
     _check_against_loop(_perturbed(load(SCENARIOS / f"{name}.yaml"), seed=5))
 
 
+def test_exercise_3_recorder_writes_the_rows_of_the_generic_copies(monkeypatch):
+    # Episodes.recorder (two kernels a step) in place of sim.batched's copies and the
+    # signals' reads: the same trajectories, every field and signal to 1e-12.
+    from sim.exercises.ex3.batched import Episodes
+
+    scs = [sc.with_overrides({"duration": round(sc.duration / 8, 3),
+                              "controller.T": round(sc.controller.T / 8, 3)})
+           for sc in _perturbed(load(SCENARIOS / "ex3.yaml"), seed=8)]
+    made = []
+    real = Episodes.recorder
+    monkeypatch.setattr(Episodes, "recorder", lambda self, *a: made.append(1) or real(self, *a))
+    fast = batched.trajectories(scs, nthread=1)
+    assert made  # the engine took the recorder
+    monkeypatch.delattr(Episodes, "recorder")
+    for got, want in zip(fast, batched.trajectories(scs, nthread=1), strict=True):
+        assert_same(got, want, atol=1e-12)
+
+
 def test_exercise_2_matches_the_loop():
     sc = load(SCENARIOS / "ex2_planar3r.yaml")
     sc = sc.model_copy(update={"duration": 0.15,

@@ -339,3 +339,58 @@ def test_batched_law_kernel_matches_its_numpy_form(name):
         fast = law()
         assert np.abs(fast - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
     assert law.compiled and np.abs(ref).max() > 1.0  # torques, not zeros
+
+
+def test_batched_recording_kernels_match_their_numpy_form():
+    """sim.exercises.ex3.batched.Recording: the numba kernels and the numpy form (the
+    engine's copies and Episodes' signal reads) write the same rows to 1e-12, at seeded
+    states and torques of episodes of other masses and segments, each on its own model."""
+    from mujoco import batch as mjbatch
+
+    from sim import registry
+    from sim.exercises.ex3.batched import Episodes, Recording
+
+    base = load(SCENARIOS / "ex3.yaml")
+    rng = np.random.default_rng(11)
+    scs = [base] + [base.with_overrides({"params.m1": float(rng.uniform(5, 20)),
+                                         "params.B": [float(rng.uniform(0.3, 0.6)), -0.4]})
+                    for _ in range(5)]
+    experiments = [registry.create(sc, runner.build_robot(sc)) for sc in scs]
+    models = [e.robot.model for e in experiments]
+    nsim, rows = len(models), 8
+    b = mjbatch.Batch(models[0], nsim=nsim, nthread=1, persistent=True)
+    b.set_models(models)
+    qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+    b.bind("qacc")
+    episodes = Episodes(experiments, b, models[0])
+    m = models[0]
+
+    def arrays() -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
+        fields = [np.full((rows, nsim, w), np.nan) for w in (m.nq, m.nv, m.nu, m.nu, m.nv)]
+        return fields, {s.name: np.full((rows, nsim, *s.shape), np.nan)
+                        for s in episodes.signals}
+
+    (Qf, Vf, Cf, Uf, Af), Sf = arrays()
+    (Qr, Vr, Cr, Ur, Ar), Sr = arrays()
+    fast = Recording(episodes, Qf, Vf, Cf, Uf, Af, Sf)
+    ref = Recording(episodes, Qr, Vr, Cr, Ur, Ar, Sr, compiled=False)
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+    qpos[:] = np.array([e.q0 for e in experiments]) + rng.normal(0, 0.05, qpos.shape)
+    qvel[:] = rng.normal(0, 1.0, qvel.shape)
+    b.forward(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+    for j in range(rows):
+        command = rng.normal(0, 50.0, (nsim, m.nu))
+        ctrl[:] = command
+        fast.before(j, command)
+        ref.before(j, command)
+        b.step(stage=mujoco.mjtStage.mjSTAGE_VEL.value)
+        fast.after(j)
+        ref.after(j)
+    assert fast.compiled and not ref.compiled
+    for name, got, want in [("q", Qf, Qr), ("qdot", Vf, Vr), ("command", Cf, Cr),
+                            ("ctrl", Uf, Ur), ("qacc", Af, Ar),
+                            *((k, Sf[k], Sr[k]) for k in Sr)]:
+        assert np.isfinite(want).all(), name  # every row written
+        assert np.abs(want).max() > 1e-6, name  # values, not zeros
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()),
+                                   err_msg=name)

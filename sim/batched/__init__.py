@@ -43,7 +43,10 @@ row), and a failure raises SimulationError naming the episode.
 
 An exercise's batched form (the module its record names, e.g.
 sim/exercises/ex1/batched.py) has ``supports(scenario)``, ``group_key(experiment)`` and
-``Episodes(experiments, batch, model)``; for the summaries-only mode also
+``Episodes(experiments, batch, model)``; optionally ``Episodes.recorder(Q, V, C, U, A,
+S)``, which returns what writes a step's rows of the run itself (``before(j, command)``
+after the control, ``after(j)`` after the step: the rows the copies and the signals'
+reads here would write; e.g. one compiled kernel each); for the summaries-only mode also
 ``summarizes(scenario, keys, *, defaults)`` and ``Summaries(experiments, batch, model)``
 (``step(j, command)`` after step j, ``result()``).
 """
@@ -302,6 +305,9 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
         S = {s.name: np.empty((n_steps, nsim, *s.shape)) for s in episodes.signals}
         before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
         after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
+    # The exercise's own writer of the rows, if it has one (None: the copies below).
+    rec = episodes.recorder(Q, V, C, U, A, S) if summary is None and hasattr(
+        episodes, "recorder") else None
     step = b.step
     command = np.zeros((nsim, nc))
     start = 0
@@ -316,23 +322,29 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
             if j in changes:
                 active = np.flatnonzero(ends > j)
                 ids = None if len(active) == nsim else active
-            if summary is None:
+            if summary is None and rec is None:
                 Q[j] = qpos
                 V[j] = qvel
             if j % spc == 0:
                 command = episodes.control()  # writes ctrl
-            C[r] = command
-            if summary is None:
-                for read, out, shape in before:
-                    out[j] = read().reshape(shape)
-            step(ids=ids, stage=_VEL)
-            U[r] = ctrl
-            A[r] = qacc
-            if summary is None:
-                for read, out, shape in after:
-                    out[j] = read().reshape(shape)
+            if rec is not None:
+                rec.before(j, command)
             else:
-                summary.step(j, command)
+                C[r] = command
+                if summary is None:
+                    for read, out, shape in before:
+                        out[j] = read().reshape(shape)
+            step(ids=ids, stage=_VEL)
+            if rec is not None:
+                rec.after(j)
+            else:
+                U[r] = ctrl
+                A[r] = qacc
+                if summary is None:
+                    for read, out, shape in after:
+                        out[j] = read().reshape(shape)
+                else:
+                    summary.step(j, command)
             if j + 1 - start == CHECK_EVERY or j + 1 == n_steps:
                 first_row = 0 if summary is not None else start
                 _check_chunk(b, qpos, qvel, C, A, U, ends, start, j + 1, h, first_row=first_row)
