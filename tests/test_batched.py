@@ -224,7 +224,7 @@ def test_a_wrong_normal_force_is_caught(monkeypatch):
     real = ex3.lambda_weights
     # The guide's column with the sign of P's (the connect's two sides confused).
     monkeypatch.setattr(ex3, "lambda_weights",
-                        lambda *a: real(*a)._replace(w_s=-real(*a).w_s))
+                        lambda *a, **kw: real(*a, **kw)._replace(w_s=-real(*a, **kw).w_s))
     with pytest.raises(AssertionError, match="normal_force"):
         assert_same(batched.trajectories([sc])[0], ref)
 

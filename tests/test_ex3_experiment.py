@@ -20,6 +20,7 @@ from sim.errors import ScenarioError, SimulationError
 from sim.exercises.ex3.exercise import EndEffector, NormalForce, lambda_weights
 from sim.loop import Trajectory
 from sim.model import build
+from sim.params import PRSegmentParams
 from sim.scenario import load
 from tests.conftest import SCENARIOS
 
@@ -258,6 +259,22 @@ def test_lambda_weights_read_the_normal_force_of_the_efc_rows(seed):
     # The probe's row: the connect's three rows, x and z of the force on P.
     f = d.efc_force[:3]
     assert lam[0] == pytest.approx(n[0] * f[0] + n[1] * f[2], rel=1e-12)
+
+
+def test_lambda_weights_in_a_shared_data_are_those_of_a_new_one():
+    # sim.exercises.ex3.batched computes every episode's weights in one MjData: one left
+    # in another (here non-finite) state by another model of the same sizes gives the
+    # same weights.
+    e = experiment()
+    m = e.robot.model
+    other = build("pr_segment", PRSegmentParams(A=(0.6, 1.8), B=(0.2, 0.9))).model
+    shared, _ = _stepped(other, 4)
+    shared.qpos[1] = np.nan  # as a diverged episode would leave it
+    for model in (m, other):
+        n = PRSegment.from_params(build("pr_segment").params).normal
+        args = (model, model.site("ee").id, (float(n[0]), float(n[1])), 0)
+        assert lambda_weights(*args, data=shared) == lambda_weights(*args)
+    assert lambda_weights(*args) != lambda_weights(m, *args[1:])  # the models differ
 
 
 def _weights(m):

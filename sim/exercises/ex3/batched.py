@@ -77,10 +77,11 @@ class Episodes:
         self._n = normals
         self._B = np.array([e.model.B for e in experiments], dtype=float)  # (nsim, 2) [m]
         w, cols = [], None
+        scratch = mujoco.MjData(model)  # the episodes' models share its sizes (a batch's)
         for e, n in zip(experiments, normals, strict=True):
             m = e.robot.model  # lambda = w . qfrc_constraint[[q1, s]], as the env reads it
             lw = lambda_weights(m, m.site("ee").id, (float(n[0]), float(n[1])),
-                                int(m.joint("q1").dofadr[0]))
+                                int(m.joint("q1").dofadr[0]), data=scratch)
             c = [lw.q1, lw.s]
             if cols not in (None, c):
                 raise ValueError("expected the same dofs q1 and s in every episode")

@@ -94,7 +94,7 @@ class LambdaWeights(NamedTuple):
 
 
 def lambda_weights(model: mujoco.MjModel, site: int, normal: tuple[float, float],
-                   q1: int) -> LambdaWeights:
+                   q1: int, *, data: mujoco.MjData | None = None) -> LambdaWeights:
     """The normal force lambda as two columns of qfrc_constraint, for the PR on AB.
 
     qfrc_constraint = J^T f over the constraint rows. Where the connect equality (force
@@ -108,6 +108,8 @@ def lambda_weights(model: mujoco.MjModel, site: int, normal: tuple[float, float]
         site: the end-effector site P (site1 of the equality).
         normal: (2,) unit normal n of AB, (x, y) of the exam (the world's x, z).
         q1: dof of the carriage's slider.
+        data: an MjData of the model's sizes to work in (reset here), e.g. one shared by
+            the episodes of a batch; None for a new one.
 
     Raises:
         ValueError: another constraint can act on q1 or s (a joint limit, friction
@@ -122,7 +124,10 @@ def lambda_weights(model: mujoco.MjModel, site: int, normal: tuple[float, float]
         raise ValueError("expected the equality constraint enabled")
     guide = int(m.eq_obj2id[0])
     # The guide's slider: the dof that moves the guide's site.
-    data = mujoco.MjData(m)
+    if data is None:
+        data = mujoco.MjData(m)
+    else:
+        mujoco.mj_resetData(m, data)
     mujoco.mj_forward(m, data)
     jac_ee, jac_guide = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, data, jac_ee, None, site)
