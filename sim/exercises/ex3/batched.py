@@ -138,8 +138,7 @@ class Recording:
     def __init__(self, episodes: Episodes, Q: np.ndarray, V: np.ndarray, C: np.ndarray,
                  U: np.ndarray, A: np.ndarray, S: dict[str, np.ndarray], *,
                  compiled: bool = True):
-        batch_fields = episodes._site_xpos, episodes._qfrc, episodes._ctrl
-        self._xpos, self._qfrc, self._ctrl = batch_fields
+        self._xpos, self._qfrc, self._ctrl = episodes._site_xpos, episodes._qfrc, episodes._ctrl
         self._ep = episodes
         self._Q, self._V, self._C, self._U, self._A = Q, V, C, U, A
         self._P, self._LV, self._NF = S["p"], S["line_violation"], S["normal_force"]
