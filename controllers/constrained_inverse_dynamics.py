@@ -22,13 +22,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from types import SimpleNamespace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import mujoco
 import numpy as np
 
 from sim.analytic.pr_segment import TIMING_LAWS, PathCubic, PRSegment, Q2Cubic
 from sim.kernels import jit
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 Formulas = Literal["corrected", "printed"]
 
@@ -154,7 +157,7 @@ class BatchedConstrainedInverseDynamics:
         compiled: run the kernel (False: the numpy form).
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any,
+    def __init__(self, model: mujoco.MjModel, batch: Batch,
                  laws: Sequence[ConstrainedInverseDynamics], *, compiled: bool = True):
         nsim = int(batch.nsim)
         if len(laws) != nsim:

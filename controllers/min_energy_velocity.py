@@ -17,7 +17,7 @@ episodes at once (a mujoco.batch.Batch, (nsim, ...) arrays).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -27,6 +27,9 @@ from controllers.weighted_pseudoinverse import (
     WeightedPseudoinverse,
     weighted_pseudoinverse,
 )
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 
 class MinEnergyVelocity:
@@ -159,7 +162,7 @@ class BatchedMinEnergyVelocity:
         pinv: the batched weighted pseudoinverse.
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[MinEnergyVelocity]):
+    def __init__(self, model: mujoco.MjModel, batch: Batch, laws: Sequence[MinEnergyVelocity]):
         nsim, nv = int(batch.nsim), int(model.nv)
         if len(laws) != nsim:
             raise ValueError(f"expected one law per episode ({nsim}), got {len(laws)}")

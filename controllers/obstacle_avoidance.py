@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -51,6 +51,9 @@ from controllers.min_energy_velocity import (
 from controllers.weighted_pseudoinverse import weighted_pseudoinverse
 from sim.buffers import main_buffer_view
 from sim.robots.rpr import LINK_GEOMS
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 _sqrt = math.sqrt
 _hypot = math.hypot
@@ -457,7 +460,7 @@ class BatchedObstacleAvoidance(BatchedMinEnergyVelocity):
         used_fd: (nsim,) whether the last gradient came from finite differences.
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any, laws: Sequence[ObstacleAvoidance],
+    def __init__(self, model: mujoco.MjModel, batch: Batch, laws: Sequence[ObstacleAvoidance],
                  models: Sequence[mujoco.MjModel], *, kernel: bool = True):
         super().__init__(model, batch, laws)
         first = laws[0]
@@ -673,7 +676,7 @@ class _Kernel:
     packed into one (P, nsim) buffer at ``pack`` (the law's reset).
     """
 
-    def __init__(self, model: mujoco.MjModel, law: BatchedObstacleAvoidance, batch: Any):
+    def __init__(self, model: mujoco.MjModel, law: BatchedObstacleAvoidance, batch: Batch):
         from controllers.kernels import obstacle_avoidance as kernel  # numba, compiled on first use
 
         nv = int(model.nv)

@@ -13,10 +13,13 @@ counts it: the command stays bounded near a singularity, never dividing by ~0.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 # Bound once: a module attribute lookup per call is measurable on the step path.
 _jac_site = mujoco.mj_jacSite
@@ -200,7 +203,7 @@ class BatchedWeightedPseudoinverse:
         damped: (nsim,) whether the last update damped the solve.
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any, site_id: int, *,
+    def __init__(self, model: mujoco.MjModel, batch: Batch, site_id: int, *,
                  sigma_min: np.ndarray, damping: np.ndarray):
         if model.nv != 3:
             raise ValueError(f"expected a model with 3 dofs, got nv = {model.nv}")

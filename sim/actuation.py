@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
 import numpy as np
@@ -37,6 +37,9 @@ import numpy as np
 from sim.buffers import main_buffer_view
 from sim.law import LawError
 from sim.law_failures import check_command, describe, law_raised, source_of
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 
 class Torque:
@@ -245,7 +248,7 @@ class BatchedVelocityLoop:
         kernel: run the compiled kernel (numba) rather than the numpy reference.
     """
 
-    def __init__(self, model: mujoco.MjModel, batch: Any, kv: np.ndarray, *,
+    def __init__(self, model: mujoco.MjModel, batch: Batch, kv: np.ndarray, *,
                  kernel: bool = True):
         _check_actuation(model)
         adr = _dense_addresses(model) if model.nv == 3 else None

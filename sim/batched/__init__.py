@@ -386,7 +386,7 @@ def _started(m: mujoco.MjModel, models: Sequence[mujoco.MjModel], experiments: S
     _check_initial(b, experiments)
     return b, (qpos, qvel, ctrl, qacc)
 
-def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
+def _check_initial(b: mjbatch.Batch, experiments: Sequence[Any]) -> None:
     """The initial states MuJoCo flags are bad input, as sim.runner.prepare reports them."""
     warned = b.warning[:, :, 1].any(axis=1)
     if not warned.any():
@@ -399,7 +399,7 @@ def _check_initial(b: Any, experiments: Sequence[Any]) -> None:
                         key="initial")
 
 
-def _check_chunk(b: Any, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
+def _check_chunk(b: mjbatch.Batch, qpos: np.ndarray, qvel: np.ndarray, C: np.ndarray, A: np.ndarray,
                  U: np.ndarray, ends: np.ndarray, start: int, end: int, h: float, *,
                  first_row: int) -> None:
     """Raise SimulationError for the first episode with a warning or a non-finite value.

@@ -31,7 +31,7 @@ commands=...)``; its module's ``COMMANDS`` is True) and that form takes the scen
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
 import numpy as np
@@ -45,14 +45,17 @@ from sim.law_failures import non_finite
 from sim.loop import CHECK_EVERY, Trajectory, diverged_joint, insane, row_widths, warning_names
 from sim.scenario import Scenario
 
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
+
 
 class CommandSource(Protocol):
     """Where the commands of a commanded batch come from (a law process, in grading)."""
 
-    def reset(self, batch: Any, running: np.ndarray) -> dict[int, LawError]:
+    def reset(self, batch: Batch, running: np.ndarray) -> dict[int, LawError]:
         """Reset the laws of episodes ``running`` at their state (t = 0); their failures."""
 
-    def commands(self, batch: Any, running: np.ndarray
+    def commands(self, batch: Batch, running: np.ndarray
                  ) -> tuple[np.ndarray, dict[int, LawError]]:
         """(nsim, nu) commands of episodes ``running`` (other rows: anything), failures.
 
@@ -208,7 +211,7 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     return results
 
 
-def _law_failure(b: Any, e: int, exc: LawError, C: np.ndarray, A: np.ndarray, U: np.ndarray,
+def _law_failure(b: Batch, e: int, exc: LawError, C: np.ndarray, A: np.ndarray, U: np.ndarray,
                  start: int, j: int, h: float, experiment: Any) -> SimulationError:
     """The failure of episode ``e`` whose law failed at step ``j`` (sim.loop's order).
 
@@ -225,7 +228,7 @@ def _law_failure(b: Any, e: int, exc: LawError, C: np.ndarray, A: np.ndarray, U:
     return exc.at(j, j * h)
 
 
-def _chunk_failure(b: Any, e: int, C: np.ndarray, A: np.ndarray, U: np.ndarray, start: int,
+def _chunk_failure(b: Batch, e: int, C: np.ndarray, A: np.ndarray, U: np.ndarray, start: int,
                    end: int, h: float, experiment: Any) -> SimulationError | None:
     """The failure of episode ``e`` in steps [start, end), or None (its chunk is sane)."""
     law = experiment.controller.law
@@ -251,7 +254,7 @@ def _command_failure(e: int, law: Any, C: np.ndarray, A: np.ndarray, start: int,
     return non_finite(law, C[e, k].tolist()).at(k, k * h)
 
 
-def _divergence(b: Any, e: int, A: np.ndarray, U: np.ndarray, start: int, end: int, h: float,
+def _divergence(b: Batch, e: int, A: np.ndarray, U: np.ndarray, start: int, end: int, h: float,
                 experiment: Any, *, failed_at: int | None = None) -> SimulationError | None:
     """sim.loop's _check_chunk for episode ``e``: its SimulationError, or None if sane."""
     finite = np.isfinite(b.bind("qpos")[e]).all() and np.isfinite(b.bind("qvel")[e]).all()
@@ -265,7 +268,7 @@ def _divergence(b: Any, e: int, A: np.ndarray, U: np.ndarray, start: int, end: i
     return _failed(b, e, step=k, qacc=A[e, k], h=h, experiment=experiment)
 
 
-def _failed(b: Any, e: int, *, step: int, qacc: np.ndarray, h: float,
+def _failed(b: Batch, e: int, *, step: int, qacc: np.ndarray, h: float,
             experiment: Any) -> SimulationError:
     """sim.loop.Simulation._fail for episode ``e``: the warning, the joint, the step."""
     m = experiment.robot.model

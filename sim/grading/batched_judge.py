@@ -19,7 +19,7 @@ keeps ``run_lockstep``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from sim.grading.remote import LawProcess, RemoteLaw
 from sim.law import LawError
 from sim.law_failures import law_raised
 from sim.loop import Trajectory
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 # A variant to judge: its index, its scenario, its mapping.
 Item = tuple[int, Any, dict[str, Any]]
@@ -58,7 +61,7 @@ class Exchange:
         self._bound: Any = None
         self._asked: tuple[Any, ...] = ()  # the running episodes last asked, their laws, slots
 
-    def _state(self, batch: Any) -> tuple[np.ndarray, ...]:
+    def _state(self, batch: Batch) -> tuple[np.ndarray, ...]:
         if batch is not self._bound:
             self._bound = batch
             self._views = tuple(batch.bind(f) for f in ("time", "qpos", "qvel", "act"))
@@ -74,7 +77,7 @@ class Exchange:
                            slice(int(slots[0]), int(slots[-1]) + 1) if consecutive else slots)
         return self._asked[1], self._asked[2]
 
-    def _round(self, batch: Any, running: np.ndarray, kind: int
+    def _round(self, batch: Batch, running: np.ndarray, kind: int
                ) -> tuple[np.ndarray, dict[int, LawError]]:
         time, qpos, qvel, act = self._state(batch)
         every = len(running) == len(self.laws)
@@ -91,11 +94,11 @@ class Exchange:
         out = {int(running[i]): law_raised(exc, laws[i]) for i, exc in failures.items()}
         return commands, out
 
-    def reset(self, batch: Any, running: np.ndarray) -> dict[int, LawError]:
+    def reset(self, batch: Batch, running: np.ndarray) -> dict[int, LawError]:
         """Every running episode's law reset at its state (t = 0): the failures."""
         return self._round(batch, running, w.RESET)[1]
 
-    def commands(self, batch: Any, running: np.ndarray
+    def commands(self, batch: Batch, running: np.ndarray
                  ) -> tuple[np.ndarray, dict[int, LawError]]:
         """The commands (nsim, nu) of the running episodes, and their failures."""
         return self._round(batch, running, w.STEP)

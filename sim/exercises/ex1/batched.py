@@ -23,6 +23,8 @@ from sim.batched import Signal
 from sim.exercises.ex1.exercise import DIAGNOSTICS
 
 if TYPE_CHECKING:
+    from mujoco.batch import Batch
+
     from sim.scenario import Scenario
 
 
@@ -45,7 +47,7 @@ class Episodes:
         model: the batch's model.
     """
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel):
+    def __init__(self, experiments: Sequence[Any], batch: Batch, model: mujoco.MjModel):
         laws = [e.law for e in experiments]
         self.law: BatchedMinEnergyVelocity
         if experiments[0].avoid:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -20,6 +20,9 @@ from sim.batched import Signal
 from sim.exercises.ex2.exercise import Summary
 from sim.kernels import jit
 from sim.scenario import Scenario
+
+if TYPE_CHECKING:
+    from mujoco.batch import Batch
 
 # Episodes takes a command source (sim.batched.commanded): the command is the torque.
 COMMANDS = True
@@ -48,7 +51,7 @@ class Episodes:
 
     signals: list[Signal] = []
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel,
+    def __init__(self, experiments: Sequence[Any], batch: Batch, model: mujoco.MjModel,
                  commands: Callable[[], np.ndarray] | None = None):
         self.command_size = int(model.nu)
         self._ctrl = batch.bind("ctrl")
@@ -111,7 +114,7 @@ class Summaries:
         compiled: run the kernel (False: the numpy form).
     """
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel, *,
+    def __init__(self, experiments: Sequence[Any], batch: Batch, model: mujoco.MjModel, *,
                  compiled: bool = True):
         nsim, nv = len(experiments), model.nv
         self._qpos, self._qvel, self._qacc = batch.bind("qpos"), batch.bind("qvel"), batch.bind("qacc")

@@ -35,6 +35,8 @@ from sim.exercises.ex3.exercise import lambda_weights
 from sim.kernels import jit
 
 if TYPE_CHECKING:
+    from mujoco.batch import Batch
+
     from sim.scenario import Scenario
 
 
@@ -63,7 +65,7 @@ class Episodes:
             sim.batched.commanded) instead of the exam's law.
     """
 
-    def __init__(self, experiments: Sequence[Any], batch: Any, model: mujoco.MjModel,
+    def __init__(self, experiments: Sequence[Any], batch: Batch, model: mujoco.MjModel,
                  commands: Callable[[], np.ndarray] | None = None):
         self.law = commands if commands is not None else BatchedConstrainedInverseDynamics(
             model, batch, [e.law for e in experiments])
