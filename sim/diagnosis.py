@@ -29,6 +29,8 @@ import mujoco
 import numpy as np
 
 if TYPE_CHECKING:
+    from sim.loop import Trajectory
+    from sim.registry import Experiment
     from sim.scenario import Scenario
 
 # States the fit uses at most: evenly spaced control steps (the fit is a few columns; 400
@@ -312,7 +314,7 @@ def _sparsest_fit(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
     return full
 
 
-def diagnosis_rows(traj: Any, steps_per_control: int, max_states: int = MAX_STATES
+def diagnosis_rows(traj: Trajectory, steps_per_control: int, max_states: int = MAX_STATES
                    ) -> np.ndarray:
     """At most ``max_states`` evenly spaced rows of the control steps of ``traj``."""
     rows = np.arange(0, traj.n_steps, max(1, int(steps_per_control)))
@@ -321,7 +323,7 @@ def diagnosis_rows(traj: Any, steps_per_control: int, max_states: int = MAX_STAT
     return rows
 
 
-def diagnose(experiment: Any, traj: Any, scenario: Scenario) -> Diagnosis:
+def diagnose(experiment: Experiment, traj: Trajectory, scenario: Scenario) -> Diagnosis:
     """The diagnosis of a failing (or stopped) run of ``experiment``.
 
     Uses the states recorded before the run stopped, if it did.

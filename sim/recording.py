@@ -34,7 +34,7 @@ import subprocess
 import sys
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -44,6 +44,11 @@ import yaml
 
 from sim import atomic_files
 from sim.checks import checks_markdown
+
+if TYPE_CHECKING:
+    from sim.loop import Trajectory
+    from sim.model import Robot
+    from sim.scenario import Scenario
 
 APP_ID = "testbed"
 TIMELINE = "sim_time"
@@ -207,7 +212,7 @@ def _circle(center: np.ndarray, radius: float, n: int = 64) -> np.ndarray:
     return np.stack([center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)], axis=-1)
 
 
-def _segment_ab(robot: Any) -> tuple[np.ndarray, np.ndarray] | None:
+def _segment_ab(robot: Robot) -> tuple[np.ndarray, np.ndarray] | None:
     """A and B [m] of the robot the run simulated (pr_segment), None for a robot without.
 
     Read from the parameters the model was built from (sim.model.Robot.params), so any
@@ -222,7 +227,7 @@ def _segment_ab(robot: Any) -> tuple[np.ndarray, np.ndarray] | None:
 # --- writing ------------------------------------------------------------------------
 
 
-def scenario_yaml(scenario: Any) -> str:
+def scenario_yaml(scenario: Scenario) -> str:
     """The scenario's YAML text: its file when readable, else the validated fields."""
     source = getattr(scenario, "source", "")
     if source and Path(source).is_file():
@@ -409,7 +414,7 @@ class _Writer:
         ))
 
 
-def has_own_command(traj: Any) -> bool:
+def has_own_command(traj: Trajectory) -> bool:
     """Whether the law's recorded command is not simply ctrl (a velocity command)."""
     c = getattr(traj, "command", None)
     return c is not None and c.size > 0 and (c.shape != traj.ctrl.shape

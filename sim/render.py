@@ -16,9 +16,14 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from sim.scenario import Scenario
 
 WIDTH, HEIGHT = 640, 480  # [px]
 _BACKENDS = ("egl", "osmesa")
@@ -49,7 +54,7 @@ def offscreen_gl() -> str:
     return str(getattr(gl_context, "_MUJOCO_GL", "") or "glfw")
 
 
-def still_qpos(scenario: Any, model: Any) -> np.ndarray:
+def still_qpos(scenario: Scenario, model: mujoco.MjModel) -> np.ndarray:
     """The configuration to picture: the scenario's initial q, else the ``home`` keyframe."""
     import mujoco
 

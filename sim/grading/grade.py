@@ -186,7 +186,7 @@ def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
     def built(k: int) -> Any:
         factory = process.slot_factory(k)
 
-        def build(model: Any, setup: dict[str, Any]) -> RemoteLaw:
+        def build(model: mujoco.MjModel, setup: dict[str, Any]) -> RemoteLaw:
             laws[k] = factory(model, setup)
             return laws[k]
 

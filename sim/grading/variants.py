@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,19 +23,22 @@ from sim import plugins, runner
 from sim.errors import ScenarioError
 from sim.scenario import Scenario, parse
 
+if TYPE_CHECKING:
+    import mujoco
+
 
 class _Idle:
     """A law that is never stepped: prepare() builds one to set a variant up."""
 
-    def reset(self, model: Any, data: Any) -> None:
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Nothing to capture."""
 
-    def __call__(self, model: Any, data: Any) -> list[float]:
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
         """Never called."""
         return []
 
 
-def _idle(model: Any, setup: dict[str, Any]) -> _Idle:
+def _idle(model: mujoco.MjModel, setup: dict[str, Any]) -> _Idle:
     return _Idle()
 
 

@@ -25,6 +25,7 @@ from sim.exercises.ex1.exercise import DIAGNOSTICS
 if TYPE_CHECKING:
     from mujoco.batch import Batch
 
+    from sim.exercises.ex1.exercise import Experiment
     from sim.scenario import Scenario
 
 
@@ -33,7 +34,7 @@ def supports(scenario: Scenario) -> bool:
     return True
 
 
-def group_key(experiment: Any) -> tuple[Any, ...]:
+def group_key(experiment: Experiment) -> tuple[Any, ...]:
     """Episodes of one batch run the same law ([i] or [ii])."""
     return (experiment.avoid,)
 

@@ -24,6 +24,8 @@ from sim.scenario import Scenario
 if TYPE_CHECKING:
     from mujoco.batch import Batch
 
+    from sim.exercises.ex2.exercise import Experiment
+
 # Episodes takes a command source (sim.batched.commanded): the command is the torque.
 COMMANDS = True
 
@@ -33,7 +35,7 @@ def supports(scenario: Scenario) -> bool:
     return True
 
 
-def group_key(experiment: Any) -> tuple[Any, ...]:
+def group_key(experiment: Experiment) -> tuple[Any, ...]:
     """Episodes of one batch run the same formulas."""
     return (experiment.law.formulas,)
 

@@ -141,7 +141,7 @@ class Units(NamedTuple):
     tau_max: str
 
     @classmethod
-    def of(cls, model: Any, n: int) -> Units:
+    def of(cls, model: mujoco.MjModel, n: int) -> Units:
         """Radians and newton metres for a hinge, metres and newtons for a slider."""
         slide = [model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE for j in range(n)]
 

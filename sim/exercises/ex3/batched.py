@@ -37,6 +37,7 @@ from sim.kernels import jit
 if TYPE_CHECKING:
     from mujoco.batch import Batch
 
+    from sim.exercises.ex3.exercise import Experiment
     from sim.scenario import Scenario
 
 
@@ -49,7 +50,7 @@ def supports(scenario: Scenario) -> bool:
     return not scenario.robot_params.joint_range
 
 
-def group_key(experiment: Any) -> tuple[Any, ...]:
+def group_key(experiment: Experiment) -> tuple[Any, ...]:
     """Episodes of one batch run the same timing law and formulas."""
     return (experiment.timing, experiment.printed)
 
