@@ -307,5 +307,5 @@ def test_the_law_module_is_a_file_a_student_could_submit():
     tops = {(n.module if isinstance(n, ast.ImportFrom) else a.name).split(".")[0]
             for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))
             for a in (n.names if isinstance(n, ast.Import) else [n])}
-    tops.discard("__future__")
+    tops -= {"__future__", "mutmut"}  # mutmut's copy of the file imports its trampolines
     assert tops <= {"numpy", "mujoco"} | set(sys.stdlib_module_names), tops
