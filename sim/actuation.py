@@ -136,6 +136,16 @@ class VelocityLoop:
             self._kernel = k.velocity_loop_one
             self._ints = np.zeros(k.ONE_FULL + 9, dtype=np.int64)
             self._ints[k.ONE_FULL:] = [m00, m10, m20, m10, m11, m21, m20, m21, m22]
+            # Load its machine code here (numba's cache, 0.1-0.3 s), on a scratch MjData:
+            # a grade's judges are forked once the scenario is prepared, and each would
+            # load it again at its first step.
+            scratch = mujoco.MjData(model)
+            buf, offsets = main_buffer_view(
+                scratch, (scratch.qvel, scratch.M, scratch.qfrc_bias, scratch.ctrl),
+                writeable=True)
+            ints = self._ints.copy()
+            ints[:4] = offsets
+            self._kernel(buf, ints, 0.0, 0.0, 0.0, float(kv))
         self._data: mujoco.MjData | None = None
         self._qvel = self._bias = self._ctrl = self._buf = np.zeros(0)
         self._mv = (self._qvel.data,) * 4
