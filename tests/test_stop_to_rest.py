@@ -228,18 +228,23 @@ def test_after_T_the_law_is_the_bias_torque(robot):
     np.testing.assert_array_equal(law(m, d), d.qfrc_bias)
 
 
+def _batch_inputs(robot, rng, nsim):
+    """nsim random states, their qdot0 and T, and M (sparse) and qfrc_bias as Batch binds them."""
+    datas = [_random_data(robot, rng) for _ in range(nsim)]
+    qdot0 = rng.uniform(-2, 2, (nsim, robot.model.nv))
+    T = rng.uniform(0.3, 2.0, nsim)
+    M = np.array([d.M for d in datas])  # (nsim, nM) sparse
+    bias = np.array([d.qfrc_bias for d in datas])
+    return datas, qdot0, T, M, bias
+
+
 @pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "numpy"])
 @pytest.mark.parametrize("formulas", ["corrected", "printed"])
 def test_batched_law_matches_numpy_reference(robot, formulas, compiled):
     m = robot.model
-    rng = np.random.default_rng(10)
     nsim = 25
-    datas = [_random_data(robot, rng) for _ in range(nsim)]
-    qdot0 = rng.uniform(-2, 2, (nsim, m.nv))
-    T = rng.uniform(0.3, 2.0, nsim)
+    datas, qdot0, T, M, bias = _batch_inputs(robot, np.random.default_rng(10), nsim)
     law = BatchedStopToRest(m, qdot0, T, formulas=formulas, compiled=compiled)
-    M = np.array([d.M for d in datas])  # (nsim, nM) sparse, as Batch binds it
-    bias = np.array([d.qfrc_bias for d in datas])
     out = np.zeros((nsim, m.nv))
     for t in (0.0, 0.4, 1.1, 2.5):
         law(np.full(nsim, t), M, bias, out)
@@ -257,13 +262,9 @@ def test_batched_kernel_agrees_with_its_numpy_form(robot, formulas):
     m = robot.model
     rng = np.random.default_rng(11)
     nsim = 17
-    datas = [_random_data(robot, rng) for _ in range(nsim)]
-    qdot0 = rng.uniform(-2, 2, (nsim, m.nv))
-    T = rng.uniform(0.3, 2.0, nsim)
+    _, qdot0, T, M, bias = _batch_inputs(robot, rng, nsim)
     fast = BatchedStopToRest(m, qdot0, T, formulas=formulas)
     ref = BatchedStopToRest(m, qdot0, T, formulas=formulas, compiled=False)
-    M = np.array([d.M for d in datas])
-    bias = np.array([d.qfrc_bias for d in datas])
     M[3, 0] = np.nan  # one diverged episode
     times = [rng.uniform(0, 2.5, nsim), T.copy(), T + 1e-9, 0.0, 0.7, 3.0]
     for t in times:

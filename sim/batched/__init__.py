@@ -267,13 +267,10 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
     """
     first = experiments[0]
     sc = first.scenario
-    models = [e.robot.model for e in experiments]
+    models, ends = _schedule(experiments)
     m = models[0]
-    if not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET:
-        raise ValueError("the model must disable autoreset, or divergence is hidden")
     nsim = len(experiments)
     h = float(m.opt.timestep)
-    ends = np.array([int(round(e.duration / e.scenario.timestep)) for e in experiments])
     n_steps = int(ends.max())
     spc = sc.steps_per_control
     if not summaries:
@@ -366,6 +363,19 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
                                 command=C[:n, e], signals={k: v[:n, e] for k, v in S.items()}))
     return trajs
 
+
+
+def _schedule(experiments: Sequence[Any]) -> tuple[list[mujoco.MjModel], np.ndarray]:
+    """The episodes' models and each one's number of steps, for one batch of them.
+
+    Raises:
+        ValueError: the first model does not disable autoreset (divergence is hidden).
+    """
+    models = [e.robot.model for e in experiments]
+    if not models[0].opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET:
+        raise ValueError("the model must disable autoreset, or divergence is hidden")
+    ends = np.array([int(round(e.duration / e.scenario.timestep)) for e in experiments])
+    return models, ends
 
 
 def _started(m: mujoco.MjModel, models: Sequence[mujoco.MjModel], experiments: Sequence[Any],

@@ -38,7 +38,7 @@ import numpy as np
 
 from sim import memory_budget
 from sim.actuation import Torque
-from sim.batched import _VEL, _layout, _module, _started
+from sim.batched import _VEL, _layout, _module, _schedule, _started
 from sim.errors import SimulationError
 from sim.law import LawError
 from sim.law_failures import non_finite
@@ -102,17 +102,14 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     """
     first = experiments[0]
     sc = first.scenario
-    models = [e.robot.model for e in experiments]
-    m = models[0]
     for e in experiments:
         if not isinstance(e.controller, Torque):
             raise ValueError(f"expected a torque law (sim.actuation.Torque), got "
                              f"{type(e.controller).__name__}")
-    if not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET:
-        raise ValueError("the model must disable autoreset, or divergence is hidden")
+    models, ends = _schedule(experiments)
+    m = models[0]
     nsim = len(experiments)
     h = float(m.opt.timestep)
-    ends = np.array([int(round(e.duration / e.scenario.timestep)) for e in experiments])
     n_steps = int(ends.max())
     spc = sc.steps_per_control
     widths = row_widths(m, first.probes, first.controller)
