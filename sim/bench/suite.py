@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import functools
+import multiprocessing
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from sim import resources
 from sim.bench.envs import PEER, gym_overheads, vector_rate
 from sim.bench.grading import grading_figures
 from sim.bench.stepping import closed_loop_ratio, logging_overhead, realtime_factor
-from sim.bench.sweeps import batched_sweeps, ray_task_overhead, sweep_pool_speedup, sweep_rate
+from sim.bench.sweeps import batched_sweep, ray_task_overhead, sweep_pool_speedup, sweep_rate
 from sim.bench.symbolic import symbolic_derivation
-from sim.bench.timing import loadavg, machine
+from sim.bench.timing import Figure, loadavg, machine
 from sim.scenario import load
 
 SCENARIOS = resources.scenarios()
@@ -53,20 +57,57 @@ def missing_peers() -> list[dict[str, str]]:
     return out
 
 
-def run_all(*, quick: bool = False) -> dict[str, Any]:
-    """Every figure of the benchmark, with the machine it ran on.
+def fresh(fn: Callable[[], Figure | list[Figure]]) -> list[Figure]:
+    """The figures of ``fn`` measured in a new interpreter (multiprocessing's spawn).
 
-    A figure whose optional peer is missing (OPTIONAL_PEERS) is skipped and listed under
-    ``skipped`` with the extra that brings the peer.
+    Each area of the bench starts from a clean process, as a user's ``testbed`` command
+    does, so that none is measured in the heap, the caches and the children that an
+    earlier area left behind. Measured on this machine: ex3's class grading took 2.0 s
+    per submission in a new process, 2.8 s after the batched sweeps in the same process
+    (its resident memory still 930 MB), and 4.3 s at the end of the whole suite.
     """
-    skipped = missing_peers()
-    missing = {s["figures"] for s in skipped}
-    start = machine()
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        got = pool.submit(fn).result()
+    return got if isinstance(got, list) else [got]
+
+
+def areas(quick: bool, missing: set[str]) -> list[Callable[[], Figure | list[Figure]]]:
+    """The bench's areas, in the order they run: each one a picklable call of its figures."""
+    p = functools.partial
     rounds = 5 if quick else 9
     steps = 1000 if quick else 3000
     # Realtime factors of runs that last (a one-step scenario checks a command, not a motion).
-    timed = [p for p in sorted(SCENARIOS.glob("*.yaml")) if load(p).duration >= 0.1]
-    figures = [
+    timed = [f for f in sorted(SCENARIOS.glob("*.yaml")) if load(f).duration >= 0.1]
+    out: list[Callable[[], Figure | list[Figure]]] = [
+        p(_stepping, steps=steps, rounds=rounds),
+        # Short rounds, many: each env's steps and its bare steps a few ms apart.
+        *([] if "gym_overhead_us_*" in missing else
+          [p(gym_overheads, n_steps=600, rounds=15 if quick else 45)]),
+        *[p(vector_rate, env_id, num_envs=64, n_steps=50 if quick else 100,
+            rounds=5 if quick else 15)
+          for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
+        p(sweep_rate, SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
+        # Targets: 1.5 x the floor for exercise 1 [ii] (its law and velocity loop run
+        # every step), 1.3 x for exercise 3.
+        p(batched_sweep, SCENARIOS / "ex1_avoid_ii.yaml", n=200, rounds=1 if quick else 3,
+          target=1.5),
+        p(batched_sweep, SCENARIOS / "ex3.yaml", n=200, rounds=1 if quick else 3, target=1.3),
+        p(_realtime_factors, timed),
+        p(grading_figures, quick=quick),
+        # 120 episodes (12 s on one core): the pool's start (about 0.6 s: its server
+        # imports MuJoCo and the exercises, then forks) is paid once, as in a real sweep.
+        p(sweep_pool_speedup, SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
+          n=12 if quick else 120),
+    ]
+    if "ray_task_overhead_ms" not in missing:
+        out.append(p(ray_task_overhead, n_tasks=200 if quick else 1000))
+    out.append(symbolic_derivation)
+    return out
+
+
+def _stepping(*, steps: int, rounds: int) -> list[Figure]:
+    """The one-episode step of each exercise over bare mj_step, and the logging's cost."""
+    return [
         closed_loop_ratio(SCENARIOS / "ex1_avoid_ii.yaml", n_steps=steps, rounds=rounds,
                           name="closed_loop_ratio_ex1", target=3.0),
         closed_loop_ratio(SCENARIOS / "ex3.yaml", n_steps=steps, rounds=rounds,
@@ -75,23 +116,25 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
                           name="closed_loop_ratio_ex2"),
         logging_overhead(SCENARIOS / "ex3.yaml", rounds=5),
         logging_overhead(SCENARIOS / "ex1_avoid_ii.yaml", rounds=5),
-        # Short rounds, many: each env's steps and its bare steps a few ms apart.
-        *([] if "gym_overhead_us_*" in missing else gym_overheads(n_steps=600, rounds=15 if quick else 45)),
-        *[f for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")
-          for f in vector_rate(env_id, num_envs=64, n_steps=50 if quick else 100,
-                               rounds=5 if quick else 15)],
-        *sweep_rate(SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
-        *batched_sweeps(n=200, rounds=1 if quick else 3),
     ]
-    figures += [realtime_factor(path, rounds=3) for path in timed]
-    figures += grading_figures(quick=quick)
-    # 120 episodes (12 s on one core): the pool's start (about 0.6 s: its server imports
-    # MuJoCo and the exercises, then forks) is paid once, as in a real sweep.
-    figures.append(sweep_pool_speedup(SCENARIOS / "sweeps" / "ex1_obstacle_centre.yaml",
-                                      n=12 if quick else 120))
-    if "ray_task_overhead_ms" not in missing:
-        figures += ray_task_overhead(n_tasks=200 if quick else 1000)
-    figures += symbolic_derivation()
+
+
+def _realtime_factors(paths: list[Any]) -> list[Figure]:
+    """The realtime factor of each scenario file's run."""
+    return [realtime_factor(path, rounds=3) for path in paths]
+
+
+def run_all(*, quick: bool = False) -> dict[str, Any]:
+    """Every figure of the benchmark, with the machine it ran on.
+
+    Each area runs in a new interpreter (``fresh``). A figure whose optional peer is
+    missing (OPTIONAL_PEERS) is skipped and listed under ``skipped`` with the extra that
+    brings the peer.
+    """
+    skipped = missing_peers()
+    missing = {s["figures"] for s in skipped}
+    start = machine()
+    figures = [f for area in areas(quick, missing) for f in fresh(area)]
     return {"machine": {**start, "loadavg_end": loadavg()}, "quick": quick,
             "figures": [f.as_dict() for f in figures], "skipped": skipped}
 

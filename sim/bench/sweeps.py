@@ -92,16 +92,6 @@ def ray_task_overhead(*, n_tasks: int, target_ms: float = 5.0) -> list[Figure]:
                           f"{start:.1f} s")]
 
 
-def batched_sweeps(*, n: int = 200, rounds: int = 3) -> list[Figure]:
-    """Exercises 1 and 3 through sim.batched, each against its open-loop batched floor.
-
-    Targets: 1.5 x the floor for exercise 1 [ii] (its law and velocity loop run every
-    step), 1.3 x for exercise 3.
-    """
-    return [*batched_sweep(SCENARIOS / "ex1_avoid_ii.yaml", n=n, rounds=rounds, target=1.5),
-            *batched_sweep(SCENARIOS / "ex3.yaml", n=n, rounds=rounds, target=1.3)]
-
-
 def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1.5,
                   n_loop: int = 10, nthread: int = 0) -> list[Figure]:
     """The closed loop of n episodes in one batch (sim.batched) over the open-loop floor.
