@@ -184,3 +184,31 @@ def test_the_allowlist_lets_a_law_signal_only_its_own_threads():
     assert out == {"tgkill_parent": eperm, "tgkill_self": 0, "tkill_self": eperm,
                    "ptrace": eperm, "kill": eperm, "socket": eperm, "fork": eagain,
                    "thread": 0}, out
+
+
+
+def test_a_dead_law_process_is_signalled_by_pidfd_and_reaped_only_by_close(monkeypatch):
+    """A pid that a dead process freed may name another process: the law process (process
+    1 of its namespace) is killed through a pidfd, and its launcher stays unreaped, so its
+    pid, its group's id, is the judge's own until ``close`` has signalled the group."""
+    sent: list[int] = []
+    real_send = signal.pidfd_send_signal
+    monkeypatch.setattr(signal, "pidfd_send_signal",
+                        lambda fd, sig, *a: sent.append(sig) or real_send(fd, sig, *a))
+    process = remote.LawProcess(f"{SUBMISSIONS / 'correct.py'}:Law")
+    law_pid, launcher = process._law_pid, process.proc.pid
+    assert law_pid is not None and law_pid != launcher
+    os.kill(law_pid, signal.SIGKILL)  # it dies outside any round; the launcher ends with it
+    deadline = time.monotonic() + 10.0
+    while process.alive and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not process.alive
+    assert process._death("").startswith("the law process was killed by signal 9 (SIGKILL)")
+    # Ended, and still the judge's child: neither ``alive`` nor ``_death`` reaped it.
+    assert os.waitid(os.P_PID, launcher, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+    killed: list[int] = []
+    monkeypatch.setattr(os, "kill", lambda pid, sig: killed.append(pid))
+    process.close()
+    assert sent == [signal.SIGKILL] and killed == []  # by its pidfd, never by its pid
+    with pytest.raises(ChildProcessError):  # reaped by close
+        os.waitid(os.P_PID, launcher, os.WEXITED | os.WNOHANG | os.WNOWAIT)

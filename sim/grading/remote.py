@@ -370,6 +370,7 @@ class LawProcess:
                 os.close(fd)
         self._status = status_r
         self._law_pid = None if not self.trusted else self.proc.pid
+        self._law_pidfd: int | None = None
         self._ctl_in, self._ctl_out = ctl_in_w, ctl_out_r
         self._bell_in, self._bell_out = bell_in_w, bell_out_r
         nap = struct.pack("ll", 0, _NAP_MS * 1000)  # struct timeval
@@ -398,6 +399,7 @@ class LawProcess:
         try:
             if not self.trusted:
                 self._law_pid = self._read_status(self.limits.load, "while starting")
+                self._law_pidfd = _pidfd(self._law_pid)
             self._send(self._load, self.limits.load)
             reply = self._reply(self.limits.load, "while loading")
         except _Failed as exc:
@@ -441,18 +443,45 @@ class LawProcess:
     @property
     def alive(self) -> bool:
         """The process is running."""
-        return self.proc is not None and self.proc.poll() is None
+        return self.proc is not None and self._ended(0.0) is None
+
+    def _ended(self, timeout: float) -> int | None:
+        """The process's exit code once it ended, waiting up to ``timeout`` s; None while it runs.
+
+        The code is Popen's: -N for signal N. The process is not reaped here: only
+        ``close`` reaps it, after its group was killed, so that its pid, which is its
+        group's id, cannot have gone to another process when the group is signalled.
+        """
+        assert self.proc is not None
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                info = os.waitid(os.P_PID, self.proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
+            except ChildProcessError:  # reaped already (close)
+                return self.proc.returncode if self.proc.returncode is not None else -signal.SIGKILL
+            if info is not None:
+                killed = info.si_code in (os.CLD_KILLED, os.CLD_DUMPED)
+                return -info.si_status if killed else info.si_status
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            time.sleep(min(left, 0.005))
 
     def close(self) -> None:
         """Kill the process (its namespace or group), keep what it printed, delete its folders."""
         if self.proc is not None:
-            if self._law_pid is not None and not self.trusted:
+            if self._law_pidfd is not None:
                 # Process 1 of the law's PID namespace: the kernel kills the rest with it,
-                # and the launcher, which waits for it, ends then.
+                # and the launcher, which waits for it, ends then. Signalled through its
+                # pidfd, opened when its pid was read: a pid that a dead process freed can
+                # name another process, a pidfd cannot.
                 with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.kill(self._law_pid, signal.SIGKILL)
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    self.proc.wait(timeout=2.0)
+                    signal.pidfd_send_signal(self._law_pidfd, signal.SIGKILL)
+                os.close(self._law_pidfd)
+                self._law_pidfd = None
+                self._ended(2.0)
+            # The launcher is not reaped yet (``_ended``): its pid, the group's id, is still
+            # this process's child's.
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait()
@@ -539,9 +568,8 @@ class LawProcess:
     def _death(self, when: str) -> str:
         """Why the process ended: its exit status or signal."""
         assert self.proc is not None
-        try:
-            code = self.proc.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
+        code = self._ended(1.0)
+        if code is None:
             return f"stopped answering{when}"
         if code == sb.FAILED and not self.trusted:
             return f"its sandbox could not be made{when}"
@@ -913,6 +941,14 @@ class Lane:
         """Every law of the lane fails with ``reason`` (its process failed or is gone)."""
         for law in self.laws:
             law._answer = LawError(reason, where=where)
+
+
+def _pidfd(pid: int) -> int | None:
+    """A pidfd of process ``pid`` (None: it has ended already)."""
+    try:
+        return os.pidfd_open(pid)
+    except ProcessLookupError:
+        return None
 
 
 def _socketpair() -> tuple[int, int]:
