@@ -44,10 +44,11 @@ def _items(scenario: str, n: int, seed: int = 0) -> list[tuple[int, object, dict
     return list(zip(range(n + 1), drawn.scenarios, drawn.data, strict=True))
 
 
-def _both(law: str, items: list, limits: Limits = FAST) -> tuple[list, list]:
-    """The batched judge's records and the per-variant lockstep path's, each its own process."""
+def _both(law: str, items: list, limits: Limits = FAST, lanes: int = 1) -> tuple[list, list]:
+    """The batched judge's records (one batch, or two on two lanes) and the per-variant
+    lockstep path's, each its own process."""
     with LawProcess(law, limits=limits) as process:
-        batched = g.run_variants(process, items, lanes=1)
+        batched = g.run_variants(process, items, lanes=lanes)
     with LawProcess(law, limits=limits) as process:
         alone = g.run_lockstep(process, items)
     return batched, alone
@@ -155,20 +156,23 @@ def _law(tmp_path: Path, failure: str, *, call: int = 5, init: str = "pass",
     return f"{path}:Law"
 
 
-@pytest.mark.parametrize("failure, call, reason", [
-    ("raise RuntimeError('only here')", 5, "RuntimeError: only here"),
-    ("return [0.0] * (self.n + 1)", 5, "expected 2 numbers, got 3"),
-    ("return [0.0]", 150, "expected 2 numbers, got 1"),
-    ("return [float('nan')] * self.n", 5, "non-finite"),
-    ("return [0.0, float('inf')]", 250, "non-finite"),
-    ("return Liar()", 5, "expected a sequence of numbers"),
-    ("return [1e30] * self.n", 5, "the simulation failed"),  # it diverges
-    ("import os; os._exit(3)", 5, "the law process exited with status 3"),
+# lanes: one batch (a busy folder's path), or two batches on two lanes (a grade alone):
+# with two, the variants that fail (T > 2 s) fall in both batches.
+@pytest.mark.parametrize("failure, call, reason, lanes", [
+    ("raise RuntimeError('only here')", 5, "RuntimeError: only here", 2),
+    ("return [0.0] * (self.n + 1)", 5, "expected 2 numbers, got 3", 1),
+    ("return [0.0]", 150, "expected 2 numbers, got 1", 2),
+    ("return [float('nan')] * self.n", 5, "non-finite", 1),
+    ("return [0.0, float('inf')]", 250, "non-finite", 2),
+    ("return Liar()", 5, "expected a sequence of numbers", 1),
+    ("return [1e30] * self.n", 5, "the simulation failed", 2),  # it diverges
+    ("import os; os._exit(3)", 5, "the law process exited with status 3", 1),
+    ("import os; os._exit(3)", 5, "the law process exited with status 3", 2),
 ])
 def test_a_failing_variant_fails_alone_with_the_per_variant_paths_reason(tmp_path, failure,
-                                                                         call, reason):
+                                                                         call, reason, lanes):
     items = _items("ex3.yaml", 5)
-    batched, alone = _both(_law(tmp_path, failure, call=call), items)
+    batched, alone = _both(_law(tmp_path, failure, call=call), items, lanes=lanes)
     assert_same_records(batched, alone)
     T = [v.data["controller"]["T"] for v in batched]
     assert any(t > 2.0 for t in T) and any(t <= 2.0 for t in T)
@@ -180,13 +184,14 @@ def test_a_failing_variant_fails_alone_with_the_per_variant_paths_reason(tmp_pat
             assert v.reason is None and v.checks, v.reason
 
 
-def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_path):
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_path, lanes):
     law = _law(tmp_path, "import time; time.sleep(120)", call=5)
     items = _items("ex3.yaml", 5)
     limits = Limits(step=1.0, load=10.0)
     t0 = time.monotonic()
     with LawProcess(law, limits=limits) as process:
-        batched = g.run_variants(process, items, lanes=1)
+        batched = g.run_variants(process, items, lanes=lanes)
         assert not process.alive  # killed: its namespace went with it
     assert time.monotonic() - t0 < 60.0  # the judge did not wait for the law's 120 s
     for v in batched:  # the process held every variant: each fails with the reason
@@ -194,12 +199,12 @@ def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_pat
         assert "at step" in v.reason
 
 
-@pytest.mark.parametrize("where", ["init", "reset"])
-def test_a_law_that_fails_when_built_or_reset_fails_alone(tmp_path, where):
+@pytest.mark.parametrize("where, lanes", [("init", 1), ("reset", 1), ("reset", 2)])
+def test_a_law_that_fails_when_built_or_reset_fails_alone(tmp_path, where, lanes):
     fail = "if self.T > 2.0: raise RuntimeError('not me')"
     law = _law(tmp_path, "pass", **{where: fail})
     items = _items("ex3.yaml", 5)
-    batched, alone = _both(law, items)
+    batched, alone = _both(law, items, lanes=lanes)
     assert_same_records(batched, alone)
     failed = [v for v in batched if v.reason is not None]
     assert failed and len(failed) < len(batched)
@@ -226,18 +231,25 @@ def test_only_exercises_with_a_commanded_batched_form_are_batched():
     assert not bj.batchable([])
 
 
-def test_one_lane_is_stepped_on_the_batch_and_two_lanes_in_lockstep(monkeypatch):
-    """A grade alone overlaps its two lanes; a folder with every core busy takes the batch."""
-    calls: list[int] = []
-    real = bj.run_batched
-    monkeypatch.setattr(bj, "run_batched", lambda p, v: calls.append(len(v)) or real(p, v))
+def test_a_grade_alone_steps_two_batches_on_two_lanes_and_a_busy_folder_one(monkeypatch):
+    """A grade alone overlaps two batches (one per lane); a folder with every core busy
+    steps one batch, one round trip per step. The records are the same."""
+    parts: list[list[int]] = []
+    real = commanded.run_together
+
+    def spy(ps, **kw):
+        parts.append([len(exps) for exps, _ in ps])
+        assert [source.lane for _, source in ps] == list(range(len(ps)))
+        return real(ps, **kw)
+
+    monkeypatch.setattr(commanded, "run_together", spy)
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
     items = _items("ex3.yaml", 2)
     with LawProcess(law, limits=FAST) as process:
         two = g.run_variants(process, items, lanes=2)
-    assert calls == []
+    assert parts == [[2, 1]]
     with LawProcess(law, limits=FAST) as process:
         one = g.run_variants(process, items, lanes=1)
-    assert calls == [3]
-    assert [v.failed_checks for v in one] == [v.failed_checks for v in two]
+    assert parts == [[2, 1], [3]]
+    assert_same_records(two, one)
     assert all(not v.passed for v in one)  # the wrong law fails on both paths

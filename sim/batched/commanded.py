@@ -30,7 +30,7 @@ commands=...)``; its module's ``COMMANDS`` is True) and that form takes the scen
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Generator, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
@@ -50,16 +50,25 @@ if TYPE_CHECKING:
 
 
 class CommandSource(Protocol):
-    """Where the commands of a commanded batch come from (a law process, in grading)."""
+    """Where the commands of a commanded batch come from (a law process, in grading).
 
-    def reset(self, batch: Batch, running: np.ndarray) -> dict[int, LawError]:
-        """Reset the laws of episodes ``running`` at their state (t = 0); their failures."""
+    A round is ``post`` (the request, at the running episodes' state) then ``collect``
+    (its answer). Between the two, ``run_together`` steps the other batches, so that the
+    source works on this batch's request meanwhile.
+    """
 
-    def commands(self, batch: Batch, running: np.ndarray
-                 ) -> tuple[np.ndarray, dict[int, LawError]]:
-        """(nsim, nu) commands of episodes ``running`` (other rows: anything), failures.
+    def post(self, batch: Batch, running: np.ndarray, reset: bool) -> None:
+        """Ask for the commands of episodes ``running`` at their state.
 
-        A failed episode's row is not applied; the episode fails with its LawError.
+        ``reset``: ask for their laws' reset at t = 0 instead.
+        """
+
+    def collect(self) -> tuple[np.ndarray, dict[int, LawError]]:
+        """The answer of the request posted last.
+
+        Returns:
+            (nsim, nu) commands (the rows of other episodes and of failed ones: anything,
+            not applied), and the failures by episode.
         """
 
 
@@ -100,6 +109,34 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
         failed with (a LawError when the law failed), placed at its step as the loop
         places it.
     """
+    return run_together([(experiments, source)], nthread=nthread)[0]
+
+
+def run_together(parts: Sequence[tuple[Sequence[Any], CommandSource]], *, nthread: int = 1
+                 ) -> list[list[Trajectory | SimulationError]]:
+    """``run`` of each part on a batch of its own, the parts' rounds interleaved.
+
+    Each part posts its control step's request, then the next part is stepped to its own
+    request, and so on round the parts: while the judge steps one part's batch, the
+    source (a law process on another core) answers the other's request. Each part's
+    results are ``run``'s: the interleaving changes no step of any batch.
+    """
+    runs = [_stepped(list(exps), source, nthread=nthread) for exps, source in parts]
+    out: list[list[Trajectory | SimulationError] | None] = [None] * len(runs)
+    live = list(range(len(runs)))
+    while live:
+        for i in list(live):
+            try:
+                next(runs[i])
+            except StopIteration as stop:
+                out[i] = stop.value
+                live.remove(i)
+    return [r for r in out if r is not None]
+
+
+def _stepped(experiments: list[Any], source: CommandSource, *, nthread: int
+             ) -> Generator[None, None, list[Trajectory | SimulationError]]:
+    """``run``, as a generator that yields between each request and its answer."""
     first = experiments[0]
     sc = first.scenario
     for e in experiments:
@@ -122,8 +159,8 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     running = np.arange(nsim)
     law_failed: dict[int, LawError] = {}
 
-    def commands() -> np.ndarray:
-        got, failures = source.commands(b, running)
+    def commands() -> np.ndarray:  # the answer of the request posted before control()
+        got, failures = source.collect()
         law_failed.update(failures)
         answer[0] = got
         return got
@@ -133,7 +170,9 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
     if [s.name for s in episodes.signals] != names:
         raise AssertionError(f"batched signals {[s.name for s in episodes.signals]} are not the "
                              f"loop's probes {names}")
-    for e, exc in source.reset(b, running).items():  # the loop's reset: step 0, t = 0
+    source.post(b, running, True)  # the loop's reset: step 0, t = 0
+    yield
+    for e, exc in source.collect()[1].items():
         failed[e] = exc
     nq, nv, nu = m.nq, m.nv, m.nu
     U = np.empty((nsim, n_steps, nu))
@@ -162,7 +201,9 @@ def run(experiments: Sequence[Any], source: CommandSource, *, nthread: int = 1
             V[:, j] = qvel
             if j % spc == 0:
                 law_failed.clear()
-                command = episodes.control()  # writes ctrl
+                source.post(b, running, False)
+                yield  # the other parts step meanwhile
+                command = episodes.control()  # writes ctrl, with the answer
                 if law_failed:  # they stop here: the loop's failure at step j
                     for e, exc in law_failed.items():
                         failed[e] = _law_failure(b, e, exc, C, A, U, start, j, h, experiments[e])

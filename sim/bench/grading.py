@@ -125,19 +125,20 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
 
     ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
     Apart: as ``testbed grade`` runs one submission (``run_variants`` with its default
-    lanes: in lockstep, the judge stepping one lane while the law answers the other), the
-    laws in one law process in its sandbox, started once (its start is timed too, as
-    ``start``). What the time per variant is
-    made of: ``law`` [s], the law's own calls in-process (so ``here - law`` is the
-    judge's stepping, recording and checks), and ``forward`` [s], the state's copies
+    lanes: two batches, the judge stepping one while the law answers the other's
+    request; exercise 1, in lockstep, the same with per-variant loops), the laws in one
+    law process in its sandbox, started once (its start is timed too, as ``start``).
+    What the time per variant is made of: ``law`` [s], the law's own calls in-process
+    (so ``here - law`` is the judge's stepping, recording and checks), and ``forward`` [s], the state's copies
     (mj_getState, mj_setState) and the worker's mj_step1 before every call;
     ``apart - here - forward`` is the rest of the hand-off (the slots' status and
     commands, the rounds' bookkeeping, the two processes waking each other) and the
     law's calls running slower in another process than in-process, less what the two
-    lanes overlap. On the batched path, ``rounds`` [s] is the wall time inside the round
-    trips (``LawProcess.answer_rows``: states out, the law process's work, commands
-    back) and ``judged`` [s] the judge's own work of the same run (``apart_wall - start
-    - rounds``: building, stepping the batch, recording, the checks). The CPU time [s] of
+    lanes overlap. On the batched path, ``rounds`` [s] is the judge's wall time in the
+    round trips (``LawProcess.post_rows``: states out; ``collect_rows``: the wait for
+    the law process's answer, commands back) and ``judged`` [s] its own work of the same
+    run (``apart_wall - start - rounds``: building, stepping the batches, recording,
+    the checks). The CPU time [s] of
     each side (``judge_cpu``, ``law_cpu``, against ``here_cpu``) tells the work from the
     waiting on a loaded machine.
     """
@@ -157,16 +158,18 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
         with LawProcess(law) as process:
             timings["start"] = time.perf_counter() - t0
             inside = [0.0]
-            answer = process.answer_rows
 
-            def timed(*args: Any) -> Any:  # the batched judge's round trips, timed
-                r0 = time.perf_counter()
-                try:
-                    return answer(*args)
-                finally:
-                    inside[0] += time.perf_counter() - r0
+            def timed(call: Any) -> Any:  # the batched judge's round trips, timed
+                def go(*args: Any) -> Any:
+                    r0 = time.perf_counter()
+                    try:
+                        return call(*args)
+                    finally:
+                        inside[0] += time.perf_counter() - r0
+                return go
 
-            process.answer_rows = timed  # type: ignore[method-assign, assignment]
+            process.post_rows = timed(process.post_rows)  # type: ignore[method-assign]
+            process.collect_rows = timed(process.collect_rows)  # type: ignore[method-assign]
             c0, l0 = time.process_time(), process.cpu_time()
             g.run_variants(process, group)
             timings["judge_cpu"] = time.process_time() - c0
@@ -274,11 +277,12 @@ def grading_figures(*, quick: bool) -> list[Figure]:
             t = grade_ratio(SCENARIOS / file, law, n=20, rounds=1 if quick else 3)
             per = 1e6 / t["calls"]  # [us] per variant-step
             if t["rounds"] > 0:  # the batched judge: the parts measured in the run
-                parts = (f"judge {t['judged'] * per:.1f} (building, the batch's stepping, "
-                         f"recording, checks) + round trips {t['rounds'] * per:.1f} (law "
-                         f"{t['law'] * per:.1f}, the worker's state set and mj_step1 "
-                         f"{t['forward'] * per:.1f}, hand-off "
-                         f"{(t['rounds'] - t['law'] - t['forward']) * per:.1f})")
+                parts = (f"judge {t['judged'] * per:.1f} (building, the batches' stepping, "
+                         f"recording, checks) + its wait in the round trips "
+                         f"{t['rounds'] * per:.1f} (the law process's side, in-process: "
+                         f"law {t['law'] * per:.1f}, the worker's state set and mj_step1 "
+                         f"{t['forward'] * per:.1f}; what the two batches overlap is "
+                         f"not waited for)")
             else:
                 parts = (f"judge {(t['here'] - t['law']) * per:.1f} + law "
                          f"{t['law'] * per:.1f} + state copies and the worker's mj_step1 "

@@ -47,19 +47,25 @@ def batchable(variants: Sequence[Item]) -> bool:
 class Exchange:
     """The command source of a commanded batch: the law process, one round trip per step.
 
-    Episode e of the batch is ``laws[e]`` (its RemoteLaw, in a slot of ``process``).
+    Episode e of the batch is ``laws[e]`` (its RemoteLaw, in a slot of ``process``); its
+    requests go on lane ``lane`` of the process (two Exchanges in flight at once each
+    have a lane of their own, and slots apart).
     """
 
-    def __init__(self, process: LawProcess, laws: Sequence[RemoteLaw]):
+    def __init__(self, process: LawProcess, laws: Sequence[RemoteLaw], *, lane: int = 0):
         if any(b.slot <= a.slot for a, b in zip(laws, laws[1:], strict=False)):
             raise ValueError("expected the laws in slot order")
         if len({law.generation for law in laws}) > 1:
             raise ValueError("expected the laws of one law process")
+        if not 0 <= lane < w.LANES:
+            raise ValueError(f"expected a lane of 0 to {w.LANES - 1}, got {lane}")
         self.process = process
         self.laws = list(laws)
+        self.lane = lane
         self._views: tuple[np.ndarray, ...] = ()
         self._bound: Any = None
         self._asked: tuple[Any, ...] = ()  # the running episodes last asked, their laws, slots
+        self._posted: tuple[Any, ...] = ()  # the request in flight: running, kind, number
 
     def _state(self, batch: Batch) -> tuple[np.ndarray, ...]:
         if batch is not self._bound:
@@ -77,36 +83,40 @@ class Exchange:
                            slice(int(slots[0]), int(slots[-1]) + 1) if consecutive else slots)
         return self._asked[1], self._asked[2]
 
-    def _round(self, batch: Batch, running: np.ndarray, kind: int
-               ) -> tuple[np.ndarray, dict[int, LawError]]:
+    def post(self, batch: Batch, running: np.ndarray, reset: bool) -> None:
+        """Send the request of the running episodes at their state (or their reset)."""
         time, qpos, qvel, act = self._state(batch)
-        every = len(running) == len(self.laws)
         laws, slots = self._slots(running)
-        if every:
-            got, failures = self.process.answer_rows(laws, slots, kind, time, qpos, qvel, act)
+        kind = w.RESET if reset else w.STEP
+        if len(running) == len(self.laws):
+            seq = self.process.post_rows(self.lane, laws, slots, kind, time, qpos, qvel, act)
+        else:
+            seq = self.process.post_rows(self.lane, laws, slots, kind, time[running],
+                                         qpos[running], qvel[running], act[running])
+        self._posted = (running.copy(), laws, slots, kind, seq)
+
+    def collect(self) -> tuple[np.ndarray, dict[int, LawError]]:
+        """The answer of the request in flight: commands by episode, failures by episode."""
+        running, laws, slots, kind, seq = self._posted
+        got, failures = self.process.collect_rows(self.lane, laws, slots, kind, seq)
+        if len(running) == len(self.laws):
             commands = got
         else:
-            got, failures = self.process.answer_rows(laws, slots, kind, time[running],
-                                                     qpos[running], qvel[running], act[running])
             commands = np.zeros((len(self.laws), got.shape[1]))
             commands[running] = got
         # A law's failure as sim.actuation.Torque words it (law_raised), by episode.
         out = {int(running[i]): law_raised(exc, laws[i]) for i, exc in failures.items()}
         return commands, out
 
-    def reset(self, batch: Batch, running: np.ndarray) -> dict[int, LawError]:
-        """Every running episode's law reset at its state (t = 0): the failures."""
-        return self._round(batch, running, w.RESET)[1]
 
-    def commands(self, batch: Batch, running: np.ndarray
-                 ) -> tuple[np.ndarray, dict[int, LawError]]:
-        """The commands (nsim, nu) of the running episodes, and their failures."""
-        return self._round(batch, running, w.STEP)
-
-
-def run_batched(process: LawProcess, variants: Sequence[Item], *, nthread: int = 1
-                ) -> list[runner.Result | SimulationError]:
+def run_batched(process: LawProcess, variants: Sequence[Item], *, nthread: int = 1,
+                lanes: int = 1) -> list[runner.Result | SimulationError]:
     """Run ``variants`` (``batchable``) on batches, each law in a slot of ``process``.
+
+    ``lanes``: 1, every group of variants on one batch, one round trip per control step
+    (the least CPU: every core is busy grading another submission); 2 (a core is free),
+    each group split in two batches on the process's two lanes, the judge stepping one
+    while the law process answers the other (``commanded.run_together``).
 
     Returns, in the order of ``variants``, each one's checked Result (it went to its end)
     or the SimulationError it failed with (sim.law.LawError: its law failed, in its
@@ -114,7 +124,8 @@ def run_batched(process: LawProcess, variants: Sequence[Item], *, nthread: int =
     """
     if len(variants) > w.MAX_SLOTS:
         return [v for k in range(0, len(variants), w.MAX_SLOTS)
-                for v in run_batched(process, variants[k:k + w.MAX_SLOTS], nthread=nthread)]
+                for v in run_batched(process, variants[k:k + w.MAX_SLOTS], nthread=nthread,
+                                     lanes=lanes)]
     prepared: dict[int, runner.Prepared] = {}
     out: dict[int, runner.Result | SimulationError] = {}
     for k, (_, scenario, _) in enumerate(variants):
@@ -126,9 +137,12 @@ def run_batched(process: LawProcess, variants: Sequence[Item], *, nthread: int =
     order = sorted(prepared)
     for members in commanded.groups([prepared[k].experiment for k in order]):
         ks = [order[i] for i in members]
-        laws = [prepared[k].experiment.controller.law for k in ks]
-        ends = commanded.run([prepared[k].experiment for k in ks], Exchange(process, laws),
-                             nthread=nthread)
+        half = (len(ks) + 1) // 2 if lanes > 1 and len(ks) > 1 else len(ks)
+        parts = [part for part in (ks[:half], ks[half:]) if part]
+        ends = [end for part_ends in commanded.run_together(
+            [([prepared[k].experiment for k in part],
+              Exchange(process, [prepared[k].experiment.controller.law for k in part], lane=i))
+             for i, part in enumerate(parts)], nthread=nthread) for end in part_ends]
         for k, end in zip(ks, ends, strict=True):
             out[k] = (runner.judged(prepared[k], end, diagnosis=False)
                       if isinstance(end, Trajectory) else end)

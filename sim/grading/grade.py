@@ -249,17 +249,17 @@ def run_variants(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
                  *, lanes: int = w.LANES) -> list[Variant]:
     """Judge a submission's variants with the law in ``process``: the faster way here.
 
-    With one lane (``lanes=1``: every core is busy grading another submission) and where
-    every variant's exercise has a batched form taking commands
-    (sim.grading.batched_judge), the variants are stepped on one mujoco.batch with one
-    round trip per control step for all of them: the least CPU per variant-step. Else
-    ``run_lockstep`` in ``lanes`` lanes, whose judge steps one lane while the law
-    process answers the other: on a core left free, that overlap beats the batch's
-    turn-taking (one grade alone). Both give the same records.
+    Where every variant's exercise has a batched form taking commands
+    (sim.grading.batched_judge), the variants are stepped on mujoco.batch: with one lane
+    (``lanes=1``: every core is busy grading another submission) on one batch, one
+    round trip per control step for all of them, the least CPU per variant-step; with
+    two (a grade alone), on two batches, the judge stepping one while the law process
+    answers the other's request on a core left free. Else ``run_lockstep`` in ``lanes``
+    lanes, the same overlap with per-variant loops. All give the same records.
     """
-    if lanes > 1 or not batched_judge.batchable(variants):
+    if not batched_judge.batchable(variants):
         return run_lockstep(process, variants, lanes=lanes)
-    ends = batched_judge.run_batched(process, variants)
+    ends = batched_judge.run_batched(process, variants, lanes=lanes)
     out = [_judged(index, end, data) if isinstance(end, runner.Result) else
            Variant(index, False, {}, _reason(end), data)
            for (index, _, data), end in zip(variants, ends, strict=True)]

@@ -685,7 +685,8 @@ class LawProcess:
         ``qpos`` (n, nq), ``qvel`` (n, nv), ``act`` (n, na), written into the slots'
         states in one pass (mj_getState's order); every slot is asked for ``kind``
         (worker.STEP or worker.RESET). The statuses, lengths and commands are copied out
-        of the shared memory at once, as ``collect`` copies them.
+        of the shared memory at once, as ``collect`` copies them. (``post_rows`` then
+        ``collect_rows`` on lane 0.)
 
         Returns:
             The commands (n, nu) (nu of the first law's model; a row that failed: zeros),
@@ -694,36 +695,63 @@ class LawProcess:
             actuation words it), or, when the process fails (times out, dies, passes its
             budget; it is then killed), every row's, with the reason.
         """
-        n = len(laws)
-        nu = int(laws[0].model.nu) if n else 0
-        if self.proc is None or laws[0].generation != self.generation:
-            gone = self.failure or "the law process was stopped"
-            return np.zeros((n, nu)), {i: LawError(gone, where=self.label) for i in range(n)}
+        seq = self.post_rows(0, laws, slots, kind, time, qpos, qvel, act)
+        return self.collect_rows(0, laws, slots, kind, seq)
+
+    def post_rows(self, lane: int, laws: Sequence[RemoteLaw], slots: np.ndarray | slice,
+                  kind: int, time: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
+                  act: np.ndarray) -> int:
+        """Send lane ``lane``'s request of ``answer_rows``: the rows' states, ``kind``.
+
+        The slots of the two lanes' requests in flight are disjoint: each lane asks only
+        the slots of its own range (its first law's slot to its last's). Returns the
+        request's number for ``collect_rows``, or 0 when nothing was sent (the process is
+        gone or was killed here: collect_rows then fails every row with the reason).
+        """
+        if self.proc is None or not laws or laws[0].generation != self.generation:
+            return 0
         nq, nv = qpos.shape[1], qvel.shape[1]
         rows = self._rows
         rows[slots, 0] = time
         rows[slots, 1:1 + nq] = qpos
         rows[slots, 1 + nq:1 + nq + nv] = qvel
         rows[slots, 1 + nq + nv:1 + nq + nv + act.shape[1]] = act
+        lo, hi = laws[0].slot, laws[-1].slot + 1
         want = self._want
-        want[:] = w.IDLE
+        want[lo:hi] = w.IDLE
         want[slots] = kind
-        header, at = self.header, w.lane_ints(0)
-        header[at + w.LO], header[at + w.HI] = laws[0].slot, laws[-1].slot + 1
+        header, at = self.header, w.lane_ints(lane)
+        header[at + w.LO], header[at + w.HI] = lo, hi
         seq = self.seq = self.seq + 1
         header[at + w.REQ] = seq
+        try:
+            w.ring(self._bell_in)
+        except BlockingIOError:  # its bell is full: it reads no requests
+            self._kill("stopped reading its requests")
+            return 0
+        except OSError:  # it ended
+            self._kill(self._death(""))
+            return 0
+        return seq
+
+    def collect_rows(self, lane: int, laws: Sequence[RemoteLaw], slots: np.ndarray | slice,
+                     kind: int, seq: int) -> tuple[np.ndarray, dict[int, LawError]]:
+        """Wait for the answer ``seq`` of lane ``lane`` (``post_rows``): ``answer_rows``'s result.
+
+        The lanes' answers are collected in the order their requests were posted (the
+        worker answers them in that order, and sends the reasons of failed slots so).
+        """
+        n = len(laws)
+        nu = int(laws[0].model.nu) if n else 0
+        if not seq or self.proc is None or laws[0].generation != self.generation:
+            gone = self.failure or "the law process was stopped"
+            return np.zeros((n, nu)), {i: LawError(gone, where=self.label) for i in range(n)}
         failures: dict[int, LawError] = {}
         try:
-            try:
-                w.ring(self._bell_in)
-            except BlockingIOError:  # its bell is full: it reads no requests
-                raise _Failed("stopped reading its requests") from None
-            except OSError:  # it ended
-                raise _Failed(self._death("")) from None
             self._rounds += 1
             if self._rounds % _CHECK_EVERY == 0:
                 self.check_budget()
-            self._wait(seq, at)
+            self._wait(seq, w.lane_ints(lane))
             # The judge's own copies (a slice of the channel would be a view the worker
             # could still write).
             status, sizes = self._slot_ints[slots, w.STATUS:w.N_OUT + 1].copy().T
