@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import subprocess
 import sys
@@ -36,6 +37,43 @@ def _ex1_sweep() -> dict:
 
 
 EX1_SWEEP = _ex1_sweep()  # the sweep tests' scenario mapping (read, never changed)
+
+
+def short_ex3(folder: Path, T: float = 0.2) -> Path:
+    """Exercise 3's scenario with T (and its duration) ``T`` [s], written into ``folder``.
+
+    Its variants' T are the factors of the exam's (x u(0.75, 1.5)) on this one: a tenth of
+    the exam's steps at T = 0.2 s, for the checks whose verdict does not need the full
+    run (a law that fails at a call, at its build or reset; the same records two ways).
+    """
+    data = yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
+    data["controller"]["T"] = data["duration"] = T
+    path = folder / "ex3_short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@functools.cache
+def in_process(scenario: Path, law: str, n: int) -> tuple:
+    """The in-process runner's end of each of the ``n`` + 1 variants (seed 0) of ``scenario``.
+
+    Each is its runner.Result, or the SimulationError its run raised. Computed once per
+    scenario, law and n in a worker (read only): the batched judge's records and the
+    lockstep path's verdicts are compared with the same reference runs.
+    """
+    from sim import runner
+    from sim.errors import SimulationError
+    from sim.grading import variants
+    from sim.scenario import load
+
+    drawn = variants.draw(yaml.safe_load(scenario.read_text()), load(scenario), n=n, seed=0)
+    ends: list = []
+    for s in drawn.scenarios:
+        try:
+            ends.append(runner.run(s, law=law, diagnosis=False))
+        except SimulationError as exc:
+            ends.append(exc)
+    return tuple(ends)
 
 
 @dataclass

@@ -21,13 +21,14 @@ import yaml
 
 from sim import runner
 from sim.batched import commanded
+from sim.errors import SimulationError
 from sim.grading import batched_judge as bj
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.conftest import SCENARIOS, SUBMISSIONS, in_process, short_ex3
 
 FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
 LAWS = Path(__file__).parent / "laws"
@@ -38,8 +39,8 @@ def _private_tmp(tmp_path_factory, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
 
 
-def _items(scenario: str, n: int, seed: int = 0) -> list[tuple[int, object, dict]]:
-    path = SCENARIOS / scenario
+def _items(scenario: str | Path, n: int, seed: int = 0) -> list[tuple[int, object, dict]]:
+    path = SCENARIOS / scenario  # a Path that is absolute stays itself
     drawn = variants.draw(yaml.safe_load(path.read_text()), load(path), n=n, seed=seed)
     return list(zip(range(n + 1), drawn.scenarios, drawn.data, strict=True))
 
@@ -51,6 +52,14 @@ def _both(law: str, items: list, limits: Limits = FAST) -> tuple[list, list]:
     with LawProcess(law, limits=limits) as process:
         alone = g.run_lockstep(process, items)
     return batched, alone
+
+
+def _in_process_records(law: str, scenario: str, n: int) -> list:
+    """The records of the in-process runner's runs (conftest.in_process), as a grade's."""
+    ends = in_process(SCENARIOS / scenario, law, n)
+    return [g._judged(index, end, data) if isinstance(end, runner.Result) else
+            g.Variant(index, False, {}, g._reason(end), data)
+            for (index, _, data), end in zip(_items(scenario, n), ends, strict=True)]
 
 
 def _unplaced(reason: str | None) -> str | None:
@@ -90,9 +99,17 @@ def assert_same_records(batched: list, alone: list) -> None:
     (f"{LAWS / 'ex2.py'}:LastJointFaster", "ex2_rpr_scaled.yaml", 1),
 ])
 def test_batched_records_are_the_per_variant_paths(law, scenario, n):
+    # The reference: the in-process runner's records, which are the lockstep path's
+    # (tests/test_grading_lockstep.py). A law that raises is compared with the lockstep
+    # path itself: its reason comes from the law process, worded (quoted) as it sends it.
     items = _items(scenario, n)
     assert bj.batchable(items)
-    batched, alone = _both(law, items)
+    if any(isinstance(end, SimulationError) for end in in_process(SCENARIOS / scenario, law, n)):
+        batched, alone = _both(law, items)
+    else:
+        with LawProcess(law, limits=FAST) as process:
+            batched = g.run_variants(process, items, lanes=1)
+        alone = _in_process_records(law, scenario, n)
     assert_same_records(batched, alone)
     correct = law.endswith((":Constrained", ":Cubic", "correct.py:Law"))
     score = sum(v.passed for v in batched) / len(batched)
@@ -124,7 +141,7 @@ def test_batched_trajectories_are_the_in_process_runners(law, scenario):
 FAILS_ON_ONE = """
     import numpy as np
 
-    class Law:  # a zero torque; on the variants of T > 2 s it fails at its call CALL
+    class Law:  # a zero torque; on the variants of T > LONGER s it fails at its call CALL
         def __init__(self, model, setup):
             self.T = setup["controller"]["T"]
             self.n = model.nu
@@ -134,7 +151,7 @@ FAILS_ON_ONE = """
             RESET
         def __call__(self, model, data):
             self.calls += 1
-            if self.T > 2.0 and self.calls == CALL:
+            if self.T > LONGER and self.calls == CALL:
                 FAILURE
             return [0.0] * self.n
 
@@ -147,9 +164,10 @@ FAILS_ON_ONE = """
 
 
 def _law(tmp_path: Path, failure: str, *, call: int = 5, init: str = "pass",
-         reset: str = "pass") -> str:
+         reset: str = "pass", longer: float = 2.0) -> str:
+    """FAILS_ON_ONE failing on the variants of T > ``longer`` [s]."""
     body = (FAILS_ON_ONE.replace("FAILURE", failure).replace("CALL", str(call))
-            .replace("INIT", init).replace("RESET", reset))
+            .replace("INIT", init).replace("RESET", reset).replace("LONGER", repr(longer)))
     path = tmp_path / "one.py"
     path.write_text(textwrap.dedent(body))
     return f"{path}:Law"
@@ -167,14 +185,16 @@ def _law(tmp_path: Path, failure: str, *, call: int = 5, init: str = "pass",
 ])
 def test_a_failing_variant_fails_alone_with_the_per_variant_paths_reason(tmp_path, failure,
                                                                          call, reason):
-    items = _items("ex3.yaml", 5)
-    batched, alone = _both(_law(tmp_path, failure, call=call), items)
+    # Exercise 3 at T = 0.2 s: the variants of T > 0.2 s fail (call 250 is a quarter of
+    # their shortest run), the others run to their end.
+    items = _items(short_ex3(tmp_path), 5)
+    batched, alone = _both(_law(tmp_path, failure, call=call, longer=0.2), items)
     assert_same_records(batched, alone)
     T = [v.data["controller"]["T"] for v in batched]
-    assert any(t > 2.0 for t in T) and any(t <= 2.0 for t in T)
+    assert any(t > 0.2 for t in T) and any(t <= 0.2 for t in T)
     dies = "os._exit" in failure
     for v, t in zip(batched, T, strict=True):
-        if t > 2.0 or dies:  # it failed (a process that dies fails every variant it held)
+        if t > 0.2 or dies:  # it failed (a process that dies fails every variant it held)
             assert v.reason is not None and reason in v.reason, v.reason
         else:  # ran to its end: judged by its checks (a zero torque fails them)
             assert v.reason is None and v.checks, v.reason
@@ -196,9 +216,9 @@ def test_a_law_call_that_hangs_fails_every_variant_within_the_step_limit(tmp_pat
 
 @pytest.mark.parametrize("where", ["init", "reset"])
 def test_a_law_that_fails_when_built_or_reset_fails_alone(tmp_path, where):
-    fail = "if self.T > 2.0: raise RuntimeError('not me')"
-    law = _law(tmp_path, "pass", **{where: fail})
-    items = _items("ex3.yaml", 5)
+    fail = "if self.T > 0.2: raise RuntimeError('not me')"
+    law = _law(tmp_path, "pass", longer=0.2, **{where: fail})
+    items = _items(short_ex3(tmp_path), 5)  # exercise 3 at T = 0.2 s
     batched, alone = _both(law, items)
     assert_same_records(batched, alone)
     failed = [v for v in batched if v.reason is not None]
@@ -206,9 +226,9 @@ def test_a_law_that_fails_when_built_or_reset_fails_alone(tmp_path, where):
     assert all("RuntimeError: not me" in v.reason and "at step 0" in v.reason for v in failed)
 
 
-def test_more_variants_than_slots_run_in_groups(monkeypatch):
+def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
-    items = _items("ex3.yaml", 4)
+    items = _items(short_ex3(tmp_path), 4)  # exercise 3 at T = 0.2 s: the same records
     with LawProcess(law, limits=FAST) as process:
         together = g.run_variants(process, items, lanes=1)
     monkeypatch.setattr(w, "MAX_SLOTS", 2)

@@ -7,7 +7,6 @@ process that dies fails every variant it held, each with the reason.
 
 from __future__ import annotations
 
-import functools
 import os
 import socket
 import tempfile
@@ -25,7 +24,7 @@ from sim.grading import variants
 from sim.grading import worker as w
 from sim.grading.remote import Lane, LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.conftest import SCENARIOS, SUBMISSIONS, in_process, short_ex3
 from tests.hostile import leftovers
 
 FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
@@ -42,16 +41,14 @@ def _law(tmp_path: Path, name: str, body: str) -> str:
     return f"{path}:Law"
 
 
-@functools.cache
 def _in_process(scenario: Path, law: str, n: int) -> list[runner.Result]:
     """The runner's results of the ``n`` + 1 variants (seed 0), in this process.
 
-    Computed once per scenario, law and n in a worker: the verdicts of one lane and of two
-    are compared with the same reference runs (read only).
+    Computed once per scenario, law and n in a worker (conftest.in_process): the verdicts
+    of one lane and of two, and the batched judge's records, are compared with the same
+    reference runs (read only).
     """
-    s = load(scenario)
-    drawn = variants.draw(yaml.safe_load(scenario.read_text()), s, n=n, seed=0)
-    return [runner.run(x, law=law, diagnosis=False) for x in drawn.scenarios]
+    return list(in_process(scenario, law, n))
 
 
 def assert_same_verdicts(grade: g.Grade, here: list[runner.Result]) -> None:
@@ -88,7 +85,7 @@ def test_variants_of_another_length_and_period_step_together(write_scenario):
 FAILS_ON_ONE = """
     import numpy as np
 
-    class Law:  # exercise 3's correct law, but on the variants of T > 2 s it fails
+    class Law:  # a zero torque; on the variants of T > LONGER s it fails at its 5th call
         def __init__(self, model, setup):
             import importlib.util, sys
             self.T = setup["controller"]["T"]
@@ -98,7 +95,7 @@ FAILS_ON_ONE = """
             pass
         def __call__(self, model, data):
             self.calls += 1
-            if self.T > 2.0 and self.calls == 5:
+            if self.T > LONGER and self.calls == 5:
                 FAILURE
             return [0.0] * self.n
 """
@@ -111,19 +108,20 @@ FAILS_ON_ONE = """
     ("return Liar()", "expected a sequence of numbers"),
 ])
 def test_a_variant_whose_law_fails_stops_alone(tmp_path, failure, reason):
-    body = FAILS_ON_ONE.replace("FAILURE", failure) + """
+    body = FAILS_ON_ONE.replace("FAILURE", failure).replace("LONGER", "0.2") + """
     class Liar:
         def __len__(self): return 2
         def __getitem__(self, k): raise IndexError("no")
         def __array__(self, *a, **k): raise ValueError("no")
         def __float__(self): raise OverflowError("lies")
     """
-    grade = g.grade(_law(tmp_path, "one", body), SCENARIOS / "ex3.yaml", n=6, seed=0,
+    # Exercise 3 at T = 0.2 s: the variants of T > 0.2 s fail, the others run to their end.
+    grade = g.grade(_law(tmp_path, "one", body), short_ex3(tmp_path), n=6, seed=0,
                     limits=FAST)
     T = [v.data["controller"]["T"] for v in grade.variants]
-    assert any(t > 2.0 for t in T) and any(t <= 2.0 for t in T)
+    assert any(t > 0.2 for t in T) and any(t <= 0.2 for t in T)
     for v, t in zip(grade.variants, T, strict=True):
-        if t > 2.0:  # failed at its 5th call, with its reason
+        if t > 0.2:  # failed at its 5th call, with its reason
             assert v.reason is not None and reason in v.reason and "at step 4" in v.reason, v.reason
         else:  # ran to its end: judged by its checks (a zero torque fails them)
             assert v.reason is None and v.checks, v.reason
@@ -131,7 +129,7 @@ def test_a_variant_whose_law_fails_stops_alone(tmp_path, failure, reason):
 
 
 def test_a_law_process_that_dies_fails_every_variant_it_held(tmp_path):
-    body = FAILS_ON_ONE.replace("FAILURE", "import os; os._exit(3)")
+    body = FAILS_ON_ONE.replace("FAILURE", "import os; os._exit(3)").replace("LONGER", "2.0")
     grade = g.grade(_law(tmp_path, "dies", body), SCENARIOS / "ex3.yaml", n=6, seed=0,
                     limits=FAST)
     assert grade.score == 0.0
@@ -161,11 +159,12 @@ def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
     # The five variants in one group (MAX_SLOTS is 64), graded before the limit is narrowed:
     # graded after, they would run in the same groups of two as the runs they are compared
-    # with.
-    together = g.grade(law, SCENARIOS / "ex3.yaml", n=4, seed=0)
+    # with. Exercise 3 at T = 0.2 s: the same records two ways need no longer runs.
+    scenario = short_ex3(tmp_path)
+    together = g.grade(law, scenario, n=4, seed=0)
     monkeypatch.setattr(w, "MAX_SLOTS", 2)
-    s = load(SCENARIOS / "ex3.yaml")
-    drawn = variants.draw(yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), s, n=4, seed=0)
+    s = load(scenario)
+    drawn = variants.draw(yaml.safe_load(scenario.read_text()), s, n=4, seed=0)
     with LawProcess(law) as process:
         groups = g.run_lockstep(process, list(zip(range(5), drawn.scenarios, drawn.data,
                                                   strict=True)))
