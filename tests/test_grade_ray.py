@@ -6,6 +6,7 @@ import pytest
 
 from sim.grading import grade as g
 from sim.grading.remote import Limits
+from sim.sweep import backends
 from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 
 # The wall-time limits of a law call, of its import and of a variant's run, wide for both
@@ -16,8 +17,22 @@ from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
 PATIENT = Limits(step=30.0, load=60.0, variant=600.0)
 
 
-def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
-    pytest.importorskip("ray")
+@pytest.fixture(scope="module")
+def ray_running():
+    """One local Ray (2 CPUs) for the module's tests, shut down after the last.
+
+    grade_many starts Ray where none runs and shuts down what it started; with this one
+    running it only submits its tasks, as on a cluster it connects to. Its processes go
+    before the next module's tests (some count a test's leftover processes).
+    """
+    ray = pytest.importorskip("ray")
+    started = backends.start_ray(address=None, workers=2)
+    yield
+    if started:
+        ray.shutdown()
+
+
+def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch, ray_running):
     scenario = SCENARIOS / "ex3.yaml"
     monkeypatch.chdir(ROOT)  # the folder's laws by relative path, as the CLI names them
     laws = g.submissions(SUBMISSIONS, "Law")
@@ -36,10 +51,10 @@ def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch):
     assert scores["forgot_velocity_term.py:Law"] < scores["correct.py:Law"]
 
 
-def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatch):
+def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatch,
+                                                            ray_running):
     """The plug-in a scenario names is read once, by the caller: a Ray task runs those
     bytes, so a file changed (or gone) after the scenario was read changes nothing."""
-    pytest.importorskip("ray")
     import yaml
 
     plug = tmp_path / "plug.py"
