@@ -54,25 +54,44 @@ def short_ex3(folder: Path, T: float = 0.2) -> Path:
 
 
 @functools.cache
-def in_process(scenario: Path, law: str, n: int) -> tuple:
-    """The in-process runner's end of each of the ``n`` + 1 variants (seed 0) of ``scenario``.
-
-    Each is its runner.Result, or the SimulationError its run raised. Computed once per
-    scenario, law and n in a worker (read only): the batched judge's records and the
-    lockstep path's verdicts are compared with the same reference runs.
-    """
-    from sim import runner
-    from sim.errors import SimulationError
+def _drawn(scenario: Path, n: int):
+    """The scenario's ``n`` + 1 variants drawn with seed 0 (sim.grading.variants.draw)."""
     from sim.grading import variants
     from sim.scenario import load
 
-    drawn = variants.draw(yaml.safe_load(scenario.read_text()), load(scenario), n=n, seed=0)
+    return variants.draw(yaml.safe_load(scenario.read_text()), load(scenario), n=n, seed=0)
+
+
+# (scenario, law, index) -> (the variant's data, its run's end): one run of each variant.
+_ENDS: dict[tuple[Path, str | None, int], tuple[dict, object]] = {}
+
+
+def in_process(scenario: Path, law: str | None, n: int) -> tuple:
+    """The in-process runner's end of each of the ``n`` + 1 variants (seed 0) of ``scenario``.
+
+    Each is its runner.Result, or the SimulationError its run raised. Each variant runs
+    once per law in a worker (read only): the batched judge's records, the lockstep
+    path's verdicts and a law graded apart on the scenario alone (n = 0) are compared
+    with the same reference runs, and test_wrong_laws reads the scenario's own. Variant
+    k of a draw is the same for every n >= k (the draws are one seeded sequence): the
+    data a run was made on is checked to be the variant's before its end is reused.
+    """
+    from sim import runner
+    from sim.errors import SimulationError
+
+    drawn = _drawn(scenario, n)
     ends: list = []
-    for s in drawn.scenarios:
-        try:
-            ends.append(runner.run(s, law=law, diagnosis=False))
-        except SimulationError as exc:
-            ends.append(exc)
+    for k, (s, data) in enumerate(zip(drawn.scenarios, drawn.data, strict=True)):
+        key = (scenario, law, k)
+        if key not in _ENDS:
+            try:
+                end: object = runner.run(s, law=law, diagnosis=False)
+            except SimulationError as exc:
+                end = exc
+            _ENDS[key] = (data, end)
+        ran_on, end = _ENDS[key]
+        assert ran_on == data, f"variant {k} of {scenario} (n = {n}) is not the one that ran"
+        ends.append(end)
     return tuple(ends)
 
 

@@ -17,7 +17,7 @@ from sim.grading import grade as g
 from sim.grading import outputs, variants
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS, in_process
 from tests.hostile import leftovers
 from tests.test_grading_lockstep import assert_same_verdicts
 from tests.test_wrong_laws import WRONG, spec
@@ -119,9 +119,10 @@ def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, ch
     # (in process, the same laws), and drawn variants graded apart are
     # test_builtin_laws_score_one_on_hidden_variants' and the worst-variant test's.
     grade = g.grade(spec(module, cls), SCENARIOS / f"{name}.yaml", n=0, seed=1)
-    # Graded apart, the verdict of the in-process run, check for check.
-    assert_same_verdicts(grade, [runner.run(SCENARIOS / f"{name}.yaml", law=spec(module, cls),
-                                            diagnosis=False)])
+    # Graded apart, the verdict of the in-process run, check for check (conftest's run of
+    # the scenario, shared with test_wrong_laws and the batched judge's tests).
+    assert_same_verdicts(grade, list(in_process(SCENARIOS / f"{name}.yaml", spec(module, cls),
+                                                0)))
     assert grade.score < 1.0
     assert grade.pass_rate(check) < 1.0, outputs.format_table(grade)
     assert grade.pass_rate(g.COMPLETED) == 1.0  # it ran; the checks failed it

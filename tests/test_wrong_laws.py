@@ -19,7 +19,7 @@ import yaml
 from sim import runner
 from sim.errors import ScenarioError
 from sim.scenario import parse
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, in_process
 
 LAWS = ROOT / "tests" / "laws"
 N_VARIANTS = 2
@@ -162,18 +162,27 @@ def family(name: str) -> list[dict]:
 @pytest.mark.parametrize(("module", "cls", "name", "check"), WRONG,
                          ids=[f"{m}.{c}@{n}" for m, c, n, _ in WRONG])
 def test_wrong_law_fails_the_check_that_names_its_error(module, cls, name, check):
-    for data in family(name):
-        r = run(data, spec(module, cls))
-        assert r.failure is None
+    law = spec(module, cls)
+    exam, *drawn = family(name)
+    # The exam's scenario as its file holds it: conftest's in-process run of it, the one
+    # test_grading compares the law graded apart with.
+    assert exam == base(name)
+    ends = [in_process(SCENARIOS / f"{name}.yaml", law, 0)[0], *(run(d, law) for d in drawn)]
+    for data, r in zip([exam, *drawn], ends, strict=True):
+        assert isinstance(r, runner.Result) and r.failure is None, r
         assert check in r.failed_checks, (data.get("name", name), r.failed_checks)
 
 
 @pytest.mark.parametrize(("module", "cls", "name"), CORRECT,
                          ids=[f"{m}.{c}@{n}" for m, c, n in CORRECT])
 def test_correct_law_of_a_user_gets_the_exam_laws_verdict(module, cls, name):
-    for data in family(name):
+    law = spec(module, cls)
+    exam, *drawn = family(name)
+    assert exam == base(name)  # the scenario's own: conftest's run of the user's law on it
+    for data in (exam, *drawn):
         builtin = run(data, None)
-        user = run(data, spec(module, cls))
+        user = in_process(SCENARIOS / f"{name}.yaml", law, 0)[0] if data is exam else run(data, law)
+        assert isinstance(user, runner.Result), user
         assert builtin.passed, (data.get("name", name), builtin.failed_checks)
         assert user.passed, (data.get("name", name), user.failed_checks)
         assert [c.name for c in user.checks] == [c.name for c in builtin.checks]
