@@ -17,7 +17,7 @@ from sim.grading import grade as g
 from sim.grading import outputs, variants
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS, in_process
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS, in_process, short_ex3
 from tests.hostile import leftovers
 from tests.test_grading_lockstep import assert_same_verdicts
 from tests.test_wrong_laws import WRONG, spec
@@ -215,12 +215,21 @@ HOSTILE = {
 }
 
 
+@pytest.fixture(scope="module")
+def short_scenario(tmp_path_factory) -> Path:
+    """Exercise 3 at T = 0.2 s (conftest.short_ex3), in a folder of its own."""
+    return short_ex3(tmp_path_factory.mktemp("short"))
+
+
 @pytest.mark.parametrize("name", list(HOSTILE))
-def test_a_hostile_law_scores_zero_with_a_reason_and_leaves_nothing(tmp_path, name):
+def test_a_hostile_law_scores_zero_with_a_reason_and_leaves_nothing(tmp_path, short_scenario,
+                                                                   name):
+    # Each law fails at its build or at a call in the first steps, or (prints_on) by its
+    # output, counted when its variants have run: exercise 3 at T = 0.2 s (far more than
+    # the 11 calls of 100 kB that pass the 1 MB cap) gives the exam's verdicts.
     body, reason = HOSTILE[name]
     before = _grade_dirs()
-    grade = g.grade(_law(tmp_path, name, body), SCENARIOS / "ex3.yaml", n=1, seed=0,
-                    limits=FAST)
+    grade = g.grade(_law(tmp_path, name, body), short_scenario, n=1, seed=0, limits=FAST)
     assert grade.score == 0.0
     for v in grade.variants:
         assert v.reason is not None and reason in v.reason, v.reason
