@@ -116,6 +116,17 @@ def spec(module: str, cls: str) -> str:
     return f"{LAWS / module}.py:{cls}"
 
 
+def exam_run(name: str, law: str) -> runner.Result:
+    """The law's in-process run of the exam's scenario ``name``, as its file holds it.
+
+    conftest.in_process: one run per law in a worker, test_grading's reference for the law
+    graded apart and the batched judge's tests' variant 0.
+    """
+    r = in_process(SCENARIOS / f"{name}.yaml", law, 0)[0]
+    assert isinstance(r, runner.Result), r
+    return r
+
+
 # (module, class, scenario family, the check that must fail on every data set)
 WRONG = [
     ("ex1", "PlainPseudoinverse", "ex1_i", "kinetic_energy_excess"),
@@ -164,12 +175,10 @@ def family(name: str) -> list[dict]:
 def test_wrong_law_fails_the_check_that_names_its_error(module, cls, name, check):
     law = spec(module, cls)
     exam, *drawn = family(name)
-    # The exam's scenario as its file holds it: conftest's in-process run of it, the one
-    # test_grading compares the law graded apart with.
-    assert exam == base(name)
-    ends = [in_process(SCENARIOS / f"{name}.yaml", law, 0)[0], *(run(d, law) for d in drawn)]
+    assert exam == base(name)  # the scenario's own: its run is exam_run's
+    ends = [exam_run(name, law), *(run(d, law) for d in drawn)]
     for data, r in zip([exam, *drawn], ends, strict=True):
-        assert isinstance(r, runner.Result) and r.failure is None, r
+        assert r.failure is None
         assert check in r.failed_checks, (data.get("name", name), r.failed_checks)
 
 
@@ -178,11 +187,10 @@ def test_wrong_law_fails_the_check_that_names_its_error(module, cls, name, check
 def test_correct_law_of_a_user_gets_the_exam_laws_verdict(module, cls, name):
     law = spec(module, cls)
     exam, *drawn = family(name)
-    assert exam == base(name)  # the scenario's own: conftest's run of the user's law on it
+    assert exam == base(name)  # the scenario's own: its run of the user's law is exam_run's
     for data in (exam, *drawn):
         builtin = run(data, None)
-        user = in_process(SCENARIOS / f"{name}.yaml", law, 0)[0] if data is exam else run(data, law)
-        assert isinstance(user, runner.Result), user
+        user = exam_run(name, law) if data is exam else run(data, law)
         assert builtin.passed, (data.get("name", name), builtin.failed_checks)
         assert user.passed, (data.get("name", name), user.failed_checks)
         assert [c.name for c in user.checks] == [c.name for c in builtin.checks]
@@ -210,7 +218,7 @@ def test_a_wrong_law_fails_with_design_own_too():
 
 def test_peak_joint_is_measured_not_assumed():
     # The last joint stopped over T/2 peaks at 1.67 A_max, on joint 2, not on i* = 0.
-    r = run(base("ex2_rpr_scaled"), spec("ex2", "LastJointFaster"))
+    r = exam_run("ex2_rpr_scaled", spec("ex2", "LastJointFaster"))
     c = r.check("peak_joint")
     assert (c.analytic, c.simulated, c.passed) == (0.0, 2.0, False)
     assert r.check("peak_accel_ratio").simulated == pytest.approx(2 * 1.5 / (3 * 0.6), abs=1e-9)
@@ -228,7 +236,7 @@ def test_peak_joint_off_by_one_is_not_i_star():
 def test_a_small_push_on_the_line_fails_lambda_max_alone():
     # 0.5 N across the line: 50 times the bound of 10 mN. The motion along the line is
     # kept, so lambda_max is the one requirement it fails (tau(0) differs, of course).
-    r = run(base("ex3"), spec("ex3", "PushesOnTheLine"))
+    r = exam_run("ex3", spec("ex3", "PushesOnTheLine"))
     c = r.check("lambda_max")
     failed = [x.name for x in r.checks if not x.passed and x.kind == "requirement"]
     assert failed == ["lambda_max"] and 0.4 < c.simulated < 0.6
