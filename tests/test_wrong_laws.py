@@ -19,7 +19,7 @@ import yaml
 from sim import runner
 from sim.errors import ScenarioError
 from sim.scenario import parse
-from tests.conftest import ROOT, SCENARIOS
+from tests.conftest import ROOT, SCENARIOS, in_process
 
 LAWS = ROOT / "tests" / "laws"
 N_VARIANTS = 2
@@ -116,6 +116,17 @@ def spec(module: str, cls: str) -> str:
     return f"{LAWS / module}.py:{cls}"
 
 
+def exam_run(name: str, law: str) -> runner.Result:
+    """The law's in-process run of the exam's scenario ``name``, as its file holds it.
+
+    conftest.in_process: one run per law in a worker, test_grading's reference for the law
+    graded apart and the batched judge's tests' variant 0.
+    """
+    r = in_process(SCENARIOS / f"{name}.yaml", law, 0)[0]
+    assert isinstance(r, runner.Result), r
+    return r
+
+
 # (module, class, scenario family, the check that must fail on every data set)
 WRONG = [
     ("ex1", "PlainPseudoinverse", "ex1_i", "kinetic_energy_excess"),
@@ -162,8 +173,11 @@ def family(name: str) -> list[dict]:
 @pytest.mark.parametrize(("module", "cls", "name", "check"), WRONG,
                          ids=[f"{m}.{c}@{n}" for m, c, n, _ in WRONG])
 def test_wrong_law_fails_the_check_that_names_its_error(module, cls, name, check):
-    for data in family(name):
-        r = run(data, spec(module, cls))
+    law = spec(module, cls)
+    exam, *drawn = family(name)
+    assert exam == base(name)  # the scenario's own: its run is exam_run's
+    ends = [exam_run(name, law), *(run(d, law) for d in drawn)]
+    for data, r in zip([exam, *drawn], ends, strict=True):
         assert r.failure is None
         assert check in r.failed_checks, (data.get("name", name), r.failed_checks)
 
@@ -171,9 +185,12 @@ def test_wrong_law_fails_the_check_that_names_its_error(module, cls, name, check
 @pytest.mark.parametrize(("module", "cls", "name"), CORRECT,
                          ids=[f"{m}.{c}@{n}" for m, c, n in CORRECT])
 def test_correct_law_of_a_user_gets_the_exam_laws_verdict(module, cls, name):
-    for data in family(name):
+    law = spec(module, cls)
+    exam, *drawn = family(name)
+    assert exam == base(name)  # the scenario's own: its run of the user's law is exam_run's
+    for data in (exam, *drawn):
         builtin = run(data, None)
-        user = run(data, spec(module, cls))
+        user = exam_run(name, law) if data is exam else run(data, law)
         assert builtin.passed, (data.get("name", name), builtin.failed_checks)
         assert user.passed, (data.get("name", name), user.failed_checks)
         assert [c.name for c in user.checks] == [c.name for c in builtin.checks]
@@ -201,7 +218,7 @@ def test_a_wrong_law_fails_with_design_own_too():
 
 def test_peak_joint_is_measured_not_assumed():
     # The last joint stopped over T/2 peaks at 1.67 A_max, on joint 2, not on i* = 0.
-    r = run(base("ex2_rpr_scaled"), spec("ex2", "LastJointFaster"))
+    r = exam_run("ex2_rpr_scaled", spec("ex2", "LastJointFaster"))
     c = r.check("peak_joint")
     assert (c.analytic, c.simulated, c.passed) == (0.0, 2.0, False)
     assert r.check("peak_accel_ratio").simulated == pytest.approx(2 * 1.5 / (3 * 0.6), abs=1e-9)
@@ -219,7 +236,7 @@ def test_peak_joint_off_by_one_is_not_i_star():
 def test_a_small_push_on_the_line_fails_lambda_max_alone():
     # 0.5 N across the line: 50 times the bound of 10 mN. The motion along the line is
     # kept, so lambda_max is the one requirement it fails (tau(0) differs, of course).
-    r = run(base("ex3"), spec("ex3", "PushesOnTheLine"))
+    r = exam_run("ex3", spec("ex3", "PushesOnTheLine"))
     c = r.check("lambda_max")
     failed = [x.name for x in r.checks if not x.passed and x.kind == "requirement"]
     assert failed == ["lambda_max"] and 0.4 < c.simulated < 0.6
