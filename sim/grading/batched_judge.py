@@ -93,7 +93,7 @@ class Exchange:
         else:
             seq = self.process.post_rows(self.lane, laws, slots, kind, time[running],
                                          qpos[running], qvel[running], act[running])
-        self._posted = (running.copy(), laws, slots, kind, seq)
+        self._posted = (self._asked[0], laws, slots, kind, seq)  # _slots' own copy of running
 
     def collect(self) -> tuple[np.ndarray, dict[int, LawError]]:
         """The answer of the request in flight: commands by episode, failures by episode."""
