@@ -153,7 +153,6 @@ def _stepped(experiments: list[Any], source: CommandSource, *, nthread: int
     memory_budget.check_fits(sc, n_steps, [w * nsim for w in widths.values()])
 
     b, (qpos, qvel, ctrl, qacc) = _started(m, models, experiments, nthread)
-    answer: list[np.ndarray] = [np.zeros((nsim, m.nu))]
     failed: dict[int, SimulationError] = {}
     # What each control step asks: the episodes still stepping, and their failures.
     running = np.arange(nsim)
@@ -162,7 +161,6 @@ def _stepped(experiments: list[Any], source: CommandSource, *, nthread: int
     def commands() -> np.ndarray:  # the answer of the request posted before control()
         got, failures = source.collect()
         law_failed.update(failures)
-        answer[0] = got
         return got
 
     episodes = _module(sc.controller.type).Episodes(experiments, b, m, commands=commands)

@@ -5,8 +5,10 @@
 each variant in its own sim.runner.stepwise loop: every variant is a row of one
 persistent ``mujoco.batch.Batch`` (sim.batched.commanded), recorded as the loop
 records it, and each control step makes one round trip to the law process for all the
-running variants (``LawProcess.answer_rows``: their states written into the shared
-memory in one pass, their commands read in one copy). A variant whose law raises,
+running variants of the batch (``LawProcess.post_rows`` and ``collect_rows``: their
+states written into the shared memory in one pass, their commands read in one copy).
+A grade alone (``lanes=2``) steps two batches, one per lane of the law process, the
+judge stepping one while the law process answers the other's request. A variant whose law raises,
 answers a bad command or diverges fails alone with the loop's reason; a law process
 that fails fails every variant it held.
 
@@ -27,7 +29,7 @@ from sim import runner
 from sim.batched import commanded
 from sim.errors import SimulationError
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, RemoteLaw
+from sim.grading.remote import LawProcess, RemoteLaw, lane_parts
 from sim.law import LawError
 from sim.law_failures import law_raised
 from sim.loop import Trajectory
@@ -65,7 +67,8 @@ class Exchange:
         self._views: tuple[np.ndarray, ...] = ()
         self._bound: Any = None
         self._asked: tuple[Any, ...] = ()  # the running episodes last asked, their laws, slots
-        self._posted: tuple[Any, ...] = ()  # the request in flight: running, kind, number
+        self._posted: tuple[Any, ...] = ()  # the request in flight: running, laws, slots,
+        # kind, its number
 
     def _state(self, batch: Batch) -> tuple[np.ndarray, ...]:
         if batch is not self._bound:
@@ -136,14 +139,15 @@ def run_batched(process: LawProcess, variants: Sequence[Item], *, nthread: int =
     process.begin(len(variants))
     order = sorted(prepared)
     for members in commanded.groups([prepared[k].experiment for k in order]):
-        ks = [order[i] for i in members]
-        half = (len(ks) + 1) // 2 if lanes > 1 and len(ks) > 1 else len(ks)
-        parts = [part for part in (ks[:half], ks[half:]) if part]
-        ends = [end for part_ends in commanded.run_together(
-            [([prepared[k].experiment for k in part],
-              Exchange(process, [prepared[k].experiment.controller.law for k in part], lane=i))
-             for i, part in enumerate(parts)], nthread=nthread) for end in part_ends]
-        for k, end in zip(ks, ends, strict=True):
-            out[k] = (runner.judged(prepared[k], end, diagnosis=False)
-                      if isinstance(end, Trajectory) else end)
+        parts = lane_parts([order[i] for i in members], lanes)
+        sources = []
+        for lane, part in enumerate(parts):
+            experiments = [prepared[k].experiment for k in part]
+            laws = [e.controller.law for e in experiments]
+            sources.append((experiments, Exchange(process, laws, lane=lane)))
+        for part, ends in zip(parts, commanded.run_together(sources, nthread=nthread),
+                              strict=True):
+            for k, end in zip(part, ends, strict=True):
+                out[k] = (runner.judged(prepared[k], end, diagnosis=False)
+                          if isinstance(end, Trajectory) else end)
     return [out[k] for k in range(len(variants))]

@@ -44,7 +44,7 @@ from sim.errors import ScenarioError, SimulationError
 from sim.grading import batched_judge
 from sim.grading import variants as hidden
 from sim.grading import worker as w
-from sim.grading.remote import Lane, LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended
+from sim.grading.remote import Lane, LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended, lane_parts
 from sim.law import LawError
 from sim.scenario import Scenario, loads
 from sim.sweep import backends
@@ -202,8 +202,7 @@ def run_lockstep(process: LawProcess, variants: Sequence[tuple[int, Any, dict[st
             out[k] = Variant(index, False, {}, _reason(exc), data)
     process.begin(len(variants))
     order = sorted(runs)
-    half = (len(order) + 1) // 2 if lanes > 1 and len(order) > 1 else len(order)
-    groups = [part for part in (order[:half], order[half:]) if part]
+    groups = lane_parts(order, lanes)
     # MuJoCo's warning handler is process-wide: one handler for the run, which hands a
     # warning to the Simulation being stepped (as sim.loop.drive installs that one's).
     stepping: list[Any] = [lambda message: None]

@@ -65,7 +65,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import mujoco
 import numpy as np
@@ -919,6 +919,15 @@ class LawProcess:
         except OSError:
             live = ""
         return done + live if self.proc is not None else done
+
+
+T = TypeVar("T")
+
+
+def lane_parts(items: Sequence[T], lanes: int) -> list[list[T]]:
+    """``items`` in the lanes they run in: halves (the first the larger) for two, else one."""
+    half = (len(items) + 1) // 2 if lanes > 1 and len(items) > 1 else len(items)
+    return [list(part) for part in (items[:half], items[half:]) if part]
 
 
 class Lane:
