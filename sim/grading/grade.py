@@ -44,7 +44,17 @@ from sim.errors import ScenarioError, SimulationError
 from sim.grading import batched_judge
 from sim.grading import variants as hidden
 from sim.grading import worker as w
-from sim.grading.remote import Lane, LawProcess, Limits, LoadError, RemoteLaw, SandboxError, ended, lane_parts
+from sim.grading.remote import (
+    SPIN_US,
+    Lane,
+    LawProcess,
+    Limits,
+    LoadError,
+    RemoteLaw,
+    SandboxError,
+    ended,
+    lane_parts,
+)
 from sim.law import LawError
 from sim.scenario import Scenario, loads
 from sim.sweep import backends
@@ -348,8 +358,10 @@ def grade(law: str, scenario_file: str | Path, *, n: int = 20, seed: int = 0,
     if prepared is None or (prepared.n, prepared.seed) != (n, seed):
         prepared = prepare(scenario_file, n=n, seed=seed)
     drawn = prepared.drawn
+    # One lane: every core grades a submission, and a judge and its law take turns on
+    # one (so neither polls for the other); two: a core each, polling while they last.
     with LawProcess(law, limits=limits or Limits(), trusted=trusted,
-                    share_folder=share_folder) as process:
+                    share_folder=share_folder, spin_us=SPIN_US if lanes > 1 else 0) as process:
         runs = run_variants(process, list(zip(range(len(drawn.data)), drawn.scenarios,
                                               drawn.data, strict=True)), lanes=lanes)
         process.close()

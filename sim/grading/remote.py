@@ -7,7 +7,8 @@ law=process.factory)`` runs a scenario with the law apart. A grade runs its vari
 lockstep (sim.grading.grade.run_lockstep): each variant's law is built in a slot of one
 law process (``slot_factory``), and one round trip (``post`` then ``collect`` of a
 ``Lane``, a range of slots) answers every variant of the lane at its control step; with
-two lanes the judge steps one lane's variants while the law process answers the other's.
+two lanes the judge steps one lane's variants while the law process answers the other's,
+and each side polls its bell before it sleeps while cores are to spare (``_pace``).
 A variant whose law fails stops alone, and a process that fails fails every variant it
 held, each with the reason. Nothing the law process
 writes reaches the judge except its commands (floats in shared memory, checked by the
@@ -85,6 +86,10 @@ _MAX_DEPTH = 4  # deepest nesting of brackets in a reply (the worker's are flat)
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
 # Control steps between two reads of the law process's CPU time and the variant's clock.
 _CHECK_EVERY = 1024
+# [us] how long each side polls its bell before it sleeps, while cores are to spare
+# (LawProcess._pace): a round trip's length, about, so that the answer is caught awake.
+SPIN_US = 200
+_PACE_EVERY = 64  # rounds between two looks at the machine's load (LawProcess._pace)
 # [ms] a wait for an answer looks at the clock, the budget and the process this often
 _NAP_MS = 20
 # The packages of the law's import path in the sandbox (with their vendored libraries,
@@ -268,9 +273,11 @@ class LawProcess:
     """
 
     def __init__(self, spec: str, *, limits: Limits | None = None, trusted: bool = False,
-                 isolate: bool = False, share_folder: bool = True):
+                 isolate: bool = False, share_folder: bool = True,
+                 spin_us: int = SPIN_US):
         del isolate
         self.spec = spec
+        self.spin_us = spin_us
         self.limits = limits or Limits()
         try:
             target, self.name = split_spec(spec)
@@ -373,6 +380,9 @@ class LawProcess:
         self._law_pidfd: int | None = None
         self._ctl_in, self._ctl_out = ctl_in_w, ctl_out_r
         self._bell_in, self._bell_out = bell_in_w, bell_out_r
+        self._poller = select.poll()
+        self._poller.register(bell_out_r, select.POLLIN)
+        self._spin = 0.0  # [s] how long _wait polls the bell (_pace)
         nap = struct.pack("ll", 0, _NAP_MS * 1000)  # struct timeval
         socket.socket(fileno=os.dup(bell_out_r)).setsockopt(socket.SOL_SOCKET,
                                                             socket.SO_RCVTIMEO, nap)
@@ -391,6 +401,7 @@ class LawProcess:
         self._rows = self._floats[w.FLOATS_AT // 8:].reshape(-1, w.SLOT_FLOATS)  # (slots, ...)
         self._outs = self._rows[:, w.MAX_STATE:]
         self.seq = 0
+        self._pace()
         self._cpu_start = 0.0
         self._deadline = math.inf
         self._budget = (self.limits.variant, self.limits.cpu)
@@ -666,6 +677,19 @@ class LawProcess:
                 continue
         return total
 
+    def _pace(self) -> None:
+        """Poll the bells (both sides) only while every task ready to run has a core.
+
+        Polling for ``spin_us`` before sleeping keeps a core from halting between the
+        turns (on a virtual machine its wake-up costs tens of us: most of a round trip).
+        But a poller takes the core from any other task ready to run, and the round
+        trip gets slower than sleeping: so it polls only while the machine's running
+        tasks (``/proc/loadavg``'s fourth field, ourselves included) fit on its cores.
+        """
+        spin = self.spin_us if self.spin_us > 0 and _cores_to_spare() else 0
+        self._spin = min(spin, w.MAX_SPIN_US) * 1e-6
+        self.header[w.SPIN] = spin
+
     def check_budget(self) -> None:
         """Raise _Failed if the run passed its wall or CPU time (or the process died)."""
         if time.monotonic() > self._deadline:
@@ -749,6 +773,8 @@ class LawProcess:
         failures: dict[int, LawError] = {}
         try:
             self._rounds += 1
+            if self._rounds % _PACE_EVERY == 0:
+                self._pace()
             if self._rounds % _CHECK_EVERY == 0:
                 self.check_budget()
             self._wait(seq, w.lane_ints(lane))
@@ -758,6 +784,8 @@ class LawProcess:
             outs = self._outs[slots]
             commands = outs[:, :nu]  # a copy (fancy index) or a view (slice): copied here
             commands = commands.copy() if isinstance(slots, slice) else commands
+            if not status.any() and (kind != w.STEP or (sizes == nu).all()):
+                return commands, failures  # every slot OK (0), every command nu long
             good = status == w.OK
             if not good.all():
                 commands[~good] = 0.0
@@ -844,6 +872,8 @@ class LawProcess:
         lo, hi, kinds = lane.lo, lane.hi, lane.kinds
         try:
             self._rounds += 1
+            if self._rounds % _PACE_EVERY == 0:
+                self._pace()
             if self._rounds % _CHECK_EVERY == 0:
                 self.check_budget()
             self._wait(lane.seq, w.lane_ints(lane.index))
@@ -883,6 +913,7 @@ class LawProcess:
         time, when the run's budget is spent, or when the process ended.
         """
         header, bell = self.header, self._bell_out
+        w.await_ring(self._poller, self._spin)
         deadline = None
         done = 0
         size = 1
@@ -919,6 +950,29 @@ class LawProcess:
         except OSError:
             live = ""
         return done + live if self.proc is not None else done
+
+
+def _cores_to_spare() -> bool:
+    """Whether the tasks ready to run now (this one too) fit on this process's cores."""
+    try:
+        with open("/proc/loadavg", "rb") as f:
+            loadavg = f.read()
+    except OSError:
+        return False
+    return cores_to_spare(loadavg, len(os.sched_getaffinity(0)))
+
+
+def cores_to_spare(loadavg: bytes, cores: int) -> bool:
+    """Whether the running tasks of ``loadavg`` (/proc/loadavg's text) fit on ``cores``.
+
+    Its fourth field is running/total. Never on one core: there the other side of the
+    round trip needs the poller's core. False when the text is not /proc/loadavg's.
+    """
+    try:
+        running = int(loadavg.split()[3].split(b"/")[0])
+    except (ValueError, IndexError):
+        return False
+    return cores > 1 and running <= cores
 
 
 T = TypeVar("T")

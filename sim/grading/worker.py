@@ -14,7 +14,10 @@ descriptors:
 - ``--shm``: a memfd shared with the judge, of a fixed binary layout (``SHM_SIZE``,
   ``slot_ints``, ``slot_floats``): per slot, the state of each control step, the command
   answered and its status; in the header, two sequence numbers.
-- ``--bell-in`` / ``--bell-out``: doorbell sockets, rung once per round each way.
+- ``--bell-in`` / ``--bell-out``: doorbell sockets, rung once per round each way. While
+  the judge finds cores to spare, it writes in the header (``SPIN``) how long each side
+  polls its bell before sleeping on it (``await_ring``): on a virtual machine a core that
+  sleeps halts, and its wake-up costs more than the other side's turn.
 
 The law process holds up to MAX_SLOTS variants in lockstep, each in a slot of its own
 (its own law instance, model and MjData). The slots are answered in LANES lanes, each a
@@ -40,8 +43,10 @@ import linecache
 import mmap
 import os
 import pickle
+import select
 import struct
 import sys
+import time
 import traceback
 import types
 from typing import Any
@@ -63,6 +68,7 @@ LANES = 2
 REQ, REP, LO, HI = range(4)
 LANE_INTS = 4
 DONE = LANES * LANE_INTS
+SPIN = DONE + 1  # [us] how long the worker polls its bell before it sleeps (await_ring)
 HEADER = 16  # int64 slots before the per-slot ints
 # per-slot int64s: what the judge asks of it this round, and its answer
 WANT, STATUS, N_OUT = range(3)
@@ -71,6 +77,8 @@ SHM_SIZE = FLOATS_AT + 8 * MAX_SLOTS * SLOT_FLOATS  # [bytes]
 # A slot's state: (time, qpos, qvel, act), mj_getState's and mj_setState's order for
 # mjSTATE_TIME | mjSTATE_QPOS | mjSTATE_QVEL | mjSTATE_ACT (values of mujoco.mjtState).
 STATE = 1 | 2 | 4 | 8
+# [us] the longest a worker polls its bell before it sleeps on it (await_ring)
+MAX_SPIN_US = 1000
 # request kinds (WANT): none this round, a control step, the reset at t = 0
 IDLE, STEP, RESET = 0, 1, 2
 # reply status
@@ -98,6 +106,23 @@ set_state: Any = None  # mujoco.mj_setState, once the worker has imported MuJoCo
 def ring(bell: int) -> None:
     """Wake the other side: one byte on its bell (it waits on a blocking read of it)."""
     os.write(bell, b"!")
+
+
+def await_ring(poller: Any, spin: float) -> None:
+    """Poll a bell for up to ``spin`` [s]: return once a ring is in, or when time is up.
+
+    The read that follows then finds its ring at once instead of sleeping. On a virtual
+    machine a sleeping process's core halts, and its wake-up (the other core's
+    interrupt) takes tens of us, more than the other side's whole turn; polling
+    (a poll system call with no timeout each time, ``poller`` = select.poll() with the
+    bell registered) keeps the core awake for that long at most. It reads nothing of the
+    shared memory, so that the read alone orders the other side's writes before ours.
+    """
+    if spin > 0:
+        poll, clock = poller.poll, time.perf_counter
+        end = clock() + spin
+        while not poll(0) and clock() < end:
+            pass
 
 
 def read_message(fd: int) -> Any:
@@ -414,7 +439,10 @@ class Worker:
         """
         bell, bell_out, answer = self.bell_in, self.bell_out, self.answer
         lanes = [lane_ints(lane) for lane in range(LANES)]
+        poller = select.poll()
+        poller.register(bell, select.POLLIN)
         while True:
+            await_ring(poller, min(max(ints[SPIN], 0), MAX_SPIN_US) * 1e-6)
             os.read(bell, 1)  # the judge rings once per request, and once for a message
             at, req, chosen = -1, 0, 0
             for lane, base in enumerate(lanes):  # the oldest request waiting

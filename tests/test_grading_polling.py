@@ -1,0 +1,145 @@
+"""The bells polled before a wait sleeps (worker.await_ring, LawProcess._pace).
+
+A grade alone has a core for the judge and one for the law process; each side then
+polls its bell for a while before it sleeps on it, so that the answer is caught awake.
+Only while the machine's running tasks fit on its cores (a poller takes the core of any
+other task), never on one core, never in a folder whose jobs take every core; the
+records are the same either way.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import tempfile
+import time
+
+import pytest
+
+from sim.grading import grade as g
+from sim.grading import remote
+from sim.grading import worker as w
+from sim.grading.remote import LawProcess, Limits, cores_to_spare
+from tests.conftest import SUBMISSIONS, short_ex3
+from tests.test_grading_batched import _in_process_records, _items, assert_same_records
+
+FAST = Limits(step=2.0, load=10.0)
+CONSTANT = """
+class Law:
+    def __init__(self, model, setup):
+        self.command = [0.0] * model.nu
+
+    def reset(self, model, data):
+        pass
+
+    def __call__(self, model, data):
+        return self.command
+"""
+
+
+@pytest.fixture(autouse=True)
+def _private_tmp(tmp_path_factory, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
+
+
+def test_cores_are_to_spare_while_the_running_tasks_fit_on_them():
+    assert cores_to_spare(b"0.52 0.31 0.20 2/131 4242\n", 2)
+    assert cores_to_spare(b"0.52 0.31 0.20 1/131 4242\n", 2)
+    assert not cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 2)  # one task would wait
+    assert cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 4)
+    assert not cores_to_spare(b"0.00 0.00 0.00 1/90 17\n", 1)  # the other side needs it
+    for text in (b"", b"0.1 0.2 0.3", b"0.1 0.2 0.3 x/90 17"):  # not /proc/loadavg's
+        assert not cores_to_spare(text, 8)
+
+
+def test_a_ring_is_awaited_for_the_spin_at_most_and_left_to_read():
+    a, b = socket.socketpair()
+    try:
+        poller = select.poll()
+        poller.register(b.fileno(), select.POLLIN)
+        t0 = time.perf_counter()
+        w.await_ring(poller, 0.02)  # no ring: back when the spin is over
+        assert time.perf_counter() - t0 >= 0.02
+        a.send(b"!")
+        t0 = time.perf_counter()
+        w.await_ring(poller, 60.0)  # a ring in: back at once, long before the spin
+        assert time.perf_counter() - t0 < 30.0
+        b.setblocking(False)
+        assert b.recv(8) == b"!"  # the ring is still there for the read that follows
+    finally:
+        a.close()
+        b.close()
+
+
+def test_both_sides_poll_only_while_cores_are_to_spare(tmp_path, monkeypatch):
+    law = tmp_path / "constant.py"
+    law.write_text(CONSTANT)
+    spare = [True]
+    monkeypatch.setattr(remote, "_cores_to_spare", lambda: spare[0])
+    with LawProcess(f"{law}:Law", limits=FAST, spin_us=150) as process:
+        assert process.header[w.SPIN] == 150 and process._spin == pytest.approx(150e-6)
+        spare[0] = False
+        process._pace()
+        assert process.header[w.SPIN] == 0 and process._spin == 0.0
+        spare[0] = True
+        process._pace()
+        assert process.header[w.SPIN] == 150
+    with LawProcess(f"{law}:Law", limits=FAST, spin_us=0) as process:  # never asked to
+        assert process.header[w.SPIN] == 0 and process._spin == 0.0
+    with LawProcess(f"{law}:Law", limits=FAST, spin_us=10**6) as process:  # capped
+        assert process._spin == pytest.approx(w.MAX_SPIN_US * 1e-6)
+
+
+def test_the_rounds_look_at_the_load_as_they_go(tmp_path, monkeypatch):
+    """A run longer than _PACE_EVERY rounds stops polling when the machine gets busy."""
+    looks = []
+
+    def busy() -> bool:
+        looks.append(1)
+        return len(looks) == 1  # spare at the start, busy afterwards
+
+    monkeypatch.setattr(remote, "_cores_to_spare", busy)
+    law = f"{SUBMISSIONS / 'correct.py'}:Law"
+    items = _items(short_ex3(tmp_path), 1)
+    with LawProcess(law, limits=FAST) as process:
+        assert process.header[w.SPIN] == remote.SPIN_US
+        g.run_variants(process, items, lanes=2)
+        assert len(looks) > 1 and process.header[w.SPIN] == 0
+
+
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_polling_gives_the_in_process_records(tmp_path, monkeypatch, lanes):
+    """Both sides polling (the machine taken as idle) change no record of a grade."""
+    monkeypatch.setattr(remote, "_cores_to_spare", lambda: True)
+    polled = []
+    real = w.await_ring
+
+    def spy(poller, spin):
+        polled.append(spin)
+        real(poller, spin)
+
+    monkeypatch.setattr(w, "await_ring", spy)
+    law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
+    scenario = short_ex3(tmp_path)
+    n = 2
+    with LawProcess(law, limits=FAST) as process:
+        records = g.run_variants(process, _items(scenario, n), lanes=lanes)
+    assert polled and all(s == pytest.approx(remote.SPIN_US * 1e-6) for s in polled)
+    assert_same_records(records, _in_process_records(law, str(scenario), n))
+
+
+def test_a_folder_whose_jobs_take_every_core_never_polls(tmp_path, monkeypatch):
+    spins = []
+
+    class Spy(LawProcess):
+        def __init__(self, *args, **kw):
+            spins.append(kw.get("spin_us"))
+            super().__init__(*args, **kw)
+
+    monkeypatch.setattr(g, "LawProcess", Spy)
+    law = tmp_path / "constant.py"
+    law.write_text(CONSTANT)
+    scenario = short_ex3(tmp_path)
+    g.grade(f"{law}:Law", scenario, n=0, limits=FAST, lanes=1)
+    g.grade(f"{law}:Law", scenario, n=0, limits=FAST)  # alone: two lanes, polling
+    assert spins == [0, remote.SPIN_US]
