@@ -88,10 +88,11 @@ def areas(quick: bool, missing: set[str]) -> list[Callable[[], Figure | list[Fig
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         p(sweep_rate, SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
         # Targets: 1.5 x the floor for exercise 1 [ii] (its law and velocity loop run
-        # every step), 1.3 x for exercise 3.
-        p(batched_sweep, SCENARIOS / "ex1_avoid_ii.yaml", n=200, rounds=1 if quick else 3,
+        # every step), 1.3 x for exercise 3. Three rounds at least: one round's ratio
+        # moves by a third from run to run on a shared machine.
+        p(batched_sweep, SCENARIOS / "ex1_avoid_ii.yaml", n=200, rounds=3 if quick else 5,
           target=1.5),
-        p(batched_sweep, SCENARIOS / "ex3.yaml", n=200, rounds=1 if quick else 3, target=1.3),
+        p(batched_sweep, SCENARIOS / "ex3.yaml", n=200, rounds=3 if quick else 5, target=1.3),
         p(_realtime_factors, timed),
         p(grading_figures, quick=quick),
         # 120 episodes (12 s on one core): the pool's start (about 0.6 s: its server

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import statistics
 import time
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import yaml
 from mujoco import batch as mjbatch
 
 from sim import batched, registry, resources, runner
-from sim.bench.timing import Figure, interleaved
+from sim.bench.timing import Figure, interleaved_rounds, paired_median
 from sim.grading import variants
 from sim.model import build
 from sim.scenario import load
@@ -147,9 +148,14 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
             p.simulation.run(exp.controller, int(round(exp.duration / p.scenario.timestep)),
                              probes=exp.probes)
 
-    t = interleaved({"closed": lambda: batched.run_experiments(experiments, nthread=nthread),
-                     "floor": floor,
-                     "loop": loop}, rounds)
+    times = interleaved_rounds({"closed": lambda: batched.run_experiments(experiments,
+                                                                         nthread=nthread),
+                                "floor": floor,
+                                "loop": loop}, rounds)
+    t = {k: statistics.median(v) for k, v in times.items()}
+    # Round by round: the closed loop and its floor a second apart share the machine's
+    # spell (its L3 cache is the host's, and the two differ by a third between runs).
+    ratio = paired_median(times, lambda closed, floor: closed / floor, "closed", "floor")
     ms = {k: v / n * 1e3 for k, v in t.items()}
     ms["loop"] = t["loop"] / len(few) * 1e3
     name = scenario.name
@@ -159,8 +165,12 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
                detail=f"{n} episodes x {steps} steps in {t['closed']:.2f} s, closed loop "
                       f"in one batch (law across episodes, every field recorded); the "
                       f"one-at-a-time loop {ms['loop']:.2f} ms/episode ({len(few)} of them)"),
-        Figure(f"batched_sweep_over_open_loop_floor_{name}", t["closed"] / t["floor"], target,
-               "x", floor=1.0, detail=f"closed loop {ms['closed']:.2f} ms/episode, open-loop batched "
-                           f"floor {ms['floor']:.2f} ms/episode (the same episodes, the "
-                           f"applied ctrl replayed)"),
+        Figure(f"batched_sweep_over_open_loop_floor_{name}", ratio, target,
+               "x", floor=1.0, detail=f"median over {rounds} rounds of the round's ratio; closed "
+                           f"loop {ms['closed']:.2f} ms/episode, open-loop batched floor "
+                           f"{ms['floor']:.2f} ms/episode (medians; the same episodes, the "
+                           f"applied ctrl replayed); per round "
+                           + ", ".join(f"{c / f:.2f}" for c, f in zip(times["closed"],
+                                                                     times["floor"],
+                                                                     strict=True))),
     ]
