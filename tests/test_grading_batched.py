@@ -273,3 +273,39 @@ def test_a_grade_alone_steps_two_batches_on_two_lanes_and_a_busy_folder_one(monk
     assert parts == [[2, 1], [3]]
     assert_same_records(two, one)
     assert all(not v.passed for v in one)  # the wrong law fails on both paths
+
+
+_ASKED_TWICE = """
+class Law:
+    def __init__(self, model, setup):
+        self.command = [0.0] * model.nu
+        self.last = None
+
+    def reset(self, model, data):
+        self.last = None
+
+    def __call__(self, model, data):
+        if data.time == self.last:
+            print("asked twice at t =", data.time, flush=True)
+        self.last = data.time
+        return self.command
+"""
+
+
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_a_variant_that_ended_is_not_asked_again(tmp_path, lanes):
+    """The variants end at steps of their own (their T differ): once one has ended, the
+    law process is not asked for its slot again (its request is IDLE), so its law is
+    never called twice at its last state."""
+    law = tmp_path / "asked_twice.py"
+    law.write_text(_ASKED_TWICE)
+    items = _items(short_ex3(tmp_path), 5)
+    # Variant 4 (T = 0.2036 s) ends before its neighbours 3 and 5, in either batching.
+    T = [s.controller.T for _, s, _ in items]
+    assert T[4] < min(T[3], T[5])
+    with LawProcess(f"{law}:Law", limits=FAST) as process:
+        runs = g.run_variants(process, items, lanes=lanes)
+        process.close()
+        said = process.output()
+    assert len(runs) == len(items)
+    assert "asked twice" not in said

@@ -739,10 +739,12 @@ class LawProcess:
         rows[slots, 0] = time
         rows[slots, 1:1 + nq] = qpos
         rows[slots, 1 + nq:1 + nq + nv] = qvel
-        rows[slots, 1 + nq + nv:1 + nq + nv + act.shape[1]] = act
+        if act.shape[1]:
+            rows[slots, 1 + nq + nv:1 + nq + nv + act.shape[1]] = act
         lo, hi = laws[0].slot, laws[-1].slot + 1
         want = self._want
-        want[lo:hi] = w.IDLE
+        if not (isinstance(slots, slice) and (slots.start, slots.stop) == (lo, hi)):
+            want[lo:hi] = w.IDLE  # the lane's slots that are not asked this time
         want[slots] = kind
         header, at = self.header, w.lane_ints(lane)
         header[at + w.LO], header[at + w.HI] = lo, hi
