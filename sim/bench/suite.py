@@ -83,8 +83,9 @@ def areas(quick: bool, missing: set[str]) -> list[Callable[[], Figure | list[Fig
         # Short rounds, many: each env's steps and its bare steps a few ms apart.
         *([] if "gym_overhead_us_*" in missing else
           [p(gym_overheads, n_steps=600, rounds=15 if quick else 45)]),
-        *[p(vector_rate, env_id, num_envs=64, n_steps=50 if quick else 100,
-            rounds=5 if quick else 15)
+        # 200 steps a round: at 50 (17 ms of physics) one run's PRSegment figure fell to
+        # 0.76 of its floor and the next gave 0.97, for the same code.
+        *[p(vector_rate, env_id, num_envs=64, n_steps=200, rounds=5 if quick else 15)
           for env_id in ("testbed/StopToRest-v0", "testbed/PRSegment-v0", "testbed/RPRVelocity-v0")],
         p(sweep_rate, SCENARIOS / "ex2_planar3r.yaml", n=100 if quick else 1000),
         # Targets: 1.5 x the floor for exercise 1 [ii] (its law and velocity loop run
