@@ -65,6 +65,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from sim import memory_budget, registry
+from sim.batched import columns
 from sim.errors import ScenarioError, SimulationError
 from sim.law_loading import LawChoice, label_of
 from sim.loop import CHECK_EVERY, Progress, Trajectory, insane, row_widths, warning_names
@@ -290,16 +291,17 @@ def _run_group(experiments: Sequence[Any], *, nthread: int, summaries: bool = Fa
     # Recorded rows: every step's, or (summaries) the last CHECK_EVERY steps' only. The
     # arrays are step-major, (rows, nsim, ...): a step's record is one contiguous block
     # per field, written by one copy (an episode-major array would scatter it over nsim
-    # pages); each Trajectory's fields are views of column e.
+    # pages); each Trajectory's fields are views of column e. Their memory is mapped
+    # before the loop (sim.batched.columns), not page by page inside it.
     rows = CHECK_EVERY if summaries else n_steps
-    U = np.empty((rows, nsim, nu))
-    A = np.empty((rows, nsim, nv))
-    C = np.empty((rows, nsim, nc))
+    U = columns.empty((rows, nsim, nu))
+    A = columns.empty((rows, nsim, nv))
+    C = columns.empty((rows, nsim, nc))
     summary = module.Summaries(experiments, b, m) if summaries else None
     if summary is None:
-        Q = np.empty((n_steps + 1, nsim, nq))
-        V = np.empty((n_steps + 1, nsim, nv))
-        S = {s.name: np.empty((n_steps, nsim, *s.shape)) for s in episodes.signals}
+        Q = columns.empty((n_steps + 1, nsim, nq))
+        V = columns.empty((n_steps + 1, nsim, nv))
+        S = {s.name: columns.empty((n_steps, nsim, *s.shape)) for s in episodes.signals}
         before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
         after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
     # The exercise's own writer of the rows, if it has one (None: the copies below).
