@@ -38,7 +38,7 @@ import numpy as np
 
 from sim import memory_budget
 from sim.actuation import Torque
-from sim.batched import _VEL, _layout, _module, _schedule, _started
+from sim.batched import _VEL, _layout, _module, _schedule, _started, columns
 from sim.errors import SimulationError
 from sim.law import LawError
 from sim.law_failures import non_finite
@@ -173,12 +173,13 @@ def _stepped(experiments: list[Any], source: CommandSource, *, nthread: int
     for e, exc in source.collect()[1].items():
         failed[e] = exc
     nq, nv, nu = m.nq, m.nv, m.nu
-    U = np.empty((nsim, n_steps, nu))
-    A = np.empty((nsim, n_steps, nv))
-    C = np.empty((nsim, n_steps, nu))
-    Q = np.empty((nsim, n_steps + 1, nq))
-    V = np.empty((nsim, n_steps + 1, nv))
-    S = {s.name: np.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
+    # Mapped before the loop, not page by page inside it (sim.batched.columns).
+    U = columns.empty((nsim, n_steps, nu))
+    A = columns.empty((nsim, n_steps, nv))
+    C = columns.empty((nsim, n_steps, nu))
+    Q = columns.empty((nsim, n_steps + 1, nq))
+    V = columns.empty((nsim, n_steps + 1, nv))
+    S = {s.name: columns.empty((nsim, n_steps, *s.shape)) for s in episodes.signals}
     before = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if not s.after]
     after = [(s.read, S[s.name], (nsim, *s.shape)) for s in episodes.signals if s.after]
     active = ends > 0
