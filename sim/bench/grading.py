@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import statistics
 import tempfile
 import textwrap
 import time
@@ -20,7 +21,7 @@ import yaml
 
 import controllers.stop_to_rest
 from sim import resources, runner
-from sim.bench.timing import Figure, interleaved
+from sim.bench.timing import Figure, interleaved, interleaved_rounds, paired_median
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
@@ -120,8 +121,11 @@ def round_trip(scenario_file: Path, *, n_calls: int, rounds: int, variants: int 
     return per
 
 
-def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[str, float]:
+def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[str, Any]:
     """[s] the runs of a grade (the scenario and ``n`` variants), apart and in-process.
+
+    ``ratio``: the median over ``rounds`` interleaved rounds of the round's apart /
+    in-process (``per_round``: each round's); ``here`` and ``apart`` are the medians.
 
     ``law``: a FILE.py law (a module law would run trusted, outside the sandbox).
     Apart: as ``testbed grade`` runs one submission (``run_variants`` with its default
@@ -179,9 +183,14 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
         timings["judged"] = timings["apart_wall"] - timings["start"] - inside[0]
 
     timings: dict[str, float] = {}
-    t = interleaved({"here": here, "apart": apart}, rounds)
+    times = interleaved_rounds({"here": here, "apart": apart}, rounds)
+    t = {k: statistics.median(v) for k, v in times.items()}
+    # Round by round (the two a few seconds apart share the machine's spell).
+    ratio = paired_median(times, lambda here_t, apart_t: apart_t / here_t, "here", "apart")
+    per_round = [a / h for h, a in zip(times["here"], times["apart"], strict=True)]
     law_time, forward_time, calls = _law_and_forward(drawn.scenarios, law)
-    return {**t, **timings, "law": law_time, "forward": forward_time, "calls": calls}
+    return {**t, **timings, "ratio": ratio, "per_round": per_round, "law": law_time,
+            "forward": forward_time, "calls": calls}
 
 
 def _law_and_forward(scenarios: list[Any], law: str) -> tuple[float, float, int]:
@@ -274,7 +283,7 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                           ("ex2_planar3r.yaml", f"{stop}:StopToRest")):
             # A grade's runs: the scenario and 20 hidden variants (grade's default).
             name = Path(file).stem  # the figure is named for its scenario file
-            t = grade_ratio(SCENARIOS / file, law, n=20, rounds=1 if quick else 3)
+            t = grade_ratio(SCENARIOS / file, law, n=20, rounds=3 if quick else 5)
             per = 1e6 / t["calls"]  # [us] per variant-step
             if t["rounds"] > 0:  # the batched judge: the parts measured in the run
                 parts = (f"judge {t['judged'] * per:.1f} (building, the batches' stepping, "
@@ -289,8 +298,10 @@ def grading_figures(*, quick: bool) -> list[Figure]:
                          f"{t['forward'] * per:.1f} + hand-off "
                          f"{(t['apart'] - t['here'] - t['forward']) * per:.1f}")
             figures.append(Figure(
-                f"grade_time_ratio_{name}", t["apart"] / t["here"], 1.5, "x",
-                detail=f"{t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
+                f"grade_time_ratio_{name}", t["ratio"], 1.5, "x",
+                detail=f"median over {len(t['per_round'])} rounds of the round's ratio ("
+                       + ", ".join(f"{r:.2f}" for r in t["per_round"])
+                       + f"); medians {t['apart']:.2f} s apart (law process start {t['start']:.2f} s) vs "
                        f"{t['here']:.2f} s in-process; per variant-step "
                        f"{t['apart'] * per:.1f} us apart, of the last run's "
                        f"{t['apart_wall'] * per:.1f}: start {t['start'] * per:.1f} + {parts}; "
