@@ -19,7 +19,7 @@ import pytest
 from sim.grading import grade as g
 from sim.grading import remote
 from sim.grading import worker as w
-from sim.grading.remote import LawProcess, Limits, cores_to_spare
+from sim.grading.remote import LawProcess, Limits, cores_to_spare, process_state
 from tests.conftest import SUBMISSIONS, short_ex3
 from tests.test_grading_batched import _in_process_records, _items, assert_same_records
 
@@ -42,14 +42,34 @@ def _private_tmp(tmp_path_factory, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("grade_tmp")))
 
 
-def test_cores_are_to_spare_while_the_running_tasks_fit_on_them():
-    assert cores_to_spare(b"0.52 0.31 0.20 2/131 4242\n", 2)
-    assert cores_to_spare(b"0.52 0.31 0.20 1/131 4242\n", 2)
-    assert not cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 2)  # one task would wait
-    assert cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 4)
-    assert not cores_to_spare(b"0.00 0.00 0.00 1/90 17\n", 1)  # the other side needs it
+def test_cores_are_to_spare_while_no_other_task_runs_beside_the_two():
+    # The judge reads it, so it counts itself; the law process may be counted too.
+    assert cores_to_spare(b"0.52 0.31 0.20 2/131 4242\n", 2, True)  # the two alone
+    assert cores_to_spare(b"0.52 0.31 0.20 1/131 4242\n", 2, False)
+    assert not cores_to_spare(b"0.52 0.31 0.20 2/131 4242\n", 2, False)  # another task
+    assert not cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 2, True)
+    assert cores_to_spare(b"2.10 1.90 1.70 3/131 4242\n", 4, True)
+    assert cores_to_spare(b"2.10 1.90 1.70 4/131 4242\n", 4, True)  # two others, the two
+    assert not cores_to_spare(b"2.10 1.90 1.70 4/131 4242\n", 4, False)  # three others
+    assert not cores_to_spare(b"0.00 0.00 0.00 1/90 17\n", 1, False)  # the law needs it
     for text in (b"", b"0.1 0.2 0.3", b"0.1 0.2 0.3 x/90 17"):  # not /proc/loadavg's
-        assert not cores_to_spare(text, 8)
+        assert not cores_to_spare(text, 8, False)
+
+
+def test_a_process_state_is_read_after_its_commands_last_parenthesis():
+    assert process_state(b"4242 (python3) R 1 4242 4242 0 -1") == b"R"
+    assert process_state(b"4242 (a) R (b) S 1 4242 4242 0 -1") == b"S"  # a law's own name
+    assert process_state(b"") == b""
+
+
+def test_the_judge_reads_its_law_process_as_running_or_not(tmp_path):
+    law = tmp_path / "constant.py"
+    law.write_text(CONSTANT)
+    with LawProcess(f"{law}:Law", limits=FAST) as process:
+        pid = process._law_pid
+        assert pid is not None
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            assert process_state(f.read()) in (b"S", b"R")  # asleep on its bell, or polling
 
 
 def test_a_ring_is_awaited_for_the_spin_at_most_and_left_to_read():
@@ -75,7 +95,7 @@ def test_both_sides_poll_only_while_cores_are_to_spare(tmp_path, monkeypatch):
     law = tmp_path / "constant.py"
     law.write_text(CONSTANT)
     spare = [True]
-    monkeypatch.setattr(remote, "_cores_to_spare", lambda: spare[0])
+    monkeypatch.setattr(remote, "_cores_to_spare", lambda peer: spare[0])
     with LawProcess(f"{law}:Law", limits=FAST, spin_us=150) as process:
         assert process.header[w.SPIN] == 150 and process._spin == pytest.approx(150e-6)
         spare[0] = False
@@ -94,7 +114,7 @@ def test_the_rounds_look_at_the_load_as_they_go(tmp_path, monkeypatch):
     """A run longer than _PACE_EVERY rounds stops polling when the machine gets busy."""
     looks = []
 
-    def busy() -> bool:
+    def busy(peer: int | None) -> bool:
         looks.append(1)
         return len(looks) == 1  # spare at the start, busy afterwards
 
@@ -110,7 +130,7 @@ def test_the_rounds_look_at_the_load_as_they_go(tmp_path, monkeypatch):
 @pytest.mark.parametrize("lanes", [1, 2])
 def test_polling_gives_the_in_process_records(tmp_path, monkeypatch, lanes):
     """Both sides polling (the machine taken as idle) change no record of a grade."""
-    monkeypatch.setattr(remote, "_cores_to_spare", lambda: True)
+    monkeypatch.setattr(remote, "_cores_to_spare", lambda peer: True)
     polled = []
     real = w.await_ring
 

@@ -678,15 +678,16 @@ class LawProcess:
         return total
 
     def _pace(self) -> None:
-        """Poll the bells (both sides) only while every task ready to run has a core.
+        """Poll the bells (both sides) only while no other task is ready to run for a core.
 
         Polling for ``spin_us`` before sleeping keeps a core from halting between the
         turns (on a virtual machine its wake-up costs tens of us: most of a round trip).
         But a poller takes the core from any other task ready to run, and the round
-        trip gets slower than sleeping: so it polls only while the machine's running
-        tasks (``/proc/loadavg``'s fourth field, ourselves included) fit on its cores.
+        trip gets slower than sleeping (two grades at once on two cores took half as
+        long again): so it polls only while the machine's running tasks other than the
+        judge and its law process (``_cores_to_spare``) leave a core to each of them.
         """
-        spin = self.spin_us if self.spin_us > 0 and _cores_to_spare() else 0
+        spin = self.spin_us if self.spin_us > 0 and _cores_to_spare(self._law_pid) else 0
         self._spin = min(spin, w.MAX_SPIN_US) * 1e-6
         self.header[w.SPIN] = spin
 
@@ -954,27 +955,49 @@ class LawProcess:
         return done + live if self.proc is not None else done
 
 
-def _cores_to_spare() -> bool:
-    """Whether the tasks ready to run now (this one too) fit on this process's cores."""
+def _cores_to_spare(peer: int | None) -> bool:
+    """Whether this process and process ``peer`` have a core each that no other task wants.
+
+    Read now: the machine's running tasks (/proc/loadavg), and whether ``peer`` (the law
+    process) is one of them (/proc/PID/stat; unreadable or None: taken as not running,
+    so that the others are not undercounted).
+    """
     try:
         with open("/proc/loadavg", "rb") as f:
             loadavg = f.read()
     except OSError:
         return False
-    return cores_to_spare(loadavg, len(os.sched_getaffinity(0)))
+    peer_running = False
+    if peer is not None:
+        try:
+            with open(f"/proc/{peer}/stat", "rb") as f:
+                peer_running = process_state(f.read()) == b"R"
+        except OSError:
+            pass
+    return cores_to_spare(loadavg, len(os.sched_getaffinity(0)), peer_running)
 
 
-def cores_to_spare(loadavg: bytes, cores: int) -> bool:
-    """Whether the running tasks of ``loadavg`` (/proc/loadavg's text) fit on ``cores``.
+def process_state(stat: bytes) -> bytes:
+    """The state letter of a /proc/PID/stat text (after the command's last ')'), or b''."""
+    fields = stat[stat.rfind(b")") + 1:].split()
+    return fields[0] if fields else b""
 
-    Its fourth field is running/total. Never on one core: there the other side of the
-    round trip needs the poller's core. False when the text is not /proc/loadavg's.
+
+def cores_to_spare(loadavg: bytes, cores: int, peer_running: bool) -> bool:
+    """Whether a judge and its law process would each have a core no other task wants.
+
+    ``loadavg``: /proc/loadavg's text, read by the judge (so counted in its fourth field,
+    running/total), ``peer_running``: whether the law process is counted there too. The
+    other running tasks and the two must fit on ``cores``; never on one core, where the
+    other side of the round trip needs the poller's core. False when the text is not
+    /proc/loadavg's.
     """
     try:
         running = int(loadavg.split()[3].split(b"/")[0])
     except (ValueError, IndexError):
         return False
-    return cores > 1 and running <= cores
+    others = max(running - 1 - int(peer_running), 0)
+    return cores > 1 and others + 2 <= cores
 
 
 T = TypeVar("T")
