@@ -99,9 +99,12 @@ def _deferred_interrupt() -> Iterator[None]:
 
     Each file is written under a temporary name and renamed, but a scenario's results
     are several files (json, npz, rrd): an interrupt between two renames would leave a
-    mix of two runs. Outside the main thread (no signal handlers there) it does nothing.
+    mix of two runs. Outside the main thread (no signal handlers there) it does nothing,
+    and where SIGINT is ignored (a background job of a non-interactive shell, nohup) it
+    stays ignored: there is no interrupt to hold.
     """
-    if threading.current_thread() is not threading.main_thread():
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is signal.SIG_IGN):
         yield
         return
     caught: list[int] = []

@@ -671,7 +671,17 @@ def test_interrupted_run_records_what_was_run_and_exits_130(tmp_path, monkeypatc
     assert temporaries(tmp_path) == []
 
 
-def test_interrupt_while_a_scenarios_files_are_written_is_held_until_they_are(tmp_path):
+@pytest.fixture
+def sigint_default():
+    """SIGINT raising KeyboardInterrupt in this process, whatever pytest was started with
+    (a background job inherits it ignored), and the disposition restored after."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def test_interrupt_while_a_scenarios_files_are_written_is_held_until_they_are(
+        tmp_path, sigint_default):
     from sim.cli import _deferred_interrupt
 
     written = []
@@ -682,6 +692,18 @@ def test_interrupt_while_a_scenarios_files_are_written_is_held_until_they_are(tm
             written.append("npz")
     assert written == ["json", "npz"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_where_sigint_is_ignored_writing_the_files_keeps_it_ignored(sigint_default):
+    from sim.cli import _deferred_interrupt
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    written = []
+    with _deferred_interrupt():  # no KeyboardInterrupt after: the signal is ignored
+        os.kill(os.getpid(), signal.SIGINT)
+        written.append("json")
+    assert written == ["json"]
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_interrupted_array_write_leaves_no_temporary_and_the_previous_file(tmp_path,
