@@ -21,20 +21,10 @@ from sim.grading import remote
 from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits, cores_to_spare, process_state
 from tests.conftest import SUBMISSIONS, short_ex3
-from tests.test_grading_batched import _in_process_records, _items, assert_same_records
+from tests.test_grading_batched import LAWS, _in_process_records, _items, assert_same_records
 
 FAST = Limits(step=2.0, load=10.0)
-CONSTANT = """
-class Law:
-    def __init__(self, model, setup):
-        self.command = [0.0] * model.nu
-
-    def reset(self, model, data):
-        pass
-
-    def __call__(self, model, data):
-        return self.command
-"""
+ZERO = f"{LAWS / 'ex3.py'}:Zero"  # exercise 3's law of no torque: a round trip and no work
 
 
 @pytest.fixture(autouse=True)
@@ -62,10 +52,8 @@ def test_a_process_state_is_read_after_its_commands_last_parenthesis():
     assert process_state(b"") == b""
 
 
-def test_the_judge_reads_its_law_process_as_running_or_not(tmp_path):
-    law = tmp_path / "constant.py"
-    law.write_text(CONSTANT)
-    with LawProcess(f"{law}:Law", limits=FAST) as process:
+def test_the_judge_reads_its_law_process_as_running_or_not():
+    with LawProcess(ZERO, limits=FAST) as process:
         pid = process._law_pid
         assert pid is not None
         with open(f"/proc/{pid}/stat", "rb") as f:
@@ -91,12 +79,10 @@ def test_a_ring_is_awaited_for_the_spin_at_most_and_left_to_read():
         b.close()
 
 
-def test_both_sides_poll_only_while_cores_are_to_spare(tmp_path, monkeypatch):
-    law = tmp_path / "constant.py"
-    law.write_text(CONSTANT)
+def test_both_sides_poll_only_while_cores_are_to_spare(monkeypatch):
     spare = [True]
     monkeypatch.setattr(remote, "_cores_to_spare", lambda peer: spare[0])
-    with LawProcess(f"{law}:Law", limits=FAST, spin_us=150) as process:
+    with LawProcess(ZERO, limits=FAST, spin_us=150) as process:
         assert process.header[w.SPIN] == 150 and process._spin == pytest.approx(150e-6)
         spare[0] = False
         process._pace()
@@ -104,9 +90,9 @@ def test_both_sides_poll_only_while_cores_are_to_spare(tmp_path, monkeypatch):
         spare[0] = True
         process._pace()
         assert process.header[w.SPIN] == 150
-    with LawProcess(f"{law}:Law", limits=FAST, spin_us=0) as process:  # never asked to
+    with LawProcess(ZERO, limits=FAST, spin_us=0) as process:  # never asked to
         assert process.header[w.SPIN] == 0 and process._spin == 0.0
-    with LawProcess(f"{law}:Law", limits=FAST, spin_us=10**6) as process:  # capped
+    with LawProcess(ZERO, limits=FAST, spin_us=10**6) as process:  # capped
         assert process._spin == pytest.approx(w.MAX_SPIN_US * 1e-6)
 
 
@@ -157,9 +143,7 @@ def test_a_folder_whose_jobs_take_every_core_never_polls(tmp_path, monkeypatch):
             super().__init__(*args, **kw)
 
     monkeypatch.setattr(g, "LawProcess", Spy)
-    law = tmp_path / "constant.py"
-    law.write_text(CONSTANT)
     scenario = short_ex3(tmp_path)
-    g.grade(f"{law}:Law", scenario, n=0, limits=FAST, lanes=1)
-    g.grade(f"{law}:Law", scenario, n=0, limits=FAST)  # alone: two lanes, polling
+    g.grade(ZERO, scenario, n=0, limits=FAST, lanes=1)
+    g.grade(ZERO, scenario, n=0, limits=FAST)  # alone: two lanes, polling
     assert spins == [0, remote.SPIN_US]

@@ -13,7 +13,7 @@ import yaml
 from mujoco import batch as mjbatch
 
 from sim import batched, registry, resources, runner
-from sim.bench.timing import Figure, interleaved_rounds, paired_median
+from sim.bench.timing import Figure, interleaved_rounds
 from sim.grading import variants
 from sim.model import build
 from sim.scenario import load
@@ -155,7 +155,8 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     t = {k: statistics.median(v) for k, v in times.items()}
     # Round by round: the closed loop and its floor a second apart share the machine's
     # spell (its L3 cache is the host's, and the two differ by a third between runs).
-    ratio = paired_median(times, lambda closed, floor: closed / floor, "closed", "floor")
+    per_round = [c / f for c, f in zip(times["closed"], times["floor"], strict=True)]
+    ratio = statistics.median(per_round)
     ms = {k: v / n * 1e3 for k, v in t.items()}
     ms["loop"] = t["loop"] / len(few) * 1e3
     name = scenario.name
@@ -170,7 +171,5 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
                            f"loop {ms['closed']:.2f} ms/episode, open-loop batched floor "
                            f"{ms['floor']:.2f} ms/episode (medians; the same episodes, the "
                            f"applied ctrl replayed); per round "
-                           + ", ".join(f"{c / f:.2f}" for c, f in zip(times["closed"],
-                                                                     times["floor"],
-                                                                     strict=True))),
+                           + ", ".join(f"{r:.2f}" for r in per_round)),
     ]
