@@ -148,7 +148,9 @@ def test_new_plugin_writes_a_package_whose_scenario_passes_and_a_wrong_law_fails
 
 def test_new_plugin_names_are_its_own(plugin):
     folder, _ = plugin
-    text = "".join(p.read_text() for p in folder.rglob("*") if p.is_file())
+    # The scaffold's own files: not the bytecode Python writes beside them when imported.
+    text = "".join(p.read_text() for p in folder.rglob("*")
+                   if p.is_file() and "__pycache__" not in p.parts)
     assert "two_r" not in text and "testbed_2r" not in text
     assert "demo_arm_computed_torque" in text
 
