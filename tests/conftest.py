@@ -53,6 +53,33 @@ def short_ex3(folder: Path, T: float = 0.2) -> Path:
     return path
 
 
+def short_ex2(folder: Path, T: float = 0.3, duration: float = 0.5) -> Path:
+    """Exercise 2 [i]-[ii] (the 3R arm) brought to rest in ``T`` [s], written into ``folder``.
+
+    A fifth of the exam's steps (0.5 s against 2.5 s at h = 1e-4 s), and the same verdicts:
+    the state-to-rest law passes every check, a law with a wrong term fails the same ones
+    as on the exam's T = 1.5 s (its variants draw qdot0 as the exam's do).
+    """
+    data = yaml.safe_load((SCENARIOS / "ex2_planar3r.yaml").read_text())
+    data["controller"]["T"], data["duration"] = T, duration
+    path = folder / "ex2_planar3r_short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="session")
+def scenario_file(tmp_path_factory):
+    """The path of a scenario named in a test's parameters.
+
+    ``"ex3.yaml"`` is the package's; ``"short/ex3.yaml"`` is short_ex3's (T = 0.2 s) and
+    ``"short/ex2_planar3r.yaml"`` short_ex2's, written once in a worker, so that the
+    reference runs of in_process() on them are shared between the tests that name them.
+    """
+    folder = tmp_path_factory.mktemp("short")
+    short = {"short/ex3.yaml": short_ex3(folder), "short/ex2_planar3r.yaml": short_ex2(folder)}
+    return lambda name: short[name] if name.startswith("short/") else SCENARIOS / name
+
+
 @functools.cache
 def _drawn(scenario: Path, n: int):
     """The scenario's ``n`` + 1 variants drawn with seed 0 (sim.grading.variants.draw)."""

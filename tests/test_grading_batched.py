@@ -55,9 +55,9 @@ def _both(law: str, items: list, limits: Limits = FAST, lanes: int = 1) -> tuple
     return batched, alone
 
 
-def _in_process_records(law: str, scenario: str, n: int) -> list:
+def _in_process_records(law: str, scenario: Path, n: int) -> list:
     """The records of the in-process runner's runs (conftest.in_process), as a grade's."""
-    ends = in_process(SCENARIOS / scenario, law, n)
+    ends = in_process(scenario, law, n)
     return [g._judged(index, end, data) if isinstance(end, runner.Result) else
             g.Variant(index, False, {}, g._reason(end), data)
             for (index, _, data), end in zip(_items(scenario, n), ends, strict=True)]
@@ -82,47 +82,55 @@ def assert_same_records(batched: list, alone: list) -> None:
                                                                                      name)
 
 
+# The exam's exercise 3 for the submissions (the correct one scores 1: every check passed
+# through a whole run), its short form (T = 0.2 s, a tenth of the steps) for the other
+# laws: there every law fails, the correct one by Euler's drift, and the records of the
+# checks it fails must still be the same to 1e-12. Exercise 2's 3R arm at T = 0.3 s keeps
+# the exam's verdicts; ex2_rpr_scaled's motion time is set by qdot0 and A_max, not T.
 @pytest.mark.parametrize("law, scenario, n", [
     (f"{SUBMISSIONS / 'correct.py'}:Law", "ex3.yaml", 2),
     (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml", 2),
-    (f"{LAWS / 'ex3.py'}:Constrained", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:PrintedF", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:PrintedVdot", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:NoBias", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:PushesOnTheLine", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:FlippedVelocityTerm", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:NoBiasRaisesLater", "ex3.yaml", 1),
-    (f"{LAWS / 'ex3.py'}:Zero", "ex3.yaml", 1),
-    (f"{LAWS / 'ex2.py'}:Cubic", "ex2_planar3r.yaml", 1),
-    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml", 1),
-    (f"{LAWS / 'ex2.py'}:NoGravity", "ex2_planar3r.yaml", 1),
-    (f"{LAWS / 'ex2.py'}:Zero", "ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:Constrained", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PrintedF", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PrintedVdot", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:NoBias", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:PushesOnTheLine", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:FlippedVelocityTerm", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:NoBiasRaisesLater", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex3.py'}:Zero", "short/ex3.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:Cubic", "short/ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "short/ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:NoGravity", "short/ex2_planar3r.yaml", 1),
+    (f"{LAWS / 'ex2.py'}:Zero", "short/ex2_planar3r.yaml", 1),
     (f"{LAWS / 'ex2.py'}:LastJointFaster", "ex2_rpr_scaled.yaml", 1),
 ])
-def test_batched_records_are_the_per_variant_paths(law, scenario, n):
+def test_batched_records_are_the_per_variant_paths(law, scenario, n, scenario_file):
     # The reference: the in-process runner's records, which are the lockstep path's
     # (tests/test_grading_lockstep.py). A law that raises is compared with the lockstep
     # path itself: its reason comes from the law process, worded (quoted) as it sends it.
-    items = _items(scenario, n)
+    path = scenario_file(scenario)
+    items = _items(path, n)
     assert bj.batchable(items)
-    if any(isinstance(end, SimulationError) for end in in_process(SCENARIOS / scenario, law, n)):
+    if any(isinstance(end, SimulationError) for end in in_process(path, law, n)):
         batched, alone = _both(law, items)
     else:
         with LawProcess(law, limits=FAST) as process:
             batched = g.run_variants(process, items, lanes=1)
-        alone = _in_process_records(law, scenario, n)
+        alone = _in_process_records(law, path, n)
     assert_same_records(batched, alone)
     correct = law.endswith((":Constrained", ":Cubic", "correct.py:Law"))
+    passes = correct and scenario != "short/ex3.yaml"
     score = sum(v.passed for v in batched) / len(batched)
-    assert (score == 1.0) == correct, [(v.failed_checks, v.reason) for v in batched]
+    assert (score == 1.0) == passes, [(v.failed_checks, v.reason) for v in batched]
 
 
+# Exercise 3 over the exam's whole run; the 3R arm at T = 0.3 s (its rest after T too).
 @pytest.mark.parametrize("law, scenario", [
     (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml"),
-    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml"),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "short/ex2_planar3r.yaml"),
 ])
-def test_batched_trajectories_are_the_in_process_runners(law, scenario):
-    items = _items(scenario, 2, seed=5)
+def test_batched_trajectories_are_the_in_process_runners(law, scenario, scenario_file):
+    items = _items(scenario_file(scenario), 2, seed=5)
     with LawProcess(law, limits=FAST) as process:
         ends = bj.run_batched(process, items)
     for (_, s, _), end in zip(items, ends, strict=True):
@@ -251,9 +259,11 @@ def test_only_exercises_with_a_commanded_batched_form_are_batched():
     assert not bj.batchable([])
 
 
-def test_a_grade_alone_steps_two_batches_on_two_lanes_and_a_busy_folder_one(monkeypatch):
+def test_a_grade_alone_steps_two_batches_on_two_lanes_and_a_busy_folder_one(monkeypatch,
+                                                                            scenario_file):
     """A grade alone overlaps two batches (one per lane); a folder with every core busy
-    steps one batch, one round trip per step. The records are the same."""
+    steps one batch, one round trip per step. The records are the same (exercise 3 at
+    T = 0.2 s: a tenth of the steps, the same split)."""
     parts: list[list[int]] = []
     real = commanded.run_together
 
@@ -264,7 +274,7 @@ def test_a_grade_alone_steps_two_batches_on_two_lanes_and_a_busy_folder_one(monk
 
     monkeypatch.setattr(commanded, "run_together", spy)
     law = f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"
-    items = _items("ex3.yaml", 2)
+    items = _items(scenario_file("short/ex3.yaml"), 2)
     with LawProcess(law, limits=FAST) as process:
         two = g.run_variants(process, items, lanes=2)
     assert parts == [[2, 1]]

@@ -179,23 +179,26 @@ def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
 LAWS = Path(__file__).parent / "laws"
 
 
+# The submissions on the exam's exercise 3 (the correct one passes every check of a whole
+# run); the wrong laws on the short forms (conftest.scenario_file), where they fail.
 @pytest.mark.parametrize("law, scenario", [
     (f"{SUBMISSIONS / 'correct.py'}:Law", "ex3.yaml"),
     (f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law", "ex3.yaml"),
-    (f"{LAWS / 'ex3.py'}:PrintedF", "ex3.yaml"),
-    (f"{LAWS / 'ex2.py'}:PrintedU", "ex2_planar3r.yaml"),
+    (f"{LAWS / 'ex3.py'}:PrintedF", "short/ex3.yaml"),
+    (f"{LAWS / 'ex2.py'}:PrintedU", "short/ex2_planar3r.yaml"),
 ])
 @pytest.mark.parametrize("lanes", [1, 2])
-def test_one_lane_or_two_the_verdicts_are_the_in_process_ones(law, scenario, lanes):
+def test_one_lane_or_two_the_verdicts_are_the_in_process_ones(law, scenario, lanes,
+                                                               scenario_file):
     # Two lanes: the judge steps half of the variants while the law process answers the
     # other half; one: every round trip waits. Either way each variant is the runner's.
-    s = load(SCENARIOS / scenario)
-    drawn = variants.draw(yaml.safe_load((SCENARIOS / scenario).read_text()), s, n=2, seed=0)
+    path = scenario_file(scenario)
+    drawn = variants.draw(yaml.safe_load(path.read_text()), load(path), n=2, seed=0)
     with LawProcess(law, limits=FAST) as process:
         runs = g.run_lockstep(process, list(zip(range(3), drawn.scenarios, drawn.data,
                                                 strict=True)), lanes=lanes)
     grade = g.Grade(law=law, scenario=scenario, n=2, seed=0, variants=runs)
-    assert_same_verdicts(grade, _in_process(SCENARIOS / scenario, law, 2))
+    assert_same_verdicts(grade, _in_process(path, law, 2))
     assert (grade.score == 1.0) == law.endswith("correct.py:Law")
 
 
