@@ -131,7 +131,7 @@ def test_polling_gives_the_in_process_records(tmp_path, monkeypatch, lanes):
     with LawProcess(law, limits=FAST) as process:
         records = g.run_variants(process, _items(scenario, n), lanes=lanes)
     assert polled and all(s == pytest.approx(remote.SPIN_US * 1e-6) for s in polled)
-    assert_same_records(records, _in_process_records(law, str(scenario), n))
+    assert_same_records(records, _in_process_records(law, scenario, n))
 
 
 def test_a_folder_whose_jobs_take_every_core_never_polls(tmp_path, monkeypatch):
