@@ -17,6 +17,22 @@ class TestbedError(Exception):
     __test__ = False  # not a pytest test class, despite the name
     exit_code = EXIT_CHECK_FAILED
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickled whole whatever its __init__ requires (the keyword-only step, time,
+        # where...), so that a worker process can send it back: the default, which calls
+        # __init__ with the message alone, raised TypeError on unpickling, and a
+        # multiprocessing pool whose result could not be unpickled waits for ever.
+        return (_rebuilt, (type(self), self.args, self.__dict__))
+
+
+def _rebuilt(cls: type[TestbedError], args: tuple[Any, ...],
+             state: dict[str, Any]) -> TestbedError:
+    """A pickled TestbedError made again: its message (args) and attributes, no __init__."""
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class ScenarioError(TestbedError):
     """Bad input: a file, its YAML, the schema, a parameter or an infeasible set-up.
