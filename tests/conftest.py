@@ -301,3 +301,31 @@ def plugin_registered(monkeypatch: pytest.MonkeyPatch):
         robots.unregister(ROBOT.name)
         for name in [m for m in sys.modules if m.startswith("testbed_2r")]:
             del sys.modules[name]
+
+
+LAWS = Path(__file__).resolve().parent / "laws"  # the user laws of tests/laws
+
+
+def short_ex2(folder: Path) -> Path:
+    """Exercise 2 [i] (planar 3R) with T = 0.3 s and a 0.5 s run, written into ``folder``.
+
+    A fifth of the exam's 25 000 steps, and every ex2 law of tests/laws keeps its verdict
+    (Cubic passes on the scenario and its variants; NoGravity, PrintedU and Zero fail):
+    for the checks that need a law that passes and one that fails, but not the exam's run
+    (a folder's rows, a backend's grades, a judge apart from the others).
+    """
+    data = yaml.safe_load((SCENARIOS / "ex2_planar3r.yaml").read_text())
+    data["controller"]["T"] = 0.3
+    data["duration"] = 0.5
+    path = folder / "ex2_short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def ex2_submission(path: Path, cls: str) -> Path:
+    """A submission file at ``path`` whose class ``Law`` is tests/laws/ex2.py's ``cls``.
+
+    The file stands alone (graded in a folder, a law sees its own file only).
+    """
+    path.write_text((LAWS / "ex2.py").read_text() + f"\n\nLaw = {cls}\n")
+    return path

@@ -17,7 +17,7 @@ from sim.grading import grade as g
 from sim.grading import outputs, variants
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS, in_process, short_ex3
+from tests.conftest import LAWS, ROOT, SCENARIOS, SUBMISSIONS, in_process, short_ex2, short_ex3
 from tests.hostile import leftovers
 from tests.test_grading_lockstep import assert_same_verdicts
 from tests.test_wrong_laws import WRONG, spec
@@ -50,12 +50,25 @@ def _grade_dirs() -> set[str]:
 # --- the law apart gives the in-process run, bit for bit ----------------------------
 
 
-@pytest.mark.parametrize("scenario, law", [
-    ("ex3.yaml", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics"),
-    ("ex1_avoid_ii.yaml", "controllers.obstacle_avoidance:ObstacleAvoidance"),
+def _shortened(folder: Path, scenario: str, duration: float) -> Path:
+    """The scenario with its run cut to ``duration`` [s] (exercise 3: T too, short_ex3)."""
+    if scenario == "ex3.yaml":
+        return short_ex3(folder, T=duration)
+    data = yaml.safe_load((SCENARIOS / scenario).read_text())
+    data["duration"] = duration
+    path = folder / scenario
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+# Two paths of one law compared step by step: a few hundred steps run every term of it
+# (ex1 [ii]'s null-space term acts from the first step), and both paths may fail a check.
+@pytest.mark.parametrize("scenario, law, duration", [
+    ("ex3.yaml", "controllers.constrained_inverse_dynamics:ConstrainedInverseDynamics", 0.2),
+    ("ex1_avoid_ii.yaml", "controllers.obstacle_avoidance:ObstacleAvoidance", 0.3),
 ])
-def test_remote_law_runs_the_same_trajectory_as_in_process(scenario, law):
-    s = load(SCENARIOS / scenario)
+def test_remote_law_runs_the_same_trajectory_as_in_process(tmp_path, scenario, law, duration):
+    s = load(_shortened(tmp_path, scenario, duration))
     here = runner.run(s, law=law)
     with LawProcess(law) as process:
         apart = runner.run(s, law=process.factory)
@@ -130,9 +143,11 @@ def test_a_wrong_law_scores_below_one_with_the_check_named(module, cls, name, ch
     assert worst is not None and check in worst.failed_checks
 
 
-def test_the_worst_variant_file_reruns_the_failure(tmp_path, cli):
+def test_the_worst_variant_file_reruns_the_failure(tmp_path, cli, short_scenario):
+    # Exercise 3 at T = 0.2 s: the law fails lambda_max there as on the exam's run, and
+    # the file's rerun is what is checked.
     law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
-    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1", "--out",
+    r = cli("grade", law, "--scenario", short_scenario, "--n", "1", "--out",
             tmp_path / "grades")
     assert r.code == 1
     worst = tmp_path / "grades" / "forgot_velocity_term.Law" / "worst-lambda_max.yaml"
@@ -252,9 +267,12 @@ FORGER = """
 
 
 def test_a_law_that_forges_results_json_changes_nothing(tmp_path, cli):
+    # The exam's scenario, where a law that commands nothing earns no point in any check
+    # (at T = 0.2 s some pass): a results.json of score 0 is the judge's, not the law's.
+    # Alone (--n 0): its instance writes the file as each variant's would.
     spec = _law(tmp_path, "forger", FORGER)
     before = _grade_dirs()
-    r = cli("grade", spec, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1",
+    r = cli("grade", spec, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0",
             "--gradescope", "results.json", "--json")
     assert r.code == 1
     assert json.loads(r.out)["score"] == 0.0
@@ -308,9 +326,15 @@ def test_a_bad_scenario_is_bad_input(cli, write_scenario):
     assert r.code == 2 and "controller.T" in r.err
 
 
-def test_isolate_is_accepted_and_changes_nothing(cli, tmp_path):
-    law = str(SUBMISSIONS / "correct.py") + ":Law"
-    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--isolate",
+@pytest.fixture(scope="module")
+def passing(tmp_path_factory) -> tuple[str, Path]:
+    """A law and a scenario it passes (conftest.short_ex2: a fifth of the exam's ex2)."""
+    return f"{LAWS / 'ex2.py'}:Cubic", short_ex2(tmp_path_factory.mktemp("short_ex2"))
+
+
+def test_isolate_is_accepted_and_changes_nothing(cli, passing):
+    law, scenario = passing
+    r = cli("grade", law, "--scenario", scenario, "--n", "0", "--isolate",
             "--json")
     assert r.code == 0, r.err
     assert json.loads(r.out)["isolation"].startswith("sandbox")
@@ -331,9 +355,9 @@ def test_a_machine_without_the_sandbox_is_refused_in_one_line(cli, monkeypatch):
     assert len(r.err.strip().splitlines()) == 1 and "Traceback" not in r.err
 
 
-def test_trusted_runs_without_the_sandbox_and_says_so(cli):
-    law = str(SUBMISSIONS / "correct.py") + ":Law"
-    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "0", "--trusted")
+def test_trusted_runs_without_the_sandbox_and_says_so(cli, passing):
+    law, scenario = passing
+    r = cli("grade", law, "--scenario", scenario, "--n", "0", "--trusted")
     assert r.code == 0, r.err
     assert "isolation: none (trusted" in r.out
 
