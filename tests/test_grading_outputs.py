@@ -20,7 +20,7 @@ from sim.grading import outputs, variants
 from sim.grading.grade import Grade, Variant
 from sim.scenario import load
 from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
-from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.conftest import SCENARIOS, SUBMISSIONS, ex2_submission, short_ex2, short_ex3
 
 CORRECT = SUBMISSIONS / "correct.py"
 FORGOT = SUBMISSIONS / "forgot_velocity_term.py"
@@ -144,12 +144,14 @@ def test_a_grade_replaces_its_own_earlier_outputs_and_nothing_else(tmp_path):
 
 
 def test_a_passing_grade_leaves_no_worst_file_of_an_earlier_failing_one(cli, tmp_path):
+    # A scenario a correct law passes at a fifth of the exam's steps (conftest.short_ex2).
+    scenario = short_ex2(tmp_path)
     law = tmp_path / "student.py"
     _zero_classes(law, "Law")
-    r = cli("grade", f"{law}:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0")
+    r = cli("grade", f"{law}:Law", "--scenario", scenario, "--n", "0")
     assert r.code == 1 and list((tmp_path / "grades" / "student.Law").glob("worst-*.yaml"))
-    shutil.copy(CORRECT, law)  # the student fixed it
-    r = cli("grade", f"{law}:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0")
+    ex2_submission(law, "Cubic")  # the student fixed it
+    r = cli("grade", f"{law}:Law", "--scenario", scenario, "--n", "0")
     assert r.code == 0, r.out
     assert not (tmp_path / "grades" / "student.Law").exists()
     assert json.loads((tmp_path / "grades" / "student.Law.json").read_text())["score"] == 1.0
@@ -163,10 +165,11 @@ def test_the_rerun_commands_work_pasted_where_grade_ran(tmp_path):
     (tmp_path / "subs").mkdir()
     (tmp_path / "exam").mkdir()
     shutil.copy(FORGOT, tmp_path / "subs" / "forgot velocity.py")  # a space, to be quoted
-    shutil.copy(SCENARIOS / "ex3.yaml", tmp_path / "exam" / "ex3.yaml")
+    # Exercise 3 at T = 0.2 s (conftest.short_ex3): the law fails lambda_max there too.
+    scenario = short_ex3(tmp_path / "exam").relative_to(tmp_path)
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     grade = subprocess.run(["testbed", "grade", "subs/forgot velocity.py:Law", "--scenario",
-                            "exam/ex3.yaml", "--n", "0"], cwd=tmp_path, env=env,
+                            str(scenario), "--n", "0"], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=300)
     assert grade.returncode == 1, grade.stderr
     printed = [line.split("rerun: ", 1)[1] for line in grade.stdout.splitlines()
