@@ -13,7 +13,7 @@ import yaml
 from sim.errors import ScenarioError
 from sim.grading.grade import Grade, Variant
 from sim.grading.gradescope import gradescope, weights
-from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.conftest import SCENARIOS, SUBMISSIONS, short_ex3
 
 # Gradescope's autograder results.json, written from its published "Output format"
 # (gradescope-autograders.readthedocs.io, Autograder Specifications): every field it
@@ -176,8 +176,10 @@ def test_a_bad_rubric_is_refused_naming_its_key(rubric, key):
 
 
 def test_grade_writes_results_that_validate_and_add_up(cli, tmp_path):
+    # Exercise 3 at T = 0.2 s (conftest.short_ex3): the law fails lambda_max there as on
+    # the exam's run, and passes other checks (the score is a part of the points).
     law = str(SUBMISSIONS / "forgot_velocity_term.py") + ":Law"
-    r = cli("grade", law, "--scenario", SCENARIOS / "ex3.yaml", "--n", "1",
+    r = cli("grade", law, "--scenario", short_ex3(tmp_path), "--n", "1",
             "--gradescope", tmp_path / "results.json")
     assert r.code == 1
     results = json.loads((tmp_path / "results.json").read_text())
@@ -193,7 +195,8 @@ def test_grade_writes_results_that_validate_and_add_up(cli, tmp_path):
 
 def test_a_bad_rubric_through_the_command_is_bad_input_and_writes_nothing(cli, tmp_path,
                                                                          write_scenario):
-    text = (SCENARIOS / "ex3.yaml").read_text() + textwrap.dedent("""
+    # Exercise 3 at T = 0.2 s (conftest.short_ex3): the rubric is read once the law ran.
+    text = short_ex3(tmp_path).read_text() + textwrap.dedent("""
         grading:
           weights: {M_q0: 2}
     """)
