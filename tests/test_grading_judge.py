@@ -14,7 +14,7 @@ import pytest
 from sim.grading import grade as g
 from sim.grading import remote
 from sim.grading.remote import LoadError, _parse_reply, ended, read_law_file
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
+from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS, ex2_submission, short_ex2
 from tests.test_hostile import _write_hostile
 
 
@@ -75,8 +75,11 @@ def test_law_files_that_are_not_regular_files_are_refused_at_once(tmp_path):
 
 
 def test_a_judge_that_dies_is_its_submissions_row_alone(monkeypatch, tmp_path):
-    crash = tmp_path / "crash.py"
-    crash.write_text((SUBMISSIONS / "correct.py").read_text())
+    # A law that passes and one that fails, on a fifth of the exam's ex2 (conftest.short_ex2):
+    # the rows beside the dead judge's keep their verdicts.
+    scenario = short_ex2(tmp_path)
+    correct, crash, wrong = (ex2_submission(tmp_path / f"{name}.py", cls) for name, cls in
+                             (("correct", "Cubic"), ("crash", "Cubic"), ("wrong", "NoGravity")))
     grade_one = g._grade_one
 
     def dies_for_crash(item):  # the judge of crash.py ends as a SIGBUS would end it
@@ -86,10 +89,8 @@ def test_a_judge_that_dies_is_its_submissions_row_alone(monkeypatch, tmp_path):
         return grade_one(item)
 
     monkeypatch.setattr(g, "_grade_one", dies_for_crash)
-    laws = [f"{SUBMISSIONS / 'correct.py'}:Law", f"{crash}:Law",
-            f"{SUBMISSIONS / 'forgot_velocity_term.py'}:Law"]
-    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
-                        jobs=2)
+    laws = [f"{correct}:Law", f"{crash}:Law", f"{wrong}:Law"]
+    rows = g.grade_many(laws, scenario, n=0, seed=0, limits=remote.Limits(), jobs=2)
     scores = [r["grade"].score for r in rows]
     assert scores[0] == 1.0 and scores[1] == 0.0 and scores[2] < 1.0
     assert rows[1]["grade"].variants[0].reason == "its judge was killed by signal 7 (SIGBUS)"
@@ -122,13 +123,13 @@ def test_a_judge_that_hangs_is_stopped_at_its_deadline(monkeypatch, tmp_path):
     monkeypatch.setattr(g, "_grade_one", hangs_for_hang)
     monkeypatch.setattr(g, "_SLACK", 0.0)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    limits = remote.Limits(load=0.5, variant=1.0)  # a deadline of 3.5 s
+    limits = remote.Limits(load=0.25, variant=0.5)  # a deadline of 1.75 s
     t0 = time.monotonic()
     rows = g.grade_many([f"{hang}:Law"], SCENARIOS / "ex3.yaml", n=0, seed=0, limits=limits,
                         jobs=1)
     assert time.monotonic() - t0 < 10.0
     assert rows[0]["grade"].score == 0.0
-    assert rows[0]["grade"].variants[0].reason == "its judge passed 4 s and was stopped"
+    assert rows[0]["grade"].variants[0].reason == "its judge passed 2 s and was stopped"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hang.py"]  # its folder is gone
 
 
