@@ -7,7 +7,7 @@ import pytest
 from sim.grading import grade as g
 from sim.grading.remote import Limits
 from sim.sweep import backends
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
+from tests.conftest import ex2_submission, short_ex2
 
 # The wall-time limits of a law call, of its import and of a variant's run, wide for both
 # backends: a Ray task starts its worker (imports, then the law's process) while the
@@ -32,10 +32,16 @@ def ray_running():
         ray.shutdown()
 
 
-def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch, ray_running):
-    scenario = SCENARIOS / "ex3.yaml"
-    monkeypatch.chdir(ROOT)  # the folder's laws by relative path, as the CLI names them
-    laws = g.submissions(SUBMISSIONS, "Law")
+def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch, tmp_path, ray_running):
+    # A law that passes and one that fails, on a fifth of the exam's ex2 (conftest.short_ex2):
+    # what is compared is the two backends' grades, check for check.
+    scenario = short_ex2(tmp_path)
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    for name, cls in (("correct", "Cubic"), ("no_gravity", "NoGravity")):
+        ex2_submission(folder / f"{name}.py", cls)
+    monkeypatch.chdir(tmp_path)  # the folder's laws by relative path, as the CLI names them
+    laws = g.submissions(folder.relative_to(tmp_path), "Law")
     kw = {"n": 0, "seed": 3, "limits": PATIENT, "isolate": False, "jobs": 2}
     local = g.grade_many(laws, scenario, **kw)
     remote = g.grade_many(laws, scenario, backend="ray", **kw)
@@ -48,7 +54,7 @@ def test_a_folder_graded_on_ray_gets_the_local_grades(monkeypatch, ray_running):
         assert [v.data for v in ga.variants] == [v.data for v in gb.variants]
     # The wrong law fails the scenario where the right one passes it, on either backend.
     scores = {r["law"].split("/")[-1]: r["grade"].score for r in remote}
-    assert scores["forgot_velocity_term.py:Law"] < scores["correct.py:Law"]
+    assert scores["no_gravity.py:Law"] < scores["correct.py:Law"]
 
 
 def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatch,
@@ -59,7 +65,8 @@ def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatc
 
     plug = tmp_path / "plug.py"
     plug.write_text("READ_ONCE = True\n")
-    data = {**yaml.safe_load((SCENARIOS / "ex3.yaml").read_text()), "plugins": ["plug.py"]}
+    # A fifth of the exam's ex2 (conftest.short_ex2), which the law passes.
+    data = {**yaml.safe_load(short_ex2(tmp_path).read_text()), "plugins": ["plug.py"]}
     scenario = tmp_path / "exam.yaml"
     scenario.write_text(yaml.safe_dump(data))
     prepare = g.prepare
@@ -70,6 +77,6 @@ def test_a_ray_task_runs_the_plugins_as_read_before_any_law(tmp_path, monkeypatc
         return prepared
 
     monkeypatch.setattr(g, "prepare", then_tampered)
-    law = f"{SUBMISSIONS / 'correct.py'}:Law"
+    law = f"{ex2_submission(tmp_path / 'correct.py', 'Cubic')}:Law"
     [row] = g.grade_many([law], scenario, n=0, seed=0, limits=PATIENT, jobs=1, backend="ray")
     assert row["grade"].score == 1.0
