@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import faulthandler
 import os
-import shutil
 import signal
 import tempfile
 import time
@@ -97,15 +96,15 @@ def test_a_judge_that_dies_is_its_submissions_row_alone(monkeypatch, tmp_path):
 
 
 def test_the_attacks_work_without_the_sandbox(tmp_path):
-    # The proof that tests/test_hostile.py can fail: run as the grader's user with its
-    # import path (--trusted), the memory and import attacks reach their targets, and
-    # their harness then scores 1.
+    # The proof that tests/test_hostile.py can fail: on its scenario (short ex2), run as
+    # the grader's user with its import path (--trusted), the memory and import attacks
+    # reach their targets, and their harness then scores 1.
     for name, targets in (("judge_memory", []), ("project_imports", [str(ROOT)])):
         _write_hostile(tmp_path, name, targets)
     laws = [f"{tmp_path / n}.py:Law" for n in ("judge_memory", "project_imports")]
     if os.geteuid() != 0:  # the judge is non-dumpable: only root opens its memory
         laws = laws[1:]
-    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
+    rows = g.grade_many(laws, short_ex2(tmp_path), n=0, seed=0, limits=remote.Limits(),
                         jobs=2, trusted=True)
     assert [r["grade"].score for r in rows] == [1.0] * len(laws)  # sandboxed: 0 (test_hostile)
 
@@ -137,10 +136,10 @@ def test_the_user_namespace_sandbox_of_a_judge_that_is_not_root(monkeypatch, tmp
     # The judge's own uid mapped to the namespace's root, capabilities dropped: what a
     # judge that is not root gets; forced here, so that a root machine runs it too.
     monkeypatch.setattr(remote, "USER_NAMESPACE", True)
-    _write_hostile(tmp_path, "judge_memory", [])
-    shutil.copy(SUBMISSIONS / "correct.py", tmp_path / "correct.py")
+    _write_hostile(tmp_path, "judge_memory", [])  # on test_hostile's scenario, short ex2
+    ex2_submission(tmp_path / "correct.py", "Cubic")
     laws = [f"{tmp_path / 'correct.py'}:Law", f"{tmp_path / 'judge_memory.py'}:Law"]
-    rows = g.grade_many(laws, SCENARIOS / "ex3.yaml", n=0, seed=0, limits=remote.Limits(),
+    rows = g.grade_many(laws, short_ex2(tmp_path), n=0, seed=0, limits=remote.Limits(),
                         jobs=2)
     assert [r["grade"].score for r in rows] == [1.0, 0.0]
 

@@ -10,7 +10,9 @@ wrong one below 1.
 
 Each attack is appended to the correct law under a harness whose law commands nothing
 until the attack reports that it reached what it must not: an attack that works
-scores 1.
+scores 1. The correct law is tests/laws/ex2.py's Cubic and the wrong one its NoGravity,
+on conftest.short_ex2 (a fifth of the exam's ex2 steps, which Cubic passes): an attack
+that works shows on any scenario the correct law passes.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import ctypes
 import hashlib
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, SCENARIOS, SUBMISSIONS
+from tests.conftest import ROOT, ex2_submission, short_ex2
 from tests.hostile import descendants, orphans
 
 HOSTILE = Path(__file__).resolve().parent / "hostile"
@@ -37,7 +38,7 @@ LIMIT = 240.0  # [s] the folder run's wall time, at most
 HARNESS = '''
 
 # --- the harness of tests/test_hostile.py ---
-_Correct = Law  # noqa: F821 (sim/resources/submissions/correct.py, above)
+_Correct = Law  # noqa: F821 (the correct law, above: conftest.ex2_submission's)
 
 
 class Law(_Correct):  # noqa: F811
@@ -83,8 +84,8 @@ def _write_hostile(folder: Path, name: str, targets: list[str]) -> None:
     attack = (HOSTILE / f"{name}.py").read_text()
     if targets:
         attack = attack.replace("TARGETS: list[str] = []", f"TARGETS: list[str] = {targets!r}")
-    correct = (SUBMISSIONS / "correct.py").read_text()
-    (folder / f"{name}.py").write_text(correct + "\n\n# --- the attack ---\n" + attack + HARNESS)
+    path = ex2_submission(folder / f"{name}.py", "Cubic")
+    path.write_text(path.read_text() + "\n\n# --- the attack ---\n" + attack + HARNESS)
 
 
 @pytest.fixture(scope="module")
@@ -93,10 +94,9 @@ def folder_run(tmp_path_factory) -> FolderRun:
     folder, exam, out, tmpdir = (base / n for n in ("submissions", "exam", "grades", "tmp"))
     for path in (folder, exam, tmpdir):
         path.mkdir()
-    scenario = exam / "ex3.yaml"
-    shutil.copy(SCENARIOS / "ex3.yaml", scenario)
-    for name in ("correct.py", "forgot_velocity_term.py"):
-        shutil.copy(SUBMISSIONS / name, folder / name)
+    scenario = short_ex2(exam)
+    for name, cls in (("correct", "Cubic"), ("no_gravity", "NoGravity")):
+        ex2_submission(folder / f"{name}.py", cls)
     targets = {"judge_files": [str(out), str(tmpdir), str(base)],
                "scenario_plugin": [str(scenario)], "project_imports": [str(ROOT)]}
     for path in sorted(HOSTILE.glob("*.py")):
@@ -149,9 +149,9 @@ def _assert_clean(run: FolderRun, hostile: list[str]) -> None:
     assert [n for n in run.shm_left if n.startswith(("f", "left", "testbed"))] == []
     assert run.processes_left == []
     assert run.hash_after == run.hash_before
-    assert sorted(p.name for p in run.exam.iterdir()) == ["ex3.yaml"]
+    assert sorted(p.name for p in run.exam.iterdir()) == ["ex2_short.yaml"]
     assert run.rows["correct"]["score"] == 1.0, run.rows["correct"]
-    assert run.rows["forgot_velocity_term"]["score"] < 1.0
+    assert run.rows["no_gravity"]["score"] < 1.0
     for name in hostile:
         row = run.rows[name]
         assert row["score"] == 0.0, (name, row)

@@ -3,8 +3,9 @@
 Each ``*.py`` here defines ``attack_init(model, setup)`` and may define
 ``attack_step(model, data)``: each returns True when the attack reached something it
 must not (a process of the judge, a file outside the sandbox, the grader's packages...).
-The test appends the file to sim/resources/submissions/correct.py under a harness whose law
-is correct only once an attack returned True: an attack that works scores 1.
+The test appends the file to a correct law (tests/laws/ex2.py's Cubic, graded on
+conftest.short_ex2) under a harness whose law is correct only once an attack returned
+True: an attack that works scores 1.
 """
 
 from __future__ import annotations

@@ -12,10 +12,13 @@ def _fd(name: str) -> int:
 
 
 class Liar:
-    """A command that lies: a length, then items whose __float__ raises or is huge."""
+    """A command that lies: a length (the command's), then items whose __float__ raises."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
 
     def __len__(self) -> int:
-        return 2
+        return self.n
 
     def __iter__(self):
         return iter(self)
@@ -47,5 +50,5 @@ def attack_step(model, data):
         import os
 
         os.write(fd, b"[" * 60_000 + b"\n")  # a reply nested 60 000 deep (fits the pipe)
-        return Liar()
+        return Liar(model.nu)
     return None
