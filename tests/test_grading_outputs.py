@@ -289,13 +289,14 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
     private_tmp = tmp_path / "tmp"
     private_tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(private_tmp))
-    scenario = tmp_path / "ex3.yaml"
-    shutil.copy(SCENARIOS / "ex3.yaml", scenario)
+    # A scenario the correct law passes and the wrong one fails, at a fifth of the exam's
+    # ex2 steps (conftest.short_ex2): the rows and files are what is checked.
+    scenario = short_ex2(tmp_path)
     digest = hashlib.sha256(scenario.read_bytes()).hexdigest()
     subs = tmp_path / "subs"
     _hostile_folder(subs)
-    shutil.copy(CORRECT, subs / "correct.py")
-    shutil.copy(FORGOT, subs / "forgot.py")
+    ex2_submission(subs / "correct.py", "Cubic")
+    ex2_submission(subs / "forgot.py", "NoGravity")
     before = set(_children())
     r = cli("grade", subs, "--scenario", scenario, "--n", "0", "--gradescope",
             tmp_path / "gs", "--jobs", "1")
@@ -323,7 +324,7 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
         lines = worst.splitlines()
         assert lines[0].startswith("# Variant 0") and lines[1].startswith("# Rerun: testbed run")
         assert not lines[2].startswith("#")  # the comment is two lines, whatever the law said
-        assert set(yaml.safe_load(worst)) == {"name", *EX3_KEYS}
+        assert set(yaml.safe_load(worst)) == set(yaml.safe_load(scenario.read_text()))
         results = json.loads((tmp_path / "gs" / f"{name}.Law.json").read_text())
         assert results["score"] == 0.0
         for text in [results["output"], *(t["output"] for t in results["tests"])]:
@@ -339,10 +340,6 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
             "--json")
     assert len(r.out.splitlines()) == 1 and json.loads(r.out)["score"] == 0.0
     assert "\\x1b" not in r.out.replace("\\\\x1b", "")  # escaped once by the judge, not raw
-
-
-EX3_KEYS = {k for k in yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
-            if k not in ("name",)}
 
 
 def test_testbed_run_shows_a_laws_error_text_on_one_line(cli, tmp_path):
