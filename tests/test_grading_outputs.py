@@ -22,7 +22,6 @@ from sim.scenario import load
 from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
 from tests.conftest import SCENARIOS, SUBMISSIONS, ex2_submission, short_ex2, short_ex3
 
-CORRECT = SUBMISSIONS / "correct.py"
 FORGOT = SUBMISSIONS / "forgot_velocity_term.py"
 
 ZERO = """
