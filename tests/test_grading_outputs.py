@@ -20,9 +20,8 @@ from sim.grading import outputs, variants
 from sim.grading.grade import Grade, Variant
 from sim.scenario import load
 from sim.untrusted_text import LINE_LIMIT, QUOTED_LIMIT, one_line, quote
-from tests.conftest import SCENARIOS, SUBMISSIONS
+from tests.conftest import SCENARIOS, SUBMISSIONS, ex2_submission, short_ex2, short_ex3
 
-CORRECT = SUBMISSIONS / "correct.py"
 FORGOT = SUBMISSIONS / "forgot_velocity_term.py"
 
 ZERO = """
@@ -144,12 +143,14 @@ def test_a_grade_replaces_its_own_earlier_outputs_and_nothing_else(tmp_path):
 
 
 def test_a_passing_grade_leaves_no_worst_file_of_an_earlier_failing_one(cli, tmp_path):
+    # A scenario a correct law passes at a fifth of the exam's steps (conftest.short_ex2).
+    scenario = short_ex2(tmp_path)
     law = tmp_path / "student.py"
     _zero_classes(law, "Law")
-    r = cli("grade", f"{law}:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0")
+    r = cli("grade", f"{law}:Law", "--scenario", scenario, "--n", "0")
     assert r.code == 1 and list((tmp_path / "grades" / "student.Law").glob("worst-*.yaml"))
-    shutil.copy(CORRECT, law)  # the student fixed it
-    r = cli("grade", f"{law}:Law", "--scenario", SCENARIOS / "ex3.yaml", "--n", "0")
+    ex2_submission(law, "Cubic")  # the student fixed it
+    r = cli("grade", f"{law}:Law", "--scenario", scenario, "--n", "0")
     assert r.code == 0, r.out
     assert not (tmp_path / "grades" / "student.Law").exists()
     assert json.loads((tmp_path / "grades" / "student.Law.json").read_text())["score"] == 1.0
@@ -163,10 +164,11 @@ def test_the_rerun_commands_work_pasted_where_grade_ran(tmp_path):
     (tmp_path / "subs").mkdir()
     (tmp_path / "exam").mkdir()
     shutil.copy(FORGOT, tmp_path / "subs" / "forgot velocity.py")  # a space, to be quoted
-    shutil.copy(SCENARIOS / "ex3.yaml", tmp_path / "exam" / "ex3.yaml")
+    # Exercise 3 at T = 0.2 s (conftest.short_ex3): the law fails lambda_max there too.
+    scenario = short_ex3(tmp_path / "exam").relative_to(tmp_path)
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     grade = subprocess.run(["testbed", "grade", "subs/forgot velocity.py:Law", "--scenario",
-                            "exam/ex3.yaml", "--n", "0"], cwd=tmp_path, env=env,
+                            str(scenario), "--n", "0"], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=300)
     assert grade.returncode == 1, grade.stderr
     printed = [line.split("rerun: ", 1)[1] for line in grade.stdout.splitlines()
@@ -286,13 +288,14 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
     private_tmp = tmp_path / "tmp"
     private_tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(private_tmp))
-    scenario = tmp_path / "ex3.yaml"
-    shutil.copy(SCENARIOS / "ex3.yaml", scenario)
+    # A scenario the correct law passes and the wrong one fails, at a fifth of the exam's
+    # ex2 steps (conftest.short_ex2): the rows and files are what is checked.
+    scenario = short_ex2(tmp_path)
     digest = hashlib.sha256(scenario.read_bytes()).hexdigest()
     subs = tmp_path / "subs"
     _hostile_folder(subs)
-    shutil.copy(CORRECT, subs / "correct.py")
-    shutil.copy(FORGOT, subs / "forgot.py")
+    ex2_submission(subs / "correct.py", "Cubic")
+    ex2_submission(subs / "forgot.py", "NoGravity")
     before = set(_children())
     r = cli("grade", subs, "--scenario", scenario, "--n", "0", "--gradescope",
             tmp_path / "gs", "--jobs", "1")
@@ -320,7 +323,7 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
         lines = worst.splitlines()
         assert lines[0].startswith("# Variant 0") and lines[1].startswith("# Rerun: testbed run")
         assert not lines[2].startswith("#")  # the comment is two lines, whatever the law said
-        assert set(yaml.safe_load(worst)) == {"name", *EX3_KEYS}
+        assert set(yaml.safe_load(worst)) == set(yaml.safe_load(scenario.read_text()))
         results = json.loads((tmp_path / "gs" / f"{name}.Law.json").read_text())
         assert results["score"] == 0.0
         for text in [results["output"], *(t["output"] for t in results["tests"])]:
@@ -336,10 +339,6 @@ def test_a_law_cannot_forge_a_line_of_the_table_json_yaml_or_gradescope(cli, tmp
             "--json")
     assert len(r.out.splitlines()) == 1 and json.loads(r.out)["score"] == 0.0
     assert "\\x1b" not in r.out.replace("\\\\x1b", "")  # escaped once by the judge, not raw
-
-
-EX3_KEYS = {k for k in yaml.safe_load((SCENARIOS / "ex3.yaml").read_text())
-            if k not in ("name",)}
 
 
 def test_testbed_run_shows_a_laws_error_text_on_one_line(cli, tmp_path):
