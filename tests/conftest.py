@@ -57,8 +57,10 @@ def short_ex2(folder: Path, T: float = 0.3, duration: float = 0.5) -> Path:
     """Exercise 2 [i]-[ii] (the 3R arm) brought to rest in ``T`` [s], written into ``folder``.
 
     A fifth of the exam's steps (0.5 s against 2.5 s at h = 1e-4 s), and the same verdicts:
-    the state-to-rest law passes every check, a law with a wrong term fails the same ones
-    as on the exam's T = 1.5 s (its variants draw qdot0 as the exam's do).
+    tests/laws/ex2.py's Cubic passes every check on it and its variants (which draw qdot0
+    as the exam's do), PrintedU, NoGravity and Zero fail the same checks as on the exam's
+    T = 1.5 s. For the checks that need a law that passes and one that fails, but not the
+    exam's run (a folder's rows, a backend's grades, a judge apart from the others).
     """
     data = yaml.safe_load((SCENARIOS / "ex2_planar3r.yaml").read_text())
     data["controller"]["T"], data["duration"] = T, duration
@@ -331,22 +333,6 @@ def plugin_registered(monkeypatch: pytest.MonkeyPatch):
 
 
 LAWS = Path(__file__).resolve().parent / "laws"  # the user laws of tests/laws
-
-
-def short_ex2(folder: Path) -> Path:
-    """Exercise 2 [i] (planar 3R) with T = 0.3 s and a 0.5 s run, written into ``folder``.
-
-    A fifth of the exam's 25 000 steps, and every ex2 law of tests/laws keeps its verdict
-    (Cubic passes on the scenario and its variants; NoGravity, PrintedU and Zero fail):
-    for the checks that need a law that passes and one that fails, but not the exam's run
-    (a folder's rows, a backend's grades, a judge apart from the others).
-    """
-    data = yaml.safe_load((SCENARIOS / "ex2_planar3r.yaml").read_text())
-    data["controller"]["T"] = 0.3
-    data["duration"] = 0.5
-    path = folder / "ex2_short.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def ex2_submission(path: Path, cls: str) -> Path:

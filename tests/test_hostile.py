@@ -149,7 +149,7 @@ def _assert_clean(run: FolderRun, hostile: list[str]) -> None:
     assert [n for n in run.shm_left if n.startswith(("f", "left", "testbed"))] == []
     assert run.processes_left == []
     assert run.hash_after == run.hash_before
-    assert sorted(p.name for p in run.exam.iterdir()) == ["ex2_short.yaml"]
+    assert sorted(p.name for p in run.exam.iterdir()) == ["ex2_planar3r_short.yaml"]
     assert run.rows["correct"]["score"] == 1.0, run.rows["correct"]
     assert run.rows["no_gravity"]["score"] < 1.0
     for name in hostile:
