@@ -169,16 +169,19 @@ def test_batch_check_reads_the_warning_counter_not_lastinfo():
 
 
 def test_summaries_only_mode_keeps_memory_bounded_in_the_number_of_steps():
-    # 1000 x 25,000 steps scaled down: 40 episodes, 500 and then 1,250 steps. The
+    # 1000 x 25,000 steps scaled down: 40 episodes, 500 and then 1,250 steps (a 1 ms
+    # timestep, which the byte counts below assume; the scenario's own 0.1 ms made ten
+    # times the steps, and the run ten times as long, for the same comparison). The
     # summaries-only mode keeps CHECK_EVERY steps of commands, not the trajectories
-    # (which would take 40 x 1,251 x 15 floats = 6 MB here). Traced, a step costs tens of
-    # times its untraced time: one untraced run first makes the one-time allocations
-    # (about 150 kB more at the first run than at the later ones), so that the peaks
-    # compare the runs alone.
+    # (which would take 40 x 1,251 x 15 floats = 6 MB here). One untraced run first makes
+    # the one-time allocations (about 150 kB more at the first run than at the later
+    # ones), so that the peaks compare the runs alone.
     import tracemalloc
 
     def episodes(duration):
-        sc = _short("ex2_planar3r.yaml", T=0.3, duration=duration)
+        sc = _short("ex2_planar3r.yaml", T=0.3, duration=duration).with_overrides(
+            {"timestep": 1e-3})
+        assert sc.n_steps == round(duration / 1e-3)
         return draw_episodes(sc, _robot(sc), 40, seed=1)[2]
 
     batched.summaries(episodes(0.5), nthread=2)  # untraced: the one-time allocations
