@@ -7,6 +7,7 @@ processes of their own; no file of sim/ or controllers/ names it.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -46,20 +47,51 @@ def _run(args, env, cwd=PLUGIN):
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 
+# ``testbed ARGS`` (sim.cli.main) for each ARGS of argv[1] (JSON), in one fresh interpreter:
+# each command's status, stdout and stderr, as JSON. The plug-in's entry points are found
+# as in a process of their own (they load when a registry is first read, in this
+# interpreter), and the interpreter's start and the testbed's imports are paid once, not
+# once a command.
+_COMMANDS = """
+import contextlib, io, json, sys
+
+from sim.cli import main
+
+ends = []
+for args in json.loads(sys.argv[1]):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(args)
+    ends.append((code, out.getvalue(), err.getvalue()))
+print(json.dumps(ends))
+"""
+
+
+def _commands(*commands: list[str], env) -> list[subprocess.CompletedProcess]:
+    """Each ``testbed`` command of ``commands``, run one after another in one interpreter."""
+    proc = _run([sys.executable, "-c", _COMMANDS, json.dumps(commands)], env)
+    assert proc.returncode == 0, proc.stderr
+    return [subprocess.CompletedProcess(args, code, out, err)
+            for args, (code, out, err) in zip(commands, json.loads(proc.stdout), strict=True)]
+
+
 def test_plugin_package_runs_through_testbed_run_and_check(installed, tmp_path):
-    testbed = [sys.executable, "-m", "sim"]
-    res = _run([*testbed, "run", "testbed_2r/scenarios/tracking.yaml", "--no-log"], installed)
+    # The console command itself, in a process of its own.
+    res = _run([sys.executable, "-m", "sim", "run", "testbed_2r/scenarios/tracking.yaml",
+                "--no-log"], installed)
     assert res.returncode == 0, res.stderr
     assert "tracking: passed" in res.stdout
     assert "error_dynamics" in res.stdout and "qddot_0" in res.stdout
-    res = _run([*testbed, "derive", "two_r", "--check"], installed)
-    assert res.returncode == 0 and "M_derived" in res.stdout, res.stdout + res.stderr
-    res = _run([*testbed, "check", "testbed_2r/scenarios", "--no-log"], installed)
-    assert res.returncode == 0, res.stdout + res.stderr
-    assert "2 scenarios: 2 as expected, 0 not" in res.stdout
-    # The wrong law named on the command line fails the check that names what is wrong.
-    res = _run([*testbed, "run", "testbed_2r/scenarios/tracking.yaml", "--no-log",
-                "--law", "testbed_2r/wrong_laws.py:SwappedGains"], installed)
+    derive, check, wrong = _commands(
+        ["derive", "two_r", "--check"],
+        ["check", "testbed_2r/scenarios", "--no-log"],
+        # The wrong law named on the command line fails the check that names what is wrong.
+        ["run", "testbed_2r/scenarios/tracking.yaml", "--no-log",
+         "--law", "testbed_2r/wrong_laws.py:SwappedGains"], env=installed)
+    assert derive.returncode == 0 and "M_derived" in derive.stdout, derive.stdout + derive.stderr
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert "2 scenarios: 2 as expected, 0 not" in check.stdout
+    res = wrong
     assert res.returncode == 1
     row = next(line for line in res.stdout.splitlines() if line.startswith("error_dynamics "))
     assert row.split()[1:3] == ["NO", "requirement"], res.stdout
