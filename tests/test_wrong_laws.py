@@ -116,11 +116,12 @@ def spec(module: str, cls: str) -> str:
     return f"{LAWS / module}.py:{cls}"
 
 
-def exam_run(name: str, law: str) -> runner.Result:
+def exam_run(name: str, law: str | None) -> runner.Result:
     """The law's in-process run of the exam's scenario ``name``, as its file holds it.
 
     conftest.in_process: one run per law in a worker, test_grading's reference for the law
-    graded apart and the batched judge's tests' variant 0.
+    graded apart and the batched judge's tests' variant 0. ``law`` None: the exam's own
+    law, the verdicts a user's law is compared with (here and through the CLI below).
     """
     r = in_process(SCENARIOS / f"{name}.yaml", law, 0)[0]
     assert isinstance(r, runner.Result), r
@@ -189,7 +190,7 @@ def test_correct_law_of_a_user_gets_the_exam_laws_verdict(module, cls, name):
     exam, *drawn = family(name)
     assert exam == base(name)  # the scenario's own: its run of the user's law is exam_run's
     for data in (exam, *drawn):
-        builtin = run(data, None)
+        builtin = exam_run(name, None) if data is exam else run(data, None)
         user = exam_run(name, law) if data is exam else run(data, law)
         assert builtin.passed, (data.get("name", name), builtin.failed_checks)
         assert user.passed, (data.get("name", name), user.failed_checks)
@@ -253,10 +254,11 @@ README_USER = [("ex1_min_energy", "ex1_i"), ("ex1_avoid", "ex1_ii"), ("ex1_avoid
 @pytest.mark.parametrize(("module", "name"), README_USER, ids=[f"{m}@{n}" for m, n in README_USER])
 def test_laws_of_a_readme_reader_get_the_exam_laws_verdicts_through_the_cli(cli, module, name):
     # Written outside the package from the README's "Your own controller" alone.
+    # The exam's law on the same file: its in-process run (the CLI's runner.run), shared
+    # with test_correct_law_of_a_user_gets_the_exam_laws_verdict and the grading tests.
     law = f"{LAWS / 'readme_user' / module}.py:Law"
     theirs = cli("run", SCENARIOS / f"{name}.yaml", "--law", law, "--json", "--no-log")
-    ours = cli("run", SCENARIOS / f"{name}.yaml", "--json", "--no-log")
-    a, b = json.loads(theirs.out), json.loads(ours.out)
-    assert theirs.code == ours.code == 0
-    assert [(c["name"], c["passed"]) for c in a["checks"]] == \
-        [(c["name"], c["passed"]) for c in b["checks"]]
+    ours = exam_run(name, None)
+    assert theirs.code == 0 and ours.passed, (theirs.err, ours.failed_checks)
+    assert [(c["name"], c["passed"]) for c in json.loads(theirs.out)["checks"]] == \
+        [(c.name, c.passed) for c in ours.checks]
