@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import io
+import itertools
 import json
 import math
 import os
@@ -797,11 +798,24 @@ def fuzz_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz")
 
 
+_FUZZ_FILES = itertools.count()
+
+
+def fuzz_file(folder: Path, stem: str) -> Path:
+    """A scenario file of ``folder`` that no example wrote before: one per example.
+
+    Rewriting one file in place (truncate, then write) makes ext4 start writing it to the
+    disk when it is closed (its auto_da_alloc guard for replace-by-truncate): about 1.5 ms
+    an example here, most of the fuzz test's time, against 0.06 ms for a new file.
+    """
+    return folder / f"{stem}{next(_FUZZ_FILES)}.yaml"
+
+
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(doc=scenario_documents())
 def test_random_scenario_files_prepare_or_are_refused_cleanly(fuzz_dir, doc):
-    path = fuzz_dir / "random.yaml"
+    path = fuzz_file(fuzz_dir, "random")
     path.write_text(yaml.safe_dump(doc))
     try:
         prepared = runner.prepare(load(path))
@@ -870,7 +884,7 @@ def valid_documents(draw) -> dict:
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(doc=valid_documents())
 def test_random_valid_scenarios_load_and_prepare(fuzz_dir, doc):
-    path = fuzz_dir / "valid.yaml"
+    path = fuzz_file(fuzz_dir, "valid")
     path.write_text(yaml.safe_dump(doc))
     prepared = runner.prepare(load(path))
     assert prepared.simulation.data.time == 0.0
@@ -897,7 +911,7 @@ def test_random_invalid_scenarios_exit_2_through_the_cli(fuzz_dir, which, data):
     doc = merged(EX2, initial__q=[data.draw(st.floats(-1, 1)) for _ in range(3)])
     for path, value, _, _ in broken:
         doc = merged(doc, **{path: value})
-    path = fuzz_dir / "invalid.yaml"
+    path = fuzz_file(fuzz_dir, "invalid")
     path.write_text(yaml.safe_dump(doc))
     logs = fuzz_dir / "invalid_logs"
     code, out, err = run_cli("run", path, "--logs", logs)
