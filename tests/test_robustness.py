@@ -214,16 +214,17 @@ def test_bad_or_infeasible_input_exits_2_naming_file_and_key(tmp_path, cli, no_s
     assert (logs / "bad.rrd").read_bytes() == b"a previous recording"
 
 
-def test_yaml_tag_that_would_construct_an_object_exits_2_and_runs_nothing(tmp_path):
+def test_yaml_tag_that_would_construct_an_object_exits_2_and_runs_nothing(tmp_path, cli):
+    # In-process (sim.cli.main): a tag constructed here would run os.system all the same;
+    # the console script's own status 2 with one line is test_exit_codes'.
     flag = tmp_path / "constructed"
     path = tmp_path / "tag.yaml"
     path.write_text(f"model: !!python/object/apply:os.system ['touch {flag}']\n"
                     "controller: {type: stop_to_rest, T: 1}\nduration: 1\n")
-    proc = subprocess.run([sys.executable, "-m", "sim", "run", str(path)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == EXIT_BAD_INPUT and proc.stdout == ""
-    assert proc.stderr.startswith(f"testbed: {path}: line 1, column 8: not valid YAML")
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    res = cli("run", path)
+    assert res.code == EXIT_BAD_INPUT and res.out == ""
+    assert res.err.startswith(f"testbed: {path}: line 1, column 8: not valid YAML")
+    assert len(res.err.strip().splitlines()) == 1 and "Traceback" not in res.err
     assert not flag.exists()
 
 
