@@ -52,7 +52,10 @@ def student(tmp_path_factory):
     logs = root / "results"
     assert main(["run", str(path), "--logs", str(logs)]) in (0, 1)  # the exam's law
     law = f"{LAWS / 'ex3.py'}:FlippedVelocityTerm"
-    status = main(["run", str(path), "--law", law, "--logs", str(logs), "--report"])
+    with pytest.MonkeyPatch.context() as patch:
+        # The robot's still (a child process rendering it) is test_report's: none here.
+        patch.setattr(report, "render_stills", lambda per_robot, out_dir: ({}, ""))
+        status = main(["run", str(path), "--law", law, "--logs", str(logs), "--report"])
     return root, logs, law, status, (logs / "report.md").read_text(), \
         (logs / "report.html").read_text()
 
