@@ -806,8 +806,8 @@ def fuzz_file(folder: Path, stem: str) -> Path:
     """A scenario file of ``folder`` that no example wrote before: one per example.
 
     Rewriting one file in place (truncate, then write) makes ext4 start writing it to the
-    disk when it is closed (its auto_da_alloc guard for replace-by-truncate): about 1.5 ms
-    an example here, most of the fuzz test's time, against 0.06 ms for a new file.
+    disk when it is closed (its auto_da_alloc guard for replace-by-truncate): 0.2 to 1.5 ms
+    a write as the disk is more or less busy, against 0.04 to 0.06 ms for a new file.
     """
     return folder / f"{stem}{next(_FUZZ_FILES)}.yaml"
 
