@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import io
+import itertools
 import json
 import math
 import os
@@ -213,16 +214,17 @@ def test_bad_or_infeasible_input_exits_2_naming_file_and_key(tmp_path, cli, no_s
     assert (logs / "bad.rrd").read_bytes() == b"a previous recording"
 
 
-def test_yaml_tag_that_would_construct_an_object_exits_2_and_runs_nothing(tmp_path):
+def test_yaml_tag_that_would_construct_an_object_exits_2_and_runs_nothing(tmp_path, cli):
+    # In-process (sim.cli.main): a tag constructed here would run os.system all the same;
+    # the console script's own status 2 with one line is test_exit_codes'.
     flag = tmp_path / "constructed"
     path = tmp_path / "tag.yaml"
     path.write_text(f"model: !!python/object/apply:os.system ['touch {flag}']\n"
                     "controller: {type: stop_to_rest, T: 1}\nduration: 1\n")
-    proc = subprocess.run([sys.executable, "-m", "sim", "run", str(path)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == EXIT_BAD_INPUT and proc.stdout == ""
-    assert proc.stderr.startswith(f"testbed: {path}: line 1, column 8: not valid YAML")
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    res = cli("run", path)
+    assert res.code == EXIT_BAD_INPUT and res.out == ""
+    assert res.err.startswith(f"testbed: {path}: line 1, column 8: not valid YAML")
+    assert len(res.err.strip().splitlines()) == 1 and "Traceback" not in res.err
     assert not flag.exists()
 
 
@@ -797,11 +799,24 @@ def fuzz_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz")
 
 
+_FUZZ_FILES = itertools.count()
+
+
+def fuzz_file(folder: Path, stem: str) -> Path:
+    """A scenario file of ``folder`` that no example wrote before: one per example.
+
+    Rewriting one file in place (truncate, then write) makes ext4 start writing it to the
+    disk when it is closed (its auto_da_alloc guard for replace-by-truncate): 0.2 to 1.5 ms
+    a write as the disk is more or less busy, against 0.04 to 0.06 ms for a new file.
+    """
+    return folder / f"{stem}{next(_FUZZ_FILES)}.yaml"
+
+
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(doc=scenario_documents())
 def test_random_scenario_files_prepare_or_are_refused_cleanly(fuzz_dir, doc):
-    path = fuzz_dir / "random.yaml"
+    path = fuzz_file(fuzz_dir, "random")
     path.write_text(yaml.safe_dump(doc))
     try:
         prepared = runner.prepare(load(path))
@@ -870,7 +885,7 @@ def valid_documents(draw) -> dict:
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(doc=valid_documents())
 def test_random_valid_scenarios_load_and_prepare(fuzz_dir, doc):
-    path = fuzz_dir / "valid.yaml"
+    path = fuzz_file(fuzz_dir, "valid")
     path.write_text(yaml.safe_dump(doc))
     prepared = runner.prepare(load(path))
     assert prepared.simulation.data.time == 0.0
@@ -897,7 +912,7 @@ def test_random_invalid_scenarios_exit_2_through_the_cli(fuzz_dir, which, data):
     doc = merged(EX2, initial__q=[data.draw(st.floats(-1, 1)) for _ in range(3)])
     for path, value, _, _ in broken:
         doc = merged(doc, **{path: value})
-    path = fuzz_dir / "invalid.yaml"
+    path = fuzz_file(fuzz_dir, "invalid")
     path.write_text(yaml.safe_dump(doc))
     logs = fuzz_dir / "invalid_logs"
     code, out, err = run_cli("run", path, "--logs", logs)
