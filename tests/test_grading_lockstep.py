@@ -64,11 +64,13 @@ def assert_same_verdicts(grade: g.Grade, here: list[runner.Result]) -> None:
         assert v.passed == r.passed
 
 
+# n = 2: the variants of the lanes' test and of the batched judge's records (the same
+# reference runs, made once in a worker).
 @pytest.mark.parametrize("name", ["correct.py", "forgot_velocity_term.py"])
 def test_a_lockstep_grade_has_the_in_process_verdicts(name):
     law = f"{SUBMISSIONS / name}:Law"
-    grade = g.grade(law, SCENARIOS / "ex3.yaml", n=3, seed=0)
-    assert_same_verdicts(grade, _in_process(SCENARIOS / "ex3.yaml", law, 3))
+    grade = g.grade(law, SCENARIOS / "ex3.yaml", n=2, seed=0)
+    assert_same_verdicts(grade, _in_process(SCENARIOS / "ex3.yaml", law, 2))
     assert (grade.score == 1.0) == (name == "correct.py")
 
 
