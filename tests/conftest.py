@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import os
 import subprocess
 import sys
@@ -210,6 +211,24 @@ def _whole_suite(config: pytest.Config) -> bool:
         return True
     tests = Path(__file__).resolve().parent
     return any(Path(str(config.invocation_params.dir), a).resolve() == tests for a in config.args)
+
+
+# The garbage collector in a worker: collecting the suite makes about 400 000 objects that
+# live to its end (the test items, sympy, matplotlib, MuJoCo's bindings), and Python's
+# full collections scanned them all again, 0.2 s each, 20 to 30 times a worker (6 s of
+# one worker's run). Automatic collection is off while the suite is collected (1.8 s of
+# the 9 s of a worker's collection went into it), and what the collection made is then
+# frozen (gc.freeze: never scanned again, never freed); each test's own objects are
+# collected as before.
+def pytest_configure(config: pytest.Config) -> None:
+    controller = getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput")
+    if not controller:  # the processes that collect: xdist's workers, or a serial run
+        gc.disable()
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    gc.freeze()
+    gc.enable()
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist's session starts the workers
