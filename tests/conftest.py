@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "sim" / "resources" / "scenarios"
 SUBMISSIONS = ROOT / "sim" / "resources" / "submissions"
 PLUGIN = ROOT / "examples" / "plugin_2r"  # the example plug-in package's folder
+LAWS = ROOT / "tests" / "laws"  # the laws of a user, right and wrong
 
 
 def _ex1_sweep() -> dict:
@@ -350,8 +351,6 @@ def plugin_registered(monkeypatch: pytest.MonkeyPatch):
         for name in [m for m in sys.modules if m.startswith("testbed_2r")]:
             del sys.modules[name]
 
-
-LAWS = Path(__file__).resolve().parent / "laws"  # the user laws of tests/laws
 
 
 def ex2_submission(path: Path, cls: str) -> Path:

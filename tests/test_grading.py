@@ -17,7 +17,7 @@ from sim.grading import grade as g
 from sim.grading import outputs, variants
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import LAWS, ROOT, SCENARIOS, SUBMISSIONS, in_process, short_ex2, short_ex3
+from tests.conftest import LAWS, ROOT, SCENARIOS, SUBMISSIONS, in_process, short_ex3
 from tests.hostile import leftovers
 from tests.test_grading_lockstep import assert_same_verdicts
 from tests.test_wrong_laws import WRONG, spec
@@ -231,9 +231,9 @@ HOSTILE = {
 
 
 @pytest.fixture(scope="module")
-def short_scenario(tmp_path_factory) -> Path:
-    """Exercise 3 at T = 0.2 s (conftest.short_ex3), in a folder of its own."""
-    return short_ex3(tmp_path_factory.mktemp("short"))
+def short_scenario(scenario_file) -> Path:
+    """Exercise 3 at T = 0.2 s (conftest.short_ex3, written once in a worker)."""
+    return scenario_file("short/ex3.yaml")
 
 
 @pytest.mark.parametrize("name", list(HOSTILE))
@@ -327,9 +327,9 @@ def test_a_bad_scenario_is_bad_input(cli, write_scenario):
 
 
 @pytest.fixture(scope="module")
-def passing(tmp_path_factory) -> tuple[str, Path]:
+def passing(scenario_file) -> tuple[str, Path]:
     """A law and a scenario it passes (conftest.short_ex2: a fifth of the exam's ex2)."""
-    return f"{LAWS / 'ex2.py'}:Cubic", short_ex2(tmp_path_factory.mktemp("short_ex2"))
+    return f"{LAWS / 'ex2.py'}:Cubic", scenario_file("short/ex2_planar3r.yaml")
 
 
 def test_isolate_is_accepted_and_changes_nothing(cli, passing):

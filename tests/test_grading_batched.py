@@ -28,10 +28,9 @@ from sim.grading import variants
 from sim.grading import worker as w
 from sim.grading.remote import LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import SCENARIOS, SUBMISSIONS, in_process, short_ex3
+from tests.conftest import LAWS, SCENARIOS, SUBMISSIONS, in_process, short_ex3
 
 FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
-LAWS = Path(__file__).parent / "laws"
 
 
 @pytest.fixture(autouse=True)

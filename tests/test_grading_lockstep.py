@@ -24,7 +24,7 @@ from sim.grading import variants
 from sim.grading import worker as w
 from sim.grading.remote import Lane, LawProcess, Limits
 from sim.scenario import load
-from tests.conftest import SCENARIOS, SUBMISSIONS, in_process, short_ex3
+from tests.conftest import LAWS, SCENARIOS, SUBMISSIONS, in_process, short_ex3
 from tests.hostile import leftovers
 
 FAST = Limits(step=2.0, load=10.0)  # a law call may wait its turn on a loaded machine
@@ -176,9 +176,6 @@ def test_more_variants_than_slots_run_in_groups(tmp_path, monkeypatch):
         assert list(grouped.checks) == list(one.checks)
         for name, (ok, badness) in one.checks.items():
             assert grouped.checks[name] == (ok, pytest.approx(badness, rel=1e-12)), name
-
-
-LAWS = Path(__file__).parent / "laws"
 
 
 # The submissions on the exam's exercise 3 (the correct one passes every check of a whole

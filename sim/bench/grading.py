@@ -21,7 +21,7 @@ import yaml
 
 import controllers.stop_to_rest
 from sim import resources, runner
-from sim.bench.timing import Figure, interleaved, interleaved_rounds
+from sim.bench.timing import Figure, interleaved, interleaved_rounds, per_round
 from sim.grading import grade as g
 from sim.grading import variants
 from sim.grading import worker as w
@@ -186,9 +186,9 @@ def grade_ratio(scenario_file: Path, law: str, *, n: int, rounds: int) -> dict[s
     times = interleaved_rounds({"here": here, "apart": apart}, rounds)
     t = {k: statistics.median(v) for k, v in times.items()}
     # Round by round (the two a few seconds apart share the machine's spell).
-    per_round = [a / h for h, a in zip(times["here"], times["apart"], strict=True)]
+    ratios = per_round(times, lambda here, apart: apart / here, "here", "apart")
     law_time, forward_time, calls = _law_and_forward(drawn.scenarios, law)
-    return {**t, **timings, "ratio": statistics.median(per_round), "per_round": per_round, "law": law_time,
+    return {**t, **timings, "ratio": statistics.median(ratios), "per_round": ratios, "law": law_time,
             "forward": forward_time, "calls": calls}
 
 

@@ -13,7 +13,7 @@ import yaml
 from mujoco import batch as mjbatch
 
 from sim import batched, registry, resources, runner
-from sim.bench.timing import Figure, interleaved_rounds
+from sim.bench.timing import Figure, interleaved_rounds, per_round
 from sim.grading import variants
 from sim.model import build
 from sim.scenario import load
@@ -155,8 +155,8 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
     t = {k: statistics.median(v) for k, v in times.items()}
     # Round by round: the closed loop and its floor a second apart share the machine's
     # spell (its L3 cache is the host's, and the two differ by a third between runs).
-    per_round = [c / f for c, f in zip(times["closed"], times["floor"], strict=True)]
-    ratio = statistics.median(per_round)
+    ratios = per_round(times, lambda closed, floor: closed / floor, "closed", "floor")
+    ratio = statistics.median(ratios)
     ms = {k: v / n * 1e3 for k, v in t.items()}
     ms["loop"] = t["loop"] / len(few) * 1e3
     name = scenario.name
@@ -171,5 +171,5 @@ def batched_sweep(scenario_file: Path, *, n: int, rounds: int, target: float = 1
                            f"loop {ms['closed']:.2f} ms/episode, open-loop batched floor "
                            f"{ms['floor']:.2f} ms/episode (medians; the same episodes, the "
                            f"applied ctrl replayed); per round "
-                           + ", ".join(f"{r:.2f}" for r in per_round)),
+                           + ", ".join(f"{r:.2f}" for r in ratios)),
     ]

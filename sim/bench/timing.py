@@ -68,6 +68,11 @@ def interleaved(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, 
     return {k: statistics.median(v) for k, v in interleaved_rounds(fns, rounds).items()}
 
 
+def per_round(times: dict[str, list[float]], of: Callable[..., float], *names: str) -> list[float]:
+    """``of(t_a, t_b, ...)`` of each round, from the named timings of that round."""
+    return [of(*row) for row in zip(*(times[n] for n in names), strict=True)]
+
+
 def paired_median(times: dict[str, list[float]], of: Callable[..., float], *names: str) -> float:
     """Median over rounds of ``of(t_a, t_b, ...)``, the named timings of one round each.
 
@@ -75,7 +80,7 @@ def paired_median(times: dict[str, list[float]], of: Callable[..., float], *name
     timings a few hundred milliseconds apart, so that a slow spell of a shared machine
     moves both: steadier than the figure of the two medians.
     """
-    return statistics.median(of(*row) for row in zip(*(times[n] for n in names), strict=True))
+    return statistics.median(per_round(times, of, *names))
 
 
 def machine() -> dict[str, Any]:
